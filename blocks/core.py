@@ -1,0 +1,222 @@
+"""The block contract: typed ports, validated parameters, declared state, a registry.
+
+Discrete-time semantics. A block runs every `every` base ticks, with period dt = every / rate.
+In a tick in which it runs, the compiled graph calls, in this order:
+
+    y[n]   = output(u_ft[n])   in execution order; u_ft are the inputs named in `feedthrough`.
+                               It reads the state x[n]; a block whose outputs are its updated
+                               state (SPEC.md's controller stages) commits x[n+1] here.
+    x[n+1] = update(u[n])      after every output of the tick, with all inputs; only for blocks
+                               that define it (plants, delays: outputs that depend on state only).
+
+So x[n+1] = f(x[n], u[n]) and y[n] = g(x[n], u[n]) are whatever output() and update() do, and a
+block's state is the attributes named in `state`: the framework reads, sets, snapshots and
+restores them, which is all a numerical linearisation needs. Scalar ports (shape ()) carry Python
+floats, vector and matrix ports numpy arrays. `output` returns the value of its single output,
+a tuple for several, None for none. A value, once returned, is never mutated afterwards (blocks
+return fresh arrays), so a consumer or a log may keep it.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+REGISTRY: dict[str, type[Block]] = {}
+
+
+def register(type_name: str):
+    """Class decorator: make a block available in YAML as `type: <type_name>`."""
+
+    def deco(cls):
+        if type_name in REGISTRY:
+            raise ValueError(f"block type {type_name!r} registered twice")
+        cls.type_name = type_name
+        REGISTRY[type_name] = cls
+        return cls
+
+    return deco
+
+
+@dataclass(frozen=True)
+class Port:
+    """A port: name, shape (ints, or names of int parameters) and unit.
+
+    unit is one string for every element, a tuple of per-element strings, or "*" for a generic
+    port that takes the unit of what is connected to it (outputs "*" take the inputs' unit).
+    """
+
+    name: str
+    shape: tuple = ()
+    unit: Any = "1"
+    doc: str = ""
+
+
+@dataclass(frozen=True)
+class Param:
+    """A parameter with its type, default, allowed range and one-line doc.
+
+    kind: "float", "int", "bool", "str", "ints" (a list of integers), "vector" (floats, length
+    `size`, or a scalar when `scalar_ok`) or "matrix". lo/hi bound every element; choices restricts a "str".
+    """
+
+    name: str
+    kind: str
+    default: Any
+    doc: str
+    lo: float | None = None
+    hi: float | None = None
+    size: int | str | None = None
+    scalar_ok: bool = False
+    choices: tuple = ()
+    open_lo: bool = False
+
+    def validate(self, value, sizes: dict[str, int]):
+        """The value converted to its type, or ValueError saying what was expected."""
+        k = self.kind
+        if k == "bool":
+            if not isinstance(value, bool):
+                raise ValueError(f"expected true or false, got {value!r}")
+            return value
+        if k == "str":
+            if not isinstance(value, str):
+                raise ValueError(f"expected a string, got {value!r}")
+            if self.choices and value not in self.choices:
+                raise ValueError(f"expected one of {', '.join(self.choices)}, got {value!r}")
+            return value
+        if k == "int":
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ValueError(f"expected an integer, got {value!r}")
+            self._check_range(value)
+            return value
+        if k == "float":
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"expected a number, got {value!r}")
+            value = float(value)
+            self._check_range(value)
+            return value
+        if k == "ints":
+            if not isinstance(value, list) or any(isinstance(x, bool) or not isinstance(x, int) for x in value):
+                raise ValueError(f"expected a list of integers, got {value!r}")
+            for x in value:
+                self._check_range(x)
+            return list(value)
+        if k in ("vector", "matrix"):
+            if self.scalar_ok and isinstance(value, (int, float)) and not isinstance(value, bool):
+                value = float(value)
+                self._check_range(value)
+                return value
+            try:
+                arr = np.array(value, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"expected a list of numbers, got {value!r}") from None
+            want = sizes.get(self.size, self.size) if isinstance(self.size, str) else self.size
+            if k == "vector":
+                if arr.ndim != 1 or (want is not None and arr.shape[0] != want):
+                    raise ValueError(f"expected {want if want is not None else 'a list of'} numbers"
+                                     f"{' or one number' if self.scalar_ok else ''}, got {value!r}")
+            elif arr.ndim != 2:
+                raise ValueError(f"expected a matrix (list of rows), got {value!r}")
+            for x in arr.ravel():
+                self._check_range(float(x))
+            return arr
+        raise AssertionError(f"unknown parameter kind {k}")
+
+    def _check_range(self, x: float):
+        if not math.isfinite(x):
+            raise ValueError(f"expected a finite number, got {x!r}")
+        if self.lo is not None and (x < self.lo or (self.open_lo and x == self.lo)):
+            raise ValueError(f"expected {'>' if self.open_lo else '>='} {self.lo}, got {x!r}")
+        if self.hi is not None and x > self.hi:
+            raise ValueError(f"expected <= {self.hi}, got {x!r}")
+
+    def describe(self) -> str:
+        rng = ""
+        if self.lo is not None or self.hi is not None:
+            lo = "-inf" if self.lo is None else self.lo
+            hi = "inf" if self.hi is None else self.hi
+            rng = f" in {'(' if self.open_lo else '['}{lo}, {hi}]"
+        return f"{self.name}: {self.kind}{rng}, default {self.default!r}: {self.doc}"
+
+
+@dataclass(frozen=True)
+class State:
+    """A state variable: attribute name, shape (as for ports) and unit."""
+
+    name: str
+    shape: tuple = ()
+    unit: str = "1"
+
+
+class Block:
+    """Base of every block; see the module docstring for the tick semantics.
+
+    A subclass declares `inputs`, `outputs`, `params`, `state`, optionally `feedthrough`
+    ({output: (inputs it reads in the same tick)}; None means every output reads every input),
+    and implements `setup` (derived constants; params are attributes), `reset` (initial state)
+    and `output` (and `update` for state-only outputs).
+    """
+
+    type_name: ClassVar[str] = ""
+    inputs: ClassVar[tuple[Port, ...]] = ()
+    outputs: ClassVar[tuple[Port, ...]] = ()
+    params: ClassVar[tuple[Param, ...]] = ()
+    state: ClassVar[tuple[State, ...]] = ()
+    feedthrough: ClassVar[dict[str, tuple[str, ...]] | None] = None
+
+    def __init__(self, name: str, dt: float, **params):
+        self.name = name
+        self.dt = dt
+        for p in self.params:
+            setattr(self, p.name, params[p.name] if p.name in params else copy.deepcopy(p.default))
+        self.setup()
+        self.reset()
+
+    # --- what a subclass writes -------------------------------------------------------
+    def setup(self) -> None:
+        """Derived constants from the parameters and dt; called once at load."""
+
+    def reset(self) -> None:
+        """Put the state to its initial value."""
+
+    def output(self, *u):
+        raise NotImplementedError
+
+    update = None  # a subclass with state-only outputs defines update(self, *u)
+
+    # --- what the framework uses --------------------------------------------------------
+    @classmethod
+    def feedthrough_inputs(cls) -> tuple[str, ...]:
+        """The inputs output() takes, in declaration order."""
+        if cls.feedthrough is None:
+            return tuple(p.name for p in cls.inputs)
+        used = {i for ins in cls.feedthrough.values() for i in ins}
+        return tuple(p.name for p in cls.inputs if p.name in used)
+
+    @classmethod
+    def depends(cls, out: str) -> tuple[str, ...]:
+        """The inputs that output `out` reads in the same tick."""
+        if cls.feedthrough is None:
+            return tuple(p.name for p in cls.inputs)
+        return tuple(cls.feedthrough.get(out, ()))
+
+    def shape_of(self, port: Port | State) -> tuple[int, ...]:
+        return tuple(getattr(self, s) if isinstance(s, str) else s for s in port.shape)
+
+    def get_state(self) -> dict[str, Any]:
+        """A deep copy of the declared state."""
+        return {s.name: copy.deepcopy(getattr(self, s.name)) for s in self.state}
+
+    def set_state(self, values: dict[str, Any]) -> None:
+        for s in self.state:
+            if s.name in values:
+                v = values[s.name]
+                setattr(self, s.name, float(v) if self.shape_of(s) == () else np.array(v, dtype=float))
+
+    @classmethod
+    def param(cls, name: str) -> Param | None:
+        return next((p for p in cls.params if p.name == name), None)

@@ -1,0 +1,59 @@
+# The ball-on-plate controller of SPEC.md: tracking error -> two PIDs -> wiring ->
+# rotation residual -> wrist IK -> joint clip -> low-pass -> joint-target integrator.
+#
+#   X, r --> error --e_p[0], e_v[0]--> pid_x --u_x--+
+#                  \-e_p[1], e_v[1]--> pid_y --u_y--+--> wiring --theta_tar--> residual --delta_theta--> ik
+#   q ---> kin --R_WP----------------------------------------^-----------------^                          |
+#            \--J_r-------------------------------------------------------------------------------------> ik
+#   ik --dq--> clip --> lowpass --dq_f--> integrator (+ q) --> q_target
+name: ball_on_plate_pid
+doc: Ball-on-plate PID controller of SPEC.md, one tick per camera-rate sample.
+rate: 30                       # Hz: the deployed rig's controller rate
+
+params:                        # shared by both axes (SPEC.md stage 2)
+  kp: 1.2                      # rad/m
+  ki: 0.1                      # rad/(m s)
+  kd: 0.6                      # rad s/m
+  i_max: 0.05                  # m s, anti-windup clamp
+  u_max: 0.15                  # rad, tilt command clip
+
+inputs:
+  X: {shape: [4], unit: [m, m, m/s, m/s], default: [0, 0, 0, 0], doc: "ball state (x, y, xdot, ydot) in {P}"}
+  r: {shape: [4], unit: [m, m, m/s, m/s], default: [0, 0, 0, 0], doc: "reference in {P}"}
+  q: {shape: [6], unit: rad, default: [0, -1.5707963267948966, 1.5707963267948966, -1.5707963267948966, 1.5707963267948966, 0],
+      doc: "measured joints, UR order"}
+outputs:
+  q_target: {shape: [6], unit: rad, doc: "joint target streamed to the arm"}
+
+blocks:
+  error:      {type: tracking_error}
+  pid_x:      {type: pid, kp: $kp, ki: $ki, kd: $kd, i_max: $i_max, u_max: $u_max}
+  pid_y:      {type: pid, kp: $kp, ki: $ki, kd: $kd, i_max: $i_max, u_max: $u_max}
+  kin:        {type: kinematics, plate_offset: [0, 0, 0.05]}
+  wiring:     {type: wiring}
+  residual:   {type: rotation_residual, mode: subtract}
+  ik:         {type: wrist_ik, locked: [0, 1, 2], rcond: 1.0e-6}
+  clip:       {type: clip, n: 6, limit: 0.05}         # rad per tick
+  lowpass:    {type: lowpass, n: 6, tau: 0.05}        # s
+  integrator: {type: integrator}
+
+connections:
+  - X -> error.X
+  - r -> error.r
+  - error.e_p[0] -> pid_x.e_p
+  - error.e_v[0] -> pid_x.e_v
+  - error.e_p[1] -> pid_y.e_p
+  - error.e_v[1] -> pid_y.e_v
+  - q -> kin.q
+  - pid_x.u -> wiring.u_x
+  - pid_y.u -> wiring.u_y
+  - kin.R_WP -> wiring.R_WP
+  - wiring.theta_tar -> residual.theta_tar
+  - kin.R_WP -> residual.R_WP
+  - residual.delta_theta -> ik.delta_theta
+  - kin.J_r -> ik.J_r
+  - ik.dq -> clip.u
+  - clip.y -> lowpass.u
+  - q -> integrator.q
+  - lowpass.y -> integrator.dq
+  - integrator.q_target -> q_target

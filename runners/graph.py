@@ -1,0 +1,127 @@
+"""A compiled graph: step(inputs) -> outputs at the base rate, reset(), resolved parameters.
+
+Graph inputs. step() takes a dict of some or all graph inputs (numpy arrays or lists of the
+declared shape, floats for scalars). An input that is absent holds its last value (at first its
+declared default, else zeros). A value with a NaN or inf is rejected: the input holds its last
+finite value and `rejected[name]` counts it, so one bad sample never poisons the state of a
+PID or a filter. A value of the wrong shape raises ValueError (a programming error).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .codegen import generate
+from .compile import Scheduled, load_scheduled
+
+
+class Graph:
+    def __init__(self, sched: Scheduled):
+        self.sched = sched
+        self.file = sched.flat.file
+        self.name = sched.flat.name
+        self.rate = sched.flat.rate
+        self.dt = 1.0 / self.rate
+        self.blocks = {b.name: b for b in sched.blocks}
+        self.order = [b.name for b in sched.blocks]
+        self.params: dict[str, Any] = dict(sched.params)
+        self.input_specs = sched.flat.inputs
+        self.output_specs = sched.flat.outputs
+        self._S: list = [None] * len(sched.signals)
+        self._phases, self.source = generate(sched, self._S)
+        self._tick0 = self._phases[0] if sched.period == 1 else None
+        self._outs = [(name, w.signal.slot, w.index) for name, w in sched.outputs.items()]
+        self.rejected = {name: 0 for name in self.input_specs}
+        self._setters = {name: self._setter(name) for name in self.input_specs}
+        self.reset()
+
+    # --- running --------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Every block to its initial state, inputs to their defaults, the tick count to 0."""
+        for b in self.sched.blocks:
+            b.reset()
+        for name, io in self.input_specs.items():
+            default = np.zeros(io.shape) if io.default is None else np.array(io.default, dtype=float)
+            self._S[self.sched.signals[name].slot] = float(default) if io.shape == () else default
+        for name in self.rejected:
+            self.rejected[name] = 0
+        self.k = 0
+
+    def step(self, inputs: dict | None = None) -> dict:
+        """One base tick: set the given inputs, run this tick's phase, return the graph outputs."""
+        if inputs:
+            setters = self._setters
+            for name, value in inputs.items():
+                setter = setters.get(name)
+                if setter is None:
+                    raise KeyError(f"{name!r} is not an input of {self.name} (inputs: {', '.join(setters)})")
+                setter(value)
+        self.tick()
+        S = self._S
+        return {name: S[j] if i is None else S[j][i] for name, j, i in self._outs}
+
+    def tick(self) -> None:
+        """One base tick on the inputs as they are (the runner's hot path)."""
+        if self._tick0 is not None:
+            self._tick0()
+        else:
+            self._phases[self.k % self.sched.period]()
+        self.k += 1
+
+    def _setter(self, name):
+        io = self.input_specs[name]
+        slot = self.sched.signals[name].slot
+        S, shape, rejected = self._S, io.shape, self.rejected
+        isfinite = math.isfinite
+
+        if shape == ():
+            def set_scalar(value):
+                v = float(value)
+                if isfinite(v):
+                    S[slot] = v
+                else:
+                    rejected[name] += 1
+            return set_scalar
+
+        def set_array(value):
+            v = np.array(value, dtype=float)
+            if v.shape != shape:
+                raise ValueError(f"input {name}: shape {list(v.shape)}, expected {list(shape)}")
+            flat = v.reshape(-1)
+            if isfinite(flat @ flat):
+                S[slot] = v
+            else:
+                rejected[name] += 1
+        return set_array
+
+    # --- reading ------------------------------------------------------------------------------
+    @property
+    def signal_names(self) -> list[str]:
+        return list(self.sched.signals)
+
+    def read(self, name: str):
+        """The current value of a signal by its dotted name (`pid_x.u`, or a graph input)."""
+        sig = self.sched.signals.get(name)
+        if sig is None:
+            raise KeyError(f"no signal {name!r} in {self.name}")
+        return self._S[sig.slot]
+
+    def state(self) -> dict[str, dict]:
+        """Snapshot of every block's declared state."""
+        return {b.name: b.get_state() for b in self.sched.blocks if b.state}
+
+    def set_state(self, snapshot: dict[str, dict]) -> None:
+        for name, values in snapshot.items():
+            self.blocks[name].set_state(values)
+
+
+def load_graph(path: str | Path, overrides: dict[str, Any] | None = None) -> Graph:
+    """Load, check and compile a YAML graph. overrides: {dotted parameter name: value}.
+
+    Raises runners.GraphError listing every problem (file:line: name: what is wrong).
+    """
+    return Graph(load_scheduled(path, overrides))
