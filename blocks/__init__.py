@@ -1,11 +1,11 @@
 """plateflow blocks: the block contract (core) and every registered block type.
 
 Importing the package registers the blocks; `REGISTRY` maps YAML type names to classes.
+A new block is one class in a module of its own, decorated with @register and imported here.
 """
 
-from . import clip, integrator, kinematics, lowpass, pid, rotation_residual, tracking_error, wiring, wrist_ik
+from . import (clip, delay, gain, integrator, kinematics, lowpass, pid, rotation_residual,  # noqa: F401
+               summing, tracking_error, wiring, wrist_ik)
 from .core import REGISTRY, Block, Param, Port, State, register
 
-__all__ = ["REGISTRY", "Block", "Param", "Port", "State", "register",
-           "clip", "integrator", "kinematics", "lowpass", "pid", "rotation_residual", "tracking_error",
-           "wiring", "wrist_ik"]
+__all__ = ["REGISTRY", "Block", "Param", "Port", "State", "register"]

@@ -44,7 +44,7 @@ def register(type_name: str):
 
 @dataclass(frozen=True)
 class Port:
-    """A port: name, shape (ints, or names of int parameters) and unit.
+    """A port: name, shape (ints or names of int parameters, or the name of a shape parameter) and unit.
 
     unit is one string for every element, a tuple of per-element strings, or "*" for a generic
     port that takes the unit of what is connected to it (outputs "*" take the inputs' unit).
@@ -205,6 +205,10 @@ class Block:
         return tuple(cls.feedthrough.get(out, ()))
 
     def shape_of(self, port: Port | State) -> tuple[int, ...]:
+        """The port's shape with parameter names replaced by their values; a shape given as one
+        name is a whole-shape parameter (a list of ints)."""
+        if isinstance(port.shape, str):
+            return tuple(getattr(self, port.shape))
         return tuple(getattr(self, s) if isinstance(s, str) else s for s in port.shape)
 
     def get_state(self) -> dict[str, Any]:

@@ -1,5 +1,7 @@
 """SPEC.md stage 5: wrist inverse kinematics, minimum-norm least squares by SVD."""
 
+import math
+
 import numpy as np
 from scipy.linalg import lapack
 
@@ -14,7 +16,7 @@ class WristIK(Block):
     columns of the locked joints. The pseudo-inverse solve is LAPACK dgelsd (SVD, the routine
     numpy.linalg.lstsq calls), with its work arrays sized once: singular values below
     rcond * sigma_max count as zero, so a singular wrist gives a finite minimum-norm step.
-    A solve that fails (non-finite input) gives a zero step.
+    A solve that fails or is not finite (a NaN input) gives a zero step.
     """
 
     inputs = (
@@ -45,6 +47,7 @@ class WristIK(Block):
         rhs[:3] = delta_theta
         x, _, _, info = lapack.dgelsd(J_r[:, self._free], rhs, self._lwork, self._iwork, self.rcond)
         dq = np.zeros(6)
-        if info == 0:
-            dq[self._free] = x[: self._n]
+        x = x[: self._n]
+        if info == 0 and math.isfinite(x @ x):
+            dq[self._free] = x
         return dq

@@ -98,7 +98,30 @@ class Graph:
                 rejected[name] += 1
         return set_array
 
+    def input_setter(self, name: str):
+        """The setter step() uses for input `name` (for loops that feed inputs every tick)."""
+        return self._setters[name]
+
     # --- reading ------------------------------------------------------------------------------
+    def reader(self, name: str):
+        """A callable returning the current value of a signal or graph output by dotted name."""
+        S = self._S
+        for out, j, i in self._outs:
+            if out == name:
+                return (lambda: S[j]) if i is None else (lambda: S[j][i])
+        sig = self.sched.signals.get(name)
+        if sig is None:
+            raise KeyError(f"no signal {name!r} in {self.name} (signals: {', '.join(self.sched.signals)})")
+        j = sig.slot
+        return lambda: S[j]
+
+    def shape(self, name: str) -> tuple:
+        """Shape of a signal or graph output."""
+        if name in self.sched.outputs:
+            w = self.sched.outputs[name]
+            return w.signal.shape if w.index is None else ()
+        return self.sched.signals[name].shape
+
     @property
     def signal_names(self) -> list[str]:
         return list(self.sched.signals)

@@ -163,6 +163,10 @@ class _Loader:
             return None
         try:
             doc = yaml_marks.load(text)
+        except yaml_marks.DuplicateKey as e:
+            self.problems.add(Where(shown, e.problem_mark.line + 1), str(e.key),
+                              f"duplicate key: {e.key} is defined twice (first on line {e.first_line})")
+            return None
         except yaml.YAMLError as e:
             mark = getattr(e, "problem_mark", None)
             line = mark.line + 1 if mark else 0

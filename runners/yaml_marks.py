@@ -26,7 +26,10 @@ class MarkedList(list):
 
 
 class DuplicateKey(yaml.MarkedYAMLError):
-    pass
+    def __init__(self, key, first_line: int, mark):
+        super().__init__(None, None, f"duplicate key {key!r} (first on line {first_line})", mark)
+        self.key = key
+        self.first_line = first_line
 
 
 class MarkedLoader(yaml.SafeLoader):
@@ -38,8 +41,7 @@ class MarkedLoader(yaml.SafeLoader):
         for key_node, value_node in node.value:
             key = self.construct_object(key_node, deep=True)
             if key in out:
-                raise DuplicateKey(None, None, f"duplicate key {key!r} (first on line {out.key_lines[key]})",
-                                   key_node.start_mark)
+                raise DuplicateKey(key, out.key_lines[key], key_node.start_mark)
             out[key] = self.construct_object(value_node, deep=True)
             out.key_lines[key] = key_node.start_mark.line + 1
         return out

@@ -1,0 +1,84 @@
+"""Clocks for the run loop: simulated (as fast as possible) and wall clock at a fixed rate.
+
+WallClock keeps monotonic deadlines t0 + k T (no drift from accumulated sleeps): it sleeps
+until `spin` s before each deadline, then spins. A tick that starts after its deadline is late
+by the difference; a tick whose deadline passed by a whole period or more is missed (its
+deadline is skipped, the loop does not try to catch up in a burst). Lateness samples live in a
+fixed-size ring, so a run of any length uses bounded memory; count and max are exact.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+class SimClock:
+    """Simulated time: wait() returns at once; deterministic."""
+
+    realtime = False
+
+    def __init__(self, period: float):
+        self.period = period
+        self.late = self.missed = 0
+
+    def start(self) -> None:
+        pass
+
+    def wait(self) -> None:
+        pass
+
+    def report(self) -> dict:
+        return {"clock": "simulated"}
+
+
+class WallClock:
+    realtime = True
+
+    def __init__(self, period: float, spin: float = 2e-4, ring: int = 1 << 20):
+        self.period = period
+        self.spin = spin
+        self._lateness = np.zeros(ring)
+        self._n = 0
+        self.max_lateness = 0.0
+        self.late = 0  # ticks started after their deadline by more than 10 % of a period
+        self.missed = 0  # deadlines skipped
+
+    def start(self) -> None:
+        self._t0 = time.perf_counter()
+        self._k = 0
+
+    def wait(self) -> None:
+        """Block until the next deadline; record how late this tick starts."""
+        self._k += 1
+        period = self.period
+        deadline = self._t0 + self._k * period
+        now = time.perf_counter()
+        if now >= deadline + period:
+            skip = int((now - deadline) // period)
+            self.missed += skip
+            self._k += skip
+            deadline += skip * period
+        if deadline - now > self.spin:
+            time.sleep(deadline - now - self.spin)
+        while (now := time.perf_counter()) < deadline:
+            pass
+        lateness = now - deadline
+        self._lateness[self._n % self._lateness.size] = lateness
+        self._n += 1
+        if lateness > self.max_lateness:
+            self.max_lateness = lateness
+        if lateness > 0.1 * period:
+            self.late += 1
+
+    def lateness(self) -> np.ndarray:
+        """The recorded lateness samples (s), the latest `ring` of them."""
+        return self._lateness[: min(self._n, self._lateness.size)]
+
+    def report(self) -> dict:
+        lat = self.lateness()
+        p50, p99 = (np.percentile(lat, [50, 99]) if lat.size else (0.0, 0.0))
+        return {"clock": "wall", "rate_hz": 1.0 / self.period, "ticks": self._n, "late": self.late,
+                "missed": self.missed, "lateness_p50_us": p50 * 1e6, "lateness_p99_us": p99 * 1e6,
+                "lateness_max_us": self.max_lateness * 1e6}

@@ -1,0 +1,23 @@
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).parent))
+
+Q_HOME = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, 0.0])
+CONTROLLER = ROOT / "graphs" / "ball_on_plate_pid.yaml"
+
+
+@pytest.fixture
+def write_graph(tmp_path):
+    """Write a YAML graph text to a file and return its path."""
+
+    def write(text: str, name: str = "g.yaml") -> Path:
+        p = tmp_path / name
+        p.write_text(text)
+        return p
+
+    return write

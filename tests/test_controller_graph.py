@@ -1,0 +1,90 @@
+"""The compiled controller graph against SPEC.md fused by hand, and its run-time safe behaviour."""
+
+import numpy as np
+import pytest
+
+import runners
+from conftest import CONTROLLER, Q_HOME
+from handfused import HandFused
+
+
+def hand_for(graph):
+    p = graph.params
+    return HandFused(graph.dt, p["kp"], p["ki"], p["kd"], p["i_max"], p["u_max"], p["clip.limit"], p["lowpass.tau"],
+                     rcond=p["ik.rcond"])
+
+
+def test_graph_equals_hand_fused_over_random_ticks():
+    # gains and limits chosen so that the integrator clamp, the tilt clip and the joint clip all act
+    g = runners.load_graph(CONTROLLER, {"kp": 3.0, "ki": 2.0, "i_max": 0.02, "u_max": 0.1, "clip.limit": 0.03})
+    hand = hand_for(g)
+    rng = np.random.default_rng(7)
+    worst, clamped, clipped_u, clipped_dq = 0.0, 0, 0, 0
+    X = np.zeros(4)
+    for k in range(1500):
+        X = 0.9 * X + rng.normal(0, [0.03, 0.03, 0.1, 0.1])  # a wandering ball, with long excursions
+        r = rng.normal(0, 0.02, 4) if k % 50 < 25 else np.zeros(4)
+        q = Q_HOME + rng.normal(0, 0.15, 6)
+        out = g.step({"X": X, "r": r, "q": q})["q_target"]
+        ref = hand.step(X, r, q)
+        worst = max(worst, np.abs(out - ref).max())
+        clamped += abs(g.blocks["pid_x"].I) == 0.02
+        clipped_u += abs(g.read("pid_x.u")) == 0.1
+        clipped_dq += np.any(np.abs(g.read("clip.y")) == 0.03)
+    assert worst <= 1e-12
+    assert clamped > 50 and clipped_u > 50 and clipped_dq > 50  # every limit was exercised
+
+
+def test_no_hidden_delay_first_tick_reacts():
+    g = runners.load_graph(CONTROLLER)
+    out = g.step({"X": np.array([0.1, 0, 0, 0]), "q": Q_HOME})["q_target"]
+    assert np.abs(out - Q_HOME).max() > 1e-4  # a tilt is commanded on the very tick the error appears
+
+
+def test_reset_restores_initial_behaviour():
+    g = runners.load_graph(CONTROLLER)
+    inputs = {"X": np.array([0.05, -0.02, 0.1, 0.0]), "q": Q_HOME}
+    first = g.step(inputs)["q_target"].copy()
+    for _ in range(10):
+        g.step(inputs)
+    g.reset()
+    np.testing.assert_array_equal(g.step(inputs)["q_target"], first)
+
+
+def test_missing_input_holds_last_value():
+    g = runners.load_graph(CONTROLLER)
+    h = hand_for(g)
+    X = np.array([0.05, 0.01, 0.0, 0.0])
+    q = Q_HOME + 0.01
+    g.step({"X": X, "q": q})
+    h.step(X, np.zeros(4), q)
+    out = g.step({})["q_target"]  # nothing new: X, r and q hold
+    np.testing.assert_allclose(out, h.step(X, np.zeros(4), q), atol=1e-12)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_non_finite_input_is_rejected_and_held(bad):
+    g = runners.load_graph(CONTROLLER)
+    h = hand_for(g)
+    X = np.array([0.05, 0.01, 0.0, 0.0])
+    g.step({"X": X, "q": Q_HOME})
+    h.step(X, np.zeros(4), Q_HOME)
+    out = g.step({"X": np.array([bad, 0.0, 0.0, 0.0]), "q": Q_HOME})["q_target"]
+    assert np.all(np.isfinite(out)) and g.rejected["X"] == 1
+    np.testing.assert_allclose(out, h.step(X, np.zeros(4), Q_HOME), atol=1e-12)  # as if X had held
+    assert np.isfinite(g.blocks["pid_x"].I)
+
+
+def test_wrong_shape_input_raises_value_error():
+    g = runners.load_graph(CONTROLLER)
+    with pytest.raises(ValueError, match=r"input X: shape \[3\], expected \[4\]"):
+        g.step({"X": [0.0, 0.0, 0.0]})
+    with pytest.raises(KeyError, match="not an input"):
+        g.step({"Y": 1.0})
+
+
+def test_resolved_parameters_and_overrides():
+    g = runners.load_graph(CONTROLLER, {"kp": 2.5, "pid_y.kd": 0.9})
+    assert g.params["kp"] == 2.5 and g.params["pid_x.kp"] == 2.5 and g.params["pid_y.kp"] == 2.5
+    assert g.params["pid_y.kd"] == 0.9 and g.params["pid_x.kd"] == g.params["kd"]
+    assert g.blocks["pid_y"].kd == 0.9

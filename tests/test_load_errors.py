@@ -1,0 +1,216 @@
+"""Every load-time check: the message names the file, the line, the block and the port."""
+
+import subprocess
+import sys
+
+import pytest
+
+import runners
+from runners import GraphError
+
+GOOD = """\
+name: small
+rate: 100
+inputs:
+  u: {shape: [2], unit: rad}
+outputs:
+  y: {shape: [2], unit: rad}
+blocks:
+  lp: {type: lowpass, n: 2, tau: 0.1}
+  clip: {type: clip, n: 2, limit: 0.5}
+connections:
+  - u -> lp.u
+  - lp.y -> clip.u
+  - clip.y -> y
+"""
+
+
+def problems(write_graph, text, overrides=None, name="g.yaml"):
+    path = write_graph(text, name)
+    with pytest.raises(GraphError) as e:
+        runners.load_graph(path, overrides)
+    return path, [str(p) for p in e.value.problems]
+
+
+def test_good_graph_loads(write_graph):
+    g = runners.load_graph(write_graph(GOOD))
+    assert g.order == ["lp", "clip"]
+
+
+def test_unknown_block_type(write_graph):
+    path, msgs = problems(write_graph, GOOD.replace("type: clip", "type: clamp"))
+    assert msgs == [f"{path}:9: clip: unknown block type 'clamp' (known: " + msgs[0].split("(known: ")[1]]
+
+
+def test_unknown_port(write_graph):
+    path, msgs = problems(write_graph, GOOD.replace("lp.y -> clip.u", "lp.out -> clip.u"))
+    assert msgs[0] == f"{path}:12: lp.out: unknown port: lp (lowpass) has outputs y"
+    path, msgs = problems(write_graph, GOOD.replace("lp.y -> clip.u", "lp.y -> clip.x"))
+    assert f"{path}:12: clip.x: unknown port: clip (clip) has inputs u" in msgs
+
+
+def test_unconnected_input(write_graph):
+    path, msgs = problems(write_graph, GOOD.replace("  - lp.y -> clip.u\n", ""))
+    assert f"{path}:9: clip.u: input is not connected" in msgs
+
+
+def test_two_sources_into_one_input(write_graph):
+    path, msgs = problems(write_graph, GOOD + "  - u -> clip.u\n")
+    assert msgs == [f"{path}:14: clip.u: two sources into one input: lp.y (line 12) and u"]
+
+
+def test_shape_mismatch(write_graph):
+    path, msgs = problems(write_graph, GOOD.replace("clip: {type: clip, n: 2", "clip: {type: clip, n: 3"))
+    assert f"{path}:12: clip.u: shape mismatch: lp.y is [2], expected [3]" in msgs
+
+
+def test_unit_mismatch(write_graph):
+    text = GOOD.replace("u: {shape: [2], unit: rad}", "u: {shape: [2], unit: m}")
+    path, msgs = problems(write_graph, text)
+    assert msgs == [f"{path}:13: y: unit mismatch: clip.y is m, graph output y is rad"]  # generic ports carried m
+
+
+def test_unit_mismatch_into_a_typed_port(write_graph):
+    text = """\
+rate: 30
+inputs:
+  e: {unit: rad}
+  v: {unit: m/s}
+outputs:
+  u: {unit: rad}
+blocks:
+  pid: {type: pid}
+connections:
+  - e -> pid.e_p
+  - v -> pid.e_v
+  - pid.u -> u
+"""
+    path, msgs = problems(write_graph, text)
+    assert msgs == [f"{path}:10: pid.e_p: unit mismatch: e is rad, expected m"]
+
+
+@pytest.mark.parametrize("edit, line, name, message", [
+    ("tau: 0.1", 8, "lp.tau", "bad parameter: expected > 0.0, got -0.1"),
+    ("tau: fast", 8, "lp.tau", "bad parameter: expected a number, got 'fast'"),
+    ("taux: 0.1", 8, "lp.taux", "unknown parameter of lowpass (parameters: n, tau)"),
+])
+def test_bad_parameter(write_graph, edit, line, name, message):
+    text = GOOD.replace("tau: 0.1", edit if edit != "tau: 0.1" else "tau: -0.1")
+    path, msgs = problems(write_graph, text)
+    assert f"{path}:{line}: {name}: {message}" in msgs
+
+
+def test_bad_override_names_the_option(write_graph):
+    _, msgs = problems(write_graph, GOOD, {"lp.tua": 1.0})
+    assert msgs == ["--set: lp.tua: unknown parameter of lowpass (parameters: n, tau)"]
+    _, msgs = problems(write_graph, GOOD, {"lp.tau": 0.0})
+    assert msgs == ["--set: lp.tau: bad parameter: expected > 0.0, got 0.0"]
+
+
+def test_duplicate_block_id(write_graph):
+    text = GOOD.replace("  clip: {type: clip, n: 2, limit: 0.5}\n",
+                        "  clip: {type: clip, n: 2, limit: 0.5}\n  clip: {type: clip, n: 2}\n")
+    path, msgs = problems(write_graph, text)
+    assert msgs == [f"{path}:10: clip: duplicate key: clip is defined twice (first on line 9)"]
+
+
+def test_algebraic_loop_is_printed_as_its_cycle(write_graph):
+    text = """\
+rate: 100
+inputs: {u: {unit: m}}
+outputs: {y: {unit: m}}
+blocks:
+  cmp: {type: sum, ka: 1.0, kb: -1.0}
+  k: {type: gain, k: 0.5}
+connections:
+  - u -> cmp.a
+  - k.y -> cmp.b
+  - cmp.y -> k.u
+  - k.y -> y
+"""
+    path, msgs = problems(write_graph, text)
+    assert msgs == [f"{path}:9: k: algebraic loop: k.y -> cmp.y -> k.y (every block on it feeds through; "
+                    "break it with a block whose output depends on state only)"]
+
+
+def test_loop_through_a_delay_is_not_algebraic(write_graph):
+    # y = lp(u - z^-1 y): a feedback loop, closed through the delay's state-only output
+    text = """\
+rate: 100
+inputs: {u: {unit: m}}
+outputs: {y: {unit: m}}
+blocks:
+  cmp: {type: sum, ka: 1.0, kb: -1.0}
+  k: {type: gain, k: 0.5}
+  z: {type: delay}
+connections:
+  - u -> cmp.a
+  - z.y -> cmp.b
+  - cmp.y -> k.u
+  - k.y -> z.u
+  - k.y -> y
+"""
+    g = runners.load_graph(write_graph(text))
+    assert g.order == ["z", "cmp", "k"]  # the state-only output first
+    ys = [g.step({"u": 1.0})["y"] for _ in range(4)]
+    # y[n] = 0.5 (1 - y[n-1]), y[-1] = 0: 0.5, 0.25, 0.375, 0.3125
+    assert ys == [0.5, 0.25, 0.375, 0.3125]
+
+
+def test_feedthrough_is_per_port_not_per_block(write_graph):
+    # the same loop with the gain and comparator included as a subsystem: no false loop
+    write_graph("""\
+rate: 100
+inputs: {a: {unit: m}, b: {unit: m}}
+outputs: {y: {unit: m}}
+blocks:
+  cmp: {type: sum, ka: 1.0, kb: -1.0}
+  k: {type: gain, k: 0.5}
+connections:
+  - a -> cmp.a
+  - b -> cmp.b
+  - cmp.y -> k.u
+  - k.y -> y
+""", "inner.yaml")
+    g = runners.load_graph(write_graph("""\
+rate: 100
+inputs: {u: {unit: m}}
+outputs: {y: {unit: m}}
+blocks:
+  ctl: {include: inner.yaml}
+  z: {type: delay}
+connections:
+  - u -> ctl.a
+  - z.y -> ctl.b
+  - ctl.y -> z.u
+  - ctl.y -> y
+"""))
+    assert [g.step({"u": 1.0})["y"] for _ in range(3)] == [0.5, 0.25, 0.375]
+    assert "ctl.k.y" in g.signal_names
+
+
+def test_missing_and_cyclic_include(write_graph, tmp_path):
+    path, msgs = problems(write_graph, "rate: 30\nblocks:\n  sub: {include: nowhere.yaml}\n")
+    assert msgs[0].startswith(f"{path}:3: include: cannot read {tmp_path}/nowhere.yaml")
+    write_graph("rate: 30\nblocks:\n  b: {include: a.yaml}\n", "b.yaml")
+    path, msgs = problems(write_graph, "rate: 30\nblocks:\n  a: {include: b.yaml}\n", name="a.yaml")
+    assert msgs == [f"{tmp_path}/b.yaml:3: include: cyclic include: {path} -> {tmp_path}/b.yaml -> {tmp_path}/a.yaml"]
+
+
+def test_malformed_yaml(write_graph):
+    path, msgs = problems(write_graph, GOOD.replace("  - u -> lp.u", "  - u -> lp.u: [", 1))
+    assert len(msgs) == 1 and msgs[0].startswith(f"{path}:12: malformed YAML: ")
+
+
+def test_all_problems_of_a_load_are_reported_together_sorted(write_graph):
+    text = GOOD.replace("type: clip", "type: clamp").replace("tau: 0.1", "tau: -1").replace("- u -> lp.u", "- w -> lp.u")
+    path, msgs = problems(write_graph, text)
+    lines = [int(m.split(":")[1]) for m in msgs]
+    assert lines == sorted(lines) and {8, 9, 11} <= set(lines)
+
+
+def test_cli_exits_2_without_traceback(write_graph):
+    path = write_graph(GOOD.replace("type: clip", "type: clamp"))
+    r = subprocess.run([sys.executable, "-m", "runners.cli", "check", str(path)], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr and f"{path}:9: clip: unknown block type 'clamp'" in r.stderr
