@@ -1,0 +1,118 @@
+"""Multi-rate schedules, the clocks, CSV replay through the CLI, drawings."""
+
+import csv
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+import runners
+from conftest import CONTROLLER, ROOT
+from handfused import HandFused
+from runners.clock import WallClock
+from runners.cli import main
+
+MULTIRATE = """\
+rate: 100
+inputs: {u: {unit: m}}
+outputs: {fast: {unit: m}, slow: {unit: m}, slower: {unit: m}}
+blocks:
+  g1: {type: gain, k: 1.0}
+  g2: {type: gain, k: 1.0, every: 2}
+  g3: {type: gain, k: 1.0, rate: 25}
+connections:
+  - u -> g1.u
+  - g1.y -> g2.u
+  - g1.y -> g3.u
+  - g1.y -> fast
+  - g2.y -> slow
+  - g3.y -> slower
+"""
+
+
+def test_multirate_blocks_hold_between_their_ticks(write_graph):
+    g = runners.load_graph(write_graph(MULTIRATE))
+    assert g.sched.period == 4 and g.blocks["g3"].dt == 0.04
+    rows = [g.step({"u": float(k)}) for k in range(8)]
+    assert [r["fast"] for r in rows] == [0, 1, 2, 3, 4, 5, 6, 7]
+    assert [r["slow"] for r in rows] == [0, 0, 2, 2, 4, 4, 6, 6]
+    assert [r["slower"] for r in rows] == [0, 0, 0, 0, 4, 4, 4, 4]
+
+
+def test_included_subsystem_runs_at_its_own_rate(write_graph):
+    write_graph("rate: 25\ninputs: {a: {unit: m}}\noutputs: {b: {unit: m}}\n"
+                "blocks: {k: {type: gain, k: 2.0}}\nconnections: [a -> k.u, k.y -> b]\n", "sub.yaml")
+    g = runners.load_graph(write_graph(
+        "rate: 100\ninputs: {u: {unit: m}}\noutputs: {y: {unit: m}}\n"
+        "blocks: {sub: {include: sub.yaml, set: {k.k: 3.0}}}\nconnections: [u -> sub.a, sub.b -> y]\n"))
+    assert g.sched.every["sub.k"] == 4 and g.params["sub.k.k"] == 3.0
+    assert [g.step({"u": float(k)})["y"] for k in range(6)] == [0, 0, 0, 0, 12, 12]
+
+
+def test_wall_clock_counts_missed_deadlines():
+    clock = WallClock(0.005)
+    clock.start()
+    for k in range(20):
+        if k == 10:
+            time.sleep(0.0125)  # a 2.5-period stall
+        clock.wait()
+    r = clock.report()
+    assert r["missed"] >= 1 and r["ticks"] == 20
+    assert r["lateness_max_us"] >= 0 and r["lateness_p50_us"] <= r["lateness_max_us"]
+
+
+def test_replay_round_trip_reproduces_hand_fused(tmp_path):
+    src = ROOT / "graphs" / "examples" / "step_replay.csv"
+    out = tmp_path / "out.csv"
+    assert main(["run", str(CONTROLLER), "--inputs", str(src), "--log", str(out)]) == 0
+    with open(src) as f:
+        rows = list(csv.DictReader(f))
+    with open(out) as f:
+        logged = list(csv.DictReader(f))
+    assert len(logged) == len(rows) == 300
+    g = runners.load_graph(CONTROLLER)
+    p = g.params
+    hand = HandFused(g.dt, p["kp"], p["ki"], p["kd"], p["i_max"], p["u_max"], p["clip.limit"], p["lowpass.tau"])
+    worst = 0.0
+    for row, log in zip(rows, logged):
+        X = np.array([float(row[f"X[{i}]"]) for i in range(4)])
+        r = np.array([float(row[f"r[{i}]"]) for i in range(4)])
+        q = np.array([float(row[f"q[{i}]"]) for i in range(6)])
+        q_target = np.array([float(log[f"q_target[{i}]"]) for i in range(6)])
+        worst = max(worst, np.abs(q_target - hand.step(X, r, q)).max())
+    assert worst <= 1e-12
+    assert float(logged[3]["t"]) == 3 / 30
+
+
+def test_replay_with_bad_cells_holds_and_reports(tmp_path, capsys):
+    src = tmp_path / "in.csv"
+    src.write_text("t,X[0],X[1],X[2],X[3]\n0,0.1,0,0,0\n0.0333,oops,0,0,0\n")
+    out = tmp_path / "out.csv"
+    assert main(["run", str(CONTROLLER), "--inputs", str(src), "--log", str(out), "--signals", "pid_x.u"]) == 0
+    text = capsys.readouterr().out
+    assert "X 1" in text and "1 unreadable cells" in text
+    rows = list(csv.DictReader(open(out)))
+    assert len(rows) == 2 and float(rows[1]["pid_x.u"]) != 0.0  # X held at 0.1, not NaN
+
+
+def test_replay_unknown_column_exits_2(tmp_path):
+    src = tmp_path / "in.csv"
+    src.write_text("t,Z[0]\n0,1\n")
+    r = subprocess.run([sys.executable, "-m", "runners.cli", "run", str(CONTROLLER), "--inputs", str(src)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "column 'Z[0]' is not a graph input" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_check_json_and_draw(capsys):
+    import json
+    assert main(["check", str(CONTROLLER), "--json", "--set", "kp=0.7"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["order"][0] == "error" and doc["order"][-1] == "integrator"
+    assert doc["shared_params"]["kp"] == 0.7
+    assert {"src": "error.e_p[0]", "dst": "pid_x.e_p"} in doc["connections"]
+    assert main(["draw", str(CONTROLLER)]) == 0
+    dot = capsys.readouterr().out
+    assert dot.startswith('digraph "ball_on_plate_pid"') and 'n_error -> n_pid_x [label="e_p[0] -> e_p"]' in dot
+    assert main(["draw", str(CONTROLLER), "--mermaid"]) == 0
+    assert capsys.readouterr().out.startswith("flowchart LR")
