@@ -1,7 +1,12 @@
 """Cost of one tick of graphs/ball_on_plate_pid.yaml through step(), against SPEC.md fused by hand.
 
-The two are timed interleaved, tick by tick, on the same inputs (this machine is shared and
-noisy): the ratio of medians is the figure. Run: python bench/tick.py [--ticks N]
+Three ways of computing the same tick are timed interleaved, tick by tick, on the same inputs
+(this machine is shared and noisy; the ratios are the figures):
+  graph       runners.load_graph(...).step({"X", "r", "q"})
+  hand-fused  tests/handfused.py: the plain transcription of SPEC.md (numpy + pinocchio + lstsq)
+  blocks      the graph's own block objects called one after the other by hand: step() minus
+              this is the framework's overhead (input checks, schedule, slots, output dict).
+Run: python bench/tick.py [--ticks N]
 """
 
 import argparse
@@ -20,6 +25,17 @@ from handfused import HandFused  # noqa: E402
 import runners  # noqa: E402
 
 
+def blocks_by_hand(b, X, r, q):
+    e_p, e_v = b["error"].output(X, r)
+    u_x = b["pid_x"].output(float(e_p[0]), float(e_v[0]))
+    u_y = b["pid_y"].output(float(e_p[1]), float(e_v[1]))
+    R, J = b["kin"].output(q)
+    theta = b["wiring"].output(u_x, u_y, R)
+    d = b["residual"].output(theta, R)
+    dq = b["lowpass"].output(b["clip"].output(b["ik"].output(d, J)))
+    return b["integrator"].output(q, dq)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ticks", type=int, default=20000)
@@ -33,7 +49,8 @@ def main(argv=None):
     Xs = rng.normal(0, 0.05, (n, 4))
     qs = q0 + rng.normal(0, 0.05, (n, 6))
     r = np.zeros(4)
-    t_graph, t_hand = np.empty(n), np.empty(n)
+    t_graph, t_hand, t_blocks = np.empty(n), np.empty(n), np.empty(n)
+    twin = runners.load_graph(ROOT / "graphs/ball_on_plate_pid.yaml").blocks  # separate state
     clock = time.perf_counter_ns
     gc.disable()
     for i in range(n):
@@ -44,16 +61,21 @@ def main(argv=None):
         t1 = clock()
         hand.step(X, r, q)
         t2 = clock()
-        t_graph[i], t_hand[i] = t1 - t0, t2 - t1
+        blocks_by_hand(twin, X, r, q)
+        t3 = clock()
+        t_graph[i], t_hand[i], t_blocks[i] = t1 - t0, t2 - t1, t3 - t2
     gc.enable()
     w = n // 10  # warm-up
-    g, h = t_graph[w:] / 1e3, t_hand[w:] / 1e3
+    g, h, b = t_graph[w:] / 1e3, t_hand[w:] / 1e3, t_blocks[w:] / 1e3
     print(f"ticks timed: {n - w} (after {w} warm-up), interleaved")
     print(f"{'':12s} {'median us':>10s} {'p99 us':>10s}")
     print(f"{'graph':12s} {np.median(g):10.2f} {np.percentile(g, 99):10.2f}")
     print(f"{'hand-fused':12s} {np.median(h):10.2f} {np.percentile(h, 99):10.2f}")
+    print(f"{'blocks':12s} {np.median(b):10.2f} {np.percentile(b, 99):10.2f}")
     print(f"ratio graph/hand-fused: median {np.median(g) / np.median(h):.3f}, "
           f"p99 {np.percentile(g, 99) / np.percentile(h, 99):.3f} (target <= 1.0)")
+    print(f"framework overhead (graph - blocks): {np.median(g) - np.median(b):.2f} us median, "
+          f"{(np.median(g) - np.median(b)) / np.median(g):.0%} of a tick")
 
 
 if __name__ == "__main__":

@@ -87,12 +87,17 @@ class Graph:
                     rejected[name] += 1
             return set_scalar
 
+        ndarray, float64 = np.ndarray, np.float64
+        one_d = len(shape) == 1
+
         def set_array(value):
-            v = np.array(value, dtype=float)
+            if type(value) is ndarray and value.dtype == float64:
+                v = value.copy()
+            else:
+                v = np.array(value, dtype=float)
             if v.shape != shape:
                 raise ValueError(f"input {name}: shape {list(v.shape)}, expected {list(shape)}")
-            flat = v.reshape(-1)
-            if isfinite(flat @ flat):
+            if isfinite(v.dot(v)) if one_d else bool(np.isfinite(v).all()):
                 S[slot] = v
             else:
                 rejected[name] += 1
