@@ -4,7 +4,7 @@ Importing the package registers the blocks; `REGISTRY` maps YAML type names to c
 A new block is one class in a module of its own, decorated with @register and imported here.
 """
 
-from . import (clip, delay, gain, integrator, kinematics, lowpass, pid, rotation_residual,  # noqa: F401
+from . import (ball_on_plate, clip, delay, gain, integrator, kinematics, lowpass, pid, rotation_residual,  # noqa: F401
                summing, tracking_error, wiring, wrist_ik)
 from .core import REGISTRY, Block, Param, Port, State, register
 

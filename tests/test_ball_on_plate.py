@@ -1,0 +1,118 @@
+"""The ball-on-plate plant against closed forms, SPEC.md's 1-D model and the classical two-tilt model."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.integrate import solve_ivp
+
+from blocks import REGISTRY
+
+G = 9.81
+
+
+def plant(dt=1e-3, **params):
+    params.setdefault("size", 10.0)  # physics tests: no edge
+    return REGISTRY["ball_on_plate"]("ball", dt, **params)
+
+
+def run(p, seconds, motion):
+    """Drive the plant with motion(t) -> (R_WP, omega_W, alpha_W); return the X history."""
+    n = round(seconds / p.dt)
+    out = np.empty((n + 1, 4))
+    out[0] = p.output()[0]
+    for k in range(n):
+        p.update(*motion(k * p.dt))
+        out[k + 1] = p.output()[0]
+    return out
+
+
+def fixed_tilt(theta):
+    R = pin.exp3(np.asarray(theta, float))
+    return lambda t: (R, np.zeros(3), np.zeros(3))
+
+
+@pytest.mark.parametrize("inertia, factor", [("solid", 5 / 7), ("shell", 3 / 5)])
+def test_fixed_tilt_acceleration(inertia, factor):
+    tilt = 0.05
+    # u_x = tilt: a rotation about -y_P (SPEC.md stage 3); the ball accelerates toward -x
+    p = plant(inertia=inertia, damping=0.0)
+    X = run(p, 1.0, fixed_tilt([0.0, -tilt, 0.0]))
+    acc = -factor * G * np.sin(tilt)
+    np.testing.assert_allclose(X[-1], [0.5 * acc, 0.0, acc, 0.0], rtol=1e-10, atol=1e-12)
+
+
+def test_level_plate_at_rest_does_not_drift():
+    p = plant()
+    X = run(p, 10.0, fixed_tilt([0.0, 0.0, 0.0]))
+    assert np.abs(X).max() == 0.0
+
+
+def test_one_axis_rotation_matches_spec_model_with_radius():
+    """SPEC.md, one dimension: (1 + k) xddot = (1 + k) rho a'' + x a'^2 - g sin a, with a the
+    tilt that lowers the -x edge, here a = -theta for R_WP = Ry(theta)."""
+    rho, k, A, w = 0.02, 0.4, 0.08, 6.0
+    theta = lambda t: A * np.sin(w * t)
+    dtheta = lambda t: A * w * np.cos(w * t)
+    ddtheta = lambda t: -A * w * w * np.sin(w * t)
+
+    def motion(t):
+        return pin.exp3(np.array([0.0, theta(t), 0.0])), np.array([0.0, dtheta(t), 0.0]), np.array([0.0, ddtheta(t), 0.0])
+
+    def spec(t, s):
+        a, da, dda = -theta(t), -dtheta(t), -ddtheta(t)
+        return [s[1], ((1 + k) * rho * dda + s[0] * da**2 - G * np.sin(a)) / (1 + k)]
+
+    # the ZOH plant sees motion(t_k) over [t_k, t_k + dt]; compare at 0.1 ms steps
+    p = plant(dt=1e-4, radius=rho, damping=0.0, x0=[0.02, 0.0, 0.0, 0.0])
+    X = run(p, 2.0, motion)
+    ref = solve_ivp(spec, (0, 2.0), [0.02, 0.0], t_eval=np.linspace(0, 2.0, X.shape[0]), rtol=1e-11, atol=1e-13)
+    err = np.abs(X[:, 0] - ref.y[0]).max()
+    assert err < 2e-4 * np.abs(ref.y[0]).max()
+    assert np.abs(X[:, 1]).max() == 0.0
+    # and the radius term matters: without it the answer is centimetres off
+    p0 = plant(dt=1e-4, radius=1e-9, damping=0.0, x0=[0.02, 0.0, 0.0, 0.0])
+    assert np.abs(run(p0, 2.0, motion)[:, 0] - X[:, 0]).max() > 0.005
+
+
+def test_two_tilt_rotation_matches_classical_model_at_small_radius():
+    """Awtar et al. (2002): (1+k) xdd = x a'^2 + y a' b' - g sin a, (1+k) ydd = y b'^2 + x a' b' - g sin b,
+    with a about y (lowering +x: here R = Ry(-a)) and b about x (R = Rx(b) lowers +y)."""
+    k, A, B, wa, wb = 0.4, 0.06, 0.05, 3.0, 4.0
+    a = lambda t: A * np.sin(wa * t)
+    b = lambda t: B * np.sin(wb * t + 0.5)
+    da = lambda t: A * wa * np.cos(wa * t)
+    db = lambda t: B * wb * np.cos(wb * t + 0.5)
+    dda = lambda t: -A * wa**2 * np.sin(wa * t)
+    ddb = lambda t: -B * wb**2 * np.sin(wb * t + 0.5)
+
+    def motion(t):
+        # R = Ry(-a) Rx(b): world angular velocity of the composition, and its derivative
+        Ry = pin.exp3(np.array([0.0, -a(t), 0.0]))
+        R = Ry @ pin.exp3(np.array([b(t), 0.0, 0.0]))
+        ey, ex = np.array([0.0, 1.0, 0.0]), Ry @ np.array([1.0, 0.0, 0.0])
+        w = -da(t) * ey + db(t) * ex
+        dex = np.cross(-da(t) * ey, ex)
+        al = -dda(t) * ey + ddb(t) * ex + db(t) * dex
+        return R, w, al
+
+    def classical(t, s):
+        x, y, xd, yd = s
+        return [xd, yd, (x * da(t) ** 2 + y * da(t) * db(t) - G * np.sin(a(t))) / (1 + k),
+                (y * db(t) ** 2 + x * da(t) * db(t) - G * np.sin(b(t))) / (1 + k)]
+
+    p = plant(dt=1e-3, radius=1e-4, damping=0.0, x0=[0.03, -0.02, 0.0, 0.0])
+    X = run(p, 3.0, motion)
+    ref = solve_ivp(classical, (0, 3.0), [0.03, -0.02, 0.0, 0.0], t_eval=np.linspace(0, 3.0, X.shape[0]),
+                    rtol=1e-10, atol=1e-12)
+    scale = np.abs(ref.y[:2]).max()
+    # the classical model drops the spin-about-normal coupling and uses small-angle rates:
+    # third-order in the tilt, here well under 2 % of the motion
+    assert np.abs(X[:, :2] - ref.y[:2].T).max() < 0.02 * scale
+
+
+def test_ball_leaving_the_plate_freezes_and_reports():
+    p = plant(size=0.30, x0=[0.14, 0.0, 0.5, 0.0])
+    for _ in range(200):
+        p.update(np.eye(3), np.zeros(3), np.zeros(3))
+    X, on = p.output()
+    assert on == 0.0 and abs(X[0]) <= 0.15 and np.all(np.isfinite(X))
