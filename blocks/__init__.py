@@ -4,8 +4,8 @@ Importing the package registers the blocks; `REGISTRY` maps YAML type names to c
 A new block is one class in a module of its own, decorated with @register and imported here.
 """
 
-from . import (ball_on_plate, clip, delay, gain, integrator, kinematics, lowpass, pid, rotation_residual,  # noqa: F401
-               summing, tracking_error, wiring, wrist_ik)
+from . import (arm_firmware, ball_estimator, ball_on_plate, camera, clip, delay, gain, integrator, kinematics, lowpass, pid,  # noqa: F401
+               plate_motion, reference, rotation_residual, summing, tracking_error, wiring, wrist_ik)
 from .core import REGISTRY, Block, Param, Port, State, register
 
 __all__ = ["REGISTRY", "Block", "Param", "Port", "State", "register"]

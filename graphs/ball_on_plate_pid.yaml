@@ -10,10 +10,10 @@ name: ball_on_plate_pid
 doc: Ball-on-plate PID controller of SPEC.md, one tick per camera-rate sample.
 rate: 30                       # Hz: the deployed rig's controller rate
 
-params:                        # shared by both axes (SPEC.md stage 2)
-  kp: 1.2                      # rad/m
-  ki: 0.1                      # rad/(m s)
-  kd: 0.6                      # rad s/m
+params:                        # shared by both axes (SPEC.md stage 2); stable in graphs/sim_closed_loop.yaml,
+  kp: 0.4                      # rad/m          not yet tuned to the simulator issue's targets
+  ki: 0.0                      # rad/(m s)
+  kd: 0.3                      # rad s/m
   i_max: 0.05                  # m s, anti-windup clamp
   u_max: 0.15                  # rad, tilt command clip
 
@@ -34,7 +34,7 @@ blocks:
   residual:   {type: rotation_residual, mode: subtract}
   ik:         {type: wrist_ik, locked: [0, 1, 2], rcond: 1.0e-6}
   clip:       {type: clip, n: 6, limit: 0.05}         # rad per tick
-  lowpass:    {type: lowpass, n: 6, tau: 0.05}        # s
+  lowpass:    {type: lowpass, n: 6, tau: 0.02}        # s
   integrator: {type: integrator}
 
 connections:

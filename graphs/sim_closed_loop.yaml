@@ -1,0 +1,50 @@
+# Closed-loop simulation: graphs/ball_on_plate_pid.yaml, unchanged, between the plant and sensors.
+#
+#   reference --r--> ctl (controller) --q_target--> firmware --q, qdot, qddot--> motion --R, omega, alpha--> ball
+#        estimator --X--^        ^--q-- firmware                                                          |
+#        camera (latency, noise, dropouts) <---------------------- X (true) --------------------------------+
+#
+# Rates: ball 1 kHz (RK4), firmware and plate motion 500 Hz (the UR controller box), camera,
+# estimator and controller 30 Hz (the deployed rig). Base rate 3000 Hz: the lcm of them all.
+name: sim_closed_loop
+doc: Ball-on-plate closed loop on the embedded simulator (deployed-like 30 Hz / 33 ms / 1 mm).
+rate: 3000
+
+inputs: {}
+outputs:
+  X_true: {shape: [4], unit: [m, m, m/s, m/s], doc: "true ball state in {P}"}
+  X_est: {shape: [4], unit: [m, m, m/s, m/s], doc: "estimated ball state"}
+  r: {shape: [4], unit: [m, m, m/s, m/s]}
+  q: {shape: [6], unit: rad}
+  q_target: {shape: [6], unit: rad}
+  on_plate: {unit: "1"}
+
+blocks:
+  reference: {type: reference, kind: step, amplitude: 0.10, t_start: 0.0, rate: 30}
+  ctl:       {include: ball_on_plate_pid.yaml}
+  firmware:  {type: arm_firmware, lookahead: 0.0333333333333, rate: 500}
+  motion:    {type: plate_motion, rate: 500}
+  ball:      {type: ball_on_plate, inertia: solid, radius: 0.02, size: 0.30, rate: 1000}
+  camera:    {type: camera, latency: 0.033, noise: 0.001, dropout: 0.0, seed: 0, rate: 30}
+  estimator: {type: ball_estimator, latency: 0.033, noise: 0.001, q_acc: 0.05, rate: 30}
+
+connections:
+  - reference.r -> ctl.r
+  - estimator.X -> ctl.X
+  - firmware.q -> ctl.q
+  - ctl.q_target -> firmware.q_target
+  - firmware.q -> motion.q
+  - firmware.qdot -> motion.qdot
+  - firmware.qddot -> motion.qddot
+  - motion.R_WP -> ball.R_WP
+  - motion.omega -> ball.omega
+  - motion.alpha -> ball.alpha
+  - ball.X -> camera.X
+  - camera.meas -> estimator.meas
+  - camera.seq -> estimator.seq
+  - ball.X -> X_true
+  - estimator.X -> X_est
+  - reference.r -> r
+  - firmware.q -> q
+  - ctl.q_target -> q_target
+  - ball.on_plate -> on_plate

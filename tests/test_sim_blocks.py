@@ -1,0 +1,110 @@
+"""Firmware, plate motion, camera and estimator blocks against hand-derived behaviour."""
+
+import numpy as np
+import pinocchio as pin
+
+from blocks import REGISTRY
+from blocks.kinematics import Q_HOME
+
+
+def make(type_name, dt, **params):
+    return REGISTRY[type_name]("b", dt, **params)
+
+
+def test_firmware_respects_limits_and_reaches_a_held_target():
+    fw = make("arm_firmware", 0.002, v_max=np.pi, a_max=8.0, lookahead=0.1)
+    target = np.array(Q_HOME) + np.array([0.5, -0.3, 0.2, 1.0, -0.8, 2.0])
+    qd_max = qdd_max = 0.0
+    for _ in range(3000):  # 6 s
+        fw.update(target)
+        q, qd, qdd = fw.output()
+        qd_max, qdd_max = max(qd_max, np.abs(qd).max()), max(qdd_max, np.abs(qdd).max())
+    assert qd_max <= np.pi + 1e-12 and qdd_max <= 8.0 + 1e-9
+    assert qd_max > 0.9 * np.pi  # the big move was speed-limited, not slow for another reason
+    np.testing.assert_allclose(q, target, atol=1e-6)
+
+
+def test_firmware_interpolates_over_the_lookahead():
+    fw = make("arm_firmware", 0.001, lookahead=0.1, bandwidth=2000.0, a_max=1e6, v_max=100.0)
+    target = np.array(Q_HOME) + 0.01
+    for _ in range(50):
+        fw.update(target)
+    sp, _ = fw.setpoint()
+    np.testing.assert_allclose(sp, np.array(Q_HOME) + 0.005, atol=1e-12)  # half way at 50 ms of 100
+
+
+def test_plate_motion_rates_match_finite_differences():
+    pm = make("plate_motion", 0.002)
+    q0, v, a = np.array(Q_HOME) + 0.1, np.array([0.1, -0.2, 0.3, 0.5, -0.4, 0.6]), np.array([1.0, 0.5, -0.3, 2.0, 1.0, -1.5])
+    q = lambda t: q0 + v * t + 0.5 * a * t * t
+    h = 1e-5
+    R0, w0, al0 = pm.output(q(0), v, a)
+    Rp = pm.output(q(h), v + a * h, a)[0]
+    Rm = pm.output(q(-h), v - a * h, a)[0]
+    np.testing.assert_allclose(w0, pin.log3(Rp @ Rm.T) / (2 * h), atol=1e-7)
+    wp = pm.output(q(h), v + a * h, a)[1]
+    wm = pm.output(q(-h), v - a * h, a)[1]
+    np.testing.assert_allclose(al0, (wp - wm) / (2 * h), atol=1e-6)
+
+
+def test_camera_latency_noise_free_and_dropouts():
+    cam = make("camera", 1 / 30, latency=2 / 30, noise=0.0)
+    seen = []
+    for k in range(5):
+        seen.append(cam.output())
+        cam.update(np.array([0.01 * k, 0.0, 0.0, 0.0]))
+    # captured at tick k, seen at tick k + 2
+    assert [s[1] for s in seen] == [0, 0, 1, 2, 3]
+    assert [round(s[0][0], 12) for s in seen] == [0.0, 0.0, 0.0, 0.01, 0.02]
+    cam = make("camera", 1 / 30, latency=1 / 30, noise=0.0, dropout=1.0)
+    for _ in range(5):
+        cam.update(np.ones(4))
+    assert cam.output()[1] == 0
+
+
+def test_estimator_converges_on_constant_velocity_and_coasts():
+    dt, lat = 1 / 30, 1 / 30
+    cam = make("camera", dt, latency=lat, noise=0.001, seed=3)
+    est = make("ball_estimator", dt, latency=lat, noise=0.001, q_acc=1e-4, lost_after=0.3)
+    v = np.array([0.05, -0.03])
+    for k in range(150):  # 5 s
+        t = k * dt
+        meas, seq = cam.output()
+        X, lost = est.output(meas, seq)
+        cam.update(np.array([0.02 + v[0] * t, v[1] * t, v[0], v[1]]))
+    t = 149 * dt
+    np.testing.assert_allclose(X[:2], [0.02 + v[0] * t, v[1] * t], atol=1.5e-3)  # latency predicted away
+    np.testing.assert_allclose(X[2:], v, atol=5e-3)
+    assert lost == 0.0
+    # frames stop: the estimate coasts on the velocity, then flags the ball as lost
+    for k in range(150, 165):
+        X, lost = est.output(meas, seq)
+    t = 164 * dt
+    np.testing.assert_allclose(X[:2], [0.02 + v[0] * t, v[1] * t], atol=3e-3)
+    assert lost == 1.0
+
+
+def test_reference_velocity_is_the_derivative_of_position():
+    for kind in ("circle", "figure8", "square"):
+        ref = make("reference", 0.001, kind=kind, amplitude=0.08, period=10.0)
+        r = np.array([ref.output() for _ in range(20000)])
+        fd = np.gradient(r[:, :2], 0.001, axis=0)
+        smooth = np.all(np.abs(np.diff(r[:, 2:], axis=0)) < 1e-3, axis=1)  # away from square corners
+        ok = np.r_[smooth, False] & np.r_[False, smooth]
+        np.testing.assert_allclose(fd[ok], r[ok, 2:], atol=2e-5)
+
+
+def test_closed_loop_graph_moves_the_ball_toward_the_step_and_keeps_it_on_the_plate():
+    import runners
+    from conftest import ROOT
+
+    g = runners.load_graph(ROOT / "graphs" / "sim_closed_loop.yaml")
+    X, on = g.reader("X_true"), g.reader("on_plate")
+    xs = []
+    for k in range(int(6 * g.rate)):
+        g.tick()
+        if k % 300 == 0:
+            xs.append(float(X()[0]))
+    assert on() == 1.0
+    assert 0.07 < xs[-1] < 0.13  # heading to the 0.10 m step, never off the 0.30 m plate
+    assert max(abs(x) for x in xs) < 0.15
