@@ -90,12 +90,12 @@ connections:
 
 
 @pytest.mark.parametrize("edit, line, name, message", [
-    ("tau: 0.1", 8, "lp.tau", "bad parameter: expected > 0.0, got -0.1"),
+    ("tau: -0.1", 8, "lp.tau", "bad parameter: expected > 0.0, got -0.1"),
     ("tau: fast", 8, "lp.tau", "bad parameter: expected a number, got 'fast'"),
     ("taux: 0.1", 8, "lp.taux", "unknown parameter of lowpass (parameters: n, tau)"),
 ])
 def test_bad_parameter(write_graph, edit, line, name, message):
-    text = GOOD.replace("tau: 0.1", edit if edit != "tau: 0.1" else "tau: -0.1")
+    text = GOOD.replace("tau: 0.1", edit)
     path, msgs = problems(write_graph, text)
     assert f"{path}:{line}: {name}: {message}" in msgs
 
