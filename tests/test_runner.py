@@ -116,3 +116,24 @@ def test_check_json_and_draw(capsys):
     assert dot.startswith('digraph "ball_on_plate_pid"') and 'n_error -> n_pid_x [label="e_p[0] -> e_p"]' in dot
     assert main(["draw", str(CONTROLLER), "--mermaid"]) == 0
     assert capsys.readouterr().out.startswith("flowchart LR")
+
+
+def test_replaying_a_closed_loop_recording_reproduces_the_controller_exactly(tmp_path):
+    """The controller file inside the simulation and on its own, fed the recorded inputs, agree."""
+    rec = tmp_path / "rec.csv"
+    assert main(["run", str(ROOT / "graphs" / "sim_closed_loop.yaml"), "--duration", "2", "--log", str(rec),
+                 "--signals", "X_est,r,q,q_target"]) == 0
+    rows = list(csv.DictReader(open(rec)))[::100]  # the controller's 30 Hz ticks of the 3000 Hz base
+    src = tmp_path / "in.csv"
+    with open(src, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["t"] + [f"X[{i}]" for i in range(4)] + [f"r[{i}]" for i in range(4)] + [f"q[{i}]" for i in range(6)])
+        for r in rows:
+            w.writerow([r["t"]] + [r[f"X_est[{i}]"] for i in range(4)] + [r[f"r[{i}]"] for i in range(4)]
+                       + [r[f"q[{i}]"] for i in range(6)])
+    out = tmp_path / "out.csv"
+    assert main(["run", str(CONTROLLER), "--inputs", str(src), "--log", str(out)]) == 0
+    replayed = list(csv.DictReader(open(out)))
+    assert len(replayed) == len(rows) == 60
+    for a, b in zip(replayed, rows):
+        assert [a[f"q_target[{i}]"] for i in range(6)] == [b[f"q_target[{i}]"] for i in range(6)]
