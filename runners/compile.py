@@ -123,9 +123,9 @@ def _instantiate(flat: FlatGraph, P: Problems, params_out, where_out) -> dict[st
     return built
 
 
-def _trace(flat: FlatGraph, by_dst: dict, c: Connection, P: Problems) -> tuple[Endpoint, list[Connection]] | None:
+def _trace(flat: FlatGraph, by_dst: dict, c: Connection, P: Problems) -> Endpoint | None:
     """Follow a connection's source through subsystem ports to a block output or top input."""
-    src, index, path = c.src, c.src.index, [c]
+    src, index = c.src, c.src.index
     while src.port is None and src.node not in flat.inputs:
         feeding = by_dst.get((src.node, None))
         if not feeding:
@@ -137,8 +137,7 @@ def _trace(flat: FlatGraph, by_dst: dict, c: Connection, P: Problems) -> tuple[E
             P.add(c.where, str(c.src), "an element is selected twice")
             return None
         src, index = up.src, up.src.index if up.src.index is not None else index
-        path.append(up)
-    return Endpoint(src.node, src.port, index), path
+    return Endpoint(src.node, src.port, index)
 
 
 def schedule(flat: FlatGraph, P: Problems) -> Scheduled | None:
@@ -175,10 +174,9 @@ def schedule(flat: FlatGraph, P: Problems) -> Scheduled | None:
             continue
         if not is_block_input and node not in flat.outputs:
             continue  # a subsystem port: reached by tracing
-        traced = _trace(flat, by_dst, c, P)
-        if traced is None:
+        src = _trace(flat, by_dst, c, P)
+        if src is None:
             continue
-        src, _ = traced
         if src.port is not None and src.node in failed_blocks:
             continue
         sname = src.node if src.port is None else f"{src.node}.{src.port}"
