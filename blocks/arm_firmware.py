@@ -17,9 +17,12 @@ class ArmFirmware(Block):
         qdd = clip(wn^2 (q_sp - q) + 2 wn (qd_sp - qd), +-a_max),  qd = clip(qd + qdd dt, +-v_max)
 
     (critically damped, bandwidth wn), integrated semi-implicitly at the block's period. Outputs
-    depend on state only. UR publishes no joint acceleration limit; the default a_max is a
-    conservative 8 rad/s^2 (well under what the e-Series joints reach, well over what a ball
-    balancer asks).
+    depend on state only. UR publishes no joint acceleration limit (the joints are torque
+    limited); the default a_max is 40 rad/s^2, the bound the ur_rtde client library enforces on
+    joint-space moves.
+    Streamed targets join linear segments, so the set-point speed steps at every target and the
+    servo asks for large short accelerations: with the 5-10 rad/s^2 that MoveIt configurations
+    use for planning, the balancer's tilt loop at 30 Hz lags and goes unstable.
     """
 
     inputs = (Port("q_target", (6,), "rad", "streamed joint target"),)
@@ -32,7 +35,7 @@ class ArmFirmware(Block):
         Param("lookahead", "float", 1.0 / 30.0, "time_from_start of each streamed target (s)", lo=0.0, open_lo=True),
         Param("bandwidth", "float", 60.0, "joint servo bandwidth wn (rad/s)", lo=0.0, open_lo=True),
         Param("v_max", "float", np.pi, "joint speed limit (rad/s)", lo=0.0, open_lo=True),
-        Param("a_max", "float", 8.0, "joint acceleration limit (rad/s^2)", lo=0.0, open_lo=True),
+        Param("a_max", "float", 40.0, "joint acceleration limit (rad/s^2)", lo=0.0, open_lo=True),
         Param("q0", "vector", list(Q_HOME), "initial joints (rad)", size=6),
     )
     state = (State("q", (6,), "rad"), State("qd", (6,), "rad/s"), State("qdd", (6,), "rad/s^2"),
@@ -48,23 +51,26 @@ class ArmFirmware(Block):
         self.t_seg = self.lookahead
 
     def output(self):
-        return self.q.copy(), self.qd.copy(), self.qdd.copy()
-
-    def setpoint(self):
-        f = min(1.0, self.t_seg / self.lookahead)
-        speed = (self.goal - self.start) / self.lookahead if f < 1.0 else np.zeros(6)
-        return self.start + f * (self.goal - self.start), speed
+        return self.q, self.qd, self.qdd
 
     def update(self, q_target):
-        if not np.array_equal(q_target, self.goal) and np.all(np.isfinite(q_target)):
-            self.start = self.setpoint()[0]
+        f = min(1.0, self.t_seg / self.lookahead)  # progress on the running segment
+        if (q_target != self.goal).any() and np.isfinite(q_target).all():
+            self.start = self.start + f * (self.goal - self.start)  # the set-point, where it is now
             self.goal = np.array(q_target, float)
-            self.t_seg = 0.0
+            self.t_seg = f = 0.0
         self.t_seg += self.dt
-        sp, spd = self.setpoint()
-        wn, dt = self.bandwidth, self.dt
-        qdd = np.clip(wn * wn * (sp - self.q) + 2.0 * wn * (spd - self.qd), -self.a_max, self.a_max)
-        qd = np.clip(self.qd + qdd * dt, -self.v_max, self.v_max)
-        self.qdd = (qd - self.qd) / dt
-        self.qd = qd
-        self.q = self.q + qd * dt
+        f = min(1.0, self.t_seg / self.lookahead)
+        w2, w1, dt, a, v = self.bandwidth**2, 2.0 * self.bandwidth, self.dt, self.a_max, self.v_max
+        ramp = 1.0 / self.lookahead if f < 1.0 else 0.0
+        q, qd, qdd = [], [], []
+        # six joints in Python floats: cheaper than a dozen numpy calls on 6-vectors
+        for qj, vj, s0, s1 in zip(self.q.tolist(), self.qd.tolist(), self.start.tolist(), self.goal.tolist()):
+            acc = w2 * (s0 + f * (s1 - s0) - qj) + w1 * ((s1 - s0) * ramp - vj)
+            acc = a if acc > a else -a if acc < -a else acc
+            vn = vj + acc * dt
+            vn = v if vn > v else -v if vn < -v else vn
+            qdd.append((vn - vj) / dt)
+            qd.append(vn)
+            q.append(qj + vn * dt)
+        self.q, self.qd, self.qdd = np.array(q), np.array(qd), np.array(qdd)

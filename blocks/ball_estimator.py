@@ -25,7 +25,7 @@ class BallEstimator(Block):
     params = (
         Param("latency", "float", 0.033, "age of a delivered frame (s)", lo=0.0),
         Param("noise", "float", 0.001, "measurement noise standard deviation (m)", lo=0.0, open_lo=True),
-        Param("q_acc", "float", 0.05, "acceleration noise spectral density (m^2/s^3)", lo=0.0, open_lo=True),
+        Param("q_acc", "float", 0.005, "acceleration noise spectral density (m^2/s^3)", lo=0.0, open_lo=True),
         Param("lost_after", "float", 0.3, "time without a frame before the ball counts as lost (s)", lo=0.0),
     )
     state = (State("x", (2, 2), "m, m/s"), State("P", (2, 2, 2), "m^2"), State("t_meas", (), "s"),
@@ -38,11 +38,23 @@ class BallEstimator(Block):
         self.t_meas = -np.inf
         self.seq_seen = 0.0
 
-    def _F_Q(self, h):
-        F = np.array([[1.0, h], [0.0, 1.0]])
-        q = self.q_acc
-        Q = q * np.array([[h**3 / 3, h**2 / 2], [h**2 / 2, h]])
-        return F, Q
+    def _correct(self, h, meas):
+        """Predict both axes over h s (F = [[1, h], [0, 1]], Q = q_acc [[h^3/3, h^2/2], [h^2/2, h]]),
+        then update with the measured positions (H = [1, 0], R = noise^2). In scalars: 2x2 per axis."""
+        q, R = self.q_acc, self.noise**2
+        q11, q12, q22 = q * h**3 / 3.0, q * h * h / 2.0, q * h
+        x, P = self.x.tolist(), self.P.tolist()
+        for i in range(2):
+            p, v = x[i]
+            (a, b), (_, d) = P[i]
+            p, a, b = p + h * v, a + 2.0 * h * b + h * h * d + q11, b + h * d + q12
+            d += q22
+            S = a + R
+            k0, k1 = a / S, b / S
+            r = meas[i] - p
+            x[i] = [p + k0 * r, v + k1 * r]
+            P[i] = [[a - k0 * a, b - k0 * b], [b - k0 * b, d - k1 * b]]
+        self.x, self.P = np.array(x), np.array(P)
 
     def output(self, meas, seq):
         t = self.t
@@ -50,15 +62,7 @@ class BallEstimator(Block):
         if seq != self.seq_seen:
             t_frame = t - self.latency
             if np.isfinite(self.t_meas):
-                F, Q = self._F_Q(t_frame - self.t_meas)
-                self.x = self.x @ F.T
-                self.P = F @ self.P @ F.T + Q
-                R = self.noise**2
-                for i in range(2):
-                    S = self.P[i, 0, 0] + R
-                    K = self.P[i, :, 0] / S
-                    self.x[i] = self.x[i] + K * (meas[i] - self.x[i, 0])
-                    self.P[i] = self.P[i] - np.outer(K, self.P[i, 0, :])
+                self._correct(t_frame - self.t_meas, meas)
             else:
                 self.x = np.array([[meas[0], 0.0], [meas[1], 0.0]])
                 self.P = np.array([np.diag([self.noise**2, 1.0])] * 2)
@@ -67,6 +71,6 @@ class BallEstimator(Block):
         if not np.isfinite(self.t_meas):
             return np.zeros(4), 1.0
         h = t - self.t_meas
-        p = self.x[:, 0] + h * self.x[:, 1]
+        (p0, v0), (p1, v1) = self.x.tolist()
         lost = 1.0 if h - self.latency > self.lost_after else 0.0
-        return np.array([p[0], p[1], self.x[0, 1], self.x[1, 1]]), lost
+        return np.array((p0 + h * v0, p1 + h * v1, v0, v1)), lost

@@ -15,7 +15,17 @@ with s = Omega.n - w_n the ball's spin about the normal relative to the plate, b
 rolling resistance (1/s). The absolute spin sigma = Omega.n is a state: the contact torque has no
 normal part, but n turns, so d(sigma)/dt = Omega.(w x n) = -(xdot w_x + ydot w_y) / rho.
 With w = al = 0 this is (1 + c) a_rel = g_t: (5/7) g sin(tilt) for a solid ball.
-Integrated with RK4 at the block's period, inputs held over the step (zero-order hold).
+
+With the inputs held over the block's period (zero-order hold) the right-hand side is affine in
+s = (x, y, xdot, ydot, sigma) with constant coefficients; written out (k = 1 / (1 + c)):
+
+    xdd = k (w_y^2 + w_z^2) x + k (al_z - w_x w_y) y - b xd + k (2 + c) w_z yd + k c rho w_x sigma
+          + k g_x - rho (al_y + w_x w_z)
+    ydd = -k (al_z + w_x w_y) x + k (w_z^2 + w_x^2) y - k (2 + c) w_z xd - b yd + k c rho w_y sigma
+          + k g_y + rho (al_x - w_y w_z)
+    sigma' = -(w_x xd + w_y yd) / rho
+
+The period is split into n = round(period / step) classical RK4 steps.
 """
 
 import math
@@ -53,6 +63,7 @@ class BallOnPlate(Block):
         Param("g", "float", 9.81, "gravity (m/s^2)", lo=0.0),
         Param("x0", "vector", [0.0, 0.0, 0.0, 0.0], "initial (x, y, xdot, ydot) (m, m/s)", size=4),
         Param("spin0", "float", 0.0, "initial spin about the plate normal (rad/s)"),
+        Param("step", "float", 0.001, "integration step (s); the period is split into whole steps", lo=0.0, open_lo=True),
     )
     state = (State("s", (5,), "m, m, m/s, m/s, rad/s"), State("on", (), "1"))
     feedthrough = {"X": (), "on_plate": ()}
@@ -60,6 +71,7 @@ class BallOnPlate(Block):
     def setup(self):
         self._c = INERTIA.get(self.inertia, self.c)
         self._half = self.size / 2.0
+        self._n = max(1, round(self.dt / self.step))
 
     def reset(self):
         self.s = np.array(list(np.asarray(self.x0, float)) + [self.spin0])
@@ -68,41 +80,41 @@ class BallOnPlate(Block):
     def output(self):
         return self.s[:4].copy(), self.on
 
-    def derivative(self, s, gP, wP, aP):
-        """ds/dt for s = (x, y, xdot, ydot, sigma), all vectors in {P} as 3-tuples."""
-        x, y, xd, yd, sigma = s
-        gx, gy, _ = gP
-        wx, wy, wz = wP
-        ax, ay, az = aP
-        rho, c, b = self.radius, self._c, self.damping
-        # w x r, r = (x, y, rho)
-        cx, cy, cz = wy * rho - wz * y, wz * x - wx * rho, wx * y - wy * x
-        # tangential parts of al x r + w x (w x r) + 2 w x v_rel
-        Ax = (ay * rho - az * y) + (wy * cz - wz * cy) - 2.0 * wz * yd
-        Ay = (az * x - ax * rho) + (wz * cx - wx * cz) + 2.0 * wz * xd
-        spin = rho * (sigma - wz)  # rho s
-        Cx = wz * -yd - spin * wx + rho * ay
-        Cy = wz * xd - spin * wy - rho * ax
-        k = 1.0 / (1.0 + c)
-        xdd = k * (gx - Ax - c * Cx) - b * xd
-        ydd = k * (gy - Ay - c * Cy) - b * yd
-        return (xd, yd, xdd, ydd, -(xd * wx + yd * wy) / rho)
-
     def update(self, R_WP, omega, alpha):
         if not self.on:
             return
-        gP = tuple((R_WP[2] * -self.g).tolist())  # R^T (0, 0, -g)
-        wP = tuple((R_WP.T @ omega).tolist())
-        aP = tuple((R_WP.T @ alpha).tolist())
-        s = tuple(self.s.tolist())
-        h = self.dt
-        f = self.derivative
-        k1 = f(s, gP, wP, aP)
-        k2 = f(tuple(si + 0.5 * h * ki for si, ki in zip(s, k1)), gP, wP, aP)
-        k3 = f(tuple(si + 0.5 * h * ki for si, ki in zip(s, k2)), gP, wP, aP)
-        k4 = f(tuple(si + h * ki for si, ki in zip(s, k3)), gP, wP, aP)
-        new = [si + h / 6.0 * (a + 2.0 * b2 + 2.0 * c3 + d) for si, a, b2, c3, d in zip(s, k1, k2, k3, k4)]
-        if abs(new[0]) > self._half or abs(new[1]) > self._half or not all(map(math.isfinite, new)):
-            self.on = 0.0
-            return
-        self.s = np.array(new)
+        gx, gy, _ = (R_WP[2] * -self.g).tolist()  # g_P = R^T (0, 0, -g)
+        wx, wy, wz = (omega @ R_WP).tolist()  # R^T omega
+        ax, ay, az = (alpha @ R_WP).tolist()
+        rho, c, b, k = self.radius, self._c, self.damping, 1.0 / (1.0 + self._c)
+        # the affine right-hand side of the module docstring: xdd = p . s + p0, ydd = q . s + q0
+        kc = k * (2.0 + c) * wz
+        p1, p2, p4 = k * (wy * wy + wz * wz), k * (az - wx * wy), k * c * rho * wx
+        q1, q2, q4 = -k * (az + wx * wy), k * (wz * wz + wx * wx), k * c * rho * wy
+        p0, q0 = k * gx - rho * (ay + wx * wz), k * gy + rho * (ax - wy * wz)
+        r2, r3 = -wx / rho, -wy / rho
+
+        def f(x, y, xd, yd, sg):
+            return (xd, yd, p1 * x + p2 * y - b * xd + kc * yd + p4 * sg + p0,
+                    q1 * x + q2 * y - kc * xd - b * yd + q4 * sg + q0, r2 * xd + r3 * yd)
+
+        n = self._n
+        h = self.dt / n
+        h2, h6 = 0.5 * h, h / 6.0
+        x, y, xd, yd, sg = self.s.tolist()
+        half = self._half
+        for _ in range(n):
+            a0, a1, a2, a3, a4 = f(x, y, xd, yd, sg)
+            b0, b1, b2, b3, b4 = f(x + h2 * a0, y + h2 * a1, xd + h2 * a2, yd + h2 * a3, sg + h2 * a4)
+            c0, c1, c2, c3, c4 = f(x + h2 * b0, y + h2 * b1, xd + h2 * b2, yd + h2 * b3, sg + h2 * b4)
+            d0, d1, d2, d3, d4 = f(x + h * c0, y + h * c1, xd + h * c2, yd + h * c3, sg + h * c4)
+            nx = x + h6 * (a0 + 2.0 * (b0 + c0) + d0)
+            ny = y + h6 * (a1 + 2.0 * (b1 + c1) + d1)
+            if not (abs(nx) <= half and abs(ny) <= half):  # off the edge (or NaN): freeze here
+                self.on = 0.0
+                break
+            x, y = nx, ny
+            xd += h6 * (a2 + 2.0 * (b2 + c2) + d2)
+            yd += h6 * (a3 + 2.0 * (b3 + c3) + d3)
+            sg += h6 * (a4 + 2.0 * (b4 + c4) + d4)
+        self.s = np.array((x, y, xd, yd, sg))

@@ -8,7 +8,7 @@
 # estimator and controller 30 Hz (the deployed rig). Base rate 3000 Hz: the lcm of them all.
 name: sim_closed_loop
 doc: Ball-on-plate closed loop on the embedded simulator (deployed-like 30 Hz / 33 ms / 1 mm).
-rate: 3000
+rate: 1500
 
 inputs: {}
 outputs:
@@ -24,9 +24,9 @@ blocks:
   ctl:       {include: ball_on_plate_pid.yaml}
   firmware:  {type: arm_firmware, lookahead: 0.0333333333333, rate: 500}
   motion:    {type: plate_motion, rate: 500}
-  ball:      {type: ball_on_plate, inertia: solid, radius: 0.02, size: 0.30, rate: 1000}
+  ball:      {type: ball_on_plate, inertia: solid, radius: 0.02, size: 0.30, step: 0.001, rate: 500}
   camera:    {type: camera, latency: 0.033, noise: 0.001, dropout: 0.0, seed: 0, rate: 30}
-  estimator: {type: ball_estimator, latency: 0.033, noise: 0.001, q_acc: 0.05, rate: 30}
+  estimator: {type: ball_estimator, latency: 0.033, noise: 0.001, q_acc: 0.005, rate: 30}
 
 connections:
   - reference.r -> ctl.r

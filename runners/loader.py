@@ -10,6 +10,7 @@ A graph file:
     blocks:
       pid_x: {type: pid, kp: $kp}               # a block: its type and parameters
       ctl: {include: other.yaml, set: {kp: 1}}  # a subsystem: a graph file, its ports ctl.<io>
+      fast: {include: other.yaml, rate: 100}    # the same subsystem at another rate (default: its file's)
       plant: {type: ..., rate: 1000}            # or every: N base ticks
     connections:
       - X -> error.X
@@ -179,8 +180,11 @@ class _Loader:
         return doc
 
     def flatten(self, path: Path, prefix: str, into: FlatGraph, every_scale: Fraction | None,
-                stack: tuple[Path, ...], where: Where) -> dict | None:
-        """Add the graph at `path` to `into` under `prefix`; returns its IO names (inputs, outputs)."""
+                stack: tuple[Path, ...], where: Where, rate_override: float | None = None) -> dict | None:
+        """Add the graph at `path` to `into` under `prefix`; returns its IO names (inputs, outputs).
+
+        `rate_override` (an include's `rate:`) runs the subsystem at that rate instead of its file's.
+        """
         doc = self.read(path, stack, where)
         if doc is None:
             return None
@@ -193,9 +197,10 @@ class _Loader:
         for key in doc:
             if key not in GRAPH_KEYS:
                 P.add(at(doc, key), str(key), f"unknown graph key (expected one of {', '.join(sorted(GRAPH_KEYS))})")
-        rate = doc.get("rate")
+        rate = doc.get("rate") if rate_override is None else rate_override
         if isinstance(rate, bool) or not isinstance(rate, (int, float)) or rate <= 0:
-            P.add(at(doc, "rate") if "rate" in doc else Where(f, 1), "rate",
+            P.add(where if rate_override is not None else at(doc, "rate") if "rate" in doc else Where(f, 1),
+                  prefix.rstrip(".") if rate_override is not None else "rate",
                   f"expected the base rate in Hz (a positive number), got {rate!r}")
             rate = None
         if not stack:  # the top graph fixes the base rate
@@ -268,10 +273,10 @@ class _Loader:
             if not isinstance(spec, dict):
                 P.add(w, name, "expected a mapping with `type:` (or `include:`) and parameters")
                 continue
-            every = self._every(spec, name, into.rate, every_scale, f)
             if "include" in spec:
-                kinds[bid] = self._include(spec, bid, name, path, into, every, stack, f)
+                kinds[bid] = self._include(spec, bid, name, path, into, stack, f)
                 continue
+            every = self._every(spec, name, into.rate, every_scale, f)
             if "type" not in spec:
                 P.add(w, name, "missing `type:` (or `include:`)")
                 continue
@@ -327,20 +332,22 @@ class _Loader:
             return int(ratio)
         return int(scale)
 
-    def _include(self, spec, bid, name, path, into, every, stack, f):
+    def _include(self, spec, bid, name, path, into, stack, f):
         P = self.problems
         inc = spec["include"]
         w = Where(f, spec.line_of("include"))
         for k in spec:
             if k not in ("include", "set", "every", "rate", "doc"):
                 P.add(Where(f, spec.line_of(k)), name, f"unknown key {k!r} for a subsystem (parameters go under `set:`)")
-        if "every" in spec or "rate" in spec:
-            P.add(w, name, "a subsystem runs at its own file's rate; set `rate:` there")
+        if "every" in spec:
+            P.add(Where(f, spec.line_of("every")), name, "a subsystem takes `rate:` (Hz), not `every:`")
         if not isinstance(inc, str):
             P.add(w, name, f"include: expected a graph file path, got {inc!r}")
             return None
         child = Path(os.path.normpath(path.parent / inc))
-        child_io = self.flatten(child, name + ".", into, None, stack + (path,), w)
+        rate = spec.get("rate")
+        child_io = self.flatten(child, name + ".", into, None, stack + (path,),
+                                Where(f, spec.line_of("rate")) if rate is not None else w, rate)
         if child_io is None:
             return None
         sets = spec.get("set") or {}

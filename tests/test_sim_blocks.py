@@ -25,12 +25,16 @@ def test_firmware_respects_limits_and_reaches_a_held_target():
 
 
 def test_firmware_interpolates_over_the_lookahead():
-    fw = make("arm_firmware", 0.001, lookahead=0.1, bandwidth=2000.0, a_max=1e6, v_max=100.0)
+    fw = make("arm_firmware", 1e-5, lookahead=0.1, bandwidth=2000.0, a_max=1e6, v_max=100.0)
     target = np.array(Q_HOME) + 0.01
-    for _ in range(50):
+    for _ in range(5000):
         fw.update(target)
-    sp, _ = fw.setpoint()
-    np.testing.assert_allclose(sp, np.array(Q_HOME) + 0.005, atol=1e-12)  # half way at 50 ms of 100
+    # half way at 50 ms of 100; the servo's speed feed-forward leaves no lag on the 0.1 rad/s ramp
+    np.testing.assert_allclose(fw.output()[0], np.array(Q_HOME) + 0.005, atol=1e-5)
+    np.testing.assert_allclose(fw.output()[1], 0.1, rtol=1e-3)
+    for _ in range(6000):
+        fw.update(target)
+    np.testing.assert_allclose(fw.output()[0], target, atol=1e-6)
 
 
 def test_plate_motion_rates_match_finite_differences():
