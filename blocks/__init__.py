@@ -5,7 +5,7 @@ A new block is one class in a module of its own, decorated with @register and im
 """
 
 from . import (arm_firmware, ball_estimator, ball_on_plate, camera, clip, delay, gain, integrator, kinematics, lowpass, pid,  # noqa: F401
-               plate_motion, reference, rotation_residual, summing, tracking_error, wiring, wrist_ik)
+               plate_motion, reference, rotation_residual, stop, summing, tracking_error, wiring, wrist_ik)
 from .core import REGISTRY, Block, Param, Port, State, register
 
 __all__ = ["REGISTRY", "Block", "Param", "Port", "State", "register"]

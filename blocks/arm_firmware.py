@@ -49,13 +49,19 @@ class ArmFirmware(Block):
         self.start = self.q.copy()
         self.goal = self.q.copy()
         self.t_seg = self.lookahead
+        self._seen = None
 
     def output(self):
         return self.q, self.qd, self.qdd
 
     def update(self, q_target):
         f = min(1.0, self.t_seg / self.lookahead)  # progress on the running segment
-        if (q_target != self.goal).any() and np.isfinite(q_target).all():
+        if q_target is not self._seen:  # a new sample (the controller streams a new array per tick)
+            self._seen = q_target
+            new = (q_target != self.goal).any() and np.isfinite(q_target).all()
+        else:
+            new = False
+        if new:
             self.start = self.start + f * (self.goal - self.start)  # the set-point, where it is now
             self.goal = np.array(q_target, float)
             self.t_seg = f = 0.0

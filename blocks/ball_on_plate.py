@@ -83,9 +83,13 @@ class BallOnPlate(Block):
     def update(self, R_WP, omega, alpha):
         if not self.on:
             return
-        gx, gy, _ = (R_WP[2] * -self.g).tolist()  # g_P = R^T (0, 0, -g)
-        wx, wy, wz = (omega @ R_WP).tolist()  # R^T omega
-        ax, ay, az = (alpha @ R_WP).tolist()
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R_WP.tolist()
+        g = -self.g
+        gx, gy = g * r20, g * r21  # g_P = R^T (0, 0, -g)
+        o0, o1, o2 = omega.tolist()
+        wx, wy, wz = o0 * r00 + o1 * r10 + o2 * r20, o0 * r01 + o1 * r11 + o2 * r21, o0 * r02 + o1 * r12 + o2 * r22
+        o0, o1, o2 = alpha.tolist()
+        ax, ay, az = o0 * r00 + o1 * r10 + o2 * r20, o0 * r01 + o1 * r11 + o2 * r21, o0 * r02 + o1 * r12 + o2 * r22
         rho, c, b, k = self.radius, self._c, self.damping, 1.0 / (1.0 + self._c)
         # the affine right-hand side of the module docstring: xdd = p . s + p0, ydd = q . s + q0
         kc = k * (2.0 + c) * wz

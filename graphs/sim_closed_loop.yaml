@@ -4,8 +4,11 @@
 #        estimator --X--^        ^--q-- firmware                                                          |
 #        camera (latency, noise, dropouts) <---------------------- X (true) --------------------------------+
 #
-# Rates: ball 1 kHz (RK4), firmware and plate motion 500 Hz (the UR controller box), camera,
-# estimator and controller 30 Hz (the deployed rig). Base rate 3000 Hz: the lcm of them all.
+# Rates: firmware, plate motion and ball 500 Hz (the UR controller box; the ball integrates RK4 in
+# 1 ms steps), camera, estimator and controller 30 Hz (the deployed rig). Base rate 1500 Hz: the
+# lcm of them all. The run stops when the ball leaves the plate.
+# Scenarios: --set reference.kind=circle (hold, step, circle, figure8, square), reference.amplitude,
+# reference.period; camera.noise, camera.dropout, --seed.
 name: sim_closed_loop
 doc: Ball-on-plate closed loop on the embedded simulator (deployed-like 30 Hz / 33 ms / 1 mm).
 rate: 1500
@@ -27,6 +30,7 @@ blocks:
   ball:      {type: ball_on_plate, inertia: solid, radius: 0.02, size: 0.30, step: 0.001, rate: 500}
   camera:    {type: camera, latency: 0.033, noise: 0.001, dropout: 0.0, seed: 0, rate: 30}
   estimator: {type: ball_estimator, latency: 0.033, noise: 0.001, q_acc: 0.005, rate: 30}
+  fell:      {type: stop, when: zero, message: the ball left the plate, rate: 500}
 
 connections:
   - reference.r -> ctl.r
@@ -48,3 +52,4 @@ connections:
   - firmware.q -> q
   - ctl.q_target -> q_target
   - ball.on_plate -> on_plate
+  - ball.on_plate -> fell.u

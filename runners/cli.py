@@ -1,13 +1,14 @@
 """The `plateflow` command: check, run, draw a graph; list block types.
 
-Exit status: 0 done, 2 bad input (graph file, overrides, CSV), with the problems on stderr and
-no traceback.
+Exit status: 0 done, 1 the run was ended by a `stop` block (the ball left the plate), 2 bad input
+(graph file, overrides, CSV), with the problems on stderr and no traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 import numpy as np
@@ -22,6 +23,7 @@ from .graph import Graph
 from .loader import parse_override
 from .problems import GraphError
 from .run import run
+from .scenario import BallRun, table
 
 
 class UsageError(Exception):
@@ -82,8 +84,53 @@ def cmd_check(args) -> int:
     return 0
 
 
+def _load_for_run(args) -> Graph:
+    overrides = _overrides(args.set)
+    sched = load_scheduled(args.graph, overrides)
+    if args.seed is not None:
+        seeded = [b.name for b in sched.blocks if b.param("seed") is not None]
+        if not seeded:
+            raise UsageError(f"--seed: no block of {args.graph} has a seed parameter")
+        sched = load_scheduled(args.graph, {**{f"{n}.seed": args.seed for n in seeded}, **overrides})
+    return Graph(sched)
+
+
+def _log_columns(graph: Graph, spec: str | None) -> list[tuple[str, str]]:
+    """(column name, signal) pairs from `A,B` or `NAME=signal,...`; default the graph outputs."""
+    if not spec:
+        return [(n, n) for n in graph.output_specs]
+    pairs = []
+    for item in spec.split(","):
+        col, _, sig = item.strip().rpartition("=")
+        pairs.append((col or sig, sig))
+    for _, sig in pairs:
+        try:
+            graph.reader(sig)
+        except KeyError as e:
+            raise UsageError(e.args[0]) from None
+    return pairs
+
+
+def _every(graph: Graph, hz: float | None, what: str) -> int:
+    if hz is None:
+        return 1
+    every = max(1, round(graph.rate / hz))
+    if hz <= 0 or abs(graph.rate / every - hz) > 1e-9 * hz:
+        raise UsageError(f"{what} {hz:g} Hz: expected a rate that divides the base rate {graph.rate:g} Hz")
+    return every
+
+
+def _progress_bar(k: int, ticks: int, wall: float) -> None:
+    if wall < 2.0:
+        return
+    frac = k / max(ticks, 1)
+    bar = "#" * int(30 * frac)
+    eta = wall * (1 - frac) / max(frac, 1e-9)
+    print(f"\r  [{bar:<30}] {100 * frac:5.1f} %  {wall:5.1f} s, {eta:5.1f} s to go", end="", file=sys.stderr, flush=True)
+
+
 def cmd_run(args) -> int:
-    graph = Graph(load_scheduled(args.graph, _overrides(args.set)))
+    graph = _load_for_run(args)
     replay = None
     if args.inputs:
         try:
@@ -99,22 +146,37 @@ def cmd_run(args) -> int:
     ticks = replay.t.size if replay is not None else round(args.duration * graph.rate)
     if replay is not None and args.duration is not None:
         ticks = min(ticks, round(args.duration * graph.rate))
-    names = args.signals.split(",") if args.signals else list(graph.output_specs)
-    try:
-        for n in names:
-            graph.reader(n)
-    except KeyError as e:
-        raise UsageError(e.args[0]) from None
+    columns = _log_columns(graph, args.signals)
+    observers = []
     log = None
     if args.log:
         try:
-            log = CsvLog(args.log, names, [graph.shape(n) for n in names])
+            log = CsvLog(args.log, [c for c, _ in columns], [graph.shape(s) for _, s in columns])
         except OSError as e:
             raise UsageError(f"cannot write {args.log}: {e.strerror}") from None
+        readers = [graph.reader(s) for _, s in columns]
+        dt = graph.dt
+        observers.append((_every(graph, args.log_rate, "--log-rate"),
+                          lambda k: log.write(k * dt, [read() for read in readers])))
+    rec = BallRun.find(graph, ticks)
+    if rec is not None:
+        observers.append(rec.observer())
+    elif args.plot:
+        raise UsageError(f"--plot: {args.graph} is not a ball-on-plate closed loop (no ball_on_plate and reference blocks)")
     clock = WallClock(graph.dt) if args.realtime else SimClock(graph.dt)
-    res = run(graph, ticks, clock, replay, log, names)
+    progress = _progress_bar if sys.stderr.isatty() and not args.realtime else None
+    try:
+        res = run(graph, ticks, clock, replay, observers, progress)
+    finally:
+        if log is not None:
+            log.close()
+    if progress is not None and res.wall_time >= 2.0:
+        print(file=sys.stderr)
     print(f"{graph.name}: {res.ticks} ticks, {res.sim_time:.3f} s simulated in {res.wall_time:.3f} s wall"
+          + (f" ({res.sim_time / res.wall_time:.0f}x real time)" if not args.realtime and res.wall_time > 0 else "")
           + (" (interrupted)" if res.interrupted else ""))
+    if res.stopped_by:
+        print(f"stopped at t = {res.sim_time:.3f} s by {res.stopped_by}: {res.stop_message}")
     rejected = {k: v for k, v in res.rejected.items() if v}
     if rejected or (replay is not None and replay.bad_cells):
         print("rejected non-finite inputs (held at the last finite value): "
@@ -125,9 +187,19 @@ def cmd_run(args) -> int:
         print(f"timing at {t['rate_hz']:g} Hz: lateness p50 {t['lateness_p50_us']:.1f} us, "
               f"p99 {t['lateness_p99_us']:.1f} us, max {t['lateness_max_us']:.1f} us; "
               f"late ticks {t['late']}, missed {t['missed']}")
+    if rec is not None:
+        rec.finish(res.ticks)
+    if rec is not None and rec.n:
+        print(table(rec.scores()))
+        if args.plot:
+            from .plot import plot_run  # matplotlib only when a plot is asked for
+
+            size = graph.params.get(f"{rec.ball}.size")
+            plot_run(rec, args.plot, f"{graph.name}: {rec.kind} ({args.graph})", size)
+            print(f"plot: {args.plot}")
     if args.log:
-        print(f"log: {args.log} ({', '.join(names)})")
-    return 0
+        print(f"log: {args.log} ({', '.join(c for c, _ in columns)})")
+    return 1 if res.stopped_by else 0
 
 
 def cmd_draw(args) -> int:
@@ -170,7 +242,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--realtime", action="store_true", help="wall clock at the base rate (default: simulated)")
     p.add_argument("--inputs", metavar="IN.csv", help="replay: one row per tick into the graph inputs")
     p.add_argument("--log", metavar="OUT.csv", help="write t and the logged signals, one row per tick")
-    p.add_argument("--signals", metavar="A,B", help="signals to log by dotted name (default: the graph outputs)")
+    p.add_argument("--signals", metavar="A,B",
+                   help="signals to log by dotted name, or COLUMN=signal (default: the graph outputs)")
+    p.add_argument("--log-rate", type=float, metavar="HZ", help="log every base-rate/HZ ticks (default: every tick)")
+    p.add_argument("--seed", type=int, help="seed of every block with a `seed` parameter (camera noise, dropouts)")
+    p.add_argument("--plot", metavar="FILE.png", help="plot a ball-on-plate run: path, x and y, tilts, wrist joints")
     p.set_defaults(fn=cmd_run)
     p = graph_cmd("draw", "print the diagram as Graphviz DOT (or --mermaid)")
     p.add_argument("--mermaid", action="store_true")
@@ -193,6 +269,9 @@ def main(argv=None) -> int:
     except UsageError as e:
         print(f"plateflow: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into `head` and the like: stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

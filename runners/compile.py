@@ -54,6 +54,7 @@ class Scheduled:
     signals: dict[str, Signal]
     wires: dict[tuple[str, str], Wire]  # (block, input) -> wire
     outputs: dict[str, Wire]  # top output name -> wire
+    ports: dict[str, Wire]  # subsystem port (ctl.X, ctl.q_target) -> the wire that feeds it
     period: int  # the schedule repeats every `period` base ticks
     params: dict[str, Any]  # resolved: block.param and shared names
     param_where: dict[str, Where]
@@ -167,15 +168,20 @@ def schedule(flat: FlatGraph, P: Problems) -> Scheduled | None:
 
     wires: dict[tuple[str, str], Wire] = {}
     outputs: dict[str, Wire] = {}
+    ports: dict[str, Wire] = {}
     failed_blocks = set(flat.blocks) - set(built)
     for (node, port), (c,) in by_dst.items():
         is_block_input = port is not None
         if is_block_input and node in failed_blocks:
             continue
-        if not is_block_input and node not in flat.outputs:
-            continue  # a subsystem port: reached by tracing
-        src = _trace(flat, by_dst, c, P)
+        port_only = not is_block_input and node not in flat.outputs  # a subsystem port, e.g. ctl.X
+        src = _trace(flat, by_dst, c, P) if not port_only else _trace(flat, by_dst, c, Problems())
         if src is None:
+            continue
+        if port_only:
+            sig = signals.get(src.node if src.port is None else f"{src.node}.{src.port}")
+            if sig is not None:
+                ports[node] = Wire(sig, src.index, node, c.where)
             continue
         if src.port is not None and src.node in failed_blocks:
             continue
@@ -211,8 +217,8 @@ def schedule(flat: FlatGraph, P: Problems) -> Scheduled | None:
     if P or order is None:
         return None
     every = {b.name: flat.blocks[b.name].every for b in order}
-    return Scheduled(flat, order, every, signals, wires, outputs, math.lcm(*every.values()) if every else 1,
-                     params, param_where)
+    return Scheduled(flat, order, every, signals, wires, outputs, ports,
+                     math.lcm(*every.values()) if every else 1, params, param_where)
 
 
 def _elem(sig: Signal, index):

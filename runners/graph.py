@@ -32,8 +32,8 @@ class Graph:
         self.input_specs = sched.flat.inputs
         self.output_specs = sched.flat.outputs
         self._S: list = [None] * len(sched.signals)
-        self._phases, self.source = generate(sched, self._S)
-        self._tick0 = self._phases[0] if sched.period == 1 else None
+        self.phases, self.source = generate(sched, self._S)  # phases[k % period]() is base tick k
+        self._tick0 = self.phases[0] if sched.period == 1 else None
         self._outs = [(name, w.signal.slot, w.index) for name, w in sched.outputs.items()]
         self.rejected = {name: 0 for name in self.input_specs}
         self._setters = {name: self._setter(name) for name in self.input_specs}
@@ -69,7 +69,7 @@ class Graph:
         if self._tick0 is not None:
             self._tick0()
         else:
-            self._phases[self.k % self.sched.period]()
+            self.phases[self.k % self.sched.period]()
         self.k += 1
 
     def _setter(self, name):
@@ -114,6 +114,10 @@ class Graph:
         for out, j, i in self._outs:
             if out == name:
                 return (lambda: S[j]) if i is None else (lambda: S[j][i])
+        port = self.sched.ports.get(name)
+        if port is not None:  # a subsystem port reads the signal that feeds it
+            j, i = port.signal.slot, port.index
+            return (lambda: S[j]) if i is None else (lambda: S[j][i])
         sig = self.sched.signals.get(name)
         if sig is None:
             raise KeyError(f"no signal {name!r} in {self.name} (signals: {', '.join(self.sched.signals)})")
@@ -122,8 +126,8 @@ class Graph:
 
     def shape(self, name: str) -> tuple:
         """Shape of a signal or graph output."""
-        if name in self.sched.outputs:
-            w = self.sched.outputs[name]
+        w = self.sched.outputs.get(name) or self.sched.ports.get(name)
+        if w is not None:
             return w.signal.shape if w.index is None else ()
         return self.sched.signals[name].shape
 

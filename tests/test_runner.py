@@ -122,18 +122,19 @@ def test_replaying_a_closed_loop_recording_reproduces_the_controller_exactly(tmp
     """The controller file inside the simulation and on its own, fed the recorded inputs, agree."""
     rec = tmp_path / "rec.csv"
     assert main(["run", str(ROOT / "graphs" / "sim_closed_loop.yaml"), "--duration", "2", "--log", str(rec),
-                 "--signals", "X_est,r,q,q_target"]) == 0
-    rows = list(csv.DictReader(open(rec)))[::100]  # the controller's 30 Hz ticks of the 3000 Hz base
+                 "--signals", "X=ctl.X,r=ctl.r,q=ctl.q,q_target=ctl.q_target", "--log-rate", "30"]) == 0
+    rows = list(csv.DictReader(open(rec)))  # one row per controller tick
     src = tmp_path / "in.csv"
     with open(src, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["t"] + [f"X[{i}]" for i in range(4)] + [f"r[{i}]" for i in range(4)] + [f"q[{i}]" for i in range(6)])
+        keep = ["t"] + [f"X[{i}]" for i in range(4)] + [f"r[{i}]" for i in range(4)] + [f"q[{i}]" for i in range(6)]
+        w.writerow(keep)
         for r in rows:
-            w.writerow([r["t"]] + [r[f"X_est[{i}]"] for i in range(4)] + [r[f"r[{i}]"] for i in range(4)]
-                       + [r[f"q[{i}]"] for i in range(6)])
+            w.writerow([r[c] for c in keep])
     out = tmp_path / "out.csv"
     assert main(["run", str(CONTROLLER), "--inputs", str(src), "--log", str(out)]) == 0
     replayed = list(csv.DictReader(open(out)))
     assert len(replayed) == len(rows) == 60
+    assert float(rows[1]["X[0]"]) != 0.0 and float(rows[-1]["q[3]"]) != float(rows[0]["q[3]"])  # a live loop
     for a, b in zip(replayed, rows):
         assert [a[f"q_target[{i}]"] for i in range(6)] == [b[f"q_target[{i}]"] for i in range(6)]

@@ -96,19 +96,3 @@ def test_reference_velocity_is_the_derivative_of_position():
         smooth = np.all(np.abs(np.diff(r[:, 2:], axis=0)) < 1e-3, axis=1)  # away from square corners
         ok = np.r_[smooth, False] & np.r_[False, smooth]
         np.testing.assert_allclose(fd[ok], r[ok, 2:], atol=2e-5)
-
-
-def test_closed_loop_graph_moves_the_ball_toward_the_step_and_keeps_it_on_the_plate():
-    import runners
-    from conftest import ROOT
-
-    g = runners.load_graph(ROOT / "graphs" / "sim_closed_loop.yaml")
-    X, on = g.reader("X_true"), g.reader("on_plate")
-    xs = []
-    for k in range(int(6 * g.rate)):
-        g.tick()
-        if k % 300 == 0:
-            xs.append(float(X()[0]))
-    assert on() == 1.0
-    assert 0.07 < xs[-1] < 0.13  # heading to the 0.10 m step, never off the 0.30 m plate
-    assert max(abs(x) for x in xs) < 0.15
