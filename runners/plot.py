@@ -7,6 +7,7 @@ x and y against time; the tilt commands u_x, u_y; the wrist joints' travel from 
 from __future__ import annotations
 
 import math
+import re
 
 import matplotlib
 
@@ -40,7 +41,7 @@ def plot_run(rec: BallRun, path: str, title: str, plate_size: float | None = Non
         u = rec.u[:n]
         a.plot(t, [math.degrees(v) for v in u[:, 0]], label="u_x (about -y_P)")
         a.plot(t, [math.degrees(v) for v in u[:, 1]], label="u_y (about x_P)")
-    a.plot(t, [math.degrees(v) for v in rec.tilt[:n]], color="0.4", lw=1, label="actual plate tilt")
+    a.plot(t, [math.degrees(v) for v in rec.tilt[:n]], color="0.4", lw=1, label="actual plate tilt (magnitude)")
     a.set(xlabel="t (s)", ylabel="deg", title="tilt commands")
     a.legend(fontsize=8)
     a = ax[1, 1]
@@ -53,7 +54,8 @@ def plot_run(rec: BallRun, path: str, title: str, plate_size: float | None = Non
     for a in ax.flat:
         a.grid(alpha=0.3)
     fig.suptitle(title, fontsize=11)
-    fig.text(0.01, 0.005, table(rec.scores()).replace("\n", ";  ").replace("  ", " "), fontsize=7, color="0.3")
+    rows = [re.split(r"\s{2,}", line.strip(), maxsplit=1) for line in table(rec.scores()).splitlines()]
+    fig.text(0.01, 0.005, ";   ".join(f"{a}: {b}" for a, b in rows), fontsize=7.5, color="0.25")
     fig.tight_layout(rect=(0, 0.02, 1, 0.97))
     fig.savefig(path, dpi=110)
     plt.close(fig)
