@@ -39,7 +39,7 @@ class ArmFirmware(Block):
         Param("q0", "vector", list(Q_HOME), "initial joints (rad)", size=6),
     )
     state = (State("q", (6,), "rad"), State("qd", (6,), "rad/s"), State("qdd", (6,), "rad/s^2"),
-             State("start", (6,), "rad"), State("goal", (6,), "rad"), State("t_seg", (), "s"))
+             State("start", (6,), "rad"), State("goal", (6,), "rad"), State("t_seg", (), "s", abstract=True))
     feedthrough = {"q": (), "qdot": (), "qddot": ()}
 
     def reset(self):
@@ -72,6 +72,11 @@ class ArmFirmware(Block):
         q, qd, qdd = [], [], []
         # six joints in Python floats: cheaper than a dozen numpy calls on 6-vectors
         for qj, vj, s0, s1 in zip(self.q.tolist(), self.qd.tolist(), self.start.tolist(), self.goal.tolist()):
+            if vj == 0.0 and s0 == s1 == qj:  # at rest on its set-point (a held joint): nothing moves
+                qdd.append(0.0)
+                qd.append(0.0)
+                q.append(qj)
+                continue
             acc = w2 * (s0 + f * (s1 - s0) - qj) + w1 * ((s1 - s0) * ramp - vj)
             acc = a if acc > a else -a if acc < -a else acc
             vn = vj + acc * dt
@@ -80,3 +85,11 @@ class ArmFirmware(Block):
             qd.append(vn)
             q.append(qj + vn * dt)
         self.q, self.qd, self.qdd = np.array(q), np.array(qd), np.array(qdd)
+
+    def saturation(self, q_target):
+        active = []
+        if np.any(np.abs(self.qd) >= self.v_max):
+            active.append(f"joint speed limit {self.v_max:g} rad/s")
+        if np.any(np.abs(self.qdd) >= self.a_max * (1 - 1e-12)):
+            active.append(f"joint acceleration limit {self.a_max:g} rad/s^2")
+        return "; ".join(active) or None

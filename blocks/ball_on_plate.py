@@ -65,7 +65,7 @@ class BallOnPlate(Block):
         Param("spin0", "float", 0.0, "initial spin about the plate normal (rad/s)"),
         Param("step", "float", 0.001, "integration step (s); the period is split into whole steps", lo=0.0, open_lo=True),
     )
-    state = (State("s", (5,), "m, m, m/s, m/s, rad/s"), State("on", (), "1"))
+    state = (State("s", (5,), "m, m, m/s, m/s, rad/s"), State("on", (), "1", abstract=True))
     feedthrough = {"X": (), "on_plate": ()}
 
     def setup(self):

@@ -24,9 +24,10 @@ class Camera(Block):
         Param("dropout", "float", 0.0, "probability that a frame is lost", lo=0.0, hi=1.0),
         Param("seed", "int", 0, "random seed (same seed, same noise)", lo=0),
     )
-    state = (State("frames", "frames_shape", "m"), State("head", (), "1"), State("last", (2,), "m"),
-             State("count", (), "1"))
+    state = (State("frames", "frames_shape", "m"), State("head", (), "1", abstract=True), State("last", (2,), "m"),
+             State("count", (), "1", abstract=True), State("due", (), "1", abstract=True))
     feedthrough = {"meas": (), "seq": ()}
+    stochastic = ("noise", "dropout")
 
     def setup(self):
         self.frames_shape = [max(1, round(self.latency / self.dt)), 3]  # x, y, kept?
@@ -37,7 +38,7 @@ class Camera(Block):
         self.head = 0
         self.last = np.zeros(2)
         self.count = 0.0
-        self._due = 0  # frames captured so far (no delivery before the first capture is due)
+        self.due = 0.0  # frames captured so far (no delivery before the first capture is due)
 
     def output(self):
         return self.last.copy(), self.count
@@ -48,9 +49,9 @@ class Camera(Block):
         kept = self._rng.random() >= self.dropout
         noise = self._rng.normal(0.0, self.noise, 2)
         self.frames[h] = (X[0] + noise[0], X[1] + noise[1], 1.0 if kept else 0.0)
-        self._due += 1
+        self.due += 1.0
         self.head = (h + 1) % n
         oldest = self.frames[int(self.head)]  # captured n - 1 updates ago: seen n ticks after capture
-        if self._due >= n and oldest[2]:
+        if self.due >= n and oldest[2]:
             self.last = oldest[:2].copy()
             self.count += 1.0

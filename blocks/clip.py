@@ -22,3 +22,7 @@ class Clip(Block):
 
     def output(self, u):
         return np.minimum(np.maximum(u, self._lo), self._hi)
+
+    def saturation(self, u):
+        on = np.nonzero(np.abs(u) >= self._hi)[0]
+        return f"elements {on.tolist()} at their limits" if on.size else None

@@ -145,11 +145,16 @@ class Param:
 
 @dataclass(frozen=True)
 class State:
-    """A state variable: attribute name, shape (as for ports) and unit."""
+    """A state variable: attribute name, shape (as for ports) and unit.
+
+    `abstract` marks clocks, counters, ring indices, flags and the like (Drake's abstract state):
+    the linearisation holds them at their operating-point value instead of perturbing them.
+    """
 
     name: str
     shape: tuple = ()
     unit: str = "1"
+    abstract: bool = False
 
 
 class Block:
@@ -167,6 +172,7 @@ class Block:
     params: ClassVar[tuple[Param, ...]] = ()
     state: ClassVar[tuple[State, ...]] = ()
     feedthrough: ClassVar[dict[str, tuple[str, ...]] | None] = None
+    stochastic: ClassVar[tuple[str, ...]] = ()  # parameters that add randomness: zero for analysis
 
     def __init__(self, name: str, dt: float, **params):
         self.name = name
@@ -187,6 +193,13 @@ class Block:
         raise NotImplementedError
 
     update = None  # a subclass with state-only outputs defines update(self, *u)
+
+    def saturation(self, *u) -> str | None:
+        """The limit that is active after a tick on inputs u (all inputs, declared order), or None.
+
+        Blocks with clips or clamps say; the linearisation lists them (they linearise as
+        pass-through inside their limits and as zero gain on them)."""
+        return None
 
     # --- what the framework uses --------------------------------------------------------
     @classmethod

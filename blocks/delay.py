@@ -19,7 +19,7 @@ class Delay(Block):
         Param("ticks", "int", 1, "delay in ticks of this block's period", lo=1),
         Param("initial", "float", 0.0, "every element's output before the first sample arrives"),
     )
-    state = (State("buffer", "buffer_shape", "*"), State("head", (), "1"))
+    state = (State("buffer", "buffer_shape", "*"), State("head", (), "1", abstract=True))
     feedthrough = {"y": ()}
 
     def setup(self):

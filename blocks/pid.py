@@ -33,3 +33,12 @@ class PID(Block):
         I = min(max(self.I + e_p * self.dt, -i_max), i_max)
         self.I = I
         return min(max(self.kp * e_p + self.ki * I + self.kd * e_v, -u_max), u_max)
+
+    def saturation(self, e_p, e_v):
+        active = []
+        u = self.kp * e_p + self.ki * self.I + self.kd * e_v
+        if abs(u) >= self.u_max:
+            active.append(f"output clipped at {'+' if u > 0 else '-'}u_max = {self.u_max:g} rad (unclipped {u:.4g})")
+        if self.ki > 0 and abs(self.I) >= self.i_max:
+            active.append(f"integral clamped at {'+' if self.I > 0 else '-'}i_max = {self.i_max:g} m s")
+        return "; ".join(active) or None

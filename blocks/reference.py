@@ -24,7 +24,7 @@ class Reference(Block):
         Param("t_start", "float", 0.0, "start time (s)", lo=0.0),
         Param("centre", "vector", [0.0, 0.0], "centre in {P} (m)", size=2),
     )
-    state = (State("t", (), "s"),)
+    state = (State("t", (), "s", abstract=True),)
 
     def reset(self):
         self.t = 0.0

@@ -16,7 +16,7 @@ class Stop(Block):
         Param("when", "str", "zero", "stop when u is zero or nonzero", choices=("zero", "nonzero")),
         Param("message", "str", "stop condition met", "why the run ended, as reported"),
     )
-    state = (State("stopped", (), "1"),)
+    state = (State("stopped", (), "1", abstract=True),)
 
     def reset(self):
         self.stopped = 0.0

@@ -11,9 +11,9 @@ doc: Ball-on-plate PID controller of SPEC.md, one tick per camera-rate sample.
 rate: 30                       # Hz: the deployed rig's controller rate
 
 params:                        # shared by both axes (SPEC.md stage 2), tuned on graphs/sim_closed_loop.yaml
-  kp: 1.0                      # rad/m          (README: the figures, and why ki is 0)
+  kp: 1.3                      # rad/m          (README: the figures, and why ki is 0)
   ki: 0.0                      # rad/(m s)
-  kd: 0.5                      # rad s/m
+  kd: 0.7                      # rad s/m
   i_max: 0.05                  # m s, anti-windup clamp
   u_max: 0.15                  # rad, tilt command clip
 

@@ -22,7 +22,8 @@ blocks:
   motion:    {type: plate_motion, rate: 500}
   ball:      {type: ball_on_plate, inertia: solid, radius: 0.02, size: 0.30, step: 0.001, rate: 500}
   camera:    {type: camera, latency: 0.033, noise: 0.001, dropout: 0.0, seed: 0, rate: 60}
-  estimator: {type: ball_estimator, latency: 0.033, noise: 0.001, q_acc: 0.005, rate: 100}
+  estimator: {type: ball_estimator, latency: 0.033, noise: 0.001, q_acc: 0.0002, rate: 100}
+  kin:       {type: kinematics, plate_offset: [0, 0, 0.05], rate: 100}   # the estimator's plate tilt from the measured joints
   fell:      {type: stop, when: zero, message: the ball left the plate, rate: 500}
 
 connections:
@@ -39,6 +40,8 @@ connections:
   - ball.X -> camera.X
   - camera.meas -> estimator.meas
   - camera.seq -> estimator.seq
+  - kin.R_WP -> estimator.R_WP
+  - firmware.q -> kin.q
   - ball.X -> X_true
   - estimator.X -> X_est
   - reference.r -> r

@@ -1,6 +1,7 @@
 """Firmware, plate motion, camera and estimator blocks against hand-derived behaviour."""
 
 import numpy as np
+import pytest
 import pinocchio as pin
 
 from blocks import REGISTRY
@@ -74,7 +75,7 @@ def test_estimator_converges_on_constant_velocity_and_coasts():
     for k in range(150):  # 5 s
         t = k * dt
         meas, seq = cam.output()
-        X, lost = est.output(meas, seq)
+        X, lost = est.output(meas, seq, np.eye(3))  # level plate: no modelled acceleration
         cam.update(np.array([0.02 + v[0] * t, v[1] * t, v[0], v[1]]))
     t = 149 * dt
     np.testing.assert_allclose(X[:2], [0.02 + v[0] * t, v[1] * t], atol=1.5e-3)  # latency predicted away
@@ -82,10 +83,30 @@ def test_estimator_converges_on_constant_velocity_and_coasts():
     assert lost == 0.0
     # frames stop: the estimate coasts on the velocity, then flags the ball as lost
     for k in range(150, 165):
-        X, lost = est.output(meas, seq)
+        X, lost = est.output(meas, seq, np.eye(3))
     t = 164 * dt
     np.testing.assert_allclose(X[:2], [0.02 + v[0] * t, v[1] * t], atol=3e-3)
     assert lost == 1.0
+
+
+def test_estimator_driven_by_the_tilt_tracks_an_accelerating_ball_without_lag():
+    """Plate tilted by 0.05 rad about y: the ball accelerates at (5/7) g sin(0.05) along x_P
+    (x = 0.5 a t^2). The tilt-driven filter follows; the constant-velocity one (g = 0) lags."""
+    dt, lat, tilt = 1 / 30, 1 / 30, 0.05
+    R = np.array([[np.cos(tilt), 0, np.sin(tilt)], [0, 1, 0], [-np.sin(tilt), 0, np.cos(tilt)]])  # R_y(tilt)
+    a = (R.T @ [0, 0, -9.81])[0] / 1.4
+    assert a == pytest.approx((5 / 7) * 9.81 * np.sin(tilt))  # +y rotation lowers the +x edge (SPEC.md)
+    errors = {}
+    for g in (9.81, 0.0):
+        cam = make("camera", dt, latency=lat, noise=0.0)
+        est = make("ball_estimator", dt, latency=lat, noise=0.001, q_acc=2e-4, g=g)
+        for k in range(45):  # 1.5 s
+            t = k * dt
+            X, _ = est.output(*cam.output(), R)
+            cam.update(np.array([0.5 * a * t * t, 0.0, a * t, 0.0]))
+        errors[g] = (abs(X[0] - 0.5 * a * t * t), abs(X[2] - a * t))
+    assert errors[9.81][0] < 1e-4 and errors[9.81][1] < 1e-3  # m, m/s
+    assert errors[0.0][0] > 20 * errors[9.81][0] and errors[0.0][1] > 0.02
 
 
 def test_reference_velocity_is_the_derivative_of_position():

@@ -1,0 +1,309 @@
+"""Linear models of a YAML graph at an operating point, from the blocks' own code.
+
+Method. A graph is a multi-rate discrete-time system: each block ticks at its own period and
+the schedule repeats every hyperperiod H (the lcm of the blocks' periods; for the 30 Hz loop on
+a 500 Hz plant H = 0.1 s, three controller ticks). Started at phase 0, where every block ticks,
+one hyperperiod of the compiled graph is a map
+
+    x+ = Phi(x, v),   w = Psi(x, v)
+
+from x, the non-abstract declared state of every block stacked, and v, the samples over H of the
+driven signals, to the new state and w, the samples over H of the measured signals. Its Jacobian
+at the operating point, by central differences of the real code with steps
+h_i = 1e-6 max(1, |x_i|), is the lifted LTI model (A, B, C, D) at sample time H: exact for a
+periodic (multi-rate) loop, the ordinary discrete-time linearisation for a single-rate graph,
+and, for linear blocks, their model to rounding. Abstract states (clocks, counters, ring
+indices, the Kalman covariance) are held at their operating-point values; parameters a block
+declares `stochastic` (camera noise, dropouts) are zero.
+
+Signals. A driven signal `block.port` is replaced, at each tick of its block, by the sample of v
+(its consumers see v, held between ticks like any output); a measured signal is sampled at each
+tick of its block, as computed. Opening a loop at s is driving and measuring s.
+
+Frequency response. A periodic system answers a sine at w with w and its aliases shifted by
+multiples of 2 pi / H. The fundamental, what a sine sweep measures, is
+    H0(w) = (1 / P_w) e_w(w)^H G(e^{j w H}) e_v(w),   G(z) = C (zI - A)^-1 B + D,
+with e(w) the phasors e^{j w t_i} at the P sample times t_i of each signal within H. For a
+single-rate graph it is the ordinary transfer function.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import control
+import numpy as np
+
+from blocks.core import Block
+
+from .compile import load_scheduled
+from .graph import Graph
+
+FD_STEP = 1e-6
+
+
+def _discover(path, overrides) -> dict:
+    """The overrides that make a graph deterministic: every `stochastic` parameter at zero."""
+    sched = load_scheduled(path, overrides)
+    return {f"{b.name}.{p}": 0.0 for b in sched.blocks for p in b.stochastic}
+
+
+@dataclass
+class OperatingPoint:
+    path: str
+    overrides: dict[str, Any]  # what the graph was loaded with (deterministic, scenario)
+    state: dict  # Graph.state() at phase 0 of the schedule
+    t: float  # s, time of the snapshot
+    label: str
+
+
+def operating_point(path: str | Path, op: str = "home", overrides: dict | None = None,
+                    settle: float = 3.0) -> OperatingPoint:
+    """`home`: reference generators held at their centre, the loop run `settle` s from its
+    initial state (plate level, ball at rest) so that filters and covariances settle.
+    `sim:T`: the graph as configured (its scenario), run T s. Noise and dropouts off; the time
+    is rounded up to a whole hyperperiod."""
+    over = dict(overrides or {})
+    if op == "home":
+        sched = load_scheduled(path, over)
+        over = {**{f"{b.name}.kind": "hold" for b in sched.blocks if b.type_name == "reference"}, **over}
+        seconds = settle
+    elif op.startswith("sim:"):
+        try:
+            seconds = float(op[4:])
+        except ValueError:
+            raise ValueError(f"operating point {op!r}: expected home or sim:T (T in s)") from None
+        if seconds < 0:
+            raise ValueError(f"operating point {op!r}: T must be >= 0")
+    else:
+        raise ValueError(f"operating point {op!r}: expected home or sim:T (T in s)")
+    over = {**_discover(path, over), **over}
+    g = Graph(load_scheduled(path, over))
+    period = len(g.phases)
+    ticks = -(-round(seconds * g.rate) // period) * period
+    for _ in range(ticks):
+        g.tick()
+    return OperatingPoint(str(path), over, g.state(), ticks * g.dt, op if op == "home" else f"sim:{ticks * g.dt:g}")
+
+
+class Probe:
+    """A compiled copy of the graph whose chosen block outputs can be replaced, offset or read.
+
+    mode per signal: "drive" (consumers see the given samples), "add" (they see computed +
+    samples), "measure" (read only). Samples are indexed by the block's tick count since reset.
+    """
+
+    def __init__(self, op: OperatingPoint, signals: dict[str, str]):
+        sched = load_scheduled(op.path, op.overrides)
+        self.op = op
+        self.blocks = {b.name: b for b in sched.blocks}
+        self.sig = {}
+        for name, mode in signals.items():
+            blk, _, port = name.rpartition(".")
+            b = self.blocks.get(blk)
+            names = [p.name for p in b.outputs] if b is not None else []
+            if port not in names:
+                raise ValueError(f"{name}: not a block output of {op.path}")
+            shape = b.shape_of(b.outputs[names.index(port)])
+            self.sig[name] = _Tap(b, names.index(port), len(names), shape, mode)
+        for tap in {id(t.block): t for t in self.sig.values()}.values():
+            self._wrap(tap.block)
+        self.graph = Graph(sched)
+        self.period = len(self.graph.phases)
+        self.every = dict(sched.every)
+
+    def _wrap(self, b):
+        taps = [t for t in self.sig.values() if t.block is b]
+        orig = b.output
+
+        def output(*u):
+            out = orig(*u)
+            multi = len(b.outputs) > 1
+            vals = list(out) if multi else [out]
+            for t in taps:
+                vals[t.index] = t.apply(vals[t.index])
+            return tuple(vals) if multi else vals[0]
+
+        b.output = output
+
+    def restore(self, x: np.ndarray | None = None, layout: list | None = None) -> None:
+        """Every block to the operating point, then the non-abstract state from x."""
+        self.graph.set_state(self.op.state)
+        self.graph.k = 0
+        if x is not None:
+            for (bname, sname, sl, shape), b in ((entry, self.blocks[entry[0]]) for entry in layout):
+                v = x[sl]
+                setattr(b, sname, float(v[0]) if shape == () else v.reshape(shape).copy())
+        for t in self.sig.values():
+            t.reset()
+
+    def state_layout(self) -> tuple[list, np.ndarray]:
+        """[(block, state, slice, shape)] of the non-abstract states, and their values now."""
+        layout, values, at = [], [], 0
+        for name, b in self.blocks.items():
+            for s in b.state:
+                if s.abstract:
+                    continue
+                v = np.atleast_1d(np.asarray(getattr(b, s.name), dtype=float)).ravel()
+                layout.append((name, s.name, slice(at, at + v.size), b.shape_of(s)))
+                values.append(v)
+                at += v.size
+        return layout, (np.concatenate(values) if values else np.zeros(0))
+
+    def run(self, ticks: int) -> None:
+        phases, period, k0 = self.graph.phases, self.period, self.graph.k
+        for k in range(ticks):
+            phases[(k0 + k) % period]()
+        self.graph.k = k0 + ticks
+
+
+class _Tap:
+    def __init__(self, block, index, n_out, shape, mode):
+        self.block, self.index, self.shape, self.mode = block, index, shape, mode
+        self.samples = None  # (n, size) drive or add values; None: nothing injected
+        self.seen: list = []
+        self.n = 0
+
+    def reset(self):
+        self.seen = []
+        self.n = 0
+
+    def apply(self, computed):
+        self.seen.append(np.array(computed, dtype=float).ravel())
+        i = self.n
+        self.n = i + 1
+        if self.mode == "measure" or self.samples is None:
+            return computed
+        v = self.samples[min(i, len(self.samples) - 1)]
+        if self.mode == "add":
+            v = np.asarray(computed, dtype=float).ravel() + v
+        return float(v[0]) if self.shape == () else v.reshape(self.shape).copy()
+
+
+@dataclass
+class Lifted:
+    """The lifted model of the module docstring, with what python-control needs."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    dt: float  # the hyperperiod H (s)
+    drive: list[str]
+    measure: list[str]
+    times: dict[str, np.ndarray]  # sample times within H of each signal (s)
+    sizes: dict[str, int]
+    saturated: list[tuple[str, str]]
+    op: OperatingPoint
+    states: list[str]
+
+    @property
+    def ss(self) -> control.StateSpace:
+        """The lifted model as a python-control system; signal `s[i]@j` is element i of s at
+        its j-th sample within the hyperperiod."""
+        ins = [f"{s}[{i}]@{j}" for s in self.drive for j in range(len(self.times[s])) for i in range(self.sizes[s])]
+        outs = [f"{s}[{i}]@{j}" for s in self.measure for j in range(len(self.times[s])) for i in range(self.sizes[s])]
+        return control.ss(self.A, self.B, self.C, self.D, self.dt, inputs=ins, outputs=outs, states=self.states)
+
+    @property
+    def single_rate(self) -> bool:
+        return all(len(self.times[s]) == 1 for s in self.drive + self.measure)
+
+    def lti(self) -> control.StateSpace:
+        """For single-rate signals: the ordinary discrete-time system at the signal rate, with
+        the YAML signal names (element i of s named s[i])."""
+        if not self.single_rate:
+            raise ValueError("the signals tick more than once per hyperperiod: use the fundamental response")
+        ins = [f"{s}[{i}]" for s in self.drive for i in range(self.sizes[s])]
+        outs = [f"{s}[{i}]" for s in self.measure for i in range(self.sizes[s])]
+        return control.ss(self.A, self.B, self.C, self.D, self.dt, inputs=ins, outputs=outs, states=self.states)
+
+    def response(self, omega: np.ndarray) -> np.ndarray:
+        """Fundamental frequency response H0(w), shape (measured elements, driven elements, len(omega))."""
+        omega = np.atleast_1d(np.asarray(omega, float))
+        n = self.A.shape[0]
+        rows = sum(self.sizes[s] for s in self.measure)
+        cols = sum(self.sizes[s] for s in self.drive)
+        out = np.zeros((rows, cols, omega.size), complex)
+        for k, w in enumerate(omega):
+            z = np.exp(1j * w * self.dt)
+            G = self.D + (self.C @ np.linalg.solve(z * np.eye(n) - self.A, self.B) if n else 0.0)
+            # phasors of the samples: (lifted inputs, driven elements), block-diagonal over signals
+            ev = _block_diag([np.kron(np.exp(1j * w * self.times[s])[:, None], np.eye(self.sizes[s]))
+                              for s in self.drive])
+            ew = _block_diag([np.kron(np.exp(1j * w * self.times[s])[:, None], np.eye(self.sizes[s]))
+                              / len(self.times[s]) for s in self.measure])
+            out[:, :, k] = ew.conj().T @ G @ ev
+        return out
+
+
+def _block_diag(mats: list[np.ndarray]) -> np.ndarray:
+    rows, cols = sum(m.shape[0] for m in mats), sum(m.shape[1] for m in mats)
+    out = np.zeros((rows, cols), complex)
+    r = c = 0
+    for m in mats:
+        out[r:r + m.shape[0], c:c + m.shape[1]] = m
+        r, c = r + m.shape[0], c + m.shape[1]
+    return out
+
+
+def linearize(op: OperatingPoint, drive: list[str] = (), measure: list[str] = ()) -> Lifted:
+    """The lifted model of `op`'s graph from the driven to the measured signals (block.port)."""
+    drive, measure = list(drive), list(measure)
+    probe = Probe(op, {**{s: "measure" for s in measure}, **{s: "drive" for s in drive}})
+    P = probe.period
+    dt_base = probe.graph.dt
+    times = {s: np.arange(0, P, probe.every[s.rpartition(".")[0]]) * dt_base for s in drive + measure}
+    sizes = {s: int(np.prod(probe.sig[s].shape)) if probe.sig[s].shape else 1 for s in drive + measure}
+
+    # nominal hyperperiod: what the driven signals would have been, and the active limits
+    probe.restore()
+    layout, x0 = probe.state_layout()
+    probe.run(1)
+    saturated = []
+    for name, b in probe.blocks.items():
+        if type(b).saturation is not Block.saturation:
+            u = [probe.graph.reader(w.signal.name)() if w.index is None else probe.graph.reader(w.signal.name)()[w.index]
+                 for w in (probe.graph.sched.wires[(name, p.name)] for p in b.inputs)]
+            why = b.saturation(*u)
+            if why:
+                saturated.append((name, why))
+    probe.run(P - 1)
+    v0 = np.concatenate([np.concatenate(probe.sig[s].seen[: len(times[s])]) for s in drive]) if drive else np.zeros(0)
+
+    def evaluate(x, v):
+        probe.restore(x, layout)
+        at = 0
+        for s in drive:
+            m = len(times[s]) * sizes[s]
+            probe.sig[s].samples = v[at:at + m].reshape(len(times[s]), sizes[s])
+            at += m
+        probe.run(P)
+        _, xn = probe.state_layout()
+        w = [np.concatenate(probe.sig[s].seen[: len(times[s])]) for s in measure]
+        return xn, (np.concatenate(w) if w else np.zeros(0))
+
+    nx_, nv = x0.size, v0.size
+    nw = sum(len(times[s]) * sizes[s] for s in measure)
+    A, B = np.zeros((nx_, nx_)), np.zeros((nx_, nv))
+    C, D = np.zeros((nw, nx_)), np.zeros((nw, nv))
+    for i in range(nx_):
+        h = FD_STEP * max(1.0, abs(x0[i]))
+        e = np.zeros(nx_)
+        e[i] = h
+        xp, wp = evaluate(x0 + e, v0)
+        xm, wm = evaluate(x0 - e, v0)
+        A[:, i], C[:, i] = (xp - xm) / (2 * h), (wp - wm) / (2 * h)
+    for i in range(nv):
+        h = FD_STEP * max(1.0, abs(v0[i]))
+        e = np.zeros(nv)
+        e[i] = h
+        xp, wp = evaluate(x0, v0 + e)
+        xm, wm = evaluate(x0, v0 - e)
+        B[:, i], D[:, i] = (xp - xm) / (2 * h), (wp - wm) / (2 * h)
+    for s in drive:
+        probe.sig[s].samples = None
+    states = [f"{b}.{s}[{i}]" for b, s, sl, _ in layout for i in range(sl.stop - sl.start)]
+    return Lifted(A, B, C, D, P * dt_base, drive, measure, times, sizes, saturated, op, states)
