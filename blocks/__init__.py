@@ -4,8 +4,28 @@ Importing the package registers the blocks; `REGISTRY` maps YAML type names to c
 A new block is one class in a module of its own, decorated with @register and imported here.
 """
 
-from . import (arm_firmware, ball_estimator, ball_on_plate, camera, clip, delay, gain, integrator, kinematics, lowpass, pid,  # noqa: F401
-               plate_motion, reference, rotation_residual, stop, summing, tracking_error, wiring, wrist_ik)
+from . import (  # noqa: F401
+               arm_firmware,
+               ball_estimator,
+               ball_on_plate,
+               camera,
+               clip,
+               delay,
+               gain,
+               integrator,
+               kinematics,
+               lowpass,
+               lti,
+               pid,
+               plate_motion,
+               reference,
+               rotation_residual,
+               stop,
+               summing,
+               tracking_error,
+               wiring,
+               wrist_ik,
+)
 from .core import REGISTRY, Block, Param, Port, State, register
 
 __all__ = ["REGISTRY", "Block", "Param", "Port", "State", "register"]

@@ -28,7 +28,6 @@ s = (x, y, xdot, ydot, sigma) with constant coefficients; written out (k = 1 / (
 The period is split into n = round(period / step) classical RK4 steps.
 """
 
-import math
 
 import numpy as np
 

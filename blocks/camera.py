@@ -24,7 +24,8 @@ class Camera(Block):
         Param("dropout", "float", 0.0, "probability that a frame is lost", lo=0.0, hi=1.0),
         Param("seed", "int", 0, "random seed (same seed, same noise)", lo=0),
     )
-    state = (State("frames", "frames_shape", "m"), State("head", (), "1", abstract=True), State("last", (2,), "m"),
+    # frames: a shift register, oldest first (a fixed layout: see blocks/delay.py)
+    state = (State("frames", "frames_shape", "m"), State("last", (2,), "m"),
              State("count", (), "1", abstract=True), State("due", (), "1", abstract=True))
     feedthrough = {"meas": (), "seq": ()}
     stochastic = ("noise", "dropout")
@@ -35,7 +36,6 @@ class Camera(Block):
     def reset(self):
         self._rng = np.random.default_rng(self.seed)
         self.frames = np.zeros(self.frames_shape)
-        self.head = 0
         self.last = np.zeros(2)
         self.count = 0.0
         self.due = 0.0  # frames captured so far (no delivery before the first capture is due)
@@ -45,13 +45,13 @@ class Camera(Block):
 
     def update(self, X):
         n = len(self.frames)
-        h = int(self.head)
         kept = self._rng.random() >= self.dropout
         noise = self._rng.normal(0.0, self.noise, 2)
-        self.frames[h] = (X[0] + noise[0], X[1] + noise[1], 1.0 if kept else 0.0)
+        f = self.frames
+        f[:-1] = f[1:]
+        f[-1] = (X[0] + noise[0], X[1] + noise[1], 1.0 if kept else 0.0)
         self.due += 1.0
-        self.head = (h + 1) % n
-        oldest = self.frames[int(self.head)]  # captured n - 1 updates ago: seen n ticks after capture
+        oldest = f[0]  # captured n - 1 updates ago: seen n ticks after capture
         if self.due >= n and oldest[2]:
             self.last = oldest[:2].copy()
             self.count += 1.0

@@ -60,8 +60,8 @@ class Port:
 class Param:
     """A parameter with its type, default, allowed range and one-line doc.
 
-    kind: "float", "int", "bool", "str", "ints" (a list of integers), "vector" (floats, length
-    `size`, or a scalar when `scalar_ok`) or "matrix". lo/hi bound every element; choices restricts a "str".
+    kind: "float", "int", "bool", "str", "unit" (a string, or one per element), "ints" (a list of
+    integers), "vector" (floats, length `size`, or a scalar when `scalar_ok`) or "matrix". lo/hi bound every element; choices restricts a "str".
     """
 
     name: str
@@ -88,6 +88,10 @@ class Param:
             if self.choices and value not in self.choices:
                 raise ValueError(f"expected one of {', '.join(self.choices)}, got {value!r}")
             return value
+        if k == "unit":
+            if isinstance(value, str) or (isinstance(value, list) and value and all(isinstance(u, str) for u in value)):
+                return value if isinstance(value, str) else list(value)
+            raise ValueError(f"expected a unit, or a list of one unit per element, got {value!r}")
         if k == "int":
             if isinstance(value, bool) or not isinstance(value, int):
                 raise ValueError(f"expected an integer, got {value!r}")
@@ -223,6 +227,11 @@ class Block:
         if isinstance(port.shape, str):
             return tuple(getattr(self, port.shape))
         return tuple(getattr(self, s) if isinstance(s, str) else s for s in port.shape)
+
+    def unit_of(self, port: Port) -> Any:
+        """The port's unit; a unit written "$name" is the value of parameter `name`."""
+        u = port.unit
+        return getattr(self, u[1:]) if isinstance(u, str) and u.startswith("$") else u
 
     def get_state(self) -> dict[str, Any]:
         """A deep copy of the declared state."""

@@ -19,7 +19,9 @@ class Delay(Block):
         Param("ticks", "int", 1, "delay in ticks of this block's period", lo=1),
         Param("initial", "float", 0.0, "every element's output before the first sample arrives"),
     )
-    state = (State("buffer", "buffer_shape", "*"), State("head", (), "1", abstract=True))
+    # a shift register, oldest first: the state layout does not move from tick to tick, so the
+    # linearisation sees the delay as the LTI z^-ticks it is (a ring buffer's head would not)
+    state = (State("buffer", "buffer_shape", "*"),)
     feedthrough = {"y": ()}
 
     def setup(self):
@@ -28,13 +30,12 @@ class Delay(Block):
 
     def reset(self):
         self.buffer = np.full(self.buffer_shape, self.initial)
-        self.head = 0
 
     def output(self):
-        y = self.buffer[int(self.head)]
+        y = self.buffer[0]
         return float(y) if self._scalar else y.copy()
 
     def update(self, u):
-        h = int(self.head)
-        self.buffer[h] = u
-        self.head = (h + 1) % self.ticks
+        b = self.buffer
+        b[:-1] = b[1:]
+        b[-1] = u

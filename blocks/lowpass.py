@@ -14,19 +14,20 @@ class LowPass(Block):
     The state is updated first and y is this tick's value (direct feedthrough).
     """
 
-    inputs = (Port("u", ("n",), "*"),)
-    outputs = (Port("y", ("n",), "*"),)
+    inputs = (Port("u", "shape", "*"),)
+    outputs = (Port("y", "shape", "*"),)
     params = (
-        Param("n", "int", 6, "number of elements", lo=1),
+        Param("n", "int", 6, "number of elements (0: a scalar)", lo=0),
         Param("tau", "float", 0.05, "time constant (s)", lo=0.0, open_lo=True),
     )
-    state = (State("y", ("n",), "*"),)
+    state = (State("y", "shape", "*"),)
 
     def setup(self):
+        self.shape = [self.n] if self.n else []
         self._a = 1.0 - math.exp(-self.dt / self.tau)
 
     def reset(self):
-        self.y = np.zeros(self.n)
+        self.y = np.zeros(self.n) if self.n else 0.0
 
     def output(self, u):
         y = self.y + self._a * (u - self.y)

@@ -155,7 +155,7 @@ def schedule(flat: FlatGraph, P: Problems) -> Scheduled | None:
         for port in b.outputs:
             sname = f"{bname}.{port.name}"
             shape = b.shape_of(port)
-            signals[sname] = Signal(sname, len(signals), shape, _units(port.unit, shape, spec.where, sname, P), b)
+            signals[sname] = Signal(sname, len(signals), shape, _units(b.unit_of(port), shape, spec.where, sname, P), b)
 
     by_dst: dict[tuple, list[Connection]] = {}
     for c in flat.connections:
@@ -233,14 +233,14 @@ def _check_shapes_and_units(flat, built, signals, wires, outputs, P: Problems):
     while changed:
         changed = False
         for bname, b in built.items():
-            generic = [wires[(bname, p.name)] for p in b.inputs if p.unit == "*" and (bname, p.name) in wires]
+            generic = [wires[(bname, p.name)] for p in b.inputs if b.unit_of(p) == "*" and (bname, p.name) in wires]
             units = {_elem(w.signal, w.index)[1] for w in generic}
             if len(units) != 1 or None in units:
                 continue
             (u,) = units
             for port in b.outputs:
                 sig = signals[f"{bname}.{port.name}"]
-                if port.unit == "*" and sig.unit is None:
+                if b.unit_of(port) == "*" and sig.unit is None:
                     n = int(np.prod(sig.shape)) if sig.shape else 1
                     sig.unit = u if len(u) == n else (u[0],) * n
                     changed = True
@@ -253,7 +253,7 @@ def _check_shapes_and_units(flat, built, signals, wires, outputs, P: Problems):
             P.add(w.where, w.dst, f"shape mismatch: {w.signal.name}{'' if w.index is None else f'[{w.index}]'} "
                                   f"is {list(shape)}, expected {list(want_shape)}")
             continue
-        want_unit = _units(port.unit, want_shape, w.where, w.dst, Problems())
+        want_unit = _units(b.unit_of(port), want_shape, w.where, w.dst, Problems())
         if want_unit is not None and unit is not None and unit != want_unit:
             P.add(w.where, w.dst, f"unit mismatch: {w.signal.name} is {_show_units(unit)}, expected {_show_units(want_unit)}")
     for name, w in outputs.items():

@@ -201,11 +201,14 @@ class Lifted:
 
     @property
     def ss(self) -> control.StateSpace:
-        """The lifted model as a python-control system; signal `s[i]@j` is element i of s at
-        its j-th sample within the hyperperiod."""
-        ins = [f"{s}[{i}]@{j}" for s in self.drive for j in range(len(self.times[s])) for i in range(self.sizes[s])]
-        outs = [f"{s}[{i}]@{j}" for s in self.measure for j in range(len(self.times[s])) for i in range(self.sizes[s])]
-        return control.ss(self.A, self.B, self.C, self.D, self.dt, inputs=ins, outputs=outs, states=self.states)
+        """The lifted model as a python-control system; `s[i]@j` is element i of signal s at its
+        j-th sample within the hyperperiod (python-control reserves '.': names read ctl/pid_x/u)."""
+        ins = [f"{pc_name(s)}[{i}]@{j}" for s in self.drive for j in range(len(self.times[s]))
+               for i in range(self.sizes[s])]
+        outs = [f"{pc_name(s)}[{i}]@{j}" for s in self.measure for j in range(len(self.times[s]))
+                for i in range(self.sizes[s])]
+        return control.ss(self.A, self.B, self.C, self.D, self.dt, inputs=ins, outputs=outs,
+                          states=[pc_name(x) for x in self.states])
 
     @property
     def single_rate(self) -> bool:
@@ -216,9 +219,10 @@ class Lifted:
         the YAML signal names (element i of s named s[i])."""
         if not self.single_rate:
             raise ValueError("the signals tick more than once per hyperperiod: use the fundamental response")
-        ins = [f"{s}[{i}]" for s in self.drive for i in range(self.sizes[s])]
-        outs = [f"{s}[{i}]" for s in self.measure for i in range(self.sizes[s])]
-        return control.ss(self.A, self.B, self.C, self.D, self.dt, inputs=ins, outputs=outs, states=self.states)
+        ins = [f"{pc_name(s)}[{i}]" for s in self.drive for i in range(self.sizes[s])]
+        outs = [f"{pc_name(s)}[{i}]" for s in self.measure for i in range(self.sizes[s])]
+        return control.ss(self.A, self.B, self.C, self.D, self.dt, inputs=ins, outputs=outs,
+                          states=[pc_name(x) for x in self.states])
 
     def response(self, omega: np.ndarray) -> np.ndarray:
         """Fundamental frequency response H0(w), shape (measured elements, driven elements, len(omega))."""
@@ -237,6 +241,11 @@ class Lifted:
                               / len(self.times[s]) for s in self.measure])
             out[:, :, k] = ew.conj().T @ G @ ev
         return out
+
+
+def pc_name(signal: str) -> str:
+    """A YAML signal name as python-control allows it ('.' is reserved there): ctl/pid_x/u."""
+    return signal.replace(".", "/")
 
 
 def _block_diag(mats: list[np.ndarray]) -> np.ndarray:
@@ -265,8 +274,8 @@ def linearize(op: OperatingPoint, drive: list[str] = (), measure: list[str] = ()
     saturated = []
     for name, b in probe.blocks.items():
         if type(b).saturation is not Block.saturation:
-            u = [probe.graph.reader(w.signal.name)() if w.index is None else probe.graph.reader(w.signal.name)()[w.index]
-                 for w in (probe.graph.sched.wires[(name, p.name)] for p in b.inputs)]
+            wires = (probe.graph.sched.wires[(name, p.name)] for p in b.inputs)
+            u = [(lambda v, i: v if i is None else v[i])(probe.graph.reader(w.signal.name)(), w.index) for w in wires]
             why = b.saturation(*u)
             if why:
                 saturated.append((name, why))

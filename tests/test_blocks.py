@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import Q_HOME
 
 from blocks import REGISTRY
-from conftest import Q_HOME
 
 
 def make(type_name, dt=0.1, **params):

@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
-
-import runners
 from conftest import CONTROLLER, Q_HOME
 from handfused import HandFused
+
+import runners
 
 
 def hand_for(graph):

@@ -6,12 +6,12 @@ import sys
 import time
 
 import numpy as np
-
-import runners
 from conftest import CONTROLLER, ROOT
 from handfused import HandFused
-from runners.clock import WallClock
+
+import runners
 from runners.cli import main
+from runners.clock import WallClock
 
 MULTIRATE = """\
 rate: 100

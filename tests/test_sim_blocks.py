@@ -1,8 +1,8 @@
 """Firmware, plate motion, camera and estimator blocks against hand-derived behaviour."""
 
 import numpy as np
-import pytest
 import pinocchio as pin
+import pytest
 
 from blocks import REGISTRY
 from blocks.kinematics import Q_HOME

@@ -1,0 +1,142 @@
+"""Loop analysis: the linearised graph against hand-derived models and the nonlinear simulation."""
+
+import json
+import math
+
+import control
+import numpy as np
+import pytest
+from conftest import ROOT
+from scipy.optimize import brentq
+
+from runners import analysis
+from runners.cli import main
+from runners.linearize import Probe, linearize, operating_point
+
+SIM = ROOT / "graphs" / "sim_closed_loop.yaml"
+
+CLOSED_FORM = """
+name: closed_form
+rate: 50
+blocks:
+  plant: {type: lti, A: [[0, 1], [0, 0]], B: [[0], [-2.0]], C: [[1, 0], [0, 1]], u_unit: rad, y_unit: [m, m/s]}
+  pid:   {type: pid, kp: 0.8, ki: 0.3, kd: 0.6, i_max: 10.0, u_max: 10.0}
+  lp:    {type: lowpass, n: 0, tau: 0.05}
+  delay: {type: delay, shape: [], ticks: 2}
+connections:
+  - plant.y[0] -> pid.e_p
+  - plant.y[1] -> pid.e_v
+  - pid.u -> lp.u
+  - lp.y -> delay.u
+  - delay.y -> plant.u
+"""
+
+
+def hand_loop(z, T=0.02, b=-2.0, kp=0.8, ki=0.3, kd=0.6, tau=0.05, ticks=2):
+    """The loop at pid.u by hand, factored (evaluated as written, no polynomial expansion):
+    ZOH double integrator (position b T^2 (z+1) / 2 (z-1)^2, velocity b T / (z-1)), PID with
+    I_k = I_{k-1} + T e_k (T z / (z-1)), low-pass a z / (z - 1 + a), delay z^-ticks;
+    L = -(PID . plant . low-pass . delay)."""
+    pos = b * T**2 * (z + 1) / (2 * (z - 1) ** 2)
+    vel = b * T / (z - 1)
+    a = 1 - math.exp(-T / tau)
+    return -((kp + ki * T * z / (z - 1)) * pos + kd * vel) * (a * z / (z - (1 - a))) * z**-ticks
+
+
+def hand_margins(T=0.02):
+    """Gain and phase crossovers of hand_loop solved by bisection from a dense grid."""
+    L = lambda w: hand_loop(np.exp(1j * w * T))  # noqa: E731
+    w = np.logspace(-1, math.log10(0.999 * math.pi / T), 20000)  # Nyquist itself is real: not a crossover
+    mag, im = np.abs(L(w)) - 1, L(w).imag
+    gc = [brentq(lambda x: abs(L(x)) - 1, w[i], w[i + 1], xtol=1e-14) for i in np.nonzero(np.diff(np.sign(mag)))[0]]
+    pc = [brentq(lambda x: L(x).imag, w[i], w[i + 1], xtol=1e-14) for i in np.nonzero(np.diff(np.sign(im)))[0]
+          if L(w[i]).real < 0]
+    return L, gc, pc
+
+
+def test_closed_form_loop_equals_the_hand_derived_one(write_graph):
+    op = operating_point(write_graph(CLOSED_FORM), "home", settle=0.0)
+    loop = analysis.loop_at(op, "pid.u")
+    assert loop.lifted.single_rate and loop.L.dt == 0.02
+    L, gc, pc = hand_margins()
+    for w in (0.1, 0.7, 2.0, 5.0, 20.0, 100.0):
+        assert loop.at(w) == pytest.approx(L(w), rel=1e-9)
+    # one gain crossover; the loop (triple integrator and a lead) is conditionally stable, with
+    # a phase crossover below it (a gain-reduction margin) and one above it
+    assert len(gc) == 1 and len(pc) == 2
+    assert loop.w_gc == pytest.approx(gc[0], abs=1e-6)
+    assert loop.pm_deg == pytest.approx(180 + math.degrees(np.angle(L(gc[0]))), abs=1e-6)
+    assert min(abs(loop.w_pc - x) for x in pc) < 1e-6
+    assert loop.gm_db == pytest.approx(-20 * math.log10(abs(L(loop.w_pc).real)), abs=1e-6)
+    assert loop.delay_margin_s == pytest.approx(math.radians(loop.pm_deg) / loop.w_gc, rel=1e-9)
+    # closed-loop poles: the roots of 1 + L by hand, L = N / D in z
+    zz = np.poly1d([1, 0])
+    T, b, kp, ki, kd, a = 0.02, -2.0, 0.8, 0.3, 0.6, 1 - math.exp(-0.02 / 0.05)
+    D = 2 * (zz - 1) ** 3 * (zz - (1 - a)) * zz**2
+    N = -((kp * (zz - 1) + ki * T * zz) * b * T**2 * (zz + 1) + 2 * kd * b * T * (zz - 1) ** 2) * a * zz
+    roots = np.sort_complex(np.roots((D + N).coeffs))
+    cl = analysis.closed_loop(op)
+    assert cl.neutral == [] and len(cl.z) == len(roots) and cl.stable
+    np.testing.assert_allclose(np.sort_complex(cl.z), roots, atol=1e-6)
+
+
+def test_shipped_defaults_have_45_degrees_and_6_db_at_the_pid_output():
+    op = operating_point(SIM, "home")
+    for axis in ("ctl.pid_x.u", "ctl.pid_y.u"):
+        loop = analysis.loop_at(op, axis)
+        assert loop.pm_deg >= 45.0 and loop.gm_db >= 6.0
+        assert loop.saturated == []
+    assert analysis.closed_loop(op).stable
+
+
+def test_small_step_predicted_by_python_control_matches_the_nonlinear_simulation():
+    op = operating_point(SIM, "home")
+    lin = linearize(op, drive=["reference.r"], measure=["ball.X"])
+    H, n = lin.dt, round(3.0 / lin.dt)
+    step = np.array([0.005, 0.0, 0.0, 0.0])
+    U = np.tile(np.tile(step, len(lin.times["reference.r"]))[:, None], (1, n))
+    res = control.forced_response(lin.ss, T=np.arange(n) * H, U=U)
+    predicted = res.outputs.T.reshape(n, len(lin.times["ball.X"]), 4)[:, :, 0].ravel()  # x at 500 Hz
+
+    probe = Probe(op, {"reference.r": "drive", "ball.X": "measure"})
+    probe.restore()
+    probe.sig["reference.r"].samples = step[None, :]
+    probe.run(n * probe.period)
+    simulated = np.array(probe.sig["ball.X"].seen)[: predicted.size, 0]
+    assert simulated[-1] == pytest.approx(0.005, abs=5e-4)  # it did take the step
+    rms = np.sqrt(np.mean((simulated - predicted) ** 2))
+    assert rms <= 0.05 * 0.005
+
+
+def test_sine_sweep_matches_the_prediction_around_crossover():
+    op = operating_point(SIM, "home")
+    fc = analysis.loop_at(op, "ctl.pid_x.u").w_gc / (2 * math.pi)
+    points = analysis.sweep(op, "ctl.pid_x.u", [fc * k for k in (0.4, 0.6, 0.8, 1.0, 1.3, 1.8)], 0.005, periods=3)
+    assert len(points) == 6
+    for p in points:
+        assert abs(20 * math.log10(abs(p.measured) / abs(p.predicted))) <= 1.0
+        assert abs(math.degrees(np.angle(p.measured / p.predicted))) <= 5.0
+    assert min(abs(p.measured) for p in points) < 1 < max(abs(p.measured) for p in points)  # spans crossover
+
+
+def test_an_operating_point_with_the_tilt_clip_active_is_flagged():
+    op = operating_point(SIM, "sim:0.2", {"ctl.u_max": 0.04})  # 0.10 m step: u = 1.3 * 0.1 wants 0.13 rad
+    loop = analysis.loop_at(op, "ctl.pid_x.u")
+    flagged = dict(loop.saturated)
+    assert "ctl.pid_x" in flagged and "u_max" in flagged["ctl.pid_x"]
+    assert "ctl.pid_y" not in flagged
+    assert abs(loop.at(loop.w_gc if np.isfinite(loop.w_gc) else 1.0)) < 1e-6  # a clipped PID passes nothing
+
+
+def test_analyze_cli_json_and_bad_input(capsys, tmp_path):
+    assert main(["analyze", str(SIM), "--open-at", "ctl.pid_x.u", "--json", "--bode", str(tmp_path / "b.png")]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    (loop,) = doc["loops"]
+    assert loop["phase_margin_deg"] >= 45 and doc["closed_loop_stable"] and doc["saturated"] == []
+    assert (tmp_path / "b.png").stat().st_size > 10_000
+    assert main(["analyze", str(SIM), "--open-at", "ctl.pid_x.nope"]) == 2
+    assert "not a block output" in capsys.readouterr().err
+    assert main(["analyze", str(SIM), "--open-at", "ctl.pid_x.u", "--op", "later"]) == 2
+    assert "expected home or sim:T" in capsys.readouterr().err
+    assert main(["analyze", str(SIM), "--open-at", "ctl.kin.R_WP"]) == 2
+    assert "scalar" in capsys.readouterr().err
