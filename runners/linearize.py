@@ -274,8 +274,8 @@ def linearize(op: OperatingPoint, drive: list[str] = (), measure: list[str] = ()
     saturated = []
     for name, b in probe.blocks.items():
         if type(b).saturation is not Block.saturation:
-            wires = (probe.graph.sched.wires[(name, p.name)] for p in b.inputs)
-            u = [(lambda v, i: v if i is None else v[i])(probe.graph.reader(w.signal.name)(), w.index) for w in wires]
+            u = [probe.graph.read(w.signal.name) if w.index is None else probe.graph.read(w.signal.name)[w.index]
+                 for w in (probe.graph.sched.wires[(name, p.name)] for p in b.inputs)]
             why = b.saturation(*u)
             if why:
                 saturated.append((name, why))
