@@ -198,6 +198,16 @@ class Block:
 
     update = None  # a subclass with state-only outputs defines update(self, *u)
 
+    def activate(self) -> None:
+        """Before the first tick of a run: open devices and connections (e.g. DDS readers)."""
+
+    def deactivate(self) -> None:
+        """After the last tick of a run, also when it is interrupted: leave the device safe."""
+
+    def traffic(self) -> dict[str, int]:
+        """Messages this block received or sent so far, for the run report ({} if none)."""
+        return {}
+
     def saturation(self, *u) -> str | None:
         """The limit that is active after a tick on inputs u (all inputs, declared order), or None.
 

@@ -8,14 +8,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import sys
+from pathlib import Path
 
 import numpy as np
 
 from blocks.core import REGISTRY
 
-from . import draw
+from . import draw, realtime
 from .clock import SimClock, WallClock
 from .compile import load_scheduled
 from .csvio import CsvLog, read_inputs
@@ -24,6 +26,9 @@ from .loader import parse_override
 from .problems import GraphError
 from .run import run
 from .scenario import BallRun, table
+
+
+EMULATOR = Path(__file__).resolve().parents[1] / "graphs" / "robot_emulator.yaml"
 
 
 class UsageError(Exception):
@@ -86,12 +91,14 @@ def cmd_check(args) -> int:
 
 def _load_for_run(args) -> Graph:
     overrides = _overrides(args.set)
-    sched = load_scheduled(args.graph, overrides)
+    if args.rate is not None and not args.rate > 0:
+        raise UsageError(f"--rate {args.rate}: expected a positive rate in Hz")
+    sched = load_scheduled(args.graph, overrides, args.rate)
     if args.seed is not None:
         seeded = [b.name for b in sched.blocks if b.param("seed") is not None]
         if not seeded:
             raise UsageError(f"--seed: no block of {args.graph} has a seed parameter")
-        sched = load_scheduled(args.graph, {**{f"{n}.seed": args.seed for n in seeded}, **overrides})
+        sched = load_scheduled(args.graph, {**{f"{n}.seed": args.seed for n in seeded}, **overrides}, args.rate)
     return Graph(sched)
 
 
@@ -165,8 +172,15 @@ def cmd_run(args) -> int:
         raise UsageError(f"--plot: {args.graph} is not a ball-on-plate closed loop (no ball_on_plate and reference blocks)")
     clock = WallClock(graph.dt) if args.realtime else SimClock(graph.dt)
     progress = _progress_bar if sys.stderr.isatty() and not args.realtime else None
+    logging.basicConfig(format="%(asctime)s %(name)s: %(message)s", level=logging.INFO if args.realtime else logging.WARNING)
     try:
-        res = run(graph, ticks, clock, replay, observers, progress)
+        if args.realtime:
+            for warning in realtime.tune_process(args.cpu, args.priority):
+                print(f"warning: {warning}", file=sys.stderr)
+            with realtime.hot_path():
+                res = run(graph, ticks, clock, replay, observers, progress)
+        else:
+            res = run(graph, ticks, clock, replay, observers, progress)
     finally:
         if log is not None:
             log.close()
@@ -187,6 +201,12 @@ def cmd_run(args) -> int:
         print(f"timing at {t['rate_hz']:g} Hz: lateness p50 {t['lateness_p50_us']:.1f} us, "
               f"p99 {t['lateness_p99_us']:.1f} us, max {t['lateness_max_us']:.1f} us; "
               f"late ticks {t['late']}, missed {t['missed']}")
+        if "compute_p50_us" in t:
+            print(f"compute per tick: p50 {t['compute_p50_us']:.1f} us, p99 {t['compute_p99_us']:.1f} us, "
+                  f"max {t['compute_max_us']:.1f} us")
+    if res.traffic:
+        print("messages: " + "; ".join(f"{b} " + ", ".join(f"{k} {v}" for k, v in tr.items())
+                                     for b, tr in res.traffic.items()))
     if rec is not None:
         rec.finish(res.ticks)
     if rec is not None and rec.n:
@@ -325,6 +345,14 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_emulate(args) -> int:
+    """`plateflow run EMULATOR --realtime`, for as long as it is let run."""
+    ns = argparse.Namespace(graph=args.graph, set=args.set, duration=args.duration or 1e9, realtime=True, inputs=None,
+                            log=args.log, signals=None, log_rate=args.log_rate, seed=None, plot=None, rate=None,
+                            cpu=None, priority=None)
+    return cmd_run(ns)
+
+
 def cmd_draw(args) -> int:
     sched = load_scheduled(args.graph, _overrides(args.set))
     print(draw.to_mermaid(sched) if args.mermaid else draw.to_dot(sched), end="")
@@ -370,7 +398,18 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--log-rate", type=float, metavar="HZ", help="log every base-rate/HZ ticks (default: every tick)")
     p.add_argument("--seed", type=int, help="seed of every block with a `seed` parameter (camera noise, dropouts)")
     p.add_argument("--plot", metavar="FILE.png", help="plot a ball-on-plate run: path, x and y, tilts, wrist joints")
+    p.add_argument("--rate", type=float, metavar="HZ",
+                   help="run the schedule at this base rate (every block's rate scales with it)")
+    p.add_argument("--cpu", type=int, help="with --realtime: pin the process to this CPU")
+    p.add_argument("--priority", type=int, help="with --realtime: SCHED_FIFO priority (1-99), where the OS allows")
     p.set_defaults(fn=cmd_run)
+    p = sub.add_parser("emulate-robot", help="play the UR driver and the ball tracker over DDS, driven by the simulator")
+    p.add_argument("graph", nargs="?", default=str(EMULATOR), help=f"emulator graph (default {EMULATOR.name})")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter; repeatable")
+    p.add_argument("--duration", type=float, default=None, help="seconds (default: until SIGINT or SIGTERM)")
+    p.add_argument("--log", metavar="OUT.csv", help="log the emulator's outputs (true ball state, joints)")
+    p.add_argument("--log-rate", type=float, metavar="HZ")
+    p.set_defaults(fn=cmd_emulate)
     p = graph_cmd("analyze", "linearise the graph; margins and poles of the loop opened at a signal")
     p.add_argument("--open-at", required=True, metavar="BLOCK.PORT[,BLOCK.PORT]",
                    help="scalar signal(s) where the loop is opened (several: each in turn, and their coupling)")
@@ -399,7 +438,7 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
-    if getattr(args, "duration", 0) is None and not getattr(args, "inputs", None):
+    if args.cmd == "run" and args.duration is None and not args.inputs:
         args.duration = 10.0
     try:
         return args.fn(args)

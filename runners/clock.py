@@ -36,7 +36,7 @@ class SimClock:
 class WallClock:
     realtime = True
 
-    def __init__(self, period: float, spin: float = 2e-4, ring: int = 1 << 20):
+    def __init__(self, period: float, spin: float = 5e-4, ring: int = 1 << 20):
         self.period = period
         self.spin = spin
         self._lateness = np.zeros(ring)

@@ -307,10 +307,11 @@ def _order(flat, built, wires, P: Problems) -> list[Block] | None:
     return [built[n] for n in names]
 
 
-def load_scheduled(path: str | Path, overrides: dict[str, Any] | None = None) -> Scheduled:
-    """Load, flatten, check and schedule; raises GraphError with every problem found."""
+def load_scheduled(path: str | Path, overrides: dict[str, Any] | None = None, rate: float | None = None) -> Scheduled:
+    """Load, flatten, check and schedule (at base `rate` if given, see loader.flatten); raises
+    GraphError with every problem found."""
     P = Problems()
-    flat = flatten(path, overrides, P)
+    flat = flatten(path, overrides, P, rate)
     sched = schedule(flat, P) if flat is not None else None
     P.raise_if_any()
     return sched

@@ -142,6 +142,25 @@ class Graph:
             raise KeyError(f"no signal {name!r} in {self.name}")
         return self._S[sig.slot]
 
+    def activate(self) -> None:
+        """Every block's activate(), in execution order (opens devices and connections)."""
+        for b in self.sched.blocks:
+            b.activate()
+
+    def deactivate(self) -> None:
+        """Every block's deactivate(), in execution order; one failing does not stop the others."""
+        for b in self.sched.blocks:
+            try:
+                b.deactivate()
+            except Exception as e:  # a device that is gone must not keep the others from going safe
+                import logging
+
+                logging.getLogger("plateflow").error("%s: deactivate failed: %s", b.name, e)
+
+    def traffic(self) -> dict[str, dict]:
+        """Messages in and out of the blocks that talk to the outside."""
+        return {b.name: t for b in self.sched.blocks if (t := b.traffic())}
+
     def state(self) -> dict[str, dict]:
         """Snapshot of every block's declared state."""
         return {b.name: b.get_state() for b in self.sched.blocks if b.state}
@@ -151,9 +170,10 @@ class Graph:
             self.blocks[name].set_state(values)
 
 
-def load_graph(path: str | Path, overrides: dict[str, Any] | None = None) -> Graph:
-    """Load, check and compile a YAML graph. overrides: {dotted parameter name: value}.
+def load_graph(path: str | Path, overrides: dict[str, Any] | None = None, rate: float | None = None) -> Graph:
+    """Load, check and compile a YAML graph. overrides: {dotted parameter name: value}; rate: run
+    the schedule at this base rate (every block's rate scales with it).
 
     Raises runners.GraphError listing every problem (file:line: name: what is wrong).
     """
-    return Graph(load_scheduled(path, overrides))
+    return Graph(load_scheduled(path, overrides, rate))

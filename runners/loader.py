@@ -421,13 +421,19 @@ def apply_override(g: FlatGraph, name: str, value: Any, where: Where, problems: 
     problems.add(where, name, f"unknown parameter{hint}")
 
 
-def flatten(path: str | Path, overrides: dict[str, Any] | None, problems: Problems) -> FlatGraph | None:
-    """The flat graph of a file with `--set` overrides applied, or None if the file is unusable."""
+def flatten(path: str | Path, overrides: dict[str, Any] | None, problems: Problems,
+            rate: float | None = None) -> FlatGraph | None:
+    """The flat graph of a file with `--set` overrides applied, or None if the file is unusable.
+
+    `rate` runs the whole schedule at that base rate instead of the file's: every block keeps
+    its `every`, so all rates scale by the same factor (a 30 Hz controller file run at 500 Hz)."""
     p = Path(path)
     g = FlatGraph(file=str(p), name=p.stem, rate=1.0)
     io = _Loader(problems).flatten(p, "", g, None, (), Where(str(p), 0))
     if io is None:
         return None
+    if rate is not None:
+        g.rate = float(rate)
     for name, value in (overrides or {}).items():
         apply_override(g, name, value, Where("--set"), problems)
     return g

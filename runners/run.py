@@ -2,8 +2,9 @@
 
 Observers are (every, fn(k)) pairs: fn runs after base ticks k = 0, every, 2 every, ... (the CSV
 log and the scenario recorder are observers). `stop` blocks end the run after the tick where
-their condition holds; Ctrl-C ends it early. Either way the observers have seen every tick that
-ran and the log is closed (flushed).
+their condition holds; Ctrl-C (or, inside runners.realtime.hot_path, SIGTERM) ends it early.
+Blocks are activated before the first tick and deactivated after the last, however the run
+ends. On the wall clock each tick's compute time is kept (a ring) for the report.
 """
 
 from __future__ import annotations
@@ -15,9 +16,12 @@ from typing import Callable
 
 from blocks.stop import Stop
 
+import numpy as np
+
 from .clock import SimClock, WallClock
 from .csvio import Replay
 from .graph import Graph
+from .realtime import StopRequested
 
 
 @dataclass
@@ -30,6 +34,7 @@ class RunResult:
     interrupted: bool = False
     stopped_by: str | None = None  # the stop block that ended the run
     stop_message: str = ""
+    traffic: dict = field(default_factory=dict)  # block -> messages in / out / rejected
 
 
 def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | None = None,
@@ -37,10 +42,13 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
         progress: Callable[[int, int, float], None] | None = None) -> RunResult:
     """Run `ticks` base ticks. progress(k, ticks, wall s) is called about every 0.2 s of wall time."""
     setters = [(graph.input_setter(name), values) for name, values in (replay.values.items() if replay else ())]
+    realtime = clock.realtime
+    compute = np.zeros(1 << 16) if realtime else None  # s per tick, a ring
+    n_compute = 0
     stops = [b for b in graph.blocks.values() if isinstance(b, Stop)]
     phases, period, k0 = graph.phases, len(graph.phases), graph.k
     wait = clock.wait
-    realtime = clock.realtime
+    perf = time.perf_counter
     # observers and stop blocks only need looking at on multiples of their periods' gcd
     check = math.gcd(*[e for e, _ in observers], *[graph.sched.every[b.name] for b in stops]) or ticks + 1
     k = 0
@@ -48,14 +56,19 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
     stopped = None
     t_wall = time.perf_counter()
     next_progress = 0.2
+    graph.activate()
     clock.start()
     try:
         for k in range(ticks):
             if k and realtime:
                 wait()
+                t_tick = perf()
             for setter, values in setters:
                 setter(values[k])
             phases[(k0 + k) % period]()
+            if realtime:
+                compute[n_compute & 0xFFFF] = perf() - t_tick if k else 0.0
+                n_compute += 1
             if k % check == 0:
                 for every, fn in observers:
                     if k % every == 0:
@@ -71,9 +84,17 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
                     next_progress = elapsed + 0.2
         else:
             k = ticks
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, StopRequested):
         interrupted = True
+    finally:
+        graph.deactivate()
     graph.k = k0 + k
     wall = time.perf_counter() - t_wall
-    return RunResult(k, k * graph.dt, wall, dict(graph.rejected), clock.report(), interrupted,
-                     stopped.name if stopped is not None else None, stopped.message if stopped is not None else "")
+    timing = clock.report()
+    if realtime and n_compute > 1:
+        c = compute[1:min(n_compute, compute.size)]
+        timing.update(compute_p50_us=float(np.percentile(c, 50) * 1e6), compute_p99_us=float(np.percentile(c, 99) * 1e6),
+                      compute_max_us=float(c.max() * 1e6))
+    return RunResult(k, k * graph.dt, wall, dict(graph.rejected), timing, interrupted,
+                     stopped.name if stopped is not None else None, stopped.message if stopped is not None else "",
+                     graph.traffic())

@@ -1,3 +1,4 @@
+import os
 import sys
 from pathlib import Path
 
@@ -6,6 +7,11 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).parent))
+
+# DDS in tests: loopback only (no multicast, no other interface), and a domain of this run's own
+# so that concurrent runs on one machine do not hear each other. Subprocesses inherit both.
+os.environ["CYCLONEDDS_URI"] = (Path(__file__).parent / "cyclonedds-loopback.xml").as_uri()
+os.environ["ROS_DOMAIN_ID"] = str(100 + os.getpid() % 100)
 
 Q_HOME = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, 0.0])
 CONTROLLER = ROOT / "graphs" / "ball_on_plate_pid.yaml"

@@ -1,0 +1,87 @@
+"""The controller graph at 500 Hz on the wall clock, against the machine's floor.
+
+graphs/ball_on_plate_pid.yaml run at 500 Hz (runners.run.run on a WallClock inside
+runners.realtime.hot_path, as `plateflow run --realtime --rate 500` does, inputs fed every tick)
+and, in the same invocation, a loop with the same pacing and no work: the floor this machine
+gives any Python loop. They alternate in chunks (the machine is shared and noisy), 30 s each by
+default. Printed for both: missed ticks, lateness p50 / p99 / max; and the ratio of the p99s.
+Target: ratio <= 1.2 and no missed tick beyond those the floor also misses.
+Run: python bench/realtime.py [--seconds 30] [--chunk 5]
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import runners  # noqa: E402
+from runners.clock import WallClock  # noqa: E402
+from runners.csvio import Replay  # noqa: E402
+from runners.realtime import hot_path  # noqa: E402
+from runners.run import run  # noqa: E402
+
+RATE = 500.0
+
+
+def graph_chunk(seconds: float):
+    g = runners.load_graph(ROOT / "graphs" / "ball_on_plate_pid.yaml", rate=RATE)
+    n = round(seconds * RATE)
+    t = np.arange(n) / RATE
+    X = np.zeros((n, 4))
+    X[:, 0] = 0.05 * np.sin(2 * np.pi * 0.5 * t)  # a moving ball: the controller does real work
+    X[:, 2] = 0.05 * np.pi * np.cos(2 * np.pi * 0.5 * t)
+    replay = Replay(t, {"X": X}, [], 0)
+    clock = WallClock(1.0 / RATE)
+    with hot_path():
+        res = run(g, n, clock, replay)
+    return clock, res
+
+
+def floor_chunk(seconds: float):
+    n = round(seconds * RATE)
+    clock = WallClock(1.0 / RATE)
+    with hot_path():
+        clock.start()
+        for _ in range(n - 1):
+            clock.wait()
+    return clock
+
+
+def summary(lat: list, missed: int) -> tuple:
+    a = np.concatenate(lat) * 1e6
+    return missed, np.percentile(a, 50), np.percentile(a, 99), a.max()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=30.0, help="seconds of each, in all")
+    ap.add_argument("--chunk", type=float, default=5.0)
+    args = ap.parse_args()
+    lat = {"graph": [], "floor": []}
+    missed = {"graph": 0, "floor": 0}
+    compute = []
+    for _ in range(max(1, round(args.seconds / args.chunk))):
+        clock, res = graph_chunk(args.chunk)
+        lat["graph"].append(clock.lateness().copy())
+        missed["graph"] += clock.missed
+        compute.append(res.timing.get("compute_p50_us", float("nan")))
+        clock = floor_chunk(args.chunk)
+        lat["floor"].append(clock.lateness().copy())
+        missed["floor"] += clock.missed
+    print(f"{RATE:g} Hz on the wall clock, {args.seconds:g} s each, alternating {args.chunk:g} s chunks")
+    rows = {k: summary(lat[k], missed[k]) for k in lat}
+    for k, (m, p50, p99, mx) in rows.items():
+        name = "controller graph" if k == "graph" else "floor (no work)"
+        print(f"  {name:<17} missed {m:4d}   lateness p50 {p50:7.1f} us   p99 {p99:7.1f} us   max {mx:8.1f} us")
+    print(f"  compute per tick of the graph: p50 {np.nanmedian(compute):.1f} us")
+    ratio = rows["graph"][2] / rows["floor"][2] if rows["floor"][2] > 0 else float("inf")
+    print(f"  p99 lateness ratio graph / floor: {ratio:.2f} (target <= 1.2); missed beyond the floor's: "
+          f"{max(0, rows['graph'][0] - rows['floor'][0])}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,40 @@
+# The robot side for graphs/robot_ros2.yaml, over the same DDS topics: the UR driver (joint
+# targets in, /joint_states out at 500 Hz, joints in a rotated order) and the ball tracker
+# (PointStamped at 30 Hz), driven by the simulator's firmware, plate-motion, ball and camera
+# blocks. Run: plateflow emulate-robot [--log emu.csv --log-rate 100]
+name: robot_emulator
+doc: UR7e driver and ball tracker emulated over DDS by the simulator's blocks.
+rate: 1500
+
+outputs:
+  X_true: {shape: [4], unit: [m, m, m/s, m/s]}
+  q: {shape: [6], unit: rad}
+  q_target: {shape: [6], unit: rad}
+  on_plate: {unit: "1"}
+
+blocks:
+  command:   {type: ros2_joint_command_source, kind: trajectory, rate: 500}
+  firmware:  {type: arm_firmware, lookahead: 0.0333333333333, rate: 500}
+  motion:    {type: plate_motion, rate: 500}
+  ball:      {type: ball_on_plate, inertia: solid, radius: 0.02, size: 0.30, step: 0.001, rate: 500}
+  camera:    {type: camera, latency: 0.033, noise: 0.001, dropout: 0.0, seed: 0, rate: 30}
+  states:    {type: ros2_joint_states_pub, rate: 500}
+  tracker:   {type: ros2_ball_pub, rate: 30}
+
+connections:
+  - command.q_target -> firmware.q_target
+  - firmware.q -> motion.q
+  - firmware.qdot -> motion.qdot
+  - firmware.qddot -> motion.qddot
+  - motion.R_WP -> ball.R_WP
+  - motion.omega -> ball.omega
+  - motion.alpha -> ball.alpha
+  - ball.X -> camera.X
+  - firmware.q -> states.q
+  - firmware.qdot -> states.qdot
+  - camera.meas -> tracker.meas
+  - camera.seq -> tracker.seq
+  - ball.X -> X_true
+  - firmware.q -> q
+  - command.q_target -> q_target
+  - ball.on_plate -> on_plate

@@ -1,0 +1,47 @@
+# The controller file, unchanged, on the real arm: UR ROS 2 driver and ball tracker over DDS.
+#
+#   joints (/joint_states) --q--> ctl --q_target--> gate --q_cmd, send--> command (/scaled_joint_trajectory_controller/joint_trajectory)
+#          \--q--> kin --R_WP--> estimator <--meas, seq-- ball (/ball/position, PointStamped in {P})
+#   reference --r--> ctl;  estimator --X--> ctl;  joints.age, ball.age --> gate (hold on stale data)
+#
+# Run: plateflow run graphs/robot_ros2.yaml --realtime [--duration S] [--rate 500] [--cpu 1 --priority 80]
+# Against the emulator: plateflow emulate-robot (in another shell).
+# The base rate is the controller's, 30 Hz; --rate 500 runs every block at 500 Hz.
+name: robot_ros2
+doc: Ball-on-plate controller on a UR7e over ROS 2 (DDS), with the safety gate.
+rate: 30
+
+outputs:
+  q: {shape: [6], unit: rad, doc: "measured joints"}
+  q_cmd: {shape: [6], unit: rad, doc: "joint target sent"}
+  X_est: {shape: [4], unit: [m, m, m/s, m/s]}
+  mode: {unit: "1", doc: "0 waiting, 1 running, 2 holding"}
+
+blocks:
+  joints:    {type: ros2_joint_states, topic: /joint_states}
+  ball:      {type: ros2_ball, topic: /ball/position}
+  kin:       {type: kinematics, plate_offset: [0, 0, 0.05]}
+  estimator: {type: ball_estimator, latency: 0.033, noise: 0.001, q_acc: 0.0002}
+  reference: {type: reference, kind: hold}
+  ctl:       {include: ball_on_plate_pid.yaml}
+  gate:      {type: safety_gate, joint_timeout: 0.1, ball_timeout: 0.25, ramp: 1.0, hold: last}
+  command:   {type: ros2_joint_command, kind: trajectory}
+
+connections:
+  - joints.q -> ctl.q
+  - joints.q -> kin.q
+  - kin.R_WP -> estimator.R_WP
+  - ball.meas -> estimator.meas
+  - ball.seq -> estimator.seq
+  - estimator.X -> ctl.X
+  - reference.r -> ctl.r
+  - ctl.q_target -> gate.q_target
+  - joints.q -> gate.q
+  - joints.age -> gate.joint_age
+  - ball.age -> gate.ball_age
+  - gate.q_cmd -> command.q
+  - gate.send -> command.send
+  - joints.q -> q
+  - gate.q_cmd -> q_cmd
+  - estimator.X -> X_est
+  - gate.mode -> mode

@@ -1,0 +1,183 @@
+"""ROS 2 over DDS (loopback only, see conftest): wire format, the DDS blocks, the safety gate."""
+
+import time
+
+import numpy as np
+import pytest
+from conftest import Q_HOME
+
+from blocks import REGISTRY, dds
+from blocks.kinematics import UR_JOINTS
+from blocks.ros2_messages import message, rosbags_typestore
+
+
+def make(type_name, dt=0.002, **params):
+    return REGISTRY[type_name](type_name, dt, **params)
+
+
+def wait_for(cond, timeout=3.0):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if cond():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+# --- the wire ------------------------------------------------------------------------------
+def _pair(msg_name, fields):
+    """The same message built for Cyclone DDS and for rosbags, nested types by name."""
+    ts = rosbags_typestore()
+
+    def build(kind, name, values):
+        cls = message(name) if kind == "dds" else ts.types[name]
+        _, defs = ts.fielddefs[name]
+        out = {}
+        for f, (node, arg) in defs:
+            v = values[f]
+            if node.name == "NAME":
+                v = build(kind, arg, v)
+            elif node.name == "SEQUENCE" and arg[0][0].name == "NAME":
+                v = [build(kind, arg[0][1], x) for x in v]
+            elif kind == "rosbags" and node.name == "SEQUENCE" and arg[0][1][0] != "string":
+                v = np.array(v, dtype=arg[0][1][0])
+            out[f] = v
+        return cls(**out)
+
+    return build("dds", msg_name, fields), build("rosbags", msg_name, fields)
+
+
+STAMP = {"sec": 1765600000, "nanosec": 123456789}
+MESSAGES = {
+    "sensor_msgs/msg/JointState": {"header": {"stamp": STAMP, "frame_id": "base"}, "name": list(UR_JOINTS),
+                                   "position": [0.1, -1.5, 1.4, -1.6, 1.57, 0.02],
+                                   "velocity": [0.0, 0.1, -0.2, 0.3, 0.0, 1e-9], "effort": []},
+    "geometry_msgs/msg/PointStamped": {"header": {"stamp": STAMP, "frame_id": "plate"},
+                                       "point": {"x": 0.0123, "y": -0.04, "z": 0.0}},
+    "trajectory_msgs/msg/JointTrajectory": {
+        "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""}, "joint_names": list(UR_JOINTS),
+        "points": [{"positions": list(Q_HOME), "velocities": [0.0] * 6, "accelerations": [], "effort": [],
+                    "time_from_start": {"sec": 0, "nanosec": 33333333}}]},
+    "std_msgs/msg/Float64MultiArray": {"layout": {"dim": [{"label": "joints", "size": 6, "stride": 6}],
+                                                  "data_offset": 0}, "data": list(Q_HOME)},
+}
+
+
+@pytest.mark.parametrize("name", list(MESSAGES))
+def test_wire_bytes_equal_rosbags_cdr(name):
+    ours, theirs = _pair(name, MESSAGES[name])
+    wire = ours.serialize(use_version_2=False)  # what a writer with our QoS puts on the wire
+    assert wire == bytes(rosbags_typestore().serialize_cdr(theirs, name))
+    assert wire[:4] == b"\x00\x01\x00\x00"  # CDR little endian: classic CDR (XCDR1)
+    assert type(ours).__idl_typename__ == name.replace("/msg/", "::msg::dds_::").replace("/", "::") + "_"
+
+
+def test_writers_and_readers_ask_for_classic_cdr_and_the_ros_topic_names():
+    w = dds.writer("/plateflow_test/wire", "std_msgs/msg/Float64MultiArray")
+    rep = w.get_qos()[dds.Policy.DataRepresentation]
+    assert rep.use_cdrv0_representation and not rep.use_xcdrv2_representation
+    assert w.topic.name == "rt/plateflow_test/wire" and dds.dds_topic_name("/joint_states") == "rt/joint_states"
+
+
+# --- the DDS blocks, in one process over loopback -------------------------------------------
+def test_joint_states_matched_by_name_and_bad_samples_rejected():
+    pub = make("ros2_joint_states_pub", topic="/t1/joint_states", rotate=4)  # the driver's order is not fixed
+    src = make("ros2_joint_states", topic="/t1/joint_states")
+    pub.activate(), src.activate()
+    q = np.array(Q_HOME) + np.array([0.01, 0.02, 0.03, 0.04, 0.05, 0.06])
+    assert src.output()[2] == np.inf  # nothing yet: age infinite
+    assert wait_for(lambda: (pub.output(q, np.ones(6)), src.output()[2] < 1.0)[1])
+    got, qd, age = src.output()
+    np.testing.assert_array_equal(got, q)  # in UR order again, whatever order it came in
+    np.testing.assert_array_equal(qd, np.ones(6))
+    # a joint missing, then a NaN: rejected, q holds, age grows
+    w = dds.writer("/t1/joint_states", "sensor_msgs/msg/JointState", dds.STATE_QOS)
+    JS, H, T = message("sensor_msgs/msg/JointState"), message("std_msgs/msg/Header"), message("builtin_interfaces/msg/Time")
+    header = H(stamp=T(sec=0, nanosec=0), frame_id="")
+    missing = JS(header=header, name=list(UR_JOINTS[:5]), position=[0.0] * 5, velocity=[], effort=[])
+    nan = JS(header=header, name=list(UR_JOINTS), position=[float("nan")] * 6, velocity=[], effort=[])
+    assert wait_for(lambda: (w.write(missing), src.output(), src.rejected >= 1)[2])  # the new writer matches first
+    before = src.rejected
+    assert wait_for(lambda: (w.write(nan), src.output(), src.rejected > before)[2])
+    time.sleep(0.05)
+    got, _, age = src.output()
+    np.testing.assert_array_equal(got, q)
+    assert age >= 0.05
+
+
+def test_ball_source_counts_valid_points_only():
+    pub = make("ros2_ball_pub", topic="/t2/ball")
+    src = make("ros2_ball", topic="/t2/ball")
+    pub.activate(), src.activate()
+    assert wait_for(lambda: (pub.output(np.array([0.01, -0.02]), float(pub.seen + 1)), src.output()[1] > 0)[1])
+    meas, seq, age = src.output()
+    np.testing.assert_array_equal(meas, [0.01, -0.02]) and age < 1.0
+    pub.output(np.array([np.nan, 0.0]), pub.seen + 1)  # garbage from the tracker
+    assert wait_for(lambda: (src.output(), src.rejected >= 1)[1])
+    np.testing.assert_array_equal(src.output()[0], [0.01, -0.02])
+
+
+@pytest.mark.parametrize("kind", ["trajectory", "forward"])
+def test_command_sink_messages_read_back_by_the_emulator_side(kind):
+    sink = make("ros2_joint_command", dt=1 / 30, kind=kind, topic=f"/t3/{kind}", velocities=True)
+    back = make("ros2_joint_command_source", kind=kind, topic=f"/t3/{kind}")
+    sink.activate(), back.activate()
+    raw = dds.reader(f"/t3/{kind}", "trajectory_msgs/msg/JointTrajectory" if kind == "trajectory"
+                     else "std_msgs/msg/Float64MultiArray", dds.COMMAND_QOS)
+    q = np.array(Q_HOME) + 0.01
+    time.sleep(0.3)
+    sink.output(np.array(Q_HOME), 1.0)
+    sink.output(q, 1.0)
+    sink.output(q + np.nan, 1.0)  # never published
+    sink.output(q + 1.0, 0.0)  # send = 0: not published
+    assert wait_for(lambda: np.allclose(back.output(), q))
+    msgs = raw.take(10)
+    assert msgs and sink.sent == 2
+    if kind == "trajectory":
+        m = msgs[-1]
+        assert list(m.joint_names) == list(UR_JOINTS) and len(m.points) == 1
+        p = m.points[0]
+        assert (p.time_from_start.sec, p.time_from_start.nanosec) == (0, 33333333)  # one 30 Hz period
+        np.testing.assert_allclose(p.velocities, 0.01 * 30)  # (q - previous) / look-ahead
+        assert (m.header.stamp.sec, m.header.stamp.nanosec) == (0, 0)  # now, for the driver
+    else:
+        np.testing.assert_array_equal(msgs[-1].data, q)
+    sink.deactivate()  # the final hold: the last target once more
+    assert sink.sent == 3
+
+
+# --- the safety gate ---------------------------------------------------------------------------
+def test_gate_waits_holds_ramps_and_resumes():
+    dt = 0.01
+    g = make("safety_gate", dt=dt, joint_timeout=0.1, ball_timeout=0.25, ramp=0.5)
+    q_meas = np.array(Q_HOME) + 0.1
+    target = q_meas + 0.2
+    # no joint states: nothing sent
+    assert g.output(target, q_meas, np.inf, np.inf)[1:] == (0.0, 0.0)
+    # joints fresh, no ball: hold at the measured pose, sent
+    cmd, send, mode = g.output(target, q_meas, 0.0, np.inf)
+    np.testing.assert_array_equal(cmd, q_meas)
+    assert (send, mode) == (1.0, 2.0)
+    # all fresh: a ramp from the measured pose over 0.5 s
+    cmds = [g.output(target, q_meas, 0.0, 0.0)[0] for _ in range(60)]
+    np.testing.assert_allclose(cmds[24], q_meas + 0.2 * 25 * dt / 0.5, atol=1e-12)  # half way
+    np.testing.assert_allclose(cmds[-1], target)
+    # ball data goes stale: hold where it was, no new corrections
+    cmd, _, mode = g.output(target + 0.3, q_meas, 0.0, 0.3)
+    np.testing.assert_allclose(cmd, target) and mode == 2.0
+    # a NaN target: hold as well
+    assert g.output(target * np.nan, q_meas, 0.0, 0.0)[2] == 2.0
+    # fresh again: resume with a ramp from the held pose
+    cmd, _, mode = g.output(target + 0.5, q_meas, 0.0, 0.0)
+    assert mode == 1.0
+    np.testing.assert_allclose(cmd, target + 0.5 * dt / 0.5)
+
+
+def test_gate_clips_to_the_joint_limits_and_holds_level_when_asked():
+    g = make("safety_gate", dt=0.01, ramp=0.0, hold="level")
+    q = np.array(Q_HOME)
+    g.output(q, q, 0.0, 0.0)
+    cmd, _, _ = g.output(np.array([7.0, 0.0, -4.0, 0.0, 0.0, -9.0]), q, 0.0, 0.0)
+    np.testing.assert_allclose(cmd, [2 * np.pi, 0.0, -np.pi, 0.0, 0.0, -2 * np.pi])
+    cmd, _, mode = g.output(q + 0.3, q, 5.0, 0.0)  # joint states 5 s old
+    np.testing.assert_array_equal(cmd, Q_HOME) and mode == 2.0
