@@ -1,7 +1,8 @@
 # The robot side for graphs/robot_ros2.yaml, over the same DDS topics: the UR driver (joint
 # targets in, /joint_states out at 500 Hz, joints in a rotated order) and the ball tracker
 # (PointStamped at 30 Hz), driven by the simulator's firmware, plate-motion, ball and camera
-# blocks. Run: plateflow emulate-robot [--log emu.csv --log-rate 100]
+# blocks. Run: plateflow emulate-robot [--log emu.csv --log-rate 100]. The firmware's look-ahead
+# is the runner's (one controller period): --set firmware.lookahead=0.002 for a 500 Hz runner.
 name: robot_emulator
 doc: UR7e driver and ball tracker emulated over DDS by the simulator's blocks.
 rate: 1500

@@ -368,7 +368,8 @@ def cmd_blocks(args) -> int:
         print(f"{name}: {doc[0] if doc else ''}")
         for kind, ports in (("in", cls.inputs), ("out", cls.outputs)):
             for p in ports:
-                print(f"    {kind:3s} {p.name} {list(p.shape)} {p.unit}  {p.doc}")
+                shape = f"shape from {p.shape}" if isinstance(p.shape, str) else list(p.shape)
+                print(f"    {kind:3s} {p.name} {shape} {p.unit}  {p.doc}")
         for p in cls.params:
             print(f"    par {p.describe()}")
     return 0
