@@ -11,7 +11,7 @@ from scipy.optimize import brentq
 
 from runners import analysis
 from runners.cli import main
-from runners.linearize import Probe, linearize, operating_point
+from runners.linearize import Probe, block_models, interconnected, linearize, operating_point
 
 SIM = ROOT / "graphs" / "sim_closed_loop.yaml"
 
@@ -69,6 +69,14 @@ def test_closed_form_loop_equals_the_hand_derived_one(write_graph):
     assert min(abs(loop.w_pc - x) for x in pc) < 1e-6
     assert loop.gm_db == pytest.approx(-20 * math.log10(abs(L(loop.w_pc).real)), abs=1e-6)
     assert loop.delay_margin_s == pytest.approx(math.radians(loop.pm_deg) / loop.w_gc, rel=1e-9)
+    # the second route: each block's own model joined by python-control's interconnect
+    ic = control.ss(interconnected(op, open_at="pid.u"))
+    assert ic.input_labels == ["pid/u[0]"] and ic.output_labels == ["pid/u[0]"]
+    for w in (0.1, 2.0, 100.0):
+        assert -complex(np.asarray(ic(np.exp(1j * w * 0.02))).reshape(-1)[0]) == pytest.approx(L(w), rel=1e-9)
+    models = block_models(op)
+    np.testing.assert_allclose(models["lp"].A, [[math.exp(-0.02 / 0.05)]], rtol=1e-9)  # the low-pass, exactly
+    np.testing.assert_allclose(models["pid"].D, [[0.8 + 0.3 * 0.02, 0.6]], rtol=1e-9)  # kp + ki dt, kd
     # closed-loop poles: the roots of 1 + L by hand, L = N / D in z
     zz = np.poly1d([1, 0])
     T, b, kp, ki, kd, a = 0.02, -2.0, 0.8, 0.3, 0.6, 1 - math.exp(-0.02 / 0.05)
