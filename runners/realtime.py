@@ -1,6 +1,6 @@
 """What a fixed-rate run on the wall clock needs from the process: CPU affinity, real-time
 priority where the OS allows it, garbage collection kept off the hot path, and SIGINT/SIGTERM
-turned into a clean stop."""
+turned into a clean stop at the end of the tick."""
 
 from __future__ import annotations
 
@@ -10,8 +10,7 @@ import os
 import signal
 
 
-class StopRequested(Exception):
-    """Raised in the run loop by SIGINT or SIGTERM: the run ends cleanly."""
+STOP: list[str] = []  # names of the signals received inside hot_path(); the run loop polls it
 
 
 def tune_process(cpu: int | None = None, priority: int | None = None) -> list[str]:
@@ -34,9 +33,13 @@ def tune_process(cpu: int | None = None, priority: int | None = None) -> list[st
 @contextlib.contextmanager
 def hot_path():
     """Collect garbage now, freeze what survives and keep the collector off during the run;
-    SIGINT and SIGTERM raise StopRequested in the loop. Everything is restored after."""
+    SIGINT and SIGTERM only record themselves in STOP, which the run loop checks after every
+    tick (an exception raised from a handler could land inside a library call, half-way through
+    writing a message). Everything is restored after."""
     def stop(signum, frame):
-        raise StopRequested(signal.Signals(signum).name)
+        STOP.append(signal.Signals(signum).name)
+
+    STOP.clear()
 
     old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     gc.collect()

@@ -2,7 +2,7 @@
 
 Observers are (every, fn(k)) pairs: fn runs after base ticks k = 0, every, 2 every, ... (the CSV
 log and the scenario recorder are observers). `stop` blocks end the run after the tick where
-their condition holds; Ctrl-C (or, inside runners.realtime.hot_path, SIGTERM) ends it early.
+their condition holds; Ctrl-C (inside runners.realtime.hot_path, also SIGTERM) ends it early.
 Blocks are activated before the first tick and deactivated after the last, however the run
 ends. On the wall clock each tick's compute time is kept (a ring) for the report.
 """
@@ -21,7 +21,7 @@ import numpy as np
 from .clock import SimClock, WallClock
 from .csvio import Replay
 from .graph import Graph
-from .realtime import StopRequested
+from .realtime import STOP
 
 
 @dataclass
@@ -77,6 +77,10 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
                 if stopped is not None:
                     k += 1
                     break
+            if STOP:  # SIGINT or SIGTERM inside realtime.hot_path: end after this tick
+                interrupted = True
+                k += 1
+                break
             if progress is not None and (k & 1023) == 0:
                 elapsed = time.perf_counter() - t_wall
                 if elapsed >= next_progress:
@@ -84,7 +88,7 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
                     next_progress = elapsed + 0.2
         else:
             k = ticks
-    except (KeyboardInterrupt, StopRequested):
+    except KeyboardInterrupt:
         interrupted = True
     finally:
         graph.deactivate()

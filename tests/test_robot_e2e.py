@@ -12,6 +12,8 @@ import time
 import numpy as np
 from conftest import ROOT
 
+from blocks import dds
+
 from runners.cli import main
 
 ROBOT = str(ROOT / "graphs" / "robot_ros2.yaml")
@@ -22,7 +24,11 @@ def emulator(tmp_path, *args, duration=12.0):
     p = subprocess.Popen([sys.executable, "-m", "runners.cli", "emulate-robot", "--duration", str(duration),
                           "--log", str(log), "--log-rate", "100", *args],
                          cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    time.sleep(1.0)  # let it start publishing
+    states = dds.reader("/joint_states", "sensor_msgs/msg/JointState")
+    t0 = time.monotonic()
+    while not states.take(1):  # until it publishes (its start takes longer on a loaded machine)
+        assert time.monotonic() - t0 < 30 and p.poll() is None, "the emulator did not start"
+        time.sleep(0.02)
     return p, log
 
 
@@ -62,7 +68,8 @@ def test_runner_balances_the_emulated_ball_and_streams_every_tick(tmp_path, caps
     emu_rows = rows(emu_log)
     t = np.array([float(r["t"]) for r in emu_rows])
     X = np.array([vec(r, "X_true", 2) for r in emu_rows])
-    window = (t > 3.5) & (t < 6.5)  # emulator time: the runner ran from about 1 s to 7 s
+    # the emulator stops right after the runner: its last 3.5 s are the runner's, well after the ramp
+    window = (t > t[-1] - 3.5) & (t < t[-1] - 0.3)
     assert window.sum() > 200 and np.abs(X[window]).max() < 0.005
 
 
