@@ -97,22 +97,30 @@ class BallOnPlate(Block):
         p0, q0 = k * gx - rho * (ay + wx * wz), k * gy + rho * (ax - wy * wz)
         r2, r3 = -wx / rho, -wy / rho
 
-        def f(x, y, xd, yd, sg):
-            return (xd, yd, p1 * x + p2 * y - b * xd + kc * yd + p4 * sg + p0,
-                    q1 * x + q2 * y - kc * xd - b * yd + q4 * sg + q0, r2 * xd + r3 * yd)
-
         n = self._n
         h = self.dt / n
         h2, h6 = 0.5 * h, h / 6.0
         x, y, xd, yd, sg = self.s.tolist()
         half = self._half
         for _ in range(n):
-            a0, a1, a2, a3, a4 = f(x, y, xd, yd, sg)
-            b0, b1, b2, b3, b4 = f(x + h2 * a0, y + h2 * a1, xd + h2 * a2, yd + h2 * a3, sg + h2 * a4)
-            c0, c1, c2, c3, c4 = f(x + h2 * b0, y + h2 * b1, xd + h2 * b2, yd + h2 * b3, sg + h2 * b4)
-            d0, d1, d2, d3, d4 = f(x + h * c0, y + h * c1, xd + h * c2, yd + h * c3, sg + h * c4)
-            nx = x + h6 * (a0 + 2.0 * (b0 + c0) + d0)
-            ny = y + h6 * (a1 + 2.0 * (b1 + c1) + d1)
+            # classical RK4; the four stages of the affine rhs written out (no call per stage)
+            a2 = p1 * x + p2 * y - b * xd + kc * yd + p4 * sg + p0
+            a3 = q1 * x + q2 * y - kc * xd - b * yd + q4 * sg + q0
+            a4 = r2 * xd + r3 * yd
+            bx, by, bxd, byd, bsg = x + h2 * xd, y + h2 * yd, xd + h2 * a2, yd + h2 * a3, sg + h2 * a4
+            b2 = p1 * bx + p2 * by - b * bxd + kc * byd + p4 * bsg + p0
+            b3 = q1 * bx + q2 * by - kc * bxd - b * byd + q4 * bsg + q0
+            b4 = r2 * bxd + r3 * byd
+            cx, cy, cxd, cyd, csg = x + h2 * bxd, y + h2 * byd, xd + h2 * b2, yd + h2 * b3, sg + h2 * b4
+            c2 = p1 * cx + p2 * cy - b * cxd + kc * cyd + p4 * csg + p0
+            c3 = q1 * cx + q2 * cy - kc * cxd - b * cyd + q4 * csg + q0
+            c4 = r2 * cxd + r3 * cyd
+            dx, dy, dxd, dyd, dsg = x + h * cxd, y + h * cyd, xd + h * c2, yd + h * c3, sg + h * c4
+            d2 = p1 * dx + p2 * dy - b * dxd + kc * dyd + p4 * dsg + p0
+            d3 = q1 * dx + q2 * dy - kc * dxd - b * dyd + q4 * dsg + q0
+            d4 = r2 * dxd + r3 * dyd
+            nx = x + h6 * (xd + 2.0 * (bxd + cxd) + dxd)
+            ny = y + h6 * (yd + 2.0 * (byd + cyd) + dyd)
             if not (abs(nx) <= half and abs(ny) <= half):  # off the edge (or NaN): freeze here
                 self.on = 0.0
                 break

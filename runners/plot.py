@@ -43,7 +43,7 @@ def plot_run(rec: BallRun, path: str, title: str, plate_size: float | None = Non
         u = rec.u[:n]
         a.plot(t, [math.degrees(v) for v in u[:, 0]], label="u_x (about -y_P)")
         a.plot(t, [math.degrees(v) for v in u[:, 1]], label="u_y (about x_P)")
-    a.plot(t, [math.degrees(v) for v in rec.tilt[:n]], color="0.4", lw=1, label="actual plate tilt (magnitude)")
+    a.plot(t, np.degrees(rec.tilt_rad()), color="0.4", lw=1, label="actual plate tilt (magnitude)")
     a.set(xlabel="t (s)", ylabel="deg", title="tilt commands")
     a.legend(fontsize=8)
     a = ax[1, 1]

@@ -45,7 +45,7 @@ class BallRun:
         self.t = np.full(n, np.nan)
         self.X = np.full((n, 4), np.nan)
         self.r = np.full((n, 4), np.nan)
-        self.tilt = np.full(n, np.nan)  # rad, angle between z_P and z_W
+        self.tilt = np.full(n, np.nan)  # z_P . z_W = cos(tilt) as recorded; tilt_rad() the angle
         self.on = np.full(n, np.nan)
         self.u = np.full((n, 2), np.nan) if wiring else None
         self.q = np.full((n, 6), np.nan) if firmware else None
@@ -84,13 +84,17 @@ class BallRun:
         self.t[i] = k * self.graph.dt
         self.X[i] = self._X()
         self.r[i] = self._r()
-        self.tilt[i] = math.acos(max(-1.0, min(1.0, float(self._R()[2, 2]))))
+        self.tilt[i] = self._R()[2, 2]  # cos(tilt); the angle is taken once, when scoring
         self.on[i] = self._on()
         if self._u is not None:
             self.u[i] = (self._u[0](), self._u[1]())
         if self._q is not None:
             self.q[i], self.qdot[i] = self._q[0](), self._q[1]()
         self.n = i + 1
+
+    def tilt_rad(self) -> np.ndarray:
+        """The plate tilt (rad), the angle between z_P and z_W, of the recorded samples."""
+        return np.arccos(np.clip(self.tilt[: self.n], -1.0, 1.0))
 
     def finish(self, ticks_run: int) -> None:
         """Record the last tick too (a run a stop block ended falls between samples)."""
@@ -109,7 +113,7 @@ class BallRun:
             t_from = self.t_start + (self.period if self.kind in PERIODIC else 0.0)
             out.update(metrics.tracking(t, X[:, :2], r[:, :2], t_from))
             out["scored_from_s"] = t_from
-        out["max_tilt_rad"] = float(np.nanmax(self.tilt[: self.n])) if self.n else 0.0
+        out["max_tilt_rad"] = float(np.nanmax(self.tilt_rad())) if self.n else 0.0
         if self.qdot is not None and self.n:
             out["max_joint_speed_rad_s"] = float(np.abs(self.qdot[: self.n]).max())
         out["on_plate"] = bool(self.n and self.on[self.n - 1] == 1.0)
