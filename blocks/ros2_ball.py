@@ -1,5 +1,5 @@
 """The ball tracker over DDS: geometry_msgs/PointStamped positions in the plate frame, read (for
-the estimator) and, for the robot emulator, published."""
+the estimator) and, for the robot emulator, published; or a tracker's own state estimate."""
 
 import logging
 import math
@@ -97,3 +97,48 @@ class BallPublisher(Block):
 
     def traffic(self):
         return {"out": int(self.sent)}
+
+
+@register("ros2_ball_state")
+class BallStateSource(Block):
+    """A tracker that estimates the state itself: X = (x, y, xdot, ydot) in {P} (m, m/s) from
+    std_msgs/Float64MultiArray samples of four values on `topic`, wired straight to the
+    controller instead of the estimator. A sample of another length or with a non-finite
+    value is rejected. `age`: wall time since the last valid sample (inf before)."""
+
+    outputs = (Port("X", (4,), ("m", "m", "m/s", "m/s"), "ball state"), Port("age", (), "s"))
+    params = (Param("topic", "str", "/ball/state", "ROS topic (std_msgs/Float64MultiArray, 4 values)"),)
+    state = (State("t_fresh", (), "s", abstract=True), State("count", (), "1", abstract=True),
+             State("rejected", (), "1", abstract=True))
+
+    def setup(self):
+        self._reader = None
+
+    def reset(self):
+        self.X = np.zeros(4)
+        self.t_fresh = -math.inf
+        self.count = self.rejected = 0.0
+
+    def activate(self):
+        if self._reader is None:
+            self._reader = dds.reader(self.topic, "std_msgs/msg/Float64MultiArray")
+
+    def output(self):
+        try:
+            samples = self._reader.take(16) if self._reader is not None else []
+        except Exception as e:  # undeserialisable: garbage, not a crash
+            samples = []
+            self.rejected += 1
+            log.warning("%s on %s: unreadable sample (%s)", self.name, self.topic, type(e).__name__)
+        for m in samples:
+            X = np.array(m.data, float)
+            if X.shape != (4,) or not np.all(np.isfinite(X)):
+                self.rejected += 1
+                continue
+            self.X = X
+            self.count += 1
+            self.t_fresh = time.monotonic()
+        return self.X, time.monotonic() - self.t_fresh
+
+    def traffic(self):
+        return {"in": int(self.count), "rejected": int(self.rejected)}

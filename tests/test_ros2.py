@@ -117,6 +117,20 @@ def test_ball_source_counts_valid_points_only():
     np.testing.assert_array_equal(src.output()[0], [0.01, -0.02])
 
 
+def test_ball_state_source_takes_four_finite_values_only():
+    src = make("ros2_ball_state", topic="/t2/state")
+    src.activate()
+    w = dds.writer("/t2/state", "std_msgs/msg/Float64MultiArray", dds.STATE_QOS)
+    M, layout = message("std_msgs/msg/Float64MultiArray"), message("std_msgs/msg/MultiArrayLayout")(dim=[], data_offset=0)
+    good = M(layout=layout, data=[0.01, 0.02, -0.1, 0.2])
+    assert wait_for(lambda: (w.write(good), src.output()[1] < 1.0)[1])
+    np.testing.assert_array_equal(src.output()[0], [0.01, 0.02, -0.1, 0.2])
+    for bad in ([0.0, 0.0, 0.0], [0.0, float("inf"), 0.0, 0.0]):
+        n = src.rejected
+        assert wait_for(lambda: (w.write(M(layout=layout, data=bad)), src.output(), src.rejected > n)[2])
+    np.testing.assert_array_equal(src.output()[0], [0.01, 0.02, -0.1, 0.2])
+
+
 @pytest.mark.parametrize("kind", ["trajectory", "forward"])
 def test_command_sink_messages_read_back_by_the_emulator_side(kind):
     sink = make("ros2_joint_command", dt=1 / 30, kind=kind, topic=f"/t3/{kind}", velocities=True)
