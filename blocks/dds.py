@@ -15,11 +15,11 @@ import os
 from functools import cache
 
 from cyclonedds.domain import DomainParticipant
-from cyclonedds.util import duration
 from cyclonedds.pub import DataWriter
 from cyclonedds.qos import Policy, Qos
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
+from cyclonedds.util import duration
 
 from .ros2_messages import message
 

@@ -27,7 +27,6 @@ from .problems import GraphError
 from .run import run
 from .scenario import BallRun, table
 
-
 EMULATOR = Path(__file__).resolve().parents[1] / "graphs" / "robot_emulator.yaml"
 
 

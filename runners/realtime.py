@@ -9,7 +9,6 @@ import gc
 import os
 import signal
 
-
 STOP: list[str] = []  # names of the signals received inside hot_path(); the run loop polls it
 
 

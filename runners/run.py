@@ -14,9 +14,9 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
-from blocks.stop import Stop
-
 import numpy as np
+
+from blocks.stop import Stop
 
 from .clock import SimClock, WallClock
 from .csvio import Replay

@@ -13,7 +13,6 @@ import numpy as np
 from conftest import ROOT
 
 from blocks import dds
-
 from runners.cli import main
 
 ROBOT = str(ROOT / "graphs" / "robot_ros2.yaml")
