@@ -1,7 +1,7 @@
 """A linear time-invariant plant or filter given by its state-space matrices."""
 
 import numpy as np
-from scipy.signal import cont2discrete
+from scipy.linalg import expm
 
 from .core import Block, Param, Port, State, register
 
@@ -39,8 +39,11 @@ class LTI(Block):
         self.n, self.m, self.p = n, B.shape[1], C.shape[0]
         self.u_shape = [] if self.m == 1 else [self.m]
         self.y_shape = [] if self.p == 1 else [self.p]
-        if self.continuous:
-            A, B, *_ = cont2discrete((A, B, C, np.zeros((self.p, self.m))), self.dt, method="zoh")
+        if self.continuous:  # exp([[A, B], [0, 0]] dt) = [[Ad, Bd], [0, I]]
+            M = np.zeros((n + self.m, n + self.m))
+            M[:n, :n], M[:n, n:] = A, B
+            E = expm(M * self.dt)
+            A, B = E[:n, :n], E[:n, n:]
         self._Ad, self._Bd, self._C = A, B, C
 
     def reset(self):
