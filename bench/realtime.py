@@ -5,8 +5,9 @@ runners.realtime.hot_path, as `plateflow run --realtime --rate 500` does, inputs
 and, in the same invocation, a loop with the same pacing and no work: the floor this machine
 gives any Python loop. They alternate in chunks (the machine is shared and noisy), 30 s each by
 default. Printed for both: missed ticks, lateness p50 / p99 / max; and the ratio of the p99s.
-Target: ratio <= 1.2 and no missed tick beyond those the floor also misses.
-Run: python bench/realtime.py [--seconds 30] [--chunk 5]
+Target: ratio <= 1.2 and no missed tick beyond those the floor also misses. --priority N and
+--cpu K put both loops under SCHED_FIFO N on CPU K (as `plateflow run --priority --cpu` does).
+Run: python bench/realtime.py [--seconds 30] [--chunk 5] [--priority 50 --cpu 1]
 """
 
 import argparse
@@ -21,7 +22,7 @@ sys.path.insert(0, str(ROOT))
 import runners  # noqa: E402
 from runners.clock import WallClock  # noqa: E402
 from runners.csvio import Replay  # noqa: E402
-from runners.realtime import hot_path  # noqa: E402
+from runners.realtime import hot_path, tune_process  # noqa: E402
 from runners.run import run  # noqa: E402
 
 RATE = 500.0
@@ -60,7 +61,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=30.0, help="seconds of each, in all")
     ap.add_argument("--chunk", type=float, default=5.0)
+    ap.add_argument("--priority", type=int)
+    ap.add_argument("--cpu", type=int)
     args = ap.parse_args()
+    for warning in tune_process(args.cpu, args.priority):
+        print(f"warning: {warning}")
     lat = {"graph": [], "floor": []}
     missed = {"graph": 0, "floor": 0}
     compute = []
@@ -72,7 +77,9 @@ def main() -> None:
         clock = floor_chunk(args.chunk)
         lat["floor"].append(clock.lateness().copy())
         missed["floor"] += clock.missed
-    print(f"{RATE:g} Hz on the wall clock, {args.seconds:g} s each, alternating {args.chunk:g} s chunks")
+    how = f", SCHED_FIFO {args.priority}" if args.priority else ""
+    how += f", CPU {args.cpu}" if args.cpu is not None else ""
+    print(f"{RATE:g} Hz on the wall clock, {args.seconds:g} s each, alternating {args.chunk:g} s chunks{how}")
     rows = {k: summary(lat[k], missed[k]) for k in lat}
     for k, (m, p50, p99, mx) in rows.items():
         name = "controller graph" if k == "graph" else "floor (no work)"
