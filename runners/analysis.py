@@ -160,13 +160,24 @@ class SweepPoint:
     predicted: complex  # L at f, from the linearisation
 
 
+def settling_time(op: OperatingPoint, decades: float = 5.0) -> float:
+    """Time for the slowest closed-loop mode to decay by e^decades (s), from its pole."""
+    cl = closed_loop(op)
+    s = continuous_poles(cl.z, cl.H)
+    rate = -max(s.real) if s.size else math.inf
+    return decades / rate if rate > 0 else math.inf
+
+
 def sweep(op: OperatingPoint, signal: str, freqs_hz: list[float], amplitude: float,
-          periods: int = 4, settle_s: float = 3.0) -> list[SweepPoint]:
+          periods: int = 4, settle_s: float | None = None) -> list[SweepPoint]:
     """Inject amplitude sin(2 pi f t) into `signal` in the nonlinear simulation, from the
     operating point, and measure L(f) = -W / U: U, W the Fourier coefficients at f of the
     signal as injected (computed + sine) and as computed (what came back round the loop),
-    over `periods` whole periods after `settle_s` s (and at least two periods) of settling.
-    f is moved to the nearest frequency with a whole number of samples in the window."""
+    over `periods` whole periods after a settling time (default: until the slowest closed-loop
+    mode has decayed by e^5, at most 60 s; and at least two periods). f is moved to the nearest
+    frequency with a whole number of samples in the window."""
+    if settle_s is None:
+        settle_s = min(60.0, settling_time(op))
     probe = Probe(op, {signal: "add"})
     tap = probe.sig[signal]
     if tap.shape != ():

@@ -273,6 +273,9 @@ def cmd_analyze(args) -> int:
         print(f"{args.graph}: operating point {op.label} ({kind})")
         for lp in loops:
             print(f"  loop at {lp.signal} ({lp.rate_hz:g} Hz samples)")
+            if np.max(np.abs(lp.response)) < 1e-12:
+                print("    no feedback: nothing that the signal drives comes back to it (L = 0)")
+                continue
             gm = "infinite" if not np.isfinite(lp.gm_db) else f"{lp.gm_db:.2f} dB at {lp.w_pc / (2 * np.pi):.3g} Hz"
             print(f"    gain margin            {gm}")
             print(f"    phase margin           {lp.pm_deg:.1f} deg at {lp.w_gc / (2 * np.pi):.3g} Hz")
