@@ -112,7 +112,7 @@ class Probe:
             if port not in names:
                 raise ValueError(f"{name}: not a block output of {op.path}")
             shape = b.shape_of(b.outputs[names.index(port)])
-            self.sig[name] = _Tap(b, names.index(port), len(names), shape, mode)
+            self.sig[name] = _Tap(b, names.index(port), shape, mode)
         for tap in {id(t.block): t for t in self.sig.values()}.values():
             self._wrap(tap.block)
         self.graph = Graph(sched)
@@ -165,7 +165,7 @@ class Probe:
 
 
 class _Tap:
-    def __init__(self, block, index, n_out, shape, mode):
+    def __init__(self, block, index, shape, mode):
         self.block, self.index, self.shape, self.mode = block, index, shape, mode
         self.samples = None  # (n, size) drive or add values; None: nothing injected
         self.seen: list = []

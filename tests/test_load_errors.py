@@ -197,6 +197,27 @@ def test_missing_and_cyclic_include(write_graph, tmp_path):
     assert msgs == [f"{tmp_path}/b.yaml:3: include: cyclic include: {path} -> {tmp_path}/b.yaml -> {tmp_path}/a.yaml"]
 
 
+def test_include_rate_runs_the_subsystem_at_that_rate_and_every_is_refused(write_graph, tmp_path):
+    write_graph("rate: 20\ninputs: {u: {}}\noutputs: {y: {}}\nblocks:\n  lp: {type: lowpass, n: 0, tau: 0.1}\n"
+                "connections:\n  - u -> lp.u\n  - lp.y -> y\n", "sub.yaml")
+    top = "rate: 100\ninputs: {u: {}}\noutputs: {y: {}}\nblocks:\n  s: {include: sub.yaml%s}\n" \
+          "connections:\n  - u -> s.u\n  - s.y -> y\n"
+    assert runners.load_graph(write_graph(top % "")).blocks["s.lp"].dt == pytest.approx(1 / 20)
+    assert runners.load_graph(write_graph(top % ", rate: 50")).blocks["s.lp"].dt == pytest.approx(1 / 50)
+    path, msgs = problems(write_graph, top % ", rate: 30")
+    assert msgs == [f"{path}:5: s: subsystem rate 30 Hz does not divide the base rate 100 Hz "
+                    "(expected the base rate to be a whole multiple of every included rate)"]
+    path, msgs = problems(write_graph, top % ", every: 2")
+    assert msgs == [f"{path}:5: s: a subsystem takes `rate:` (Hz), not `every:`"]
+
+
+def test_base_rate_override_scales_every_block():
+    from conftest import CONTROLLER
+
+    g = runners.load_graph(CONTROLLER, rate=500)
+    assert g.rate == 500 and g.blocks["pid_x"].dt == pytest.approx(0.002) and g.blocks["lowpass"].dt == 0.002
+
+
 def test_malformed_yaml(write_graph):
     path, msgs = problems(write_graph, GOOD.replace("  - u -> lp.u", "  - u -> lp.u: [", 1))
     assert len(msgs) == 1 and msgs[0].startswith(f"{path}:12: malformed YAML: ")
