@@ -170,6 +170,9 @@ def cmd_run(args) -> int:
     elif args.plot:
         raise UsageError(f"--plot: {args.graph} is not a ball-on-plate closed loop (no ball_on_plate and reference blocks)")
     clock = WallClock(graph.dt) if args.realtime else SimClock(graph.dt)
+    if not args.realtime and any(b.type_name.startswith("ros2_") for b in graph.sched.blocks):
+        print(f"note: {args.graph} talks to ROS 2 over DDS; without --realtime it runs on the simulated clock, "
+              "as fast as it can", file=sys.stderr)
     progress = _progress_bar if sys.stderr.isatty() and not args.realtime else None
     logging.basicConfig(format="%(asctime)s %(name)s: %(message)s", level=logging.INFO if args.realtime else logging.WARNING)
     try:
