@@ -4,6 +4,8 @@ import time
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from conftest import Q_HOME
 
 from blocks import REGISTRY, dds
@@ -195,3 +197,22 @@ def test_gate_clips_to_the_joint_limits_and_holds_level_when_asked():
     np.testing.assert_allclose(cmd, [2 * np.pi, 0.0, -np.pi, 0.0, 0.0, -2 * np.pi])
     cmd, _, mode = g.output(q + 0.3, q, 5.0, 0.0)  # joint states 5 s old
     np.testing.assert_array_equal(cmd, Q_HOME) and mode == 2.0
+
+
+finite_or_not = st.one_of(st.floats(-20.0, 20.0), st.sampled_from([float("nan"), float("inf"), -float("inf"), 1e300]))
+ages = st.one_of(st.floats(0.0, 1.0), st.sampled_from([float("nan"), float("inf"), 0.0]))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.lists(finite_or_not, min_size=6, max_size=6),
+                          st.lists(st.floats(-6.0, 6.0), min_size=6, max_size=6), ages, ages),
+                min_size=1, max_size=40))
+def test_gate_never_lets_a_non_finite_or_out_of_limits_target_through(ticks):
+    g = make("safety_gate", dt=0.01, ramp=0.05)
+    limit = np.array([2 * np.pi, 2 * np.pi, np.pi, 2 * np.pi, 2 * np.pi, 2 * np.pi])
+    for target, q, joint_age, ball_age in ticks:
+        cmd, send, mode = g.output(np.array(target), np.array(q), joint_age, ball_age)
+        if send:
+            assert np.all(np.isfinite(cmd)) and np.all(np.abs(cmd) <= limit + 1e-12)
+        fresh = joint_age <= 0.1 and ball_age <= 0.25 and np.all(np.isfinite(target))
+        assert (mode == 1.0) == (fresh and mode != 0.0)  # running only on fresh, finite data
