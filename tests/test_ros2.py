@@ -4,9 +4,9 @@ import time
 
 import numpy as np
 import pytest
+from conftest import Q_HOME
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from conftest import Q_HOME
 
 from blocks import REGISTRY, dds
 from blocks.kinematics import UR_JOINTS
