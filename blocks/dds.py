@@ -11,6 +11,7 @@ accept; a newer target replaces an older one); sensor readers are best effort, k
 
 from __future__ import annotations
 
+import logging
 import os
 from functools import cache
 
@@ -50,3 +51,17 @@ def reader(ros_topic: str, msg: str, qos: Qos = SENSOR_QOS) -> DataReader:
 
 def writer(ros_topic: str, msg: str, qos: Qos = COMMAND_QOS) -> DataWriter:
     return DataWriter(participant(), topic(ros_topic, msg), qos=qos)
+
+
+def take(block, reader: DataReader | None, n: int = 16) -> list:
+    """The samples waiting on a source block's reader (none before activate()). A sample that
+    does not deserialise is garbage on the topic: counted in block.rejected and logged, not raised."""
+    if reader is None:
+        return []
+    try:
+        return reader.take(n)
+    except Exception as e:
+        block.rejected += 1
+        logging.getLogger("plateflow.ros2").warning("%s: unreadable sample on %s (%s)", block.name,
+                                                    reader.topic.name, type(e).__name__)
+        return []

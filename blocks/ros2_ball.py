@@ -1,7 +1,6 @@
 """The ball tracker over DDS: geometry_msgs/PointStamped positions in the plate frame, read (for
 the estimator) and, for the robot emulator, published; or a tracker's own state estimate."""
 
-import logging
 import math
 import time
 
@@ -12,7 +11,6 @@ from .core import Block, Param, Port, State, register
 from .ros2_messages import message
 
 MSG = "geometry_msgs/msg/PointStamped"
-log = logging.getLogger("plateflow.ros2")
 
 
 @register("ros2_ball")
@@ -44,13 +42,7 @@ class BallSource(Block):
             self._reader = dds.reader(self.topic, MSG)
 
     def output(self):
-        try:
-            samples = self._reader.take(16) if self._reader is not None else []
-        except Exception as e:  # undeserialisable: garbage, not a crash
-            samples = []
-            self.rejected += 1
-            log.warning("%s on %s: unreadable sample (%s)", self.name, self.topic, type(e).__name__)
-        for m in samples:
+        for m in dds.take(self, self._reader):
             x, y = m.point.x, m.point.y
             if not (math.isfinite(x) and math.isfinite(y)):
                 self.rejected += 1
@@ -124,13 +116,7 @@ class BallStateSource(Block):
             self._reader = dds.reader(self.topic, "std_msgs/msg/Float64MultiArray")
 
     def output(self):
-        try:
-            samples = self._reader.take(16) if self._reader is not None else []
-        except Exception as e:  # undeserialisable: garbage, not a crash
-            samples = []
-            self.rejected += 1
-            log.warning("%s on %s: unreadable sample (%s)", self.name, self.topic, type(e).__name__)
-        for m in samples:
+        for m in dds.take(self, self._reader):
             X = np.array(m.data, float)
             if X.shape != (4,) or not np.all(np.isfinite(X)):
                 self.rejected += 1

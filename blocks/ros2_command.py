@@ -129,12 +129,7 @@ class CommandSource(Block):
         return q if q is not None and q.shape == (6,) and np.all(np.isfinite(q)) else None
 
     def output(self):
-        try:
-            samples = self._reader.take(16) if self._reader is not None else []
-        except Exception:
-            samples = []
-            self.rejected += 1
-        for m in samples:
+        for m in dds.take(self, self._reader):
             q = self._target(m)
             if q is None:
                 self.rejected += 1

@@ -71,12 +71,7 @@ class JointStateSource(Block):
         return q, qd
 
     def output(self):
-        try:
-            samples = self._reader.take(16) if self._reader is not None else []
-        except Exception as e:  # a sample that does not deserialize is garbage, not a crash
-            samples, self.rejected = [], self.rejected + 1
-            self._report(f"unreadable sample ({type(e).__name__})")
-        for m in samples:
+        for m in dds.take(self, self._reader):
             got = self._parse(m)
             if isinstance(got, str):
                 self.rejected += 1
