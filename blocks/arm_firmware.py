@@ -12,7 +12,9 @@ class ArmFirmware(Block):
 
     A target that differs from the last one starts a new segment, as a new JointTrajectory
     message replaces the running one: the set-point moves linearly from where it is to the
-    target over `lookahead` s, then holds. A joint servo tracks the set-point,
+    target over `lookahead` s, then holds (`lookahead: 0`: over the time since the previous new
+    target, what a client streaming with time_from_start = its period asks for). A joint servo
+    tracks the set-point,
 
         qdd = clip(wn^2 (q_sp - q) + 2 wn (qd_sp - qd), +-a_max),  qd = clip(qd + qdd dt, +-v_max)
 
@@ -32,14 +34,16 @@ class ArmFirmware(Block):
         Port("qddot", (6,), "rad/s^2", "actual joint acceleration"),
     )
     params = (
-        Param("lookahead", "float", 1.0 / 30.0, "time_from_start of each streamed target (s)", lo=0.0, open_lo=True),
+        Param("lookahead", "float", 1.0 / 30.0, "time_from_start of each streamed target (s); 0: the streaming period",
+              lo=0.0),
         Param("bandwidth", "float", 60.0, "joint servo bandwidth wn (rad/s)", lo=0.0, open_lo=True),
         Param("v_max", "float", np.pi, "joint speed limit (rad/s)", lo=0.0, open_lo=True),
         Param("a_max", "float", 40.0, "joint acceleration limit (rad/s^2)", lo=0.0, open_lo=True),
         Param("q0", "vector", list(Q_HOME), "initial joints (rad)", size=6),
     )
     state = (State("q", (6,), "rad"), State("qd", (6,), "rad/s"), State("qdd", (6,), "rad/s^2"),
-             State("start", (6,), "rad"), State("goal", (6,), "rad"), State("t_seg", (), "s", abstract=True))
+             State("start", (6,), "rad"), State("goal", (6,), "rad"), State("t_seg", (), "s", abstract=True),
+             State("la", (), "s", abstract=True))
     feedthrough = {"q": (), "qdot": (), "qddot": ()}
 
     def reset(self):
@@ -48,14 +52,15 @@ class ArmFirmware(Block):
         self.qdd = np.zeros(6)
         self.start = self.q.copy()
         self.goal = self.q.copy()
-        self.t_seg = self.lookahead
+        self.la = self.lookahead or 1.0 / 30.0  # auto: until two targets have been seen
+        self.t_seg = self.la
         self._seen = None
 
     def output(self):
         return self.q, self.qd, self.qdd
 
     def update(self, q_target):
-        f = min(1.0, self.t_seg / self.lookahead)  # progress on the running segment
+        f = min(1.0, self.t_seg / self.la)  # progress on the running segment
         if q_target is not self._seen:  # a new sample (the controller streams a new array per tick)
             self._seen = q_target
             new = (q_target != self.goal).any() and np.isfinite(q_target).all()
@@ -64,11 +69,13 @@ class ArmFirmware(Block):
         if new:
             self.start = self.start + f * (self.goal - self.start)  # the set-point, where it is now
             self.goal = np.array(q_target, float)
+            if not self.lookahead:  # auto: the period the targets arrive at (from 1 tick to 1 s)
+                self.la = min(1.0, max(self.dt, self.t_seg))
             self.t_seg = f = 0.0
         self.t_seg += self.dt
-        f = min(1.0, self.t_seg / self.lookahead)
+        f = min(1.0, self.t_seg / self.la)
         w2, w1, dt, a, v = self.bandwidth**2, 2.0 * self.bandwidth, self.dt, self.a_max, self.v_max
-        ramp = 1.0 / self.lookahead if f < 1.0 else 0.0
+        ramp = 1.0 / self.la if f < 1.0 else 0.0
         q, qd, qdd = [], [], []
         # six joints in Python floats: cheaper than a dozen numpy calls on 6-vectors
         for qj, vj, s0, s1 in zip(self.q.tolist(), self.qd.tolist(), self.start.tolist(), self.goal.tolist()):

@@ -1,8 +1,8 @@
 # The robot side for graphs/robot_ros2.yaml, over the same DDS topics: the UR driver (joint
 # targets in, /joint_states out at 500 Hz, joints in a rotated order) and the ball tracker
 # (PointStamped at 30 Hz), driven by the simulator's firmware, plate-motion, ball and camera
-# blocks. Run: plateflow emulate-robot [--log emu.csv --log-rate 100]. The firmware's look-ahead
-# is the runner's (one controller period): --set firmware.lookahead=0.002 for a 500 Hz runner.
+# blocks. Run: plateflow emulate-robot [--log emu.csv --log-rate 100]. The firmware interpolates
+# each target over the period the targets arrive at (lookahead: 0), at 30 Hz or 500 Hz alike.
 name: robot_emulator
 doc: UR7e driver and ball tracker emulated over DDS by the simulator's blocks.
 rate: 1500
@@ -15,7 +15,7 @@ outputs:
 
 blocks:
   command:   {type: ros2_joint_command_source, kind: trajectory, rate: 500}
-  firmware:  {type: arm_firmware, lookahead: 0.0333333333333, rate: 500}
+  firmware:  {type: arm_firmware, lookahead: 0, rate: 500}
   motion:    {type: plate_motion, rate: 500}
   ball:      {type: ball_on_plate, inertia: solid, radius: 0.02, size: 0.30, step: 0.001, rate: 500}
   camera:    {type: camera, latency: 0.033, noise: 0.001, dropout: 0.0, seed: 0, rate: 30}

@@ -38,6 +38,22 @@ def test_firmware_interpolates_over_the_lookahead():
     np.testing.assert_allclose(fw.output()[0], target, atol=1e-6)
 
 
+def test_firmware_lookahead_zero_follows_the_streaming_period():
+    fw = make("arm_firmware", 1e-4, lookahead=0.0, bandwidth=2000.0, a_max=1e6, v_max=100.0)
+    targets = [np.array(Q_HOME) + 0.001 * k for k in range(1, 6)]
+    for target in targets[:4]:  # a new target every 10 ms
+        for _ in range(100):
+            fw.update(target)
+    for _ in range(50):  # half way through the next 10 ms segment
+        fw.update(targets[4])
+    assert fw.la == pytest.approx(0.01)
+    np.testing.assert_allclose(fw.output()[0], targets[3] + 0.0005, atol=2e-5)
+    np.testing.assert_allclose(fw.output()[1], 0.001 / 0.01, rtol=1e-2)  # speed feed-forward: no lag
+    for _ in range(50):
+        fw.update(targets[4])
+    np.testing.assert_allclose(fw.output()[0], targets[4], atol=2e-5)
+
+
 def test_plate_motion_rates_match_finite_differences():
     pm = make("plate_motion", 0.002)
     q0, v, a = np.array(Q_HOME) + 0.1, np.array([0.1, -0.2, 0.3, 0.5, -0.4, 0.6]), np.array([1.0, 0.5, -0.3, 2.0, 1.0, -1.5])
