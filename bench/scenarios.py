@@ -13,10 +13,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import runners  # noqa: E402
-from runners.clock import SimClock  # noqa: E402
-from runners.run import run  # noqa: E402
-from runners.scenario import BallRun  # noqa: E402
+from runners.scenario import simulate  # noqa: E402
 
 LOOPS = (("30 Hz controller, 30 Hz camera", "graphs/sim_closed_loop.yaml"),
          ("100 Hz controller, 60 Hz camera", "graphs/sim_closed_loop_100hz.yaml"))
@@ -24,12 +21,7 @@ CIRCLE = {"reference.kind": "circle", "reference.amplitude": 0.08, "reference.pe
 
 
 def scores(path: str, seconds: float, overrides: dict) -> dict:
-    g = runners.load_graph(ROOT / path, overrides)
-    ticks = round(seconds * g.rate)
-    rec = BallRun.find(g, ticks)
-    res = run(g, ticks, SimClock(g.dt), observers=[rec.observer()])
-    rec.finish(res.ticks)
-    return rec.scores()
+    return simulate(ROOT / path, seconds, overrides)[1].scores()
 
 
 def main() -> None:

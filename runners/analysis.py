@@ -83,7 +83,8 @@ def loop_at(op: OperatingPoint, signal: str) -> LoopReport:
     report = LoopReport(signal, op.label, rate, L, omega, resp, math.inf, math.nan, math.inf, math.nan, math.nan,
                         math.nan, math.nan, lin.saturated, lin)
     # python-control picks the crossovers on the grid; each is then solved on the model itself
-    _, _, _, wpc, wgc, _ = control.stability_margins(control.frd(resp, omega), returnall=False)
+    grid = L if isinstance(L, control.FrequencyResponseData) else control.frd(resp, omega)
+    _, _, _, wpc, wgc, _ = control.stability_margins(grid)
     if np.isfinite(wgc):
         wgc = _refine(lambda w: abs(report.at(w)) - 1.0, omega, wgc)
         report.w_gc, report.pm_deg = wgc, 180.0 + math.degrees(np.angle(report.at(wgc)))

@@ -9,6 +9,7 @@ PID or a filter. A value of the wrong shape raises ValueError (a programming err
 
 from __future__ import annotations
 
+import logging
 import math
 from pathlib import Path
 from typing import Any
@@ -153,8 +154,6 @@ class Graph:
             try:
                 b.deactivate()
             except Exception as e:  # a device that is gone must not keep the others from going safe
-                import logging
-
                 logging.getLogger("plateflow").error("%s: deactivate failed: %s", b.name, e)
 
     def traffic(self) -> dict[str, dict]:

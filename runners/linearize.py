@@ -157,6 +157,15 @@ class Probe:
                 at += v.size
         return layout, (np.concatenate(values) if values else np.zeros(0))
 
+    def inputs_now(self, name: str) -> list:
+        """The values block `name`'s inputs hold now (its last tick's), in declared order."""
+        read, wires = self.graph.read, self.graph.sched.wires
+        out = []
+        for p in self.blocks[name].inputs:
+            w = wires[(name, p.name)]
+            out.append(read(w.signal.name) if w.index is None else read(w.signal.name)[w.index])
+        return out
+
     def run(self, ticks: int) -> None:
         phases, period, k0 = self.graph.phases, self.period, self.graph.k
         for k in range(ticks):
@@ -279,9 +288,7 @@ def linearize(op: OperatingPoint, drive: list[str] = (), measure: list[str] = ()
     saturated = []
     for name, b in probe.blocks.items():
         if type(b).saturation is not Block.saturation:
-            u = [probe.graph.read(w.signal.name) if w.index is None else probe.graph.read(w.signal.name)[w.index]
-                 for w in (probe.graph.sched.wires[(name, p.name)] for p in b.inputs)]
-            why = b.saturation(*u)
+            why = b.saturation(*probe.inputs_now(name))
             if why:
                 saturated.append((name, why))
     probe.run(P - 1)
@@ -333,16 +340,13 @@ def block_models(op: OperatingPoint) -> dict[str, control.StateSpace]:
     probe = Probe(op, {})
     if len(set(probe.every.values())) > 1:
         raise ValueError("the blocks run at several rates: use linearize() (the lifted periodic model)")
-    wires = {name: [probe.graph.sched.wires[(name, p.name)] for p in b.inputs] for name, b in probe.blocks.items()}
     probe.restore()
     probe.run(1)  # the operating-point tick: every block's inputs are in the signal slots
     models = {}
     for name, b in probe.blocks.items():
         if not b.inputs or not b.outputs:
             continue
-        u0 = [np.atleast_1d(np.asarray(probe.graph.read(w.signal.name) if w.index is None
-                                       else probe.graph.read(w.signal.name)[w.index], float)).ravel()
-              for w in wires[name]]
+        u0 = [np.atleast_1d(np.asarray(u, float)).ravel() for u in probe.inputs_now(name)]
         models[name] = _block_model(b, op.state.get(name, {}), u0)
     return models
 

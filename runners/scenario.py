@@ -22,7 +22,9 @@ import math
 import numpy as np
 
 from . import metrics
-from .graph import Graph
+from .clock import SimClock
+from .graph import Graph, load_graph
+from .run import run
 
 PERIODIC = ("circle", "figure8", "square")
 RECORD_HZ = 100.0
@@ -143,3 +145,16 @@ def table(scores: dict) -> str:
     rows.append(("ball on the plate", "yes" if scores["on_plate"] else "NO: it left the plate"))
     w = max(len(a) for a, _ in rows)
     return "\n".join(f"  {a:<{w}}  {b}" for a, b in rows)
+
+
+def simulate(path, seconds: float, overrides: dict | None = None):
+    """Run a ball-on-plate closed loop for `seconds` on the simulated clock, recorded:
+    (graph, BallRun, RunResult). rec.scores() gives the figures."""
+    g = load_graph(path, overrides)
+    ticks = round(seconds * g.rate)
+    rec = BallRun.find(g, ticks)
+    if rec is None:
+        raise ValueError(f"{path}: not a ball-on-plate closed loop (no ball_on_plate and reference blocks)")
+    res = run(g, ticks, SimClock(g.dt), observers=[rec.observer()])
+    rec.finish(res.ticks)
+    return g, rec, res

@@ -11,21 +11,10 @@ import runners
 from blocks import REGISTRY
 from runners import metrics
 from runners.cli import main
-from runners.clock import SimClock
-from runners.run import run
-from runners.scenario import BallRun
+from runners.scenario import simulate
 
 SIM = ROOT / "graphs" / "sim_closed_loop.yaml"
 SIM_100 = ROOT / "graphs" / "sim_closed_loop_100hz.yaml"
-
-
-def simulate(path, seconds, overrides=None):
-    g = runners.load_graph(path, overrides)
-    ticks = round(seconds * g.rate)
-    rec = BallRun.find(g, ticks)
-    res = run(g, ticks, SimClock(g.dt), observers=[rec.observer()])
-    rec.finish(res.ticks)
-    return g, rec, res
 
 
 # --- metrics against closed forms -------------------------------------------------------------
