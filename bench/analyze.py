@@ -13,10 +13,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-from runners import analysis  # noqa: E402
-from runners.linearize import operating_point  # noqa: E402
+from plateflow.runners.analysis import loop as analysis  # noqa: E402
+from plateflow.runners.analysis.linearize import operating_point  # noqa: E402
 
 GRAPH = ROOT / "graphs" / "sim_closed_loop.yaml"
 

@@ -1,7 +1,7 @@
 """The controller graph at 500 Hz on the wall clock, against the machine's floor.
 
-graphs/ball_on_plate_pid.yaml run at 500 Hz (runners.run.run on a WallClock inside
-runners.realtime.hot_path, as `plateflow run --realtime --rate 500` does, inputs fed every tick)
+graphs/ball_on_plate_pid.yaml run at 500 Hz (plateflow.runners.run.run on a WallClock inside
+plateflow.runners.realtime.hot_path, as `plateflow run --realtime --rate 500` does, inputs fed every tick)
 and, in the same invocation, a loop with the same pacing and no work: the floor this machine
 gives any Python loop. They alternate in chunks (the machine is shared and noisy), 30 s each by
 default. Printed for both: missed ticks, lateness p50 / p99 / max; and the ratio of the p99s.
@@ -17,19 +17,18 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-import runners  # noqa: E402
-from runners.clock import WallClock  # noqa: E402
-from runners.csvio import Replay  # noqa: E402
-from runners.realtime import hot_path, tune_process  # noqa: E402
-from runners.run import run  # noqa: E402
+import plateflow  # noqa: E402
+from plateflow.runners.clock import WallClock  # noqa: E402
+from plateflow.runners.csvio import Replay  # noqa: E402
+from plateflow.runners.realtime import hot_path, tune_process  # noqa: E402
+from plateflow.runners.run import run  # noqa: E402
 
 RATE = 500.0
 
 
 def graph_chunk(seconds: float):
-    g = runners.load_graph(ROOT / "graphs" / "ball_on_plate_pid.yaml", rate=RATE)
+    g = plateflow.load_graph(ROOT / "graphs" / "ball_on_plate_pid.yaml", rate=RATE)
     n = round(seconds * RATE)
     t = np.arange(n) / RATE
     X = np.zeros((n, 4))

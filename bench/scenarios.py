@@ -1,6 +1,6 @@
 """The closed-loop figures of the README: every shipped scenario on both loops, over camera seeds.
 
-Prints median / worst over the seeds of the scenario metrics (runners/scenario.py), as a
+Prints median / worst over the seeds of the scenario metrics (plateflow.runners.ballplate.scenario), as a
 Markdown table. About 15 s. Run: python bench/scenarios.py [--seeds 5]
 """
 
@@ -11,9 +11,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-from runners.scenario import simulate  # noqa: E402
+from plateflow.runners.ballplate.scenario import simulate  # noqa: E402
 
 LOOPS = (("30 Hz controller, 30 Hz camera", "graphs/sim_closed_loop.yaml"),
          ("100 Hz controller, 60 Hz camera", "graphs/sim_closed_loop_100hz.yaml"))

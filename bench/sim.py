@@ -1,6 +1,6 @@
 """Simulated seconds per wall second of the closed loops, as `plateflow run` runs them.
 
-Each graph runs --duration simulated seconds through runners.run.run with the scenario recorder
+Each graph runs --duration simulated seconds through plateflow.runners.run.run with the scenario recorder
 attached (what the CLI does without --log), --repeats times, alternating the graphs so that both
 see the same machine load; the median and the best run are printed. Target: >= 100x real time.
 Run: python bench/sim.py [--duration 10] [--repeats 5]
@@ -14,18 +14,17 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-import runners  # noqa: E402
-from runners.clock import SimClock  # noqa: E402
-from runners.run import run  # noqa: E402
-from runners.scenario import BallRun  # noqa: E402
+import plateflow  # noqa: E402
+from plateflow.runners.clock import SimClock  # noqa: E402
+from plateflow.runners.run import run  # noqa: E402
+from plateflow.runners.ballplate.scenario import BallRun  # noqa: E402
 
 GRAPHS = ("graphs/sim_closed_loop.yaml", "graphs/sim_closed_loop_100hz.yaml")
 
 
 def once(path: str, seconds: float) -> float:
-    g = runners.load_graph(ROOT / path)
+    g = plateflow.load_graph(ROOT / path)
     ticks = round(seconds * g.rate)
     rec = BallRun.find(g, ticks)
     gc.collect()

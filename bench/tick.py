@@ -2,7 +2,7 @@
 
 Three ways of computing the same tick are timed interleaved, tick by tick, on the same inputs
 (this machine is shared and noisy; the ratios are the figures):
-  graph       runners.load_graph(...).step({"X", "r", "q"})
+  graph       plateflow.load_graph(...).step({"X", "r", "q"})
   hand-fused  tests/handfused.py: the plain transcription of SPEC.md (numpy + pinocchio + lstsq)
   blocks      the graph's own block objects called one after the other by hand: step() minus
               this is the framework's overhead (input checks, schedule, slots, output dict).
@@ -22,7 +22,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from handfused import HandFused  # noqa: E402
 
-import runners  # noqa: E402
+import plateflow  # noqa: E402
 
 
 def blocks_by_hand(b, X, r, q):
@@ -40,7 +40,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ticks", type=int, default=20000)
     args = ap.parse_args(argv)
-    graph = runners.load_graph(ROOT / "graphs/ball_on_plate_pid.yaml")
+    graph = plateflow.load_graph(ROOT / "graphs/ball_on_plate_pid.yaml")
     p = graph.params
     hand = HandFused(graph.dt, p["kp"], p["ki"], p["kd"], p["i_max"], p["u_max"], p["clip.limit"], p["lowpass.tau"])
     rng = np.random.default_rng(0)
@@ -50,7 +50,7 @@ def main(argv=None):
     qs = q0 + rng.normal(0, 0.05, (n, 6))
     r = np.zeros(4)
     t_graph, t_hand, t_blocks = np.empty(n), np.empty(n), np.empty(n)
-    twin = runners.load_graph(ROOT / "graphs/ball_on_plate_pid.yaml").blocks  # separate state
+    twin = plateflow.load_graph(ROOT / "graphs/ball_on_plate_pid.yaml").blocks  # separate state
     clock = time.perf_counter_ns
     gc.disable()
     for i in range(n):

@@ -21,22 +21,45 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
 
-REGISTRY: dict[str, type[Block]] = {}
+REGISTRY: dict[str, type[Block]] = {}  # YAML type name -> class, for every type imported so far
+ORIGIN: dict[str, str] = {}  # YAML type name -> where it came from ("plateflow", "module x", ...)
+TYPE_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_origins: list[str] = []  # pushed by plateflow.registry while it imports a module of a known origin
+
+
+class RegistrationError(ValueError):
+    """A block type that cannot be registered: a bad name, or a name another module already took."""
 
 
 def register(type_name: str):
-    """Class decorator: make a block available in YAML as `type: <type_name>`."""
+    """Class decorator: make a block available in YAML as `type: <type_name>`.
+
+    A type name is taken once: a second class under the same name, from any module, is a
+    RegistrationError that names both origins (importing the same module again is not)."""
 
     def deco(cls):
-        if type_name in REGISTRY:
-            raise ValueError(f"block type {type_name!r} registered twice")
+        from . import BUILTIN  # the built-in types' table, known before their modules are imported
+
+        if not TYPE_NAME.match(type_name):
+            raise RegistrationError(f"block type name {type_name!r} is not an identifier")
+        origin = _origins[-1] if _origins else f"module {cls.__module__}"
+        builtin = BUILTIN.get(type_name)
+        if builtin is not None and cls.__module__ != f"{__package__}.{builtin}":
+            raise RegistrationError(f"block type {type_name!r} registered twice: by plateflow "
+                                    f"({__package__}.{builtin}) and by {origin}")
+        old = REGISTRY.get(type_name)
+        if old is not None and (old.__module__, old.__qualname__) != (cls.__module__, cls.__qualname__):
+            raise RegistrationError(f"block type {type_name!r} registered twice: by {ORIGIN[type_name]} "
+                                    f"and by {origin}")
         cls.type_name = type_name
         REGISTRY[type_name] = cls
+        ORIGIN[type_name] = "plateflow" if builtin is not None else origin
         return cls
 
     return deco

@@ -1,14 +1,10 @@
-"""plateflow runners: load, check and compile YAML graphs; run them on a clock; linearise them.
+"""plateflow.runners: the tools around the framework.
 
-    graph = runners.load_graph("graphs/ball_on_plate_pid.yaml", {"kp": 0.6})
-    out = graph.step({"X": X, "r": r, "q": q})["q_target"]
+    cli          the `plateflow` command
+    run, clock   the fixed-rate loop on the simulated or the wall clock; realtime: process tuning
+    csvio, draw  replay files and logs; DOT and Mermaid drawings
+    analysis/    linearisation of a graph (linearize) and the loop's margins, poles and sweeps (loop)
+    ballplate/   the ball-on-plate application: a closed-loop run's recorder, metrics and plots
 
-    from runners.linearize import operating_point      # the analysis side loads python-control
-    from runners import analysis
-    loop = analysis.loop_at(operating_point("graphs/sim_closed_loop.yaml", "home"), "ctl.pid_x.u")
+Nothing here is imported by `import plateflow`; the analysis loads python-control when used.
 """
-
-from .graph import Graph, load_graph
-from .problems import GraphError
-
-__all__ = ["Graph", "GraphError", "load_graph"]

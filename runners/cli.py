@@ -7,34 +7,24 @@ Exit status: 0 done, 1 the run was ended by a `stop` block (the ball left the pl
 from __future__ import annotations
 
 import argparse
-import json
-import logging
 import os
 import sys
-from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
+from .. import __version__
+from ..loader import shipped
+from ..problems import GraphError
 
-from blocks.core import REGISTRY
-
-from . import draw, realtime
-from .clock import SimClock, WallClock
-from .compile import load_scheduled
-from .csvio import CsvLog, read_inputs
-from .graph import Graph
-from .loader import parse_override
-from .problems import GraphError
-from .run import run
-from .scenario import BallRun, table
-
-EMULATOR = Path(__file__).resolve().parents[1] / "graphs" / "robot_emulator.yaml"
-
+if TYPE_CHECKING:
+    from ..graph import Graph
 
 class UsageError(Exception):
     """Bad input from the user: printed as one line, exit status 2."""
 
 
 def _overrides(sets: list[str]) -> dict:
+    from ..loader import parse_override
+
     out = {}
     for text in sets or ():
         try:
@@ -46,6 +36,8 @@ def _overrides(sets: list[str]) -> dict:
 
 
 def _jsonable(v):
+    import numpy as np
+
     if isinstance(v, np.ndarray):
         return v.tolist()
     return v
@@ -71,6 +63,10 @@ def _resolved(sched) -> dict:
 
 
 def cmd_check(args) -> int:
+    import json
+
+    from ..compile import load_scheduled
+
     sched = load_scheduled(args.graph, _overrides(args.set))
     if args.json:
         print(json.dumps(_resolved(sched), indent=2))
@@ -88,7 +84,10 @@ def cmd_check(args) -> int:
     return 0
 
 
-def _load_for_run(args) -> Graph:
+def _load_for_run(args):
+    from ..compile import load_scheduled
+    from ..graph import Graph
+
     overrides = _overrides(args.set)
     if args.rate is not None and not args.rate > 0:
         raise UsageError(f"--rate {args.rate}: expected a positive rate in Hz")
@@ -136,6 +135,16 @@ def _progress_bar(k: int, ticks: int, wall: float) -> None:
 
 
 def cmd_run(args) -> int:
+    import logging
+
+    import numpy as np
+
+    from . import realtime
+    from .ballplate.scenario import BallRun, table
+    from .clock import SimClock, WallClock
+    from .csvio import CsvLog, read_inputs
+    from .run import run
+
     graph = _load_for_run(args)
     replay = None
     if args.inputs:
@@ -214,7 +223,7 @@ def cmd_run(args) -> int:
     if rec is not None and rec.n:
         print(table(rec.scores()))
         if args.plot:
-            from .plot import plot_run  # matplotlib only when a plot is asked for
+            from .ballplate.plot import plot_run  # matplotlib only when a plot is asked for
 
             size = graph.params.get(f"{rec.ball}.size")
             plot_run(rec, args.plot, f"{graph.name}: {rec.kind} ({args.graph})", size)
@@ -225,7 +234,7 @@ def cmd_run(args) -> int:
 
 
 def _op(args):
-    from .linearize import operating_point
+    from .analysis.linearize import operating_point
 
     try:
         return operating_point(args.graph, args.op, _overrides(args.set))
@@ -233,7 +242,9 @@ def _op(args):
         raise UsageError(str(e)) from None
 
 
-def _pole_rows(s: np.ndarray, n: int = 6) -> list[dict]:
+def _pole_rows(s, n: int = 6) -> list[dict]:
+    import numpy as np
+
     rows = []
     for p in s:
         if p.imag < -1e-9 or len(rows) == n:
@@ -245,7 +256,11 @@ def _pole_rows(s: np.ndarray, n: int = 6) -> list[dict]:
 
 
 def cmd_analyze(args) -> int:
-    from . import analysis
+    import json
+
+    import numpy as np
+
+    from .analysis import loop as analysis
 
     op = _op(args)
     signals = [x.strip() for x in args.open_at.split(",") if x.strip()]
@@ -297,7 +312,7 @@ def cmd_analyze(args) -> int:
         print("  limits active at the operating point: "
               + ("; ".join(f"{b}: {why}" for b, why in saturated) or "none"))
     if args.bode or args.nyquist:
-        from .plot import plot_bode, plot_nyquist
+        from .analysis.plots import plot_bode, plot_nyquist
 
         lp = loops[0]
         title = f"{args.graph}: loop at {lp.signal}, operating point {op.label}"
@@ -311,7 +326,11 @@ def cmd_analyze(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from . import analysis
+    import json
+
+    import numpy as np
+
+    from .analysis import loop as analysis
 
     op = _op(args)
     try:
@@ -343,7 +362,7 @@ def cmd_sweep(args) -> int:
             print(f"  {r['f_hz']:9.4f}   {r['measured_db']:8.2f} {r['measured_deg']:8.1f}"
                   f"          {r['predicted_db']:8.2f} {r['predicted_deg']:8.1f}   {r['error_db']:+.2f} dB {r['error_deg']:+.1f} deg")
     if args.bode:
-        from .plot import plot_bode
+        from .analysis.plots import plot_bode
 
         plot_bode(loop, args.bode, f"{args.graph}: loop at {args.inject}, operating point {op.label}", points)
         print(f"bode: {args.bode}", file=sys.stderr if args.json else sys.stdout)
@@ -359,93 +378,209 @@ def cmd_emulate(args) -> int:
 
 
 def cmd_draw(args) -> int:
+    from ..compile import load_scheduled
+    from . import draw
+
     sched = load_scheduled(args.graph, _overrides(args.set))
     print(draw.to_mermaid(sched) if args.mermaid else draw.to_dot(sched), end="")
     return 0
 
 
+def _units_text(unit) -> str:
+    if isinstance(unit, (list, tuple)):
+        return "[" + ", ".join(unit) + "]" if len(set(unit)) > 1 else unit[0]
+    return "generic (the unit of what feeds it)" if unit == "*" else unit
+
+
+def _shape_text(cls, shape) -> str:
+    if isinstance(shape, str):
+        return f"shape from parameter {shape}"
+    if shape == ():
+        return "scalar"
+    return "[" + ", ".join(str(n) for n in shape) + "]"
+
+
+def _first_paragraph(doc: str | None) -> str:
+    lines = []
+    for line in (doc or "").strip().splitlines():
+        if not line.strip():
+            break
+        lines.append(line.strip())
+    return " ".join(lines)
+
+
 def cmd_blocks(args) -> int:
-    for name in sorted(REGISTRY):
-        cls = REGISTRY[name]
+    from .. import registry
+
+    types, problems = registry.all_types()
+    if args.type and args.type not in types:
+        known = ", ".join(types)
+        raise UsageError(f"blocks {args.type}: no such block type (known: {known})")
+    for name in sorted(types):
         if args.type and name != args.type:
             continue
-        doc = (cls.__doc__ or "").strip().splitlines()
-        print(f"{name}: {doc[0] if doc else ''}")
+        cls = types[name]
+        print(f"{name}  [{registry.origin(name)}]")
+        print(f"    {_first_paragraph(cls.__doc__)}")
         for kind, ports in (("in", cls.inputs), ("out", cls.outputs)):
             for p in ports:
-                shape = f"shape from {p.shape}" if isinstance(p.shape, str) else list(p.shape)
-                print(f"    {kind:3s} {p.name} {shape} {p.unit}  {p.doc}")
+                unit = p.unit
+                if isinstance(unit, str) and unit.startswith("$"):
+                    unit = f"unit from parameter {unit[1:]}"
+                else:
+                    unit = _units_text(unit)
+                print(f"    {kind:3s} {p.name}: {_shape_text(cls, p.shape)}, {unit}" + (f". {p.doc}" if p.doc else ""))
         for p in cls.params:
             print(f"    par {p.describe()}")
+    for line in problems:
+        print(f"plateflow: {line}", file=sys.stderr)
+    return 2 if problems else 0
+
+
+def cmd_schema(args) -> int:
+    import json
+
+    from ..schema import graph_schema
+
+    text = json.dumps(graph_schema(), indent=1)
+    if args.output:
+        try:
+            with open(args.output, "w") as f:
+                f.write(text + "\n")
+        except OSError as e:
+            raise UsageError(f"--output {args.output}: {e.strerror}") from None
+    else:
+        print(text)
     return 0
 
 
-def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="plateflow", description="Block-diagram dataflow for real-time robot control.")
-    sub = ap.add_subparsers(dest="cmd", required=True)
+COMMANDS = (
+    ("check", "validate a graph file and print its execution order"),
+    ("run", "run a graph on the simulated clock or in real time (sim, replay or robot)"),
+    ("analyze", "linearise a graph: margins, poles, Bode and Nyquist of the loop opened at a signal"),
+    ("sweep", "measure the loop's frequency response with sines injected in the simulation"),
+    ("emulate-robot", "play the UR driver and the ball tracker over DDS, driven by the simulator"),
+    ("draw", "print the block diagram as Graphviz DOT or Mermaid"),
+    ("blocks", "list the block types with their ports, parameters and origin"),
+    ("schema", "print the JSON Schema of graph files (for an editor's YAML language server)"),
+)
+EXAMPLES = """examples:
+  plateflow run graphs/sim_closed_loop.yaml --plot step.png       the closed loop, simulated
+  plateflow check graphs/ball_on_plate_pid.yaml                   is the graph well formed?
+  plateflow analyze graphs/sim_closed_loop.yaml --open-at ctl.pid_x.u
+  python -m pytest -q                                             the tests (from a clone)
+"""
 
-    def graph_cmd(name, help_):
-        p = sub.add_parser(name, help=help_)
-        p.add_argument("graph", help="YAML graph file")
+
+def _overview() -> str:
+    width = max(len(c) for c, _ in COMMANDS)
+    rows = "\n".join(f"  {c:<{width}}  {d}" for c, d in COMMANDS)
+    return (f"usage: plateflow COMMAND [options]   (plateflow COMMAND --help for its options)\n\n"
+            f"Block-diagram dataflow for real-time robot control.\n\ncommands:\n{rows}\n\n{EXAMPLES}")
+
+
+def parser() -> argparse.ArgumentParser:
+    fmt = argparse.RawDescriptionHelpFormatter
+    ap = argparse.ArgumentParser(prog="plateflow", description="Block-diagram dataflow for real-time robot control.",
+                                 epilog=EXAMPLES, formatter_class=fmt)
+    ap.add_argument("--version", action="version", version=f"plateflow {__version__}")
+    sub = ap.add_subparsers(dest="cmd", metavar="COMMAND")
+    helps = dict(COMMANDS)
+
+    def command(name, examples):
+        return sub.add_parser(name, help=helps[name], description=helps[name], formatter_class=fmt,
+                              epilog="examples:\n" + "\n".join(f"  {e}" for e in examples))
+
+    def graph_cmd(name, examples):
+        p = command(name, examples)
+        p.add_argument("graph", help="YAML graph file (graphs/NAME.yaml also finds a shipped graph from any folder)")
         p.add_argument("--set", action="append", metavar="NAME=VALUE",
                        help="override a parameter (pid_x.kp=1.5, or a shared one: kp=1.5); repeatable")
         return p
 
-    p = graph_cmd("check", "validate a graph and print its execution order")
-    p.add_argument("--json", action="store_true", help="print the resolved graph as JSON")
+    p = graph_cmd("check", ["plateflow check graphs/ball_on_plate_pid.yaml",
+                            "plateflow check graphs/sim_closed_loop.yaml --set ctl.kp=1.0 --json"])
+    p.add_argument("--json", action="store_true", help="print the resolved graph (blocks, parameters, wires) as JSON")
     p.set_defaults(fn=cmd_check)
-    p = graph_cmd("run", "run a graph on the simulated or the wall clock")
-    p.add_argument("--duration", type=float, default=None, help="seconds (default 10, or the replay file's length)")
-    p.add_argument("--realtime", action="store_true", help="wall clock at the base rate (default: simulated)")
-    p.add_argument("--inputs", metavar="IN.csv", help="replay: one row per tick into the graph inputs")
-    p.add_argument("--log", metavar="OUT.csv", help="write t and the logged signals, one row per tick")
+
+    p = graph_cmd("run", ["plateflow run graphs/sim_closed_loop.yaml --plot step.png",
+                          "plateflow run graphs/sim_closed_loop.yaml --set ref.kind=circle --duration 20",
+                          "plateflow run graphs/ball_on_plate_pid.yaml --inputs graphs/examples/step_replay.csv --log out.csv",
+                          "plateflow run graphs/robot_ros2.yaml --realtime --priority 50 --cpu 1"])
+    p.add_argument("--duration", type=float, default=None,
+                   help="seconds to run (default 10 s simulated, or the replay file's length)")
+    p.add_argument("--realtime", action="store_true", help="tick on the wall clock at the base rate (default: simulated, as fast as it goes)")
+    p.add_argument("--inputs", metavar="IN.csv", help="replay a CSV file: one row per tick into the graph inputs")
+    p.add_argument("--log", metavar="OUT.csv", help="write t and the logged signals, one row per logged tick")
     p.add_argument("--signals", metavar="A,B",
                    help="signals to log by dotted name, or COLUMN=signal (default: the graph outputs)")
-    p.add_argument("--log-rate", type=float, metavar="HZ", help="log every base-rate/HZ ticks (default: every tick)")
+    p.add_argument("--log-rate", type=float, metavar="HZ", help="log at this rate, a divisor of the base rate (default: every tick)")
     p.add_argument("--seed", type=int, help="seed of every block with a `seed` parameter (camera noise, dropouts)")
     p.add_argument("--plot", metavar="FILE.png", help="plot a ball-on-plate run: path, x and y, tilts, wrist joints")
     p.add_argument("--rate", type=float, metavar="HZ",
                    help="run the schedule at this base rate (every block's rate scales with it)")
-    p.add_argument("--cpu", type=int, help="with --realtime: pin the process to this CPU")
-    p.add_argument("--priority", type=int, help="with --realtime: SCHED_FIFO priority (1-99), where the OS allows")
+    p.add_argument("--cpu", type=int, help="with --realtime: pin the process to this CPU (Linux)")
+    p.add_argument("--priority", type=int, help="with --realtime: SCHED_FIFO priority 1-99, where the OS allows (Linux)")
     p.set_defaults(fn=cmd_run)
-    p = sub.add_parser("emulate-robot", help="play the UR driver and the ball tracker over DDS, driven by the simulator")
-    p.add_argument("graph", nargs="?", default=str(EMULATOR), help=f"emulator graph (default {EMULATOR.name})")
+
+    emulator = "graphs/robot_emulator.yaml"
+    p = command("emulate-robot", ["plateflow emulate-robot", "plateflow emulate-robot --set ball.x0=0.05 --log emu.csv"])
+    p.add_argument("graph", nargs="?", default=emulator, help=f"emulator graph (default {emulator})")
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter; repeatable")
     p.add_argument("--duration", type=float, default=None, help="seconds (default: until SIGINT or SIGTERM)")
     p.add_argument("--log", metavar="OUT.csv", help="log the emulator's outputs (true ball state, joints)")
-    p.add_argument("--log-rate", type=float, metavar="HZ")
+    p.add_argument("--log-rate", type=float, metavar="HZ", help="log at this rate, a divisor of the base rate")
     p.set_defaults(fn=cmd_emulate)
-    p = graph_cmd("analyze", "linearise the graph; margins and poles of the loop opened at a signal")
+
+    p = graph_cmd("analyze", ["plateflow analyze graphs/sim_closed_loop.yaml --open-at ctl.pid_x.u --bode bode.png",
+                              "plateflow analyze graphs/sim_closed_loop.yaml --open-at ctl.pid_x.u,ctl.pid_y.u --op sim:5 --json"])
     p.add_argument("--open-at", required=True, metavar="BLOCK.PORT[,BLOCK.PORT]",
                    help="scalar signal(s) where the loop is opened (several: each in turn, and their coupling)")
-    p.add_argument("--op", default="home", help="operating point: home, or sim:T (the state after T s)")
-    p.add_argument("--bode", metavar="FILE.png")
-    p.add_argument("--nyquist", metavar="FILE.png")
+    p.add_argument("--op", default="home", help="operating point: home, or sim:T (the state after T s of simulation)")
+    p.add_argument("--bode", metavar="FILE.png", help="write the Bode plot of the loop, margins marked")
+    p.add_argument("--nyquist", metavar="FILE.png", help="write the Nyquist plot of the loop, with 1/Ms around -1")
     p.add_argument("--json", action="store_true", help="print the numbers as JSON")
     p.set_defaults(fn=cmd_analyze)
-    p = graph_cmd("sweep", "inject sines at a signal in the simulation and measure the loop's frequency response")
+
+    p = graph_cmd("sweep", ["plateflow sweep graphs/sim_closed_loop.yaml --inject ctl.pid_x.u --freqs 0.3,0.5,1,2 --bode sweep.png"])
     p.add_argument("--inject", required=True, metavar="BLOCK.PORT", help="scalar signal the sine is added to")
     p.add_argument("--freqs", required=True, metavar="F1,F2,...", help="frequencies (Hz)")
     p.add_argument("--amplitude", type=float, default=0.005, help="sine amplitude, in the signal's unit (default 0.005)")
     p.add_argument("--periods", type=int, default=4, help="periods measured at each frequency (default 4)")
     p.add_argument("--op", default="home", help="operating point the sweep starts from: home, or sim:T")
     p.add_argument("--bode", metavar="FILE.png", help="predicted Bode plot with the measured points")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print the points as JSON")
     p.set_defaults(fn=cmd_sweep)
-    p = graph_cmd("draw", "print the diagram as Graphviz DOT (or --mermaid)")
-    p.add_argument("--mermaid", action="store_true")
+
+    p = graph_cmd("draw", ["plateflow draw graphs/ball_on_plate_pid.yaml | dot -Tpng -o controller.png",
+                           "plateflow draw graphs/sim_closed_loop.yaml --mermaid"])
+    p.add_argument("--mermaid", action="store_true", help="print Mermaid (for Markdown) instead of DOT")
     p.set_defaults(fn=cmd_draw)
-    p = sub.add_parser("blocks", help="list the block types with their ports and parameters")
-    p.add_argument("type", nargs="?")
+
+    p = command("blocks", ["plateflow blocks", "plateflow blocks pid"])
+    p.add_argument("type", nargs="?", help="one block type (default: all)")
     p.set_defaults(fn=cmd_blocks)
+
+    p = command("schema", ["plateflow schema > graph.schema.json",
+                           "# first line of a graph file: # yaml-language-server: $schema=graph.schema.json"])
+    p.add_argument("--output", "-o", metavar="FILE.json", help="write to a file instead of standard output")
+    p.set_defaults(fn=cmd_schema)
     return ap
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv:
+        print(_overview(), end="")
+        return 2
     args = parser().parse_args(argv)
+    if args.cmd is None:
+        print(_overview(), end="")
+        return 2
     if args.cmd == "run" and args.duration is None and not args.inputs:
         args.duration = 10.0
+    if getattr(args, "graph", None):
+        args.graph = str(shipped(args.graph))
     try:
         return args.fn(args)
     except GraphError as e:

@@ -16,11 +16,11 @@ from typing import Callable
 
 import numpy as np
 
-from blocks.stop import Stop
+from ..blocks.control.stop import Stop
 
 from .clock import SimClock, WallClock
 from .csvio import Replay
-from .graph import Graph
+from ..graph import Graph
 from .realtime import STOP
 
 

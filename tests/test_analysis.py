@@ -9,9 +9,9 @@ import pytest
 from conftest import ROOT
 from scipy.optimize import brentq
 
-from runners import analysis
-from runners.cli import main
-from runners.linearize import Probe, block_models, interconnected, linearize, operating_point
+from plateflow.runners.analysis import loop as analysis
+from plateflow.runners.cli import main
+from plateflow.runners.analysis.linearize import Probe, block_models, interconnected, linearize, operating_point
 
 SIM = ROOT / "graphs" / "sim_closed_loop.yaml"
 

@@ -5,14 +5,14 @@ import pinocchio as pin
 import pytest
 from scipy.integrate import solve_ivp
 
-from blocks import REGISTRY
+from plateflow.registry import block_class
 
 G = 9.81
 
 
 def plant(dt=1e-3, **params):
     params.setdefault("size", 10.0)  # physics tests: no edge
-    return REGISTRY["ball_on_plate"]("ball", dt, **params)
+    return block_class("ball_on_plate")("ball", dt, **params)
 
 
 def run(p, seconds, motion):

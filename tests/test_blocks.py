@@ -7,11 +7,11 @@ import pinocchio as pin
 import pytest
 from conftest import Q_HOME
 
-from blocks import REGISTRY
+from plateflow.registry import block_class
 
 
 def make(type_name, dt=0.1, **params):
-    return REGISTRY[type_name]("b", dt, **params)
+    return block_class(type_name)("b", dt, **params)
 
 
 def test_tracking_error_is_state_minus_reference():
@@ -138,6 +138,6 @@ def test_state_snapshot_restores():
     (-1.0, ">= 0"), ("fast", "a number"), (math.inf, "finite"), (True, "a number"),
 ])
 def test_param_validation(value, message):
-    p = REGISTRY["pid"].param("kp")
+    p = block_class("pid").param("kp")
     with pytest.raises(ValueError, match=message):
         p.validate(value, {})

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from conftest import ROOT
 
-import runners
-from blocks import REGISTRY
-from runners import metrics
-from runners.cli import main
-from runners.scenario import simulate
+import plateflow
+from plateflow.registry import block_class
+from plateflow.runners.ballplate import metrics
+from plateflow.runners.cli import main
+from plateflow.runners.ballplate.scenario import simulate
 
 SIM = ROOT / "graphs" / "sim_closed_loop.yaml"
 SIM_100 = ROOT / "graphs" / "sim_closed_loop_100hz.yaml"
@@ -82,10 +82,10 @@ def test_other_shipped_scenarios_keep_the_ball_on_the_plate(kind):
 
 
 def test_100_hz_variant_runs_the_controller_file_at_100_hz():
-    g = runners.load_graph(SIM_100)
+    g = plateflow.load_graph(SIM_100)
     assert g.blocks["ctl.pid_x"].dt == pytest.approx(0.01)
     assert g.blocks["ctl.lowpass"].dt == pytest.approx(0.01) and g.blocks["camera"].dt == pytest.approx(1 / 60)
-    assert runners.load_graph(SIM).blocks["ctl.pid_x"].dt == pytest.approx(1 / 30)
+    assert plateflow.load_graph(SIM).blocks["ctl.pid_x"].dt == pytest.approx(1 / 30)
 
 
 # --- leaving the plate, seeds, logs, plots ---------------------------------------------------
@@ -104,7 +104,7 @@ def test_a_ball_thrown_off_the_plate_stops_the_run_reports_it_and_keeps_the_log(
 
 
 def test_stop_block_conditions():
-    zero, nonzero = REGISTRY["stop"]("a", 0.1), REGISTRY["stop"]("b", 0.1, when="nonzero")
+    zero, nonzero = block_class("stop")("a", 0.1), block_class("stop")("b", 0.1, when="nonzero")
     zero.output(1.0), nonzero.output(0.0)
     assert zero.stopped == 0.0 and nonzero.stopped == 0.0
     zero.output(0.0), nonzero.output(float("nan"))
@@ -129,7 +129,7 @@ def test_seed_on_a_graph_without_noise_is_a_usage_error(capsys):
 
 
 def test_subsystem_ports_read_the_signal_that_feeds_them():
-    g = runners.load_graph(SIM)
+    g = plateflow.load_graph(SIM)
     for _ in range(200):
         g.tick()
     np.testing.assert_array_equal(g.reader("ctl.X")(), g.read("estimator.X"))

@@ -5,7 +5,7 @@ import pytest
 from conftest import CONTROLLER, Q_HOME
 from handfused import HandFused
 
-import runners
+import plateflow
 
 
 def hand_for(graph):
@@ -16,7 +16,7 @@ def hand_for(graph):
 
 def test_graph_equals_hand_fused_over_random_ticks():
     # gains and limits chosen so that the integrator clamp, the tilt clip and the joint clip all act
-    g = runners.load_graph(CONTROLLER, {"kp": 3.0, "ki": 2.0, "i_max": 0.02, "u_max": 0.1, "clip.limit": 0.03})
+    g = plateflow.load_graph(CONTROLLER, {"kp": 3.0, "ki": 2.0, "i_max": 0.02, "u_max": 0.1, "clip.limit": 0.03})
     hand = hand_for(g)
     rng = np.random.default_rng(7)
     worst, clamped, clipped_u, clipped_dq = 0.0, 0, 0, 0
@@ -36,13 +36,13 @@ def test_graph_equals_hand_fused_over_random_ticks():
 
 
 def test_no_hidden_delay_first_tick_reacts():
-    g = runners.load_graph(CONTROLLER)
+    g = plateflow.load_graph(CONTROLLER)
     out = g.step({"X": np.array([0.1, 0, 0, 0]), "q": Q_HOME})["q_target"]
     assert np.abs(out - Q_HOME).max() > 1e-4  # a tilt is commanded on the very tick the error appears
 
 
 def test_reset_restores_initial_behaviour():
-    g = runners.load_graph(CONTROLLER)
+    g = plateflow.load_graph(CONTROLLER)
     inputs = {"X": np.array([0.05, -0.02, 0.1, 0.0]), "q": Q_HOME}
     first = g.step(inputs)["q_target"].copy()
     for _ in range(10):
@@ -52,7 +52,7 @@ def test_reset_restores_initial_behaviour():
 
 
 def test_missing_input_holds_last_value():
-    g = runners.load_graph(CONTROLLER)
+    g = plateflow.load_graph(CONTROLLER)
     h = hand_for(g)
     X = np.array([0.05, 0.01, 0.0, 0.0])
     q = Q_HOME + 0.01
@@ -64,7 +64,7 @@ def test_missing_input_holds_last_value():
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf])
 def test_non_finite_input_is_rejected_and_held(bad):
-    g = runners.load_graph(CONTROLLER)
+    g = plateflow.load_graph(CONTROLLER)
     h = hand_for(g)
     X = np.array([0.05, 0.01, 0.0, 0.0])
     g.step({"X": X, "q": Q_HOME})
@@ -76,7 +76,7 @@ def test_non_finite_input_is_rejected_and_held(bad):
 
 
 def test_wrong_shape_input_raises_value_error():
-    g = runners.load_graph(CONTROLLER)
+    g = plateflow.load_graph(CONTROLLER)
     with pytest.raises(ValueError, match=r"input X: shape \[3\], expected \[4\]"):
         g.step({"X": [0.0, 0.0, 0.0]})
     with pytest.raises(KeyError, match="not an input"):
@@ -84,7 +84,7 @@ def test_wrong_shape_input_raises_value_error():
 
 
 def test_resolved_parameters_and_overrides():
-    g = runners.load_graph(CONTROLLER, {"kp": 2.5, "pid_y.kd": 0.9})
+    g = plateflow.load_graph(CONTROLLER, {"kp": 2.5, "pid_y.kd": 0.9})
     assert g.params["kp"] == 2.5 and g.params["pid_x.kp"] == 2.5 and g.params["pid_y.kp"] == 2.5
     assert g.params["pid_y.kd"] == 0.9 and g.params["pid_x.kd"] == g.params["kd"]
     assert g.blocks["pid_y"].kd == 0.9

@@ -4,9 +4,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from blocks import REGISTRY
-from blocks.kinematics import Q_HOME, UR7E_URDF
-from blocks.models import urdf_from_dh
+from plateflow.registry import block_class
+from plateflow.blocks.control.kinematics import Q_HOME, UR7E_URDF
+from plateflow.blocks.models import urdf_from_dh
 
 # SPEC.md's standard DH table, written out again here
 D = [0.1625, 0, 0, 0.1333, 0.0997, 0.0996]
@@ -37,7 +37,7 @@ def test_urdf_flange_matches_dh_table(seed):
 
 
 def test_home_plate_is_level_ball_side_up():
-    kin = REGISTRY["kinematics"]("kin", 0.01)
+    kin = block_class("kinematics")("kin", 0.01)
     R, _ = kin.output(np.array(Q_HOME))
     np.testing.assert_allclose(R, np.eye(3), atol=1e-12)  # so R_ref's default I is R_WP(q_home)
     T = dh_flange(Q_HOME)
@@ -45,7 +45,7 @@ def test_home_plate_is_level_ball_side_up():
 
 
 def test_plate_offset_moves_along_flange_normal():
-    kin = REGISTRY["kinematics"]("kin", 0.01, plate_offset=np.array([0.0, 0.0, 0.12]))
+    kin = block_class("kinematics")("kin", 0.01, plate_offset=np.array([0.0, 0.0, 0.12]))
     kin.output(np.array(Q_HOME))
     p = kin.data.oMf[kin._fid].translation
     np.testing.assert_allclose(p, dh_flange(Q_HOME)[:3, 3] + [0, 0, 0.12], atol=1e-12)
@@ -65,15 +65,15 @@ def rot_fd_jacobian(kin, q, h=1e-6):
 
 @pytest.mark.parametrize("seed", range(4))
 def test_rotational_jacobian_matches_finite_differences(seed):
-    kin = REGISTRY["kinematics"]("kin", 0.01)
+    kin = block_class("kinematics")("kin", 0.01)
     q = np.array(Q_HOME) + np.random.default_rng(seed).normal(0, 0.3, 6)
     _, J = kin.output(q)
     np.testing.assert_allclose(J, rot_fd_jacobian(kin, q), atol=1e-8)
 
 
 def test_ik_step_makes_the_requested_rotation():
-    kin = REGISTRY["kinematics"]("kin", 0.01)
-    ik = REGISTRY["wrist_ik"]("ik", 0.01)
+    kin = block_class("kinematics")("kin", 0.01)
+    ik = block_class("wrist_ik")("ik", 0.01)
     q = np.array(Q_HOME) + np.array([0, 0, 0, 0.1, -0.2, 0.3])
     R0, J = kin.output(q)
     d = np.array([1e-4, -2e-4, 0.5e-4])
@@ -84,8 +84,8 @@ def test_ik_step_makes_the_requested_rotation():
 
 
 def test_ik_with_a_free_shoulder_is_minimum_norm():
-    kin = REGISTRY["kinematics"]("kin", 0.01)
-    ik = REGISTRY["wrist_ik"]("ik", 0.01, locked=[1, 2])
+    kin = block_class("kinematics")("kin", 0.01)
+    ik = block_class("wrist_ik")("ik", 0.01, locked=[1, 2])
     q = np.array(Q_HOME) + 0.1
     _, J = kin.output(q)
     d = np.array([0.01, 0.02, -0.01])
@@ -96,9 +96,9 @@ def test_ik_with_a_free_shoulder_is_minimum_norm():
 
 
 def test_singular_wrist_gives_a_finite_clipped_step():
-    kin = REGISTRY["kinematics"]("kin", 0.01)
-    ik = REGISTRY["wrist_ik"]("ik", 0.01)
-    clip = REGISTRY["clip"]("clip", 0.01, n=6, limit=0.05)
+    kin = block_class("kinematics")("kin", 0.01)
+    ik = block_class("wrist_ik")("ik", 0.01)
+    clip = block_class("clip")("clip", 0.01, n=6, limit=0.05)
     q = np.array(Q_HOME)
     q[4] = 0.0  # wrist_2 = 0: wrist_1 and wrist_3 axes line up
     _, J = kin.output(q)
@@ -114,7 +114,7 @@ def test_singular_wrist_gives_a_finite_clipped_step():
 
 
 def test_ik_non_finite_residual_gives_zero_step():
-    kin = REGISTRY["kinematics"]("kin", 0.01)
+    kin = block_class("kinematics")("kin", 0.01)
     _, J = kin.output(np.array(Q_HOME))
-    dq = REGISTRY["wrist_ik"]("ik", 0.01).output(np.array([np.nan, 0, 0]), J)
+    dq = block_class("wrist_ik")("ik", 0.01).output(np.array([np.nan, 0, 0]), J)
     assert np.all(dq == 0)

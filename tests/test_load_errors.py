@@ -5,8 +5,8 @@ import sys
 
 import pytest
 
-import runners
-from runners import GraphError
+import plateflow
+from plateflow import GraphError
 
 GOOD = """\
 name: small
@@ -28,12 +28,12 @@ connections:
 def problems(write_graph, text, overrides=None, name="g.yaml"):
     path = write_graph(text, name)
     with pytest.raises(GraphError) as e:
-        runners.load_graph(path, overrides)
+        plateflow.load_graph(path, overrides)
     return path, [str(p) for p in e.value.problems]
 
 
 def test_good_graph_loads(write_graph):
-    g = runners.load_graph(write_graph(GOOD))
+    g = plateflow.load_graph(write_graph(GOOD))
     assert g.order == ["lp", "clip"]
 
 
@@ -150,7 +150,7 @@ connections:
   - k.y -> z.u
   - k.y -> y
 """
-    g = runners.load_graph(write_graph(text))
+    g = plateflow.load_graph(write_graph(text))
     assert g.order == ["z", "cmp", "k"]  # the state-only output first
     ys = [g.step({"u": 1.0})["y"] for _ in range(4)]
     # y[n] = 0.5 (1 - y[n-1]), y[-1] = 0: 0.5, 0.25, 0.375, 0.3125
@@ -172,7 +172,7 @@ connections:
   - cmp.y -> k.u
   - k.y -> y
 """, "inner.yaml")
-    g = runners.load_graph(write_graph("""\
+    g = plateflow.load_graph(write_graph("""\
 rate: 100
 inputs: {u: {unit: m}}
 outputs: {y: {unit: m}}
@@ -202,8 +202,8 @@ def test_include_rate_runs_the_subsystem_at_that_rate_and_every_is_refused(write
                 "connections:\n  - u -> lp.u\n  - lp.y -> y\n", "sub.yaml")
     top = "rate: 100\ninputs: {u: {}}\noutputs: {y: {}}\nblocks:\n  s: {include: sub.yaml%s}\n" \
           "connections:\n  - u -> s.u\n  - s.y -> y\n"
-    assert runners.load_graph(write_graph(top % "")).blocks["s.lp"].dt == pytest.approx(1 / 20)
-    assert runners.load_graph(write_graph(top % ", rate: 50")).blocks["s.lp"].dt == pytest.approx(1 / 50)
+    assert plateflow.load_graph(write_graph(top % "")).blocks["s.lp"].dt == pytest.approx(1 / 20)
+    assert plateflow.load_graph(write_graph(top % ", rate: 50")).blocks["s.lp"].dt == pytest.approx(1 / 50)
     path, msgs = problems(write_graph, top % ", rate: 30")
     assert msgs == [f"{path}:5: s: subsystem rate 30 Hz does not divide the base rate 100 Hz "
                     "(expected the base rate to be a whole multiple of every included rate)"]
@@ -214,7 +214,7 @@ def test_include_rate_runs_the_subsystem_at_that_rate_and_every_is_refused(write
 def test_base_rate_override_scales_every_block():
     from conftest import CONTROLLER
 
-    g = runners.load_graph(CONTROLLER, rate=500)
+    g = plateflow.load_graph(CONTROLLER, rate=500)
     assert g.rate == 500 and g.blocks["pid_x"].dt == pytest.approx(0.002) and g.blocks["lowpass"].dt == 0.002
 
 
@@ -232,6 +232,6 @@ def test_all_problems_of_a_load_are_reported_together_sorted(write_graph):
 
 def test_cli_exits_2_without_traceback(write_graph):
     path = write_graph(GOOD.replace("type: clip", "type: clamp"))
-    r = subprocess.run([sys.executable, "-m", "runners.cli", "check", str(path)], capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "plateflow", "check", str(path)], capture_output=True, text=True)
     assert r.returncode == 2
     assert "Traceback" not in r.stderr and f"{path}:9: clip: unknown block type 'clamp'" in r.stderr

@@ -12,15 +12,15 @@ import time
 import numpy as np
 from conftest import ROOT
 
-from blocks import dds
-from runners.cli import main
+from plateflow.blocks.ros2 import dds
+from plateflow.runners.cli import main
 
 ROBOT = str(ROOT / "graphs" / "robot_ros2.yaml")
 
 
 def emulator(tmp_path, *args, duration=12.0):
     log = tmp_path / "emu.csv"
-    p = subprocess.Popen([sys.executable, "-m", "runners.cli", "emulate-robot", "--duration", str(duration),
+    p = subprocess.Popen([sys.executable, "-m", "plateflow", "emulate-robot", "--duration", str(duration),
                           "--log", str(log), "--log-rate", "100", *args],
                          cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     states = dds.reader("/joint_states", "sensor_msgs/msg/JointState")
@@ -111,7 +111,7 @@ def test_sigterm_stops_the_runner_cleanly(tmp_path):
     emu, _ = emulator(tmp_path)
     log = tmp_path / "run.csv"
     try:
-        runner = subprocess.Popen([sys.executable, "-m", "runners.cli", "run", ROBOT, "--realtime", "--duration", "60",
+        runner = subprocess.Popen([sys.executable, "-m", "plateflow", "run", ROBOT, "--realtime", "--duration", "60",
                                    "--log", str(log)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                   text=True, env=os.environ)
         time.sleep(4.0)

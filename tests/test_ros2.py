@@ -8,13 +8,14 @@ from conftest import Q_HOME
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from blocks import REGISTRY, dds
-from blocks.kinematics import UR_JOINTS
-from blocks.ros2_messages import message, rosbags_typestore
+from plateflow.blocks.ros2 import dds
+from plateflow.registry import block_class
+from plateflow.blocks.control.kinematics import UR_JOINTS
+from plateflow.blocks.ros2.messages import message, rosbags_typestore
 
 
 def make(type_name, dt=0.002, **params):
-    return REGISTRY[type_name](type_name, dt, **params)
+    return block_class(type_name)(type_name, dt, **params)
 
 
 def wait_for(cond, timeout=3.0):

@@ -9,9 +9,9 @@ import numpy as np
 from conftest import CONTROLLER, ROOT
 from handfused import HandFused
 
-import runners
-from runners.cli import main
-from runners.clock import WallClock
+import plateflow
+from plateflow.runners.cli import main
+from plateflow.runners.clock import WallClock
 
 MULTIRATE = """\
 rate: 100
@@ -32,7 +32,7 @@ connections:
 
 
 def test_multirate_blocks_hold_between_their_ticks(write_graph):
-    g = runners.load_graph(write_graph(MULTIRATE))
+    g = plateflow.load_graph(write_graph(MULTIRATE))
     assert g.sched.period == 4 and g.blocks["g3"].dt == 0.04
     rows = [g.step({"u": float(k)}) for k in range(8)]
     assert [r["fast"] for r in rows] == [0, 1, 2, 3, 4, 5, 6, 7]
@@ -43,7 +43,7 @@ def test_multirate_blocks_hold_between_their_ticks(write_graph):
 def test_included_subsystem_runs_at_its_own_rate(write_graph):
     write_graph("rate: 25\ninputs: {a: {unit: m}}\noutputs: {b: {unit: m}}\n"
                 "blocks: {k: {type: gain, k: 2.0}}\nconnections: [a -> k.u, k.y -> b]\n", "sub.yaml")
-    g = runners.load_graph(write_graph(
+    g = plateflow.load_graph(write_graph(
         "rate: 100\ninputs: {u: {unit: m}}\noutputs: {y: {unit: m}}\n"
         "blocks: {sub: {include: sub.yaml, set: {k.k: 3.0}}}\nconnections: [u -> sub.a, sub.b -> y]\n"))
     assert g.sched.every["sub.k"] == 4 and g.params["sub.k.k"] == 3.0
@@ -71,7 +71,7 @@ def test_replay_round_trip_reproduces_hand_fused(tmp_path):
     with open(out) as f:
         logged = list(csv.DictReader(f))
     assert len(logged) == len(rows) == 300
-    g = runners.load_graph(CONTROLLER)
+    g = plateflow.load_graph(CONTROLLER)
     p = g.params
     hand = HandFused(g.dt, p["kp"], p["ki"], p["kd"], p["i_max"], p["u_max"], p["clip.limit"], p["lowpass.tau"])
     worst = 0.0
@@ -99,7 +99,7 @@ def test_replay_with_bad_cells_holds_and_reports(tmp_path, capsys):
 def test_replay_unknown_column_exits_2(tmp_path):
     src = tmp_path / "in.csv"
     src.write_text("t,Z[0]\n0,1\n")
-    r = subprocess.run([sys.executable, "-m", "runners.cli", "run", str(CONTROLLER), "--inputs", str(src)],
+    r = subprocess.run([sys.executable, "-m", "plateflow", "run", str(CONTROLLER), "--inputs", str(src)],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "column 'Z[0]' is not a graph input" in r.stderr and "Traceback" not in r.stderr
 

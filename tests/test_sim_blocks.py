@@ -4,12 +4,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from blocks import REGISTRY
-from blocks.kinematics import Q_HOME
+from plateflow.registry import block_class
+from plateflow.blocks.control.kinematics import Q_HOME
 
 
 def make(type_name, dt, **params):
-    return REGISTRY[type_name]("b", dt, **params)
+    return block_class(type_name)("b", dt, **params)
 
 
 def test_firmware_respects_limits_and_reaches_a_held_target():

@@ -1,0 +1,1 @@
+"""The controller stages of docs/pipeline.md and generic discrete-time control blocks."""

@@ -1,0 +1,28 @@
+"""SPEC.md stage 6: per-element clip."""
+
+import numpy as np
+
+from ..core import Block, Param, Port, register
+
+
+@register("clip")
+class Clip(Block):
+    """y_j = clip(u_j, -limit_j, +limit_j); limit is one value or one per element (unit of u)."""
+
+    inputs = (Port("u", ("n",), "*"),)
+    outputs = (Port("y", ("n",), "*"),)
+    params = (
+        Param("n", "int", 6, "number of elements", lo=1),
+        Param("limit", "vector", 0.05, "limit, one value or one per element", lo=0.0, size="n", scalar_ok=True),
+    )
+
+    def setup(self):
+        self._hi = np.broadcast_to(np.asarray(self.limit, dtype=float), (self.n,)).copy()
+        self._lo = -self._hi
+
+    def output(self, u):
+        return np.minimum(np.maximum(u, self._lo), self._hi)
+
+    def saturation(self, u):
+        on = np.nonzero(np.abs(u) >= self._hi)[0]
+        return f"elements {on.tolist()} at their limits" if on.size else None

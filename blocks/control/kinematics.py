@@ -1,0 +1,74 @@
+"""Plate orientation R_WP(q) and rotational Jacobian J_r(q) from a URDF, in one pinocchio pass."""
+
+from importlib import resources
+
+import numpy as np
+import pinocchio as pin
+
+from ..core import Block, Param, Port, register
+from ..models import urdf_from_dh
+
+UR7E_URDF = str(resources.files("plateflow.blocks.models") / "ur7e.urdf")
+UR_JOINTS = tuple(f"{name}_joint" for name in urdf_from_dh.JOINTS)
+# Home: upper arm at (0, -pi/2, pi/2), flange z up; the shipped plate frame is level there with
+# R_WP(Q_HOME) = I, ball side up, and the wrist is far from its singularities (wrist_2 = pi/2).
+Q_HOME = (0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, 0.0)
+
+
+def load_arm(urdf: str = UR7E_URDF, frame: str = "plate", flange: str = "tool0",
+             plate_offset=None, plate_rpy=None) -> tuple[pin.Model, int]:
+    """The pinocchio model and the plate frame id; the plate placement is optionally reset
+    to (plate_offset m, plate_rpy rad) relative to the flange frame."""
+    model = pin.buildModelFromUrdf(urdf)
+    if not model.existFrame(frame):
+        raise ValueError(f"frame {frame!r} is not in {urdf}")
+    fid = model.getFrameId(frame)
+    if plate_offset is not None or plate_rpy is not None:
+        if not model.existFrame(flange):
+            raise ValueError(f"frame {flange!r} is not in {urdf}")
+        old = model.frames[fid].placement
+        f = model.frames[model.getFrameId(flange)]
+        rel = f.placement.inverse() * old
+        rot = rel.rotation if plate_rpy is None else pin.rpy.rpyToMatrix(*np.asarray(plate_rpy, float))
+        pos = rel.translation if plate_offset is None else np.asarray(plate_offset, float)
+        frame_obj = model.frames[fid]
+        frame_obj.placement = f.placement * pin.SE3(rot, pos)
+        frame_obj.parentJoint = f.parentJoint
+        model.frames[fid] = frame_obj
+    if model.nq != 6:
+        raise ValueError(f"{urdf} has {model.nq} joint coordinates, expected 6")
+    return model, fid
+
+
+@register("kinematics")
+class Kinematics(Block):
+    """R_WP(q) (orientation of {P} in {W}) and J_r(q), the angular rows of the plate frame's
+    Jacobian in world-aligned axes (pinocchio LOCAL_WORLD_ALIGNED): omega^W = J_r qdot.
+
+    One computeJointJacobians pass (forward kinematics included) serves both outputs.
+    """
+
+    inputs = (Port("q", (6,), "rad", "joint angles, UR order"),)
+    outputs = (
+        Port("R_WP", (3, 3), "1", "plate orientation in {W}"),
+        Port("J_r", (3, 6), "1", "rotational Jacobian, world-aligned (rad/s per rad/s)"),
+    )
+    params = (
+        Param("urdf", "str", UR7E_URDF, "URDF file of the arm"),
+        Param("frame", "str", "plate", "frame of the plate centre"),
+        Param("flange", "str", "tool0", "flange frame the plate is mounted on"),
+        Param("plate_offset", "vector", [0.0, 0.0, 0.05], "flange to plate centre, flange axes (m)", size=3),
+        Param("plate_rpy", "vector", list(urdf_from_dh.PLATE_RPY), "plate orientation on the flange (rad)", size=3),
+    )
+
+    def setup(self):
+        self.model, self._fid = load_arm(self.urdf, self.frame, self.flange, self.plate_offset, self.plate_rpy)
+        self.data = self.model.createData()
+        self._pose = self.data.oMf[self._fid]  # a live reference into data
+
+    def output(self, q):
+        model, data, fid = self.model, self.data, self._fid
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacement(model, data, fid)
+        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        return self._pose.rotation.copy(), J[3:]  # rotation is a view into data: copy it

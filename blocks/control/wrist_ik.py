@@ -1,0 +1,53 @@
+"""SPEC.md stage 5: wrist inverse kinematics, minimum-norm least squares by SVD."""
+
+import math
+
+import numpy as np
+from scipy.linalg import lapack
+
+from ..core import Block, Param, Port, register
+
+
+@register("wrist_ik")
+class WristIK(Block):
+    """dq_w = J_w^+ delta_theta,  dq_locked = 0   (rad)
+
+    J_w is the rotational Jacobian J_r (3x6, angular rows, world-aligned axes) without the
+    columns of the locked joints. The pseudo-inverse solve is LAPACK dgelsd (SVD, the routine
+    numpy.linalg.lstsq calls), with its work arrays sized once: singular values below
+    rcond * sigma_max count as zero, so a singular wrist gives a finite minimum-norm step.
+    A solve that fails or is not finite (a NaN input) gives a zero step.
+    """
+
+    inputs = (
+        Port("delta_theta", (3,), "rad", "rotation residual in {W}"),
+        Port("J_r", (3, 6), "1", "rotational Jacobian, world-aligned"),
+    )
+    outputs = (Port("dq", (6,), "rad", "joint step"),)
+    params = (
+        Param("locked", "ints", [0, 1, 2], "indices of the joints held still (0 = shoulder_pan)", lo=0, hi=5),
+        Param("rcond", "float", 1e-6, "relative singular-value cut-off", lo=0.0, hi=1.0),
+    )
+
+    def setup(self):
+        free = [j for j in range(6) if j not in self.locked]
+        if not free:
+            raise ValueError("locked holds every joint: nothing left to solve for")
+        n = len(free)
+        contiguous = free == list(range(free[0], free[0] + n))
+        self._free = slice(free[0], free[0] + n) if contiguous else np.array(free)
+        self._n = n
+        self._rhs = np.zeros(max(3, n))
+        work, iwork, _ = lapack.dgelsd_lwork(3, n, 1)
+        self._lwork = int(work)
+        self._iwork = int(iwork)
+
+    def output(self, delta_theta, J_r):
+        rhs = self._rhs
+        rhs[:3] = delta_theta
+        x, _, _, info = lapack.dgelsd(J_r[:, self._free], rhs, self._lwork, self._iwork, self.rcond)
+        dq = np.zeros(6)
+        x = x[: self._n]
+        if info == 0 and math.isfinite(x @ x):
+            dq[self._free] = x
+        return dq

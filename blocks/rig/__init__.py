@@ -1,0 +1,1 @@
+"""The ball-on-plate rig: the plant, the arm firmware, plate motion, camera, ball estimator, reference."""

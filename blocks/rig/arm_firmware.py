@@ -1,0 +1,102 @@
+"""Plant: the UR joint firmware, interpolating streamed targets and servoing the joints."""
+
+import numpy as np
+
+from ..core import Block, Param, Port, State, register
+from ..control.kinematics import Q_HOME
+
+
+@register("arm_firmware")
+class ArmFirmware(Block):
+    """Streamed joint targets in, actual joint motion out (rad, rad/s, rad/s^2).
+
+    A target that differs from the last one starts a new segment, as a new JointTrajectory
+    message replaces the running one: the set-point moves linearly from where it is to the
+    target over `lookahead` s, then holds (`lookahead: 0`: over the time since the previous new
+    target, what a client streaming with time_from_start = its period asks for). A joint servo
+    tracks the set-point,
+
+        qdd = clip(wn^2 (q_sp - q) + 2 wn (qd_sp - qd), +-a_max),  qd = clip(qd + qdd dt, +-v_max)
+
+    (critically damped, bandwidth wn), integrated semi-implicitly at the block's period. Outputs
+    depend on state only. UR publishes no joint acceleration limit (the joints are torque
+    limited); the default a_max is 40 rad/s^2, the bound the ur_rtde client library enforces on
+    joint-space moves.
+    Streamed targets join linear segments, so the set-point speed steps at every target and the
+    servo asks for large short accelerations: with the 5-10 rad/s^2 that MoveIt configurations
+    use for planning, the balancer's tilt loop at 30 Hz lags and goes unstable.
+    """
+
+    inputs = (Port("q_target", (6,), "rad", "streamed joint target"),)
+    outputs = (
+        Port("q", (6,), "rad", "actual joints"),
+        Port("qdot", (6,), "rad/s", "actual joint velocity"),
+        Port("qddot", (6,), "rad/s^2", "actual joint acceleration"),
+    )
+    params = (
+        Param("lookahead", "float", 1.0 / 30.0, "time_from_start of each streamed target (s); 0: the streaming period",
+              lo=0.0),
+        Param("bandwidth", "float", 60.0, "joint servo bandwidth wn (rad/s)", lo=0.0, open_lo=True),
+        Param("v_max", "float", np.pi, "joint speed limit (rad/s)", lo=0.0, open_lo=True),
+        Param("a_max", "float", 40.0, "joint acceleration limit (rad/s^2)", lo=0.0, open_lo=True),
+        Param("q0", "vector", list(Q_HOME), "initial joints (rad)", size=6),
+    )
+    state = (State("q", (6,), "rad"), State("qd", (6,), "rad/s"), State("qdd", (6,), "rad/s^2"),
+             State("start", (6,), "rad"), State("goal", (6,), "rad"), State("t_seg", (), "s", abstract=True),
+             State("la", (), "s", abstract=True))
+    feedthrough = {"q": (), "qdot": (), "qddot": ()}
+
+    def reset(self):
+        self.q = np.array(self.q0, float)
+        self.qd = np.zeros(6)
+        self.qdd = np.zeros(6)
+        self.start = self.q.copy()
+        self.goal = self.q.copy()
+        self.la = self.lookahead or 1.0 / 30.0  # auto: until two targets have been seen
+        self.t_seg = self.la
+        self._seen = None
+
+    def output(self):
+        return self.q, self.qd, self.qdd
+
+    def update(self, q_target):
+        f = min(1.0, self.t_seg / self.la)  # progress on the running segment
+        if q_target is not self._seen:  # a new sample (the controller streams a new array per tick)
+            self._seen = q_target
+            new = (q_target != self.goal).any() and np.isfinite(q_target).all()
+        else:
+            new = False
+        if new:
+            self.start = self.start + f * (self.goal - self.start)  # the set-point, where it is now
+            self.goal = np.array(q_target, float)
+            if not self.lookahead:  # auto: the period the targets arrive at (from 1 tick to 1 s)
+                self.la = min(1.0, max(self.dt, self.t_seg))
+            self.t_seg = f = 0.0
+        self.t_seg += self.dt
+        f = min(1.0, self.t_seg / self.la)
+        w2, w1, dt, a, v = self.bandwidth**2, 2.0 * self.bandwidth, self.dt, self.a_max, self.v_max
+        ramp = 1.0 / self.la if f < 1.0 else 0.0
+        q, qd, qdd = [], [], []
+        # six joints in Python floats: cheaper than a dozen numpy calls on 6-vectors
+        for qj, vj, s0, s1 in zip(self.q.tolist(), self.qd.tolist(), self.start.tolist(), self.goal.tolist()):
+            if vj == 0.0 and s0 == s1 == qj:  # at rest on its set-point (a held joint): nothing moves
+                qdd.append(0.0)
+                qd.append(0.0)
+                q.append(qj)
+                continue
+            acc = w2 * (s0 + f * (s1 - s0) - qj) + w1 * ((s1 - s0) * ramp - vj)
+            acc = a if acc > a else -a if acc < -a else acc
+            vn = vj + acc * dt
+            vn = v if vn > v else -v if vn < -v else vn
+            qdd.append((vn - vj) / dt)
+            qd.append(vn)
+            q.append(qj + vn * dt)
+        self.q, self.qd, self.qdd = np.array(q), np.array(qd), np.array(qdd)
+
+    def saturation(self, q_target):
+        active = []
+        if np.any(np.abs(self.qd) >= self.v_max):
+            active.append(f"joint speed limit {self.v_max:g} rad/s")
+        if np.any(np.abs(self.qdd) >= self.a_max * (1 - 1e-12)):
+            active.append(f"joint acceleration limit {self.a_max:g} rad/s^2")
+        return "; ".join(active) or None

@@ -1,0 +1,131 @@
+"""Plant: a ball rolling without slipping on a plate that rotates about its fixed surface centre.
+
+Derived in the plate frame {P} (axes x_P, y_P in the surface, n = z_P), with the plate's angular
+velocity w and angular acceleration al written in {P}, gravity g_P = R_WP^T (0, 0, -g), and the
+ball centre at r = (x, y, rho), one radius above the surface. Rolling: the ball's material at the
+contact moves with the plate, so v_rel = rho (Omega - w) x n, where Omega is the ball's angular
+velocity. Newton for the centre, m a = F + m g_P with a = al x r + w x (w x r) + 2 w x v_rel +
+a_rel; Euler for the ball, I dOmega/dt = -rho n x F with I = c m rho^2. Eliminating the contact
+force F gives the in-plane acceleration
+
+    (1 + c) a_rel = g_t - [al x r + w x (w x r) + 2 w x v_rel]_t
+                    - c [ w_n (n x v_rel) - rho s w_t + rho al x n ] - (1 + c) b v_rel
+
+with s = Omega.n - w_n the ball's spin about the normal relative to the plate, b a viscous
+rolling resistance (1/s). The absolute spin sigma = Omega.n is a state: the contact torque has no
+normal part, but n turns, so d(sigma)/dt = Omega.(w x n) = -(xdot w_x + ydot w_y) / rho.
+With w = al = 0 this is (1 + c) a_rel = g_t: (5/7) g sin(tilt) for a solid ball.
+
+With the inputs held over the block's period (zero-order hold) the right-hand side is affine in
+s = (x, y, xdot, ydot, sigma) with constant coefficients; written out (k = 1 / (1 + c)):
+
+    xdd = k (w_y^2 + w_z^2) x + k (al_z - w_x w_y) y - b xd + k (2 + c) w_z yd + k c rho w_x sigma
+          + k g_x - rho (al_y + w_x w_z)
+    ydd = -k (al_z + w_x w_y) x + k (w_z^2 + w_x^2) y - k (2 + c) w_z xd - b yd + k c rho w_y sigma
+          + k g_y + rho (al_x - w_y w_z)
+    sigma' = -(w_x xd + w_y yd) / rho
+
+The period is split into n = round(period / step) classical RK4 steps.
+"""
+
+
+import numpy as np
+
+from ..core import Block, Param, Port, State, register
+
+INERTIA = {"solid": 2.0 / 5.0, "shell": 2.0 / 3.0}
+
+
+@register("ball_on_plate")
+class BallOnPlate(Block):
+    """Ball state X = (x, y, xdot, ydot) in {P} (m, m/s) from the plate's motion.
+
+    Outputs depend on state only. When the ball centre crosses an edge of the plate the state
+    freezes there and `on_plate` drops to 0 for good (the runner ends the run on it).
+    """
+
+    inputs = (
+        Port("R_WP", (3, 3), "1", "plate orientation in {W}"),
+        Port("omega", (3,), "rad/s", "plate angular velocity in {W}"),
+        Port("alpha", (3,), "rad/s^2", "plate angular acceleration in {W}"),
+    )
+    outputs = (
+        Port("X", (4,), ("m", "m", "m/s", "m/s"), "true ball state in {P}"),
+        Port("on_plate", (), "1", "1 while the ball is on the plate, then 0"),
+    )
+    params = (
+        Param("inertia", "str", "solid", "ball inertia: solid (c = 2/5), shell (2/3) or custom", choices=("solid", "shell", "custom")),
+        Param("c", "float", 0.4, "inertia factor I / (m rho^2) when inertia is custom", lo=0.0),
+        Param("radius", "float", 0.02, "ball radius rho (m)", lo=0.0, open_lo=True),
+        Param("damping", "float", 0.05, "viscous rolling resistance b (1/s)", lo=0.0),
+        Param("size", "float", 0.30, "side of the square plate (m)", lo=0.0, open_lo=True),
+        Param("g", "float", 9.81, "gravity (m/s^2)", lo=0.0),
+        Param("x0", "vector", [0.0, 0.0, 0.0, 0.0], "initial (x, y, xdot, ydot) (m, m/s)", size=4),
+        Param("spin0", "float", 0.0, "initial spin about the plate normal (rad/s)"),
+        Param("step", "float", 0.001, "integration step (s); the period is split into whole steps", lo=0.0, open_lo=True),
+    )
+    state = (State("s", (5,), "m, m, m/s, m/s, rad/s"), State("on", (), "1", abstract=True))
+    feedthrough = {"X": (), "on_plate": ()}
+
+    def setup(self):
+        self._c = INERTIA.get(self.inertia, self.c)
+        self._half = self.size / 2.0
+        self._n = max(1, round(self.dt / self.step))
+
+    def reset(self):
+        self.s = np.array(list(np.asarray(self.x0, float)) + [self.spin0])
+        self.on = 1.0
+
+    def output(self):
+        return self.s[:4].copy(), self.on
+
+    def update(self, R_WP, omega, alpha):
+        if not self.on:
+            return
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R_WP.tolist()
+        g = -self.g
+        gx, gy = g * r20, g * r21  # g_P = R^T (0, 0, -g)
+        o0, o1, o2 = omega.tolist()
+        wx, wy, wz = o0 * r00 + o1 * r10 + o2 * r20, o0 * r01 + o1 * r11 + o2 * r21, o0 * r02 + o1 * r12 + o2 * r22
+        o0, o1, o2 = alpha.tolist()
+        ax, ay, az = o0 * r00 + o1 * r10 + o2 * r20, o0 * r01 + o1 * r11 + o2 * r21, o0 * r02 + o1 * r12 + o2 * r22
+        rho, c, b, k = self.radius, self._c, self.damping, 1.0 / (1.0 + self._c)
+        # the affine right-hand side of the module docstring: xdd = p . s + p0, ydd = q . s + q0
+        kc = k * (2.0 + c) * wz
+        p1, p2, p4 = k * (wy * wy + wz * wz), k * (az - wx * wy), k * c * rho * wx
+        q1, q2, q4 = -k * (az + wx * wy), k * (wz * wz + wx * wx), k * c * rho * wy
+        p0, q0 = k * gx - rho * (ay + wx * wz), k * gy + rho * (ax - wy * wz)
+        r2, r3 = -wx / rho, -wy / rho
+
+        n = self._n
+        h = self.dt / n
+        h2, h6 = 0.5 * h, h / 6.0
+        x, y, xd, yd, sg = self.s.tolist()
+        half = self._half
+        for _ in range(n):
+            # classical RK4; the four stages of the affine rhs written out (no call per stage)
+            a2 = p1 * x + p2 * y - b * xd + kc * yd + p4 * sg + p0
+            a3 = q1 * x + q2 * y - kc * xd - b * yd + q4 * sg + q0
+            a4 = r2 * xd + r3 * yd
+            bx, by, bxd, byd, bsg = x + h2 * xd, y + h2 * yd, xd + h2 * a2, yd + h2 * a3, sg + h2 * a4
+            b2 = p1 * bx + p2 * by - b * bxd + kc * byd + p4 * bsg + p0
+            b3 = q1 * bx + q2 * by - kc * bxd - b * byd + q4 * bsg + q0
+            b4 = r2 * bxd + r3 * byd
+            cx, cy, cxd, cyd, csg = x + h2 * bxd, y + h2 * byd, xd + h2 * b2, yd + h2 * b3, sg + h2 * b4
+            c2 = p1 * cx + p2 * cy - b * cxd + kc * cyd + p4 * csg + p0
+            c3 = q1 * cx + q2 * cy - kc * cxd - b * cyd + q4 * csg + q0
+            c4 = r2 * cxd + r3 * cyd
+            dx, dy, dxd, dyd, dsg = x + h * cxd, y + h * cyd, xd + h * c2, yd + h * c3, sg + h * c4
+            d2 = p1 * dx + p2 * dy - b * dxd + kc * dyd + p4 * dsg + p0
+            d3 = q1 * dx + q2 * dy - kc * dxd - b * dyd + q4 * dsg + q0
+            d4 = r2 * dxd + r3 * dyd
+            nx = x + h6 * (xd + 2.0 * (bxd + cxd) + dxd)
+            ny = y + h6 * (yd + 2.0 * (byd + cyd) + dyd)
+            if not (abs(nx) <= half and abs(ny) <= half):  # off the edge (or NaN): freeze here
+                self.on = 0.0
+                break
+            x, y = nx, ny
+            xd += h6 * (a2 + 2.0 * (b2 + c2) + d2)
+            yd += h6 * (a3 + 2.0 * (b3 + c3) + d3)
+            sg += h6 * (a4 + 2.0 * (b4 + c4) + d4)
+        self.s = np.array((x, y, xd, yd, sg))

@@ -1,0 +1,130 @@
+"""The ball tracker over DDS: geometry_msgs/PointStamped positions in the plate frame, read (for
+the estimator) and, for the robot emulator, published; or a tracker's own state estimate."""
+
+import math
+import time
+
+import numpy as np
+
+from . import dds
+from ..core import Block, Param, Port, State, register
+from .messages import message
+
+MSG = "geometry_msgs/msg/PointStamped"
+
+
+@register("ros2_ball")
+class BallSource(Block):
+    """The newest ball position (x, y in {P}, m) from PointStamped samples on `topic`, and `seq`,
+    the count of valid samples, which is what the ball estimator takes from a camera. A
+    non-finite position is rejected. `age`: wall time since the last valid sample (inf before).
+    """
+
+    outputs = (
+        Port("meas", (2,), "m", "last position"),
+        Port("seq", (), "1", "valid samples so far"),
+        Port("age", (), "s", "time since the last valid sample"),
+    )
+    params = (Param("topic", "str", "/ball/position", "ROS topic (geometry_msgs/PointStamped)"),)
+    state = (State("t_fresh", (), "s", abstract=True), State("count", (), "1", abstract=True),
+             State("rejected", (), "1", abstract=True))
+
+    def setup(self):
+        self._reader = None
+
+    def reset(self):
+        self.meas = np.zeros(2)
+        self.t_fresh = -math.inf
+        self.count = self.rejected = 0.0
+
+    def activate(self):
+        if self._reader is None:
+            self._reader = dds.reader(self.topic, MSG)
+
+    def output(self):
+        for m in dds.take(self, self._reader):
+            x, y = m.point.x, m.point.y
+            if not (math.isfinite(x) and math.isfinite(y)):
+                self.rejected += 1
+                continue
+            self.meas = np.array((x, y))
+            self.count += 1
+            self.t_fresh = time.monotonic()
+        return self.meas, self.count, time.monotonic() - self.t_fresh
+
+    def traffic(self):
+        return {"in": int(self.count), "rejected": int(self.rejected)}
+
+
+@register("ros2_ball_pub")
+class BallPublisher(Block):
+    """Publishes meas as a PointStamped (frame `frame`) whenever seq advances: the emulator's tracker."""
+
+    inputs = (Port("meas", (2,), "m"), Port("seq", (), "1"))
+    params = (Param("topic", "str", "/ball/position", "ROS topic"), Param("frame", "str", "plate", "frame_id"))
+    state = (State("seen", (), "1", abstract=True), State("sent", (), "1", abstract=True))
+
+    def setup(self):
+        self._writer = None
+
+    def reset(self):
+        self.seen = self.sent = 0.0
+
+    def activate(self):
+        if self._writer is None:
+            self._writer = dds.writer(self.topic, MSG, dds.STATE_QOS)
+            self._msg, self._header, self._time, self._point = (message(n) for n in (
+                MSG, "std_msgs/msg/Header", "builtin_interfaces/msg/Time", "geometry_msgs/msg/Point"))
+
+    def output(self, meas, seq):
+        if seq == self.seen or self._writer is None:
+            return
+        self.seen = seq
+        now = time.time()
+        sec = int(now)
+        x, y = meas.tolist()
+        self._writer.write(self._msg(header=self._header(stamp=self._time(sec=sec, nanosec=int((now - sec) * 1e9)),
+                                                         frame_id=self.frame), point=self._point(x=x, y=y, z=0.0)))
+        self.sent += 1
+
+    def traffic(self):
+        return {"out": int(self.sent)}
+
+
+@register("ros2_ball_state")
+class BallStateSource(Block):
+    """A tracker that estimates the state itself: X = (x, y, xdot, ydot) in {P} (m, m/s) from
+    std_msgs/Float64MultiArray samples of four values on `topic`, wired straight to the
+    controller instead of the estimator. A sample of another length or with a non-finite
+    value is rejected. `age`: wall time since the last valid sample (inf before)."""
+
+    outputs = (Port("X", (4,), ("m", "m", "m/s", "m/s"), "ball state"), Port("age", (), "s"))
+    params = (Param("topic", "str", "/ball/state", "ROS topic (std_msgs/Float64MultiArray, 4 values)"),)
+    state = (State("t_fresh", (), "s", abstract=True), State("count", (), "1", abstract=True),
+             State("rejected", (), "1", abstract=True))
+
+    def setup(self):
+        self._reader = None
+
+    def reset(self):
+        self.X = np.zeros(4)
+        self.t_fresh = -math.inf
+        self.count = self.rejected = 0.0
+
+    def activate(self):
+        if self._reader is None:
+            self._reader = dds.reader(self.topic, "std_msgs/msg/Float64MultiArray")
+
+    def output(self):
+        for m in dds.take(self, self._reader):
+            X = np.array(m.data, float)
+            if X.shape != (4,) or not np.all(np.isfinite(X)):
+                self.rejected += 1
+                continue
+            self.X = X
+            self.count += 1
+            self.t_fresh = time.monotonic()
+        return self.X, time.monotonic() - self.t_fresh
+
+    def traffic(self):
+        return {"in": int(self.count), "rejected": int(self.rejected)}

@@ -1,0 +1,142 @@
+"""Joint targets over DDS to the UR driver: a JointTrajectory for the (scaled) joint trajectory
+controller or a Float64MultiArray for the forward position controller; and, for the robot
+emulator, the same topics read back."""
+
+import logging
+import math
+
+import numpy as np
+
+from . import dds
+from ..core import Block, Param, Port, State, register
+from ..control.kinematics import Q_HOME, UR_JOINTS
+from .messages import message
+
+TRAJECTORY, FORWARD = "trajectory_msgs/msg/JointTrajectory", "std_msgs/msg/Float64MultiArray"
+TOPICS = {"trajectory": "/scaled_joint_trajectory_controller/joint_trajectory",
+          "forward": "/forward_position_controller/commands"}
+log = logging.getLogger("plateflow.ros2")
+
+
+def _duration(seconds: float):
+    sec = math.floor(seconds)
+    return message("builtin_interfaces/msg/Duration")(sec=int(sec), nanosec=int(round((seconds - sec) * 1e9)))
+
+
+@register("ros2_joint_command")
+class CommandSink(Block):
+    """Publishes q every tick where `send` is 1.
+
+    kind trajectory: one JointTrajectory point, positions q, time_from_start = lookahead (0: one
+    tick of this block), header stamp 0 (= now for the driver), the UR joint names; with
+    `velocities`, the point also carries (q - previous q) / lookahead, which the controller
+    joins with cubic splines. kind forward: Float64MultiArray data = q, in joint order.
+    After the run (deactivate) the last target is sent once more: the arm holds there.
+    """
+
+    inputs = (Port("q", (6,), "rad", "joint target"), Port("send", (), "1", "1: publish this tick"))
+    params = (
+        Param("kind", "str", "trajectory", "trajectory or forward", choices=("trajectory", "forward")),
+        Param("topic", "str", "", "ROS topic (default: the UR driver's topic for the kind)"),
+        Param("joints", "str", ",".join(UR_JOINTS), "joint names, comma-separated, in the order of q"),
+        Param("lookahead", "float", 0.0, "time_from_start (s); 0: this block's period", lo=0.0),
+        Param("velocities", "bool", False, "trajectory points carry velocities"),
+    )
+    state = (State("sent", (), "1", abstract=True),)
+
+    def setup(self):
+        self._names = [n.strip() for n in self.joints.split(",")]
+        self._topic = self.topic or TOPICS[self.kind]
+        self._la = self.lookahead or self.dt
+        self._writer = None
+
+    def reset(self):
+        self.sent = 0.0
+        self._last = None
+
+    def activate(self):
+        if self._writer is None:
+            self._writer = dds.writer(self._topic, TRAJECTORY if self.kind == "trajectory" else FORWARD)
+
+    def _publish(self, q):
+        if self.kind == "forward":
+            layout = message("std_msgs/msg/MultiArrayLayout")(dim=[], data_offset=0)
+            self._writer.write(message(FORWARD)(layout=layout, data=q.tolist()))
+        else:
+            vel = ((q - self._last) / self._la).tolist() if self.velocities and self._last is not None else []
+            point = message("trajectory_msgs/msg/JointTrajectoryPoint")(
+                positions=q.tolist(), velocities=vel, accelerations=[], effort=[], time_from_start=_duration(self._la))
+            header = message("std_msgs/msg/Header")(stamp=message("builtin_interfaces/msg/Time")(sec=0, nanosec=0),
+                                                    frame_id="")
+            self._writer.write(message(TRAJECTORY)(header=header, joint_names=self._names, points=[point]))
+        self.sent += 1
+
+    def output(self, q, send):
+        if send and self._writer is not None:
+            if not np.all(np.isfinite(q)):  # the gate never lets one through; a last guard all the same
+                log.error("%s: non-finite target withheld", self.name)
+                return
+            self._publish(q)
+            self._last = q
+
+    def deactivate(self):
+        if self._writer is not None and self._last is not None:
+            self._publish(self._last)
+
+    def traffic(self):
+        return {"out": int(self.sent)}
+
+
+@register("ros2_joint_command_source")
+class CommandSource(Block):
+    """The emulator's controller side: the newest target on the trajectory or forward topic as
+    q_target (joints matched by name for a trajectory), q0 until the first one. A target that
+    names an unknown joint, lacks one, or is not finite is rejected."""
+
+    outputs = (Port("q_target", (6,), "rad"),)
+    params = (
+        Param("kind", "str", "trajectory", "trajectory or forward", choices=("trajectory", "forward")),
+        Param("topic", "str", "", "ROS topic (default: the UR driver's topic for the kind)"),
+        Param("joints", "str", ",".join(UR_JOINTS), "joint names, comma-separated"),
+        Param("q0", "vector", list(Q_HOME), "target before the first command (rad)", size=6),
+    )
+    state = (State("received", (), "1", abstract=True), State("rejected", (), "1", abstract=True))
+
+    def setup(self):
+        self._names = [n.strip() for n in self.joints.split(",")]
+        self._topic = self.topic or TOPICS[self.kind]
+        self._reader = None
+
+    def reset(self):
+        self.q = np.array(self.q0, float)
+        self.received = self.rejected = 0.0
+
+    def activate(self):
+        if self._reader is None:
+            self._reader = dds.reader(self._topic, TRAJECTORY if self.kind == "trajectory" else FORWARD, dds.COMMAND_QOS)
+
+    def _target(self, m):
+        if self.kind == "forward":
+            q = np.array(m.data, float)
+        else:
+            if not m.points:
+                return None
+            index = {n: i for i, n in enumerate(m.joint_names)}
+            if any(n not in index for n in self._names):
+                return None
+            pos = m.points[-1].positions
+            q = np.array([pos[index[n]] for n in self._names], float) if len(pos) == len(m.joint_names) else None
+        return q if q is not None and q.shape == (6,) and np.all(np.isfinite(q)) else None
+
+    def output(self):
+        for m in dds.take(self, self._reader):
+            q = self._target(m)
+            if q is None:
+                self.rejected += 1
+                continue
+            self.q = q
+            self.received += 1
+        return self.q
+
+    def traffic(self):
+        return {"in": int(self.received), "rejected": int(self.rejected)}

@@ -1,0 +1,1 @@
+"""Loop analysis: the graph linearised (linearize) and the loop it closes measured (loop)."""

@@ -1,0 +1,436 @@
+"""Linear models of a YAML graph at an operating point, from the blocks' own code.
+
+Method. A graph is a multi-rate discrete-time system: each block ticks at its own period and
+the schedule repeats every hyperperiod H (the lcm of the blocks' periods; for the 30 Hz loop on
+a 500 Hz plant H = 0.1 s, three controller ticks). Started at phase 0, where every block ticks,
+one hyperperiod of the compiled graph is a map
+
+    x+ = Phi(x, v),   w = Psi(x, v)
+
+from x, the non-abstract declared state of every block stacked, and v, the samples over H of the
+driven signals, to the new state and w, the samples over H of the measured signals. Its Jacobian
+at the operating point, by central differences of the real code with steps
+h_i = 1e-6 max(1, |x_i|), is the lifted LTI model (A, B, C, D) at sample time H: exact for a
+periodic (multi-rate) loop, the ordinary discrete-time linearisation for a single-rate graph,
+and, for linear blocks, their model to rounding. Abstract states (clocks, counters, ring
+indices, the Kalman covariance) are held at their operating-point values; parameters a block
+declares `stochastic` (camera noise, dropouts) are zero.
+
+Signals. A driven signal `block.port` is replaced, at each tick of its block, by the sample of v
+(its consumers see v, held between ticks like any output); a measured signal is sampled at each
+tick of its block, as computed. Opening a loop at s is driving and measuring s.
+
+Per block. For a single-rate graph, block_models() gives each block's own linear model (the
+Jacobian of one tick of its code) and interconnected() joins them with python-control's
+interconnect along the YAML wires: a second route to the same model, and the graph as a
+python-control system with named signals.
+
+Frequency response. A periodic system answers a sine at w with w and its aliases shifted by
+multiples of 2 pi / H. The fundamental, what a sine sweep measures, is
+    H0(w) = (1 / P_w) e_w(w)^H G(e^{j w H}) e_v(w),   G(z) = C (zI - A)^-1 B + D,
+with e(w) the phasors e^{j w t_i} at the P sample times t_i of each signal within H. For a
+single-rate graph it is the ordinary transfer function.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import control
+import numpy as np
+
+from ...blocks.core import Block
+
+from ...compile import load_scheduled
+from ...graph import Graph
+
+FD_STEP = 1e-6
+
+
+def _discover(path, overrides) -> dict:
+    """The overrides that make a graph deterministic: every `stochastic` parameter at zero."""
+    sched = load_scheduled(path, overrides)
+    return {f"{b.name}.{p}": 0.0 for b in sched.blocks for p in b.stochastic}
+
+
+@dataclass
+class OperatingPoint:
+    path: str
+    overrides: dict[str, Any]  # what the graph was loaded with (deterministic, scenario)
+    state: dict  # Graph.state() at phase 0 of the schedule
+    t: float  # s, time of the snapshot
+    label: str
+
+
+def operating_point(path: str | Path, op: str = "home", overrides: dict | None = None,
+                    settle: float = 3.0) -> OperatingPoint:
+    """`home`: reference generators held at their centre, the loop run `settle` s from its
+    initial state (plate level, ball at rest) so that filters and covariances settle.
+    `sim:T`: the graph as configured (its scenario), run T s. Noise and dropouts off; the time
+    is rounded up to a whole hyperperiod."""
+    over = dict(overrides or {})
+    if op == "home":
+        sched = load_scheduled(path, over)
+        over = {**{f"{b.name}.kind": "hold" for b in sched.blocks if b.type_name == "reference"}, **over}
+        seconds = settle
+    elif op.startswith("sim:"):
+        try:
+            seconds = float(op[4:])
+        except ValueError:
+            raise ValueError(f"operating point {op!r}: expected home or sim:T (T in s)") from None
+        if seconds < 0:
+            raise ValueError(f"operating point {op!r}: T must be >= 0")
+    else:
+        raise ValueError(f"operating point {op!r}: expected home or sim:T (T in s)")
+    over = {**_discover(path, over), **over}
+    g = Graph(load_scheduled(path, over))
+    period = len(g.phases)
+    ticks = -(-round(seconds * g.rate) // period) * period
+    for _ in range(ticks):
+        g.tick()
+    return OperatingPoint(str(path), over, g.state(), ticks * g.dt, op if op == "home" else f"sim:{ticks * g.dt:g}")
+
+
+class Probe:
+    """A compiled copy of the graph whose chosen block outputs can be replaced, offset or read.
+
+    mode per signal: "drive" (consumers see the given samples), "add" (they see computed +
+    samples), "measure" (read only). Samples are indexed by the block's tick count since reset.
+    """
+
+    def __init__(self, op: OperatingPoint, signals: dict[str, str]):
+        sched = load_scheduled(op.path, op.overrides)
+        self.op = op
+        self.blocks = {b.name: b for b in sched.blocks}
+        self.sig = {}
+        for name, mode in signals.items():
+            blk, _, port = name.rpartition(".")
+            b = self.blocks.get(blk)
+            names = [p.name for p in b.outputs] if b is not None else []
+            if port not in names:
+                raise ValueError(f"{name}: not a block output of {op.path}")
+            shape = b.shape_of(b.outputs[names.index(port)])
+            self.sig[name] = _Tap(b, names.index(port), shape, mode)
+        for tap in {id(t.block): t for t in self.sig.values()}.values():
+            self._wrap(tap.block)
+        self.graph = Graph(sched)
+        self.period = len(self.graph.phases)
+        self.every = dict(sched.every)
+
+    def _wrap(self, b):
+        taps = [t for t in self.sig.values() if t.block is b]
+        orig = b.output
+
+        def output(*u):
+            out = orig(*u)
+            multi = len(b.outputs) > 1
+            vals = list(out) if multi else [out]
+            for t in taps:
+                vals[t.index] = t.apply(vals[t.index])
+            return tuple(vals) if multi else vals[0]
+
+        b.output = output
+
+    def restore(self, x: np.ndarray | None = None, layout: list | None = None) -> None:
+        """Every block to the operating point, then the non-abstract state from x."""
+        self.graph.set_state(self.op.state)
+        self.graph.k = 0
+        if x is not None:
+            for (bname, sname, sl, shape), b in ((entry, self.blocks[entry[0]]) for entry in layout):
+                v = x[sl]
+                setattr(b, sname, float(v[0]) if shape == () else v.reshape(shape).copy())
+        for t in self.sig.values():
+            t.reset()
+
+    def state_layout(self) -> tuple[list, np.ndarray]:
+        """[(block, state, slice, shape)] of the non-abstract states, and their values now."""
+        layout, values, at = [], [], 0
+        for name, b in self.blocks.items():
+            for s in b.state:
+                if s.abstract:
+                    continue
+                v = np.atleast_1d(np.asarray(getattr(b, s.name), dtype=float)).ravel()
+                layout.append((name, s.name, slice(at, at + v.size), b.shape_of(s)))
+                values.append(v)
+                at += v.size
+        return layout, (np.concatenate(values) if values else np.zeros(0))
+
+    def inputs_now(self, name: str) -> list:
+        """The values block `name`'s inputs hold now (its last tick's), in declared order."""
+        read, wires = self.graph.read, self.graph.sched.wires
+        out = []
+        for p in self.blocks[name].inputs:
+            w = wires[(name, p.name)]
+            out.append(read(w.signal.name) if w.index is None else read(w.signal.name)[w.index])
+        return out
+
+    def run(self, ticks: int) -> None:
+        phases, period, k0 = self.graph.phases, self.period, self.graph.k
+        for k in range(ticks):
+            phases[(k0 + k) % period]()
+        self.graph.k = k0 + ticks
+
+
+class _Tap:
+    def __init__(self, block, index, shape, mode):
+        self.block, self.index, self.shape, self.mode = block, index, shape, mode
+        self.samples = None  # (n, size) drive or add values; None: nothing injected
+        self.seen: list = []
+        self.n = 0
+
+    def reset(self):
+        self.seen = []
+        self.n = 0
+
+    def apply(self, computed):
+        self.seen.append(np.array(computed, dtype=float).ravel())
+        i = self.n
+        self.n = i + 1
+        if self.mode == "measure" or self.samples is None:
+            return computed
+        v = self.samples[min(i, len(self.samples) - 1)]
+        if self.mode == "add":
+            v = np.asarray(computed, dtype=float).ravel() + v
+        return float(v[0]) if self.shape == () else v.reshape(self.shape).copy()
+
+
+@dataclass
+class Lifted:
+    """The lifted model of the module docstring, with what python-control needs."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    dt: float  # the hyperperiod H (s)
+    drive: list[str]
+    measure: list[str]
+    times: dict[str, np.ndarray]  # sample times within H of each signal (s)
+    sizes: dict[str, int]
+    saturated: list[tuple[str, str]]
+    op: OperatingPoint
+    states: list[str]
+
+    @property
+    def ss(self) -> control.StateSpace:
+        """The lifted model as a python-control system; `s[i]@j` is element i of signal s at its
+        j-th sample within the hyperperiod (python-control reserves '.': names read ctl/pid_x/u)."""
+        ins = [f"{pc_name(s)}[{i}]@{j}" for s in self.drive for j in range(len(self.times[s]))
+               for i in range(self.sizes[s])]
+        outs = [f"{pc_name(s)}[{i}]@{j}" for s in self.measure for j in range(len(self.times[s]))
+                for i in range(self.sizes[s])]
+        return control.ss(self.A, self.B, self.C, self.D, self.dt, inputs=ins, outputs=outs,
+                          states=[pc_name(x) for x in self.states])
+
+    @property
+    def single_rate(self) -> bool:
+        return all(len(self.times[s]) == 1 for s in self.drive + self.measure)
+
+    def lti(self) -> control.StateSpace:
+        """For single-rate signals: the ordinary discrete-time system at the signal rate, with
+        the YAML signal names (element i of s named s[i])."""
+        if not self.single_rate:
+            raise ValueError("the signals tick more than once per hyperperiod: use the fundamental response")
+        ins = [f"{pc_name(s)}[{i}]" for s in self.drive for i in range(self.sizes[s])]
+        outs = [f"{pc_name(s)}[{i}]" for s in self.measure for i in range(self.sizes[s])]
+        return control.ss(self.A, self.B, self.C, self.D, self.dt, inputs=ins, outputs=outs,
+                          states=[pc_name(x) for x in self.states])
+
+    def response(self, omega: np.ndarray) -> np.ndarray:
+        """Fundamental frequency response H0(w), shape (measured elements, driven elements, len(omega))."""
+        omega = np.atleast_1d(np.asarray(omega, float))
+        n = self.A.shape[0]
+        rows = sum(self.sizes[s] for s in self.measure)
+        cols = sum(self.sizes[s] for s in self.drive)
+        out = np.zeros((rows, cols, omega.size), complex)
+        for k, w in enumerate(omega):
+            z = np.exp(1j * w * self.dt)
+            G = self.D + (self.C @ np.linalg.solve(z * np.eye(n) - self.A, self.B) if n else 0.0)
+            # phasors of the samples: (lifted inputs, driven elements), block-diagonal over signals
+            ev = _block_diag([np.kron(np.exp(1j * w * self.times[s])[:, None], np.eye(self.sizes[s]))
+                              for s in self.drive])
+            ew = _block_diag([np.kron(np.exp(1j * w * self.times[s])[:, None], np.eye(self.sizes[s]))
+                              / len(self.times[s]) for s in self.measure])
+            out[:, :, k] = ew.conj().T @ G @ ev
+        return out
+
+
+def pc_name(signal: str) -> str:
+    """A YAML signal name as python-control allows it ('.' is reserved there): ctl/pid_x/u."""
+    return signal.replace(".", "/")
+
+
+def _block_diag(mats: list[np.ndarray]) -> np.ndarray:
+    rows, cols = sum(m.shape[0] for m in mats), sum(m.shape[1] for m in mats)
+    out = np.zeros((rows, cols), complex)
+    r = c = 0
+    for m in mats:
+        out[r:r + m.shape[0], c:c + m.shape[1]] = m
+        r, c = r + m.shape[0], c + m.shape[1]
+    return out
+
+
+def linearize(op: OperatingPoint, drive: list[str] = (), measure: list[str] = ()) -> Lifted:
+    """The lifted model of `op`'s graph from the driven to the measured signals (block.port)."""
+    drive, measure = list(drive), list(measure)
+    probe = Probe(op, {**{s: "measure" for s in measure}, **{s: "drive" for s in drive}})
+    P = probe.period
+    dt_base = probe.graph.dt
+    times = {s: np.arange(0, P, probe.every[s.rpartition(".")[0]]) * dt_base for s in drive + measure}
+    sizes = {s: int(np.prod(probe.sig[s].shape)) if probe.sig[s].shape else 1 for s in drive + measure}
+
+    # nominal hyperperiod: what the driven signals would have been, and the active limits
+    probe.restore()
+    layout, x0 = probe.state_layout()
+    probe.run(1)
+    saturated = []
+    for name, b in probe.blocks.items():
+        if type(b).saturation is not Block.saturation:
+            why = b.saturation(*probe.inputs_now(name))
+            if why:
+                saturated.append((name, why))
+    probe.run(P - 1)
+    v0 = np.concatenate([np.concatenate(probe.sig[s].seen[: len(times[s])]) for s in drive]) if drive else np.zeros(0)
+
+    def evaluate(x, v):
+        probe.restore(x, layout)
+        at = 0
+        for s in drive:
+            m = len(times[s]) * sizes[s]
+            probe.sig[s].samples = v[at:at + m].reshape(len(times[s]), sizes[s])
+            at += m
+        probe.run(P)
+        _, xn = probe.state_layout()
+        w = [np.concatenate(probe.sig[s].seen[: len(times[s])]) for s in measure]
+        return xn, (np.concatenate(w) if w else np.zeros(0))
+
+    nx_, nv = x0.size, v0.size
+    nw = sum(len(times[s]) * sizes[s] for s in measure)
+    A, B = np.zeros((nx_, nx_)), np.zeros((nx_, nv))
+    C, D = np.zeros((nw, nx_)), np.zeros((nw, nv))
+    for i in range(nx_):
+        h = FD_STEP * max(1.0, abs(x0[i]))
+        e = np.zeros(nx_)
+        e[i] = h
+        xp, wp = evaluate(x0 + e, v0)
+        xm, wm = evaluate(x0 - e, v0)
+        A[:, i], C[:, i] = (xp - xm) / (2 * h), (wp - wm) / (2 * h)
+    for i in range(nv):
+        h = FD_STEP * max(1.0, abs(v0[i]))
+        e = np.zeros(nv)
+        e[i] = h
+        xp, wp = evaluate(x0, v0 + e)
+        xm, wm = evaluate(x0, v0 - e)
+        B[:, i], D[:, i] = (xp - xm) / (2 * h), (wp - wm) / (2 * h)
+    for s in drive:
+        probe.sig[s].samples = None
+    states = [f"{b}.{s}[{i}]" for b, s, sl, _ in layout for i in range(sl.stop - sl.start)]
+    return Lifted(A, B, C, D, P * dt_base, drive, measure, times, sizes, saturated, op, states)
+
+
+def block_models(op: OperatingPoint) -> dict[str, control.StateSpace]:
+    """Each block's own linear model at the operating point: the Jacobian of one tick of its code,
+    x+ = f(x, u), y = g(x, u), by central differences (step as above), as a discrete-time
+    python-control system at the block's period named after the block (ctl/pid_x), with inputs
+    and outputs named port[i]. Blocks with no inputs or no outputs (sources, sinks) have no
+    linear part and are left out. For a single-rate graph; a multi-rate one needs the lifted
+    model (a block's tick map is then not time invariant at the loop's rate)."""
+    probe = Probe(op, {})
+    if len(set(probe.every.values())) > 1:
+        raise ValueError("the blocks run at several rates: use linearize() (the lifted periodic model)")
+    probe.restore()
+    probe.run(1)  # the operating-point tick: every block's inputs are in the signal slots
+    models = {}
+    for name, b in probe.blocks.items():
+        if not b.inputs or not b.outputs:
+            continue
+        u0 = [np.atleast_1d(np.asarray(u, float)).ravel() for u in probe.inputs_now(name)]
+        models[name] = _block_model(b, op.state.get(name, {}), u0)
+    return models
+
+
+def _block_model(b: Block, state: dict, u0: list[np.ndarray]) -> control.StateSpace:
+    layout, at = [], 0
+    for s in b.state:
+        if not s.abstract:
+            n = int(np.prod(b.shape_of(s))) if b.shape_of(s) else 1
+            layout.append((s.name, slice(at, at + n), b.shape_of(s)))
+            at += n
+    x0 = np.concatenate([np.atleast_1d(np.asarray(state[s], float)).ravel() for s, _, _ in layout]) if layout \
+        else np.zeros(0)
+    sizes = [u.size for u in u0]
+    shapes = [b.shape_of(p) for p in b.inputs]
+    ft = b.feedthrough_inputs()
+
+    def tick(x, u):
+        b.set_state(state)
+        for s, sl, shape in layout:
+            setattr(b, s, float(x[sl][0]) if shape == () else x[sl].reshape(shape).copy())
+        parts = np.split(u, np.cumsum(sizes)[:-1]) if sizes else []
+        ins = {p.name: (float(v[0]) if sh == () else v.reshape(sh)) for p, v, sh in zip(b.inputs, parts, shapes)}
+        out = b.output(*[ins[n] for n in ft])
+        y = np.concatenate([np.atleast_1d(np.asarray(o, float)).ravel() for o in (out if len(b.outputs) > 1 else [out])])
+        if b.update is not None:
+            b.update(*[ins[p.name] for p in b.inputs])
+        xn = np.concatenate([np.atleast_1d(np.asarray(getattr(b, s), float)).ravel() for s, _, _ in layout]) \
+            if layout else np.zeros(0)
+        return xn, y
+
+    u = np.concatenate(u0) if u0 else np.zeros(0)
+    _, y0 = tick(x0, u)
+    A, B = np.zeros((x0.size, x0.size)), np.zeros((x0.size, u.size))
+    C, D = np.zeros((y0.size, x0.size)), np.zeros((y0.size, u.size))
+    for M, N, base, other, is_x in ((A, C, x0, u, True), (B, D, u, x0, False)):
+        for i in range(base.size):
+            h = FD_STEP * max(1.0, abs(base[i]))
+            e = np.zeros(base.size)
+            e[i] = h
+            (xp, yp), (xm, ym) = ((tick(base + e, other), tick(base - e, other)) if is_x
+                                  else (tick(other, base + e), tick(other, base - e)))
+            M[:, i], N[:, i] = (xp - xm) / (2 * h), (yp - ym) / (2 * h)
+    b.set_state(state)
+    ins = [f"{p.name}[{i}]" for p, n in zip(b.inputs, sizes) for i in range(n)]
+    outs = [f"{p.name}[{i}]" for p in b.outputs for i in range(max(1, int(np.prod(b.shape_of(p)))))]
+    return control.ss(A, B, C, D, b.dt, inputs=ins, outputs=outs,
+                      states=[f"{s}[{i}]" for s, sl, _ in layout for i in range(sl.stop - sl.start)], name=pc_name(b.name))
+
+
+def interconnected(op: OperatingPoint, open_at: str | None = None, inputs: list[str] = (),
+                   outputs: list[str] = ()) -> control.InterconnectedSystem:
+    """The blocks' models joined by the graph's wires with python-control's interconnect: the
+    graph as a python-control system, signals named by their YAML names (ctl/pid_x/u[0]).
+    open_at cuts the loop at that signal: its consumers are fed by an external input of the
+    same name and the signal as computed is an output (L is minus this system)."""
+    models = block_models(op)
+    wires = Probe(op, {}).graph.sched.wires
+    feeds: dict[tuple[str, int], list[str]] = {}  # source element -> destination specs
+    connections = []
+    for (dst, port), w in wires.items():
+        if dst not in models or w.signal.block is None or w.signal.block.name not in models:
+            continue
+        src_block, src_port = w.signal.name.rsplit(".", 1)
+        n = sum(1 for lab in models[dst].input_labels if lab.startswith(port + "["))
+        for i in range(n):
+            j = w.index if w.index is not None else i
+            spec_in, spec_out = f"{pc_name(dst)}.{port}[{i}]", f"{pc_name(src_block)}.{src_port}[{j}]"
+            feeds.setdefault((w.signal.name, j), []).append(spec_in)
+            if w.signal.name != open_at:
+                connections.append([spec_in, spec_out])
+    inplist, outlist, in_names, out_names = [], [], [], []
+    for s in ([open_at] if open_at else []) + list(inputs):
+        elems = sorted(j for (sig, j) in feeds if sig == s)
+        for j in elems:
+            inplist.append(feeds[(s, j)])
+            in_names.append(f"{pc_name(s)}[{j}]")
+    for s in ([open_at] if open_at else []) + list(outputs):
+        blk, port = s.rsplit(".", 1)
+        if blk not in models:
+            raise ValueError(f"{s}: not an output of a block with a linear part")
+        for lab in models[blk].output_labels:
+            if lab.startswith(port + "["):
+                outlist.append(f"{pc_name(blk)}.{lab}")
+                out_names.append(f"{pc_name(blk)}/{lab}")
+    return control.interconnect(list(models.values()), connections=connections, inplist=inplist, outlist=outlist,
+                                inputs=in_names, outputs=out_names, check_unused=False)
