@@ -1,9 +1,9 @@
-"""Cost of one tick of graphs/ball_on_plate_pid.yaml through step(), against SPEC.md fused by hand.
+"""Cost of one tick of graphs/ball_on_plate_pid.yaml through step(), against docs/pipeline.md fused by hand.
 
 Three ways of computing the same tick are timed interleaved, tick by tick, on the same inputs
 (this machine is shared and noisy; the ratios are the figures):
   graph       plateflow.load_graph(...).step({"X", "r", "q"})
-  hand-fused  tests/handfused.py: the plain transcription of SPEC.md (numpy + pinocchio + lstsq)
+  hand-fused  tests/handfused.py: the plain transcription of docs/pipeline.md (numpy + pinocchio + lstsq)
   blocks      the graph's own block objects called one after the other by hand: step() minus
               this is the framework's overhead (input checks, schedule, slots, output dict).
 Run: python bench/tick.py [--ticks N]

@@ -1,6 +1,6 @@
 """plateflow.blocks: the block contract (`core`) and the block library.
 
-    control/  the controller's stages (SPEC in docs/pipeline.md) and generic control blocks
+    control/  the controller's stages (docs/pipeline.md) and generic control blocks
     rig/      the ball-on-plate rig: plant, arm firmware, camera, estimator, reference
     ros2/     ROS 2 over DDS: joint states, ball, joint commands, and the safety gate
     models/   the UR7e URDF and the script that makes it from the DH table

@@ -5,7 +5,7 @@ In a tick in which it runs, the compiled graph calls, in this order:
 
     y[n]   = output(u_ft[n])   in execution order; u_ft are the inputs named in `feedthrough`.
                                It reads the state x[n]; a block whose outputs are its updated
-                               state (SPEC.md's controller stages) commits x[n+1] here.
+                               state (docs/pipeline.md's controller stages) commits x[n+1] here.
     x[n+1] = update(u[n])      after every output of the tick, with all inputs; only for blocks
                                that define it (plants, delays: outputs that depend on state only).
 
@@ -31,6 +31,8 @@ REGISTRY: dict[str, type[Block]] = {}  # YAML type name -> class, for every type
 ORIGIN: dict[str, str] = {}  # YAML type name -> where it came from ("plateflow", "module x", ...)
 TYPE_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _origins: list[str] = []  # pushed by plateflow.registry while it imports a module of a known origin
+# keys a graph file gives a block entry itself: no parameter may take one of these names
+RESERVED_PARAMS = ("type", "include", "set", "every", "rate", "doc")
 
 
 class RegistrationError(ValueError):
@@ -49,6 +51,10 @@ def register(type_name: str):
         if not TYPE_NAME.match(type_name):
             raise RegistrationError(f"block type name {type_name!r} is not an identifier")
         origin = _origins[-1] if _origins else f"module {cls.__module__}"
+        taken = [p.name for p in cls.params if p.name in RESERVED_PARAMS]
+        if taken:
+            raise RegistrationError(f"block type {type_name!r} ({origin}): parameter name {taken[0]!r} is reserved "
+                                    f"for the graph file ({', '.join(RESERVED_PARAMS)})")
         builtin = BUILTIN.get(type_name)
         if builtin is not None and cls.__module__ != f"{__package__}.{builtin}":
             raise RegistrationError(f"block type {type_name!r} registered twice: by plateflow "
@@ -167,7 +173,11 @@ class Param:
             lo = "-inf" if self.lo is None else self.lo
             hi = "inf" if self.hi is None else self.hi
             rng = f" in {'(' if self.open_lo else '['}{lo}, {hi}]"
-        return f"{self.name}: {self.kind}{rng}, default {self.default!r}: {self.doc}"
+        kind = f"one of {', '.join(self.choices)}" if self.choices else self.kind
+        default = self.default.tolist() if isinstance(self.default, np.ndarray) else self.default
+        if isinstance(default, str):
+            default = default or '""'
+        return f"{self.name}: {kind}{rng}, default {default}: {self.doc}"
 
 
 @dataclass(frozen=True)
@@ -190,7 +200,10 @@ class Block:
     A subclass declares `inputs`, `outputs`, `params`, `state`, optionally `feedthrough`
     ({output: (inputs it reads in the same tick)}; None means every output reads every input),
     and implements `setup` (derived constants; params are attributes), `reset` (initial state)
-    and `output` (and `update` for state-only outputs).
+    and `output` (and `update` for state-only outputs). Where a parameter decides the ports, the
+    state or the feedthrough (a delay of 0 ticks feeds through, a PID that differences its
+    position error has no velocity input), `setup` sets them on the instance, with `output`
+    and `update` to match; the framework reads them from the instance.
     """
 
     type_name: ClassVar[str] = ""
@@ -239,20 +252,19 @@ class Block:
         return None
 
     # --- what the framework uses --------------------------------------------------------
-    @classmethod
-    def feedthrough_inputs(cls) -> tuple[str, ...]:
+    def feedthrough_inputs(self) -> tuple[str, ...]:
         """The inputs output() takes, in declaration order."""
-        if cls.feedthrough is None:
-            return tuple(p.name for p in cls.inputs)
-        used = {i for ins in cls.feedthrough.values() for i in ins}
-        return tuple(p.name for p in cls.inputs if p.name in used)
+        if self.feedthrough is None:
+            return tuple(p.name for p in self.inputs)
+        used = {i for ins in self.feedthrough.values() for i in ins}
+        return tuple(p.name for p in self.inputs if p.name in used)
 
-    @classmethod
-    def depends(cls, out: str) -> tuple[str, ...]:
+    def depends(self, out: str) -> tuple[str, ...]:
         """The inputs that output `out` reads in the same tick."""
-        if cls.feedthrough is None:
-            return tuple(p.name for p in cls.inputs)
-        return tuple(cls.feedthrough.get(out, ()))
+        if self.feedthrough is None:
+            return tuple(p.name for p in self.inputs)
+        declared = {p.name for p in self.inputs}
+        return tuple(i for i in self.feedthrough.get(out, ()) if i in declared)
 
     def shape_of(self, port: Port | State) -> tuple[int, ...]:
         """The port's shape with parameter names replaced by their values; a shape given as one

@@ -1,4 +1,4 @@
-# The ball-on-plate controller of SPEC.md: tracking error -> two PIDs -> wiring ->
+# The ball-on-plate controller of docs/pipeline.md: tracking error -> two PIDs -> wiring ->
 # rotation residual -> wrist IK -> joint clip -> low-pass -> joint-target integrator.
 #
 #   X, r --> error --e_p[0], e_v[0]--> pid_x --u_x--+
@@ -7,10 +7,10 @@
 #            \--J_r-------------------------------------------------------------------------------------> ik
 #   ik --dq--> clip --> lowpass --dq_f--> integrator (+ q) --> q_target
 name: ball_on_plate_pid
-doc: Ball-on-plate PID controller of SPEC.md, one tick per camera-rate sample.
+doc: Ball-on-plate PID controller of docs/pipeline.md, one tick per camera-rate sample.
 rate: 30                       # Hz: the deployed rig's controller rate
 
-params:                        # shared by both axes (SPEC.md stage 2), tuned on graphs/sim_closed_loop.yaml
+params:                        # shared by both axes (docs/pipeline.md stage 2), tuned on graphs/sim_closed_loop.yaml
   kp: 1.3                      # rad/m          (README: the figures, and why ki is 0)
   ki: 0.0                      # rad/(m s)
   kd: 0.7                      # rad s/m

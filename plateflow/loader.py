@@ -33,13 +33,14 @@ from typing import Any
 import yaml
 
 from . import registry, yaml_marks
+from .blocks.core import RESERVED_PARAMS
 from .problems import Problems, Where
 
 ENDPOINT = re.compile(r"^\s*([A-Za-z_]\w*)(?:\.([A-Za-z_]\w*))?(?:\[(\d+)\])?\s*$")
 IDENT = re.compile(r"^[A-Za-z_]\w*$")
 GRAPH_KEYS = {"name", "doc", "rate", "imports", "params", "inputs", "outputs", "blocks", "connections"}
 IO_KEYS = {"shape", "unit", "default", "doc"}
-RESERVED_BLOCK_KEYS = {"type", "include", "set", "every", "rate", "doc"}
+RESERVED_BLOCK_KEYS = set(RESERVED_PARAMS)
 
 
 @dataclass(frozen=True)

@@ -394,7 +394,7 @@ def _units_text(unit) -> str:
 
 def _shape_text(cls, shape) -> str:
     if isinstance(shape, str):
-        return f"shape from parameter {shape}"
+        return f"shape from parameter {shape}" if cls.param(shape) else "shape set by the parameters"
     if shape == ():
         return "scalar"
     return "[" + ", ".join(str(n) for n in shape) + "]"
@@ -410,8 +410,15 @@ def _first_paragraph(doc: str | None) -> str:
 
 
 def cmd_blocks(args) -> int:
+    from pathlib import Path
+
     from .. import registry
 
+    for item in args.imports or ():
+        try:
+            registry.import_module(item, Path.cwd())
+        except registry.ImportFailed as e:
+            raise UsageError(f"--import {item}: {e}") from None
     types, problems = registry.all_types()
     if args.type and args.type not in types:
         known = ", ".join(types)
@@ -557,8 +564,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--mermaid", action="store_true", help="print Mermaid (for Markdown) instead of DOT")
     p.set_defaults(fn=cmd_draw)
 
-    p = command("blocks", ["plateflow blocks", "plateflow blocks pid"])
+    p = command("blocks", ["plateflow blocks", "plateflow blocks pid",
+                           "plateflow blocks --import examples/custom_block/slew_limiter.py slew_limiter"])
     p.add_argument("type", nargs="?", help="one block type (default: all)")
+    p.add_argument("--import", dest="imports", action="append", metavar="MODULE|FILE.py",
+                   help="also list the types a module of your own registers (as a graph's imports:); repeatable")
     p.set_defaults(fn=cmd_blocks)
 
     p = command("schema", ["plateflow schema > graph.schema.json",

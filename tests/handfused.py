@@ -1,6 +1,6 @@
-"""SPEC.md's eight stages fused by hand into one function: the definition the graph must match.
+"""docs/pipeline.md's eight stages fused by hand into one function: the definition the graph must match.
 
-Written from the equations of SPEC.md, not from the blocks: numpy + pinocchio, forward
+Written from the equations of docs/pipeline.md, not from the blocks: numpy + pinocchio, forward
 kinematics, log3, the frame Jacobian and numpy.linalg.lstsq. The tests compare the compiled
 graph with it; bench/tick.py times the graph against it.
 """

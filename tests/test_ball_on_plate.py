@@ -1,4 +1,4 @@
-"""The ball-on-plate plant against closed forms, SPEC.md's 1-D model and the classical two-tilt model."""
+"""The ball-on-plate plant against closed forms, docs/pipeline.md's 1-D model and the classical two-tilt model."""
 
 import numpy as np
 import pinocchio as pin
@@ -34,7 +34,7 @@ def fixed_tilt(theta):
 @pytest.mark.parametrize("inertia, factor", [("solid", 5 / 7), ("shell", 3 / 5)])
 def test_fixed_tilt_acceleration(inertia, factor):
     tilt = 0.05
-    # u_x = tilt: a rotation about -y_P (SPEC.md stage 3); the ball accelerates toward -x
+    # u_x = tilt: a rotation about -y_P (docs/pipeline.md stage 3); the ball accelerates toward -x
     p = plant(inertia=inertia, damping=0.0)
     X = run(p, 1.0, fixed_tilt([0.0, -tilt, 0.0]))
     acc = -factor * G * np.sin(tilt)
@@ -48,7 +48,7 @@ def test_level_plate_at_rest_does_not_drift():
 
 
 def test_one_axis_rotation_matches_spec_model_with_radius():
-    """SPEC.md, one dimension: (1 + k) xddot = (1 + k) rho a'' + x a'^2 - g sin a, with a the
+    """docs/pipeline.md, one dimension: (1 + k) xddot = (1 + k) rho a'' + x a'^2 - g sin a, with a the
     tilt that lowers the -x edge, here a = -theta for R_WP = Ry(theta)."""
     rho, k, A, w = 0.02, 0.4, 0.08, 6.0
     theta = lambda t: A * np.sin(w * t)

@@ -1,4 +1,4 @@
-"""Each SPEC.md stage against values worked out by hand."""
+"""Each docs/pipeline.md stage against values worked out by hand."""
 
 import math
 
@@ -47,7 +47,7 @@ def rotation_axis(theta):
 
 def test_wiring_signs_at_level_plate():
     w = make("wiring")
-    # u_x > 0 is a rotation about -y_P; u_y > 0 about +x_P (SPEC.md stage 3)
+    # u_x > 0 is a rotation about -y_P; u_y > 0 about +x_P (docs/pipeline.md stage 3)
     np.testing.assert_allclose(w.output(0.1, 0.0, np.eye(3)), [0.0, -0.1, 0.0])
     np.testing.assert_allclose(w.output(0.0, 0.1, np.eye(3)), [0.1, 0.0, 0.0])
 

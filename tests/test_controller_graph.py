@@ -1,4 +1,4 @@
-"""The compiled controller graph against SPEC.md fused by hand, and its run-time safe behaviour."""
+"""The compiled controller graph against docs/pipeline.md fused by hand, and its run-time safe behaviour."""
 
 import numpy as np
 import pytest

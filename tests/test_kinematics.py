@@ -8,7 +8,7 @@ from plateflow.registry import block_class
 from plateflow.blocks.control.kinematics import Q_HOME, UR7E_URDF
 from plateflow.blocks.models import urdf_from_dh
 
-# SPEC.md's standard DH table, written out again here
+# docs/pipeline.md's standard DH table, written out again here
 D = [0.1625, 0, 0, 0.1333, 0.0997, 0.0996]
 A = [0, -0.425, -0.3922, 0, 0, 0]
 ALPHA = [np.pi / 2, 0, 0, np.pi / 2, -np.pi / 2, 0]

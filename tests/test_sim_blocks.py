@@ -111,7 +111,7 @@ def test_estimator_driven_by_the_tilt_tracks_an_accelerating_ball_without_lag():
     dt, lat, tilt = 1 / 30, 1 / 30, 0.05
     R = np.array([[np.cos(tilt), 0, np.sin(tilt)], [0, 1, 0], [-np.sin(tilt), 0, np.cos(tilt)]])  # R_y(tilt)
     a = (R.T @ [0, 0, -9.81])[0] / 1.4
-    assert a == pytest.approx((5 / 7) * 9.81 * np.sin(tilt))  # +y rotation lowers the +x edge (SPEC.md)
+    assert a == pytest.approx((5 / 7) * 9.81 * np.sin(tilt))  # +y rotation lowers the +x edge (docs/pipeline.md)
     errors = {}
     for g in (9.81, 0.0):
         cam = make("camera", dt, latency=lat, noise=0.0)

@@ -1,4 +1,4 @@
-"""SPEC.md stage 6: per-element clip."""
+"""docs/pipeline.md stage 6: per-element clip."""
 
 import numpy as np
 

@@ -9,14 +9,15 @@ from ..core import Block, Param, Port, State, register
 class Delay(Block):
     """y[n] = u[n - ticks]  (z^-ticks), y = initial before the first sample arrives.
 
-    The output depends on state only (no feedthrough), so a delay closes a feedback loop.
+    With ticks >= 1 the output depends on state only (no feedthrough), so a delay closes a
+    feedback loop; ticks = 0 is a direct wire (y[n] = u[n]), which feeds through and does not.
     """
 
     inputs = (Port("u", "shape", "*"),)
     outputs = (Port("y", "shape", "*"),)
     params = (
         Param("shape", "ints", [], "shape of the signal ([] for a scalar)", lo=1),
-        Param("ticks", "int", 1, "delay in ticks of this block's period", lo=1),
+        Param("ticks", "int", 1, "delay in ticks of this block's period (0: y = u, feeds through)", lo=0),
         Param("initial", "float", 0.0, "every element's output before the first sample arrives"),
     )
     # a shift register, oldest first: the state layout does not move from tick to tick, so the
@@ -27,9 +28,17 @@ class Delay(Block):
     def setup(self):
         self.buffer_shape = [self.ticks] + list(self.shape)
         self._scalar = not self.shape
+        if self.ticks == 0:
+            self.feedthrough = {"y": ("u",)}
+            self.state = ()
+            self.output = self._wire
+            self.update = None
+
+    def _wire(self, u):
+        return float(u) if self._scalar else np.array(u, dtype=float)
 
     def reset(self):
-        self.buffer = np.full(self.buffer_shape, self.initial)
+        self.buffer = np.full(self.buffer_shape, self.initial)  # (0, ...) when ticks = 0
 
     def output(self):
         y = self.buffer[0]

@@ -1,4 +1,4 @@
-"""SPEC.md stage 8: joint target from the measured joints and the filtered step."""
+"""docs/pipeline.md stage 8: joint target from the measured joints and the filtered step."""
 
 from ..core import Block, Port, register
 

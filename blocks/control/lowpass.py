@@ -1,4 +1,4 @@
-"""SPEC.md stage 7: first-order low-pass per element, exact under a zero-order hold."""
+"""docs/pipeline.md stage 7: first-order low-pass per element, exact under a zero-order hold."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""SPEC.md stage 4: rotation residual fed to the IK."""
+"""docs/pipeline.md stage 4: rotation residual fed to the IK."""
 
 import numpy as np
 import pinocchio as pin

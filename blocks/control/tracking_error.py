@@ -1,4 +1,4 @@
-"""SPEC.md stage 1: tracking error in {P}."""
+"""docs/pipeline.md stage 1: tracking error in {P}."""
 
 from ..core import Block, Port, register
 

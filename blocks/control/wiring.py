@@ -1,4 +1,4 @@
-"""SPEC.md stage 3: tilt commands to a target rotation vector in {W} (change of basis)."""
+"""docs/pipeline.md stage 3: tilt commands to a target rotation vector in {W} (change of basis)."""
 
 import numpy as np
 

@@ -1,4 +1,4 @@
-"""SPEC.md stage 5: wrist inverse kinematics, minimum-norm least squares by SVD."""
+"""docs/pipeline.md stage 5: wrist inverse kinematics, minimum-norm least squares by SVD."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""Build the UR7e URDF from the standard DH table of SPEC.md.
+"""Build the UR7e URDF from the standard DH table of docs/pipeline.md.
 
 The UR7e has the kinematics of the UR5e. Standard DH: frame i follows frame i-1 by
 Rot_z(q_i) Trans_z(d_i) Trans_x(a_i) Rot_x(alpha_i). A URDF joint applies its fixed origin
