@@ -8,7 +8,6 @@ Run: python bench/analyze.py [--repeats 5]
 
 import argparse
 import statistics
-import sys
 import time
 from pathlib import Path
 

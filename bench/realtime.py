@@ -11,7 +11,6 @@ Run: python bench/realtime.py [--seconds 30] [--chunk 5] [--priority 50 --cpu 1]
 """
 
 import argparse
-import sys
 from pathlib import Path
 
 import numpy as np

@@ -7,7 +7,6 @@ Markdown table. About 15 s. Run: python bench/scenarios.py [--seeds 5]
 import argparse
 import math
 import statistics
-import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]

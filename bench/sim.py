@@ -9,16 +9,15 @@ Run: python bench/sim.py [--duration 10] [--repeats 5]
 import argparse
 import gc
 import statistics
-import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
 import plateflow  # noqa: E402
+from plateflow.runners.ballplate.scenario import BallRun  # noqa: E402
 from plateflow.runners.clock import SimClock  # noqa: E402
 from plateflow.runners.run import run  # noqa: E402
-from plateflow.runners.ballplate.scenario import BallRun  # noqa: E402
 
 GRAPHS = ("graphs/sim_closed_loop.yaml", "graphs/sim_closed_loop_100hz.yaml")
 

@@ -46,7 +46,9 @@ def register(type_name: str):
     RegistrationError that names both origins (importing the same module again is not)."""
 
     def deco(cls):
-        from . import BUILTIN  # the built-in types' table, known before their modules are imported
+        from . import (
+            BUILTIN,  # the built-in types' table, known before their modules are imported
+        )
 
         if not TYPE_NAME.match(type_name):
             raise RegistrationError(f"block type name {type_name!r} is not an identifier")
@@ -224,7 +226,13 @@ class Block:
 
     # --- what a subclass writes -------------------------------------------------------
     def setup(self) -> None:
-        """Derived constants from the parameters and dt; called once at load."""
+        """Derived constants from the parameters and dt, and their validation; called once at
+        load, also when a graph is only checked, so it stays cheap."""
+
+    def configure(self) -> None:
+        """What running needs and checking does not (a solver's work arrays, a heavy library):
+        called once when the graph is compiled to run (ros2_control's configure). A block made by
+        hand calls it before its first output()."""
 
     def reset(self) -> None:
         """Put the state to its initial value."""

@@ -16,10 +16,8 @@ from typing import Any
 import networkx as nx
 import numpy as np
 
-
 from . import registry
 from .blocks.core import Block
-
 from .loader import Connection, Endpoint, FlatGraph, IOSpec, flatten
 from .problems import Problems, Where
 

@@ -32,6 +32,8 @@ class Graph:
         self.params: dict[str, Any] = dict(sched.params)
         self.input_specs = sched.flat.inputs
         self.output_specs = sched.flat.outputs
+        for b in sched.blocks:
+            b.configure()
         self._S: list = [None] * len(sched.signals)
         self.phases, self.source = generate(sched, self._S)  # phases[k % period]() is base tick k
         self._tick0 = self.phases[0] if sched.period == 1 else None

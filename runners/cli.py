@@ -223,7 +223,9 @@ def cmd_run(args) -> int:
     if rec is not None and rec.n:
         print(table(rec.scores()))
         if args.plot:
-            from .ballplate.plot import plot_run  # matplotlib only when a plot is asked for
+            from .ballplate.plot import (
+                plot_run,  # matplotlib only when a plot is asked for
+            )
 
             size = graph.params.get(f"{rec.ball}.size")
             plot_run(rec, args.plot, f"{graph.name}: {rec.kind} ({args.graph})", size)
@@ -419,13 +421,17 @@ def cmd_blocks(args) -> int:
             registry.import_module(item, Path.cwd())
         except registry.ImportFailed as e:
             raise UsageError(f"--import {item}: {e}") from None
-    types, problems = registry.all_types()
-    if args.type and args.type not in types:
-        known = ", ".join(types)
-        raise UsageError(f"blocks {args.type}: no such block type (known: {known})")
+    if args.type:
+        try:
+            cls = registry.block_class(args.type)
+        except registry.ImportFailed as e:
+            raise UsageError(f"blocks {args.type}: {e}") from None
+        if cls is None:
+            raise UsageError(f"blocks {args.type}: no such block type (known: {', '.join(registry.known_types())})")
+        types, problems = {args.type: cls}, []
+    else:
+        types, problems = registry.all_types()
     for name in sorted(types):
-        if args.type and name != args.type:
-            continue
         cls = types[name]
         print(f"{name}  [{registry.origin(name)}]")
         print(f"    {_first_paragraph(cls.__doc__)}")

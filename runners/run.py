@@ -17,10 +17,9 @@ from typing import Callable
 import numpy as np
 
 from ..blocks.control.stop import Stop
-
+from ..graph import Graph
 from .clock import SimClock, WallClock
 from .csvio import Replay
-from ..graph import Graph
 from .realtime import STOP
 
 

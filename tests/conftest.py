@@ -27,3 +27,12 @@ def write_graph(tmp_path):
         return p
 
     return write
+
+
+def make_block(type_name: str, name: str = "b", dt: float = 0.1, **params):
+    """A block made by hand as a compiled graph makes it: built, configured, reset."""
+    from plateflow.registry import block_class
+
+    b = block_class(type_name)(name, dt, **params)
+    b.configure()
+    return b

@@ -10,8 +10,14 @@ from conftest import ROOT
 from scipy.optimize import brentq
 
 from plateflow.runners.analysis import loop as analysis
+from plateflow.runners.analysis.linearize import (
+    Probe,
+    block_models,
+    interconnected,
+    linearize,
+    operating_point,
+)
 from plateflow.runners.cli import main
-from plateflow.runners.analysis.linearize import Probe, block_models, interconnected, linearize, operating_point
 
 SIM = ROOT / "graphs" / "sim_closed_loop.yaml"
 

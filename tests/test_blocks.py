@@ -5,13 +5,14 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import Q_HOME
+from conftest import Q_HOME, make_block
 
+import plateflow
 from plateflow.registry import block_class
 
 
 def make(type_name, dt=0.1, **params):
-    return block_class(type_name)("b", dt, **params)
+    return make_block(type_name, "b", dt, **params)
 
 
 def test_tracking_error_is_state_minus_reference():
@@ -141,3 +142,88 @@ def test_param_validation(value, message):
     p = block_class("pid").param("kp")
     with pytest.raises(ValueError, match=message):
         p.validate(value, {})
+
+
+# --- library gaps: lti with D, a delay of 0 ticks, a PID that differences its position --------
+
+LEAD = """\
+name: lead
+rate: 50
+inputs: {u: {shape: [], unit: rad}}
+outputs: {y: {shape: [], unit: rad}}
+blocks:
+  lead: {type: lti, A: [[-20.0]], B: [[1.0]], C: [[-180.0]], D: [[10.0]], u_unit: rad, y_unit: rad}
+connections:
+  - u -> lead.u
+  - lead.y -> y
+"""
+
+
+def test_lti_with_d_is_a_lead_filter_in_one_block(write_graph):
+    """C(s) = 10 (s + 2) / (s + 20) = 10 - 180 / (s + 20): A = -20, B = 1, C = -180, D = 10.
+    Against python-control's own ZOH discretisation of the transfer function, sample by sample."""
+    import control
+
+    g = plateflow.load_graph(write_graph(LEAD))
+    u = np.sin(np.arange(200) * 0.05) + (np.arange(200) > 50)
+    y = [g.step({"u": float(v)})["y"] for v in u]
+    sysd = control.sample_system(control.tf([10, 20], [1, 20]), 1 / 50, method="zoh")
+    _, y_ref = control.forced_response(sysd, np.arange(200) / 50, u)
+    np.testing.assert_allclose(y, y_ref, rtol=1e-10, atol=1e-12)
+    assert g.step({"u": 1.0})["y"] != g.step({"u": 0.0})["y"]  # y reads this tick's u
+
+
+def test_lti_with_d_feeds_through_so_it_cannot_break_a_loop(write_graph):
+    text = LEAD.replace("  - lead.y -> y\n", "  - lead.y -> back.u\n  - back.y -> y\n").replace(
+        "  - u -> lead.u\n", "  - u -> s.a\n  - back.y -> s.b\n  - s.y -> lead.u\n").replace(
+        "blocks:\n", "blocks:\n  s: {type: sum, ka: 1.0, kb: -1.0}\n  back: {type: gain, k: 1.0}\n")
+    with pytest.raises(plateflow.GraphError, match="algebraic loop"):
+        plateflow.load_graph(write_graph(text))
+    # the same loop with D = 0 is strictly proper and closes
+    plateflow.load_graph(write_graph(text.replace("D: [[10.0]]", "D: [[0.0]]")))
+
+
+def test_lti_static_gain_and_bad_d_shape():
+    k = make("lti", dt=0.1, A=[], D=[[2.0, -1.0]], u_unit="m", y_unit="m")
+    assert k.feedthrough == {"y": ("u",)} and k.update is None and k.state == (k.state[0],)
+    assert k.output(np.array([3.0, 4.0])) == pytest.approx(2.0)
+    with pytest.raises(ValueError, match="D \\[1, 2\\]: expected p x m = \\[1, 1\\]"):
+        make("lti", dt=0.1, D=[[1.0, 2.0]])
+
+
+def test_delay_of_zero_ticks_is_a_wire():
+    d = make("delay", dt=0.1, shape=[2], ticks=0)
+    assert d.feedthrough == {"y": ("u",)} and d.update is None and d.state == ()
+    u = np.array([1.0, -2.0])
+    y = d.output(u)
+    np.testing.assert_array_equal(y, u)
+    u[0] = 5.0
+    assert y[0] == 1.0  # a fresh array: the contract's "a value once returned is never mutated"
+
+
+def test_pid_backward_difference_derivative():
+    """e_p = 0.1, 0.3, 0.2 at dt = 0.1: differences 0 (first tick), 2, -1 m/s."""
+    pid = make("pid", dt=0.1, kp=1.0, ki=0.0, kd=0.5, u_max=10.0, derivative="difference")
+    assert [p.name for p in pid.inputs] == ["e_p"]
+    out = [pid.output(e) for e in (0.1, 0.3, 0.2)]
+    np.testing.assert_allclose(out, [0.1 + 0.0, 0.3 + 0.5 * 2.0, 0.2 + 0.5 * -1.0], rtol=1e-12)
+    pid.reset()
+    assert pid.output(0.3) == pytest.approx(0.3)  # reset forgets the previous sample
+
+
+def test_pid_difference_mode_in_a_graph_has_no_velocity_input(write_graph):
+    text = """\
+name: position_only
+rate: 10
+inputs: {x: {shape: [], unit: m}}
+outputs: {u: {shape: [], unit: rad}}
+blocks:
+  pid: {type: pid, kp: 2.0, kd: 0.1, u_max: 10, derivative: difference}
+connections:
+  - x -> pid.e_p
+  - pid.u -> u
+"""
+    g = plateflow.load_graph(write_graph(text))
+    assert [g.step({"x": x})["u"] for x in (0.0, 0.5)] == pytest.approx([0.0, 2.0 * 0.5 + 0.1 * 5.0])
+    with pytest.raises(plateflow.GraphError, match="pid.e_v: unknown port"):
+        plateflow.load_graph(write_graph(text.replace("  - pid.u -> u\n", "  - pid.u -> u\n  - x -> pid.e_v\n")))

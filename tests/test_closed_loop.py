@@ -10,8 +10,8 @@ from conftest import ROOT
 import plateflow
 from plateflow.registry import block_class
 from plateflow.runners.ballplate import metrics
-from plateflow.runners.cli import main
 from plateflow.runners.ballplate.scenario import simulate
+from plateflow.runners.cli import main
 
 SIM = ROOT / "graphs" / "sim_closed_loop.yaml"
 SIM_100 = ROOT / "graphs" / "sim_closed_loop_100hz.yaml"

@@ -3,10 +3,11 @@
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import make_block
 
-from plateflow.registry import block_class
 from plateflow.blocks.control.kinematics import Q_HOME, UR7E_URDF
 from plateflow.blocks.models import urdf_from_dh
+from plateflow.registry import block_class
 
 # docs/pipeline.md's standard DH table, written out again here
 D = [0.1625, 0, 0, 0.1333, 0.0997, 0.0996]
@@ -73,7 +74,7 @@ def test_rotational_jacobian_matches_finite_differences(seed):
 
 def test_ik_step_makes_the_requested_rotation():
     kin = block_class("kinematics")("kin", 0.01)
-    ik = block_class("wrist_ik")("ik", 0.01)
+    ik = make_block("wrist_ik", "ik", 0.01)
     q = np.array(Q_HOME) + np.array([0, 0, 0, 0.1, -0.2, 0.3])
     R0, J = kin.output(q)
     d = np.array([1e-4, -2e-4, 0.5e-4])
@@ -85,7 +86,7 @@ def test_ik_step_makes_the_requested_rotation():
 
 def test_ik_with_a_free_shoulder_is_minimum_norm():
     kin = block_class("kinematics")("kin", 0.01)
-    ik = block_class("wrist_ik")("ik", 0.01, locked=[1, 2])
+    ik = make_block("wrist_ik", "ik", 0.01, locked=[1, 2])
     q = np.array(Q_HOME) + 0.1
     _, J = kin.output(q)
     d = np.array([0.01, 0.02, -0.01])
@@ -97,7 +98,7 @@ def test_ik_with_a_free_shoulder_is_minimum_norm():
 
 def test_singular_wrist_gives_a_finite_clipped_step():
     kin = block_class("kinematics")("kin", 0.01)
-    ik = block_class("wrist_ik")("ik", 0.01)
+    ik = make_block("wrist_ik", "ik", 0.01)
     clip = block_class("clip")("clip", 0.01, n=6, limit=0.05)
     q = np.array(Q_HOME)
     q[4] = 0.0  # wrist_2 = 0: wrist_1 and wrist_3 axes line up
@@ -116,5 +117,5 @@ def test_singular_wrist_gives_a_finite_clipped_step():
 def test_ik_non_finite_residual_gives_zero_step():
     kin = block_class("kinematics")("kin", 0.01)
     _, J = kin.output(np.array(Q_HOME))
-    dq = block_class("wrist_ik")("ik", 0.01).output(np.array([np.nan, 0, 0]), J)
+    dq = make_block("wrist_ik", "ik", 0.01).output(np.array([np.nan, 0, 0]), J)
     assert np.all(dq == 0)

@@ -4,18 +4,17 @@ import time
 
 import numpy as np
 import pytest
-from conftest import Q_HOME
+from conftest import Q_HOME, make_block
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from plateflow.blocks.ros2 import dds
-from plateflow.registry import block_class
 from plateflow.blocks.control.kinematics import UR_JOINTS
+from plateflow.blocks.ros2 import dds
 from plateflow.blocks.ros2.messages import message, rosbags_typestore
 
 
 def make(type_name, dt=0.002, **params):
-    return block_class(type_name)(type_name, dt, **params)
+    return make_block(type_name, type_name, dt, **params)
 
 
 def wait_for(cond, timeout=3.0):

@@ -3,13 +3,13 @@
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import make_block
 
-from plateflow.registry import block_class
 from plateflow.blocks.control.kinematics import Q_HOME
 
 
 def make(type_name, dt, **params):
-    return block_class(type_name)("b", dt, **params)
+    return make_block(type_name, "b", dt, **params)
 
 
 def test_firmware_respects_limits_and_reaches_a_held_target():

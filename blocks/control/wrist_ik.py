@@ -3,7 +3,6 @@
 import math
 
 import numpy as np
-from scipy.linalg import lapack
 
 from ..core import Block, Param, Port, register
 
@@ -38,14 +37,21 @@ class WristIK(Block):
         self._free = slice(free[0], free[0] + n) if contiguous else np.array(free)
         self._n = n
         self._rhs = np.zeros(max(3, n))
-        work, iwork, _ = lapack.dgelsd_lwork(3, n, 1)
+
+    def configure(self):
+        from scipy.linalg import (
+            lapack,  # 0.15 s of import that `plateflow check` does not need
+        )
+
+        work, iwork, _ = lapack.dgelsd_lwork(3, self._n, 1)
         self._lwork = int(work)
         self._iwork = int(iwork)
+        self._dgelsd = lapack.dgelsd
 
     def output(self, delta_theta, J_r):
         rhs = self._rhs
         rhs[:3] = delta_theta
-        x, _, _, info = lapack.dgelsd(J_r[:, self._free], rhs, self._lwork, self._iwork, self.rcond)
+        x, _, _, info = self._dgelsd(J_r[:, self._free], rhs, self._lwork, self._iwork, self.rcond)
         dq = np.zeros(6)
         x = x[: self._n]
         if info == 0 and math.isfinite(x @ x):

@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from ..core import Block, Param, Port, State, register
 from ..control.kinematics import Q_HOME
+from ..core import Block, Param, Port, State, register
 
 
 @register("arm_firmware")

@@ -2,8 +2,8 @@
 
 import pinocchio as pin
 
-from ..core import Block, Param, Port, register
 from ..control.kinematics import UR7E_URDF, load_arm
+from ..core import Block, Param, Port, register
 
 
 @register("plate_motion")

@@ -6,8 +6,8 @@ import time
 
 import numpy as np
 
-from . import dds
 from ..core import Block, Param, Port, State, register
+from . import dds
 from .messages import message
 
 MSG = "geometry_msgs/msg/PointStamped"

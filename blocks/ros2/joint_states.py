@@ -7,9 +7,9 @@ import time
 
 import numpy as np
 
-from . import dds
-from ..core import Block, Param, Port, State, register
 from ..control.kinematics import Q_HOME, UR_JOINTS
+from ..core import Block, Param, Port, State, register
+from . import dds
 from .messages import message
 
 MSG = "sensor_msgs/msg/JointState"

@@ -4,8 +4,8 @@ import logging
 
 import numpy as np
 
-from ..core import Block, Param, Port, State, register
 from ..control.kinematics import Q_HOME
+from ..core import Block, Param, Port, State, register
 
 log = logging.getLogger("plateflow.safety")
 UR_Q_MAX = [2 * np.pi, 2 * np.pi, np.pi, 2 * np.pi, 2 * np.pi, 2 * np.pi]  # rad (elbow held to +-pi)

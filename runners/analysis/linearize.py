@@ -42,7 +42,6 @@ import control
 import numpy as np
 
 from ...blocks.core import Block
-
 from ...compile import load_scheduled
 from ...graph import Graph
 

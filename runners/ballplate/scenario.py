@@ -21,10 +21,10 @@ import math
 
 import numpy as np
 
-from . import metrics
-from ..clock import SimClock
 from ...graph import Graph, load_graph
+from ..clock import SimClock
 from ..run import run
+from . import metrics
 
 PERIODIC = ("circle", "figure8", "square")
 RECORD_HZ = 100.0
