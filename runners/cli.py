@@ -12,7 +12,6 @@ import sys
 from typing import TYPE_CHECKING
 
 from .. import __version__
-from ..loader import shipped
 from ..problems import GraphError
 
 if TYPE_CHECKING:
@@ -596,6 +595,8 @@ def main(argv=None) -> int:
     if args.cmd == "run" and args.duration is None and not args.inputs:
         args.duration = 10.0
     if getattr(args, "graph", None):
+        from ..loader import shipped
+
         args.graph = str(shipped(args.graph))
     try:
         return args.fn(args)

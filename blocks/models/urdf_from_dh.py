@@ -7,7 +7,7 @@ Trans_z(d_{i-1}) Trans_x(a_{i-1}) Rot_x(alpha_{i-1}) (xyz = (a, 0, d), rpy = (al
 and rotates about z. The link frames are then the DH frames, `tool0` is the flange (DH frame 6)
 and `plate` is the plate centre, offset from the flange along the flange axes.
 
-Regenerate the shipped file with `python -m blocks.models.urdf_from_dh > blocks/models/ur7e.urdf`.
+Regenerate the shipped file with `python -m plateflow.blocks.models.urdf_from_dh > blocks/models/ur7e.urdf`.
 """
 
 import math
@@ -60,5 +60,18 @@ def urdf(plate_offset=PLATE_OFFSET, plate_rpy=PLATE_RPY) -> str:
     return "\n".join(out) + "\n"
 
 
+def main(argv=None) -> None:
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m plateflow.blocks.models.urdf_from_dh",
+                                 description="Print the UR7e URDF (with the plate frame) built from the DH table.")
+    ap.add_argument("--plate-offset", type=float, nargs=3, default=PLATE_OFFSET, metavar=("X", "Y", "Z"),
+                    help=f"flange to plate centre in flange axes, m (default {' '.join(map(str, PLATE_OFFSET))})")
+    ap.add_argument("--plate-rpy", type=float, nargs=3, default=PLATE_RPY, metavar=("R", "P", "Y"),
+                    help="plate orientation on the flange, rad (default 0 0 pi/2)")
+    args = ap.parse_args(argv)
+    print(urdf(tuple(args.plate_offset), tuple(args.plate_rpy)), end="")
+
+
 if __name__ == "__main__":
-    print(urdf(), end="")
+    main()

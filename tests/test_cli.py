@@ -1,0 +1,50 @@
+"""The command line as a new user meets it: the overview, --version, help on every option."""
+
+import argparse
+import subprocess
+import sys
+
+import pytest
+
+import plateflow
+from plateflow.runners.cli import COMMANDS, parser
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "plateflow", *args], capture_output=True, text=True, timeout=60)
+
+
+def test_no_arguments_lists_the_commands_and_the_readme_examples():
+    r = run()
+    assert r.returncode == 2 and r.stderr == ""
+    for name, _ in COMMANDS:
+        assert f"\n  {name} " in r.stdout
+    assert "plateflow run graphs/sim_closed_loop.yaml --plot step.png" in r.stdout
+    assert "python -m pytest -q" in r.stdout
+
+
+def test_version():
+    r = run("--version")
+    assert r.returncode == 0 and r.stdout.strip() == f"plateflow {plateflow.__version__}"
+
+
+def _subparsers():
+    (sub,) = [a for a in parser()._actions if isinstance(a, argparse._SubParsersAction)]
+    return sub.choices
+
+
+def test_every_command_is_in_the_overview():
+    assert sorted(_subparsers()) == sorted(name for name, _ in COMMANDS)
+
+
+@pytest.mark.parametrize("name", [name for name, _ in COMMANDS])
+def test_every_option_has_help_and_every_command_examples(name):
+    p = _subparsers()[name]
+    for action in p._actions:
+        assert action.help, f"{name} {action.option_strings or action.dest} has no help text"
+    assert "examples:\n  plateflow " in p.format_help() or "examples:\n  #" in p.format_help()
+
+
+def test_blocks_of_an_unknown_type_is_an_error():
+    r = run("blocks", "nosuch")
+    assert r.returncode == 2 and "blocks nosuch: no such block type (known: arm_firmware," in r.stderr
