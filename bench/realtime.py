@@ -62,7 +62,8 @@ def main() -> None:
     ap.add_argument("--priority", type=int)
     ap.add_argument("--cpu", type=int)
     args = ap.parse_args()
-    for warning in tune_process(args.cpu, args.priority):
+    granted, warnings = tune_process(args.cpu, args.priority)
+    for warning in warnings:
         print(f"warning: {warning}")
     lat = {"graph": [], "floor": []}
     missed = {"graph": 0, "floor": 0}
@@ -75,9 +76,8 @@ def main() -> None:
         clock = floor_chunk(args.chunk)
         lat["floor"].append(clock.lateness().copy())
         missed["floor"] += clock.missed
-    how = f", SCHED_FIFO {args.priority}" if args.priority else ""
-    how += f", CPU {args.cpu}" if args.cpu is not None else ""
-    print(f"{RATE:g} Hz on the wall clock, {args.seconds:g} s each, alternating {args.chunk:g} s chunks{how}")
+    print(f"{RATE:g} Hz on the wall clock, {args.seconds:g} s each, alternating {args.chunk:g} s chunks; "
+          + "; ".join(granted))
     rows = {k: summary(lat[k], missed[k]) for k in lat}
     for k, (m, p50, p99, mx) in rows.items():
         name = "controller graph" if k == "graph" else "floor (no work)"

@@ -215,6 +215,9 @@ class Block:
     state: ClassVar[tuple[State, ...]] = ()
     feedthrough: ClassVar[dict[str, tuple[str, ...]] | None] = None
     stochastic: ClassVar[tuple[str, ...]] = ()  # parameters that add randomness: zero for analysis
+    can_stop: ClassVar[bool] = False  # may end the run: sets `stopped` (nonzero) and `message`
+    exit_status: ClassVar[int] = 1  # the command's exit status when this block ended the run
+    finishing: bool = False  # after finish(): True while the block still needs ticks to leave things safe
 
     def __init__(self, name: str, dt: float, **params):
         self.name = name
@@ -244,6 +247,11 @@ class Block:
 
     def activate(self) -> None:
         """Before the first tick of a run: open devices and connections (e.g. DDS readers)."""
+
+    def finish(self) -> None:
+        """The run is ending (its duration is up, or a stop was asked for): a block that needs
+        ticks to leave a device safe (the safety gate levelling the plate) starts doing so and
+        sets `finishing`; the runner ticks on while any block is finishing, then deactivates."""
 
     def deactivate(self) -> None:
         """After the last tick of a run, also when it is interrupted: leave the device safe."""

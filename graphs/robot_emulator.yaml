@@ -3,6 +3,7 @@
 # (PointStamped at 30 Hz), driven by the simulator's firmware, plate-motion, ball and camera
 # blocks. Run: plateflow emulate-robot [--log emu.csv --log-rate 100]. The firmware interpolates
 # each target over the period the targets arrive at (lookahead: 0), at 30 Hz or 500 Hz alike.
+# `plateflow emulate-robot --fault NAME` plays a faulty driver or tracker (--help lists them).
 name: robot_emulator
 doc: UR7e driver and ball tracker emulated over DDS by the simulator's blocks.
 rate: 1500
@@ -33,6 +34,7 @@ connections:
   - ball.X -> camera.X
   - firmware.q -> states.q
   - firmware.qdot -> states.qdot
+  - command.received -> states.commanded
   - camera.meas -> tracker.meas
   - camera.seq -> tracker.seq
   - ball.X -> X_true

@@ -2,7 +2,11 @@
 #
 #   joints (/joint_states) --q--> ctl --q_target--> gate --q_cmd, send--> command (/scaled_joint_trajectory_controller/joint_trajectory)
 #          \--q--> kin --R_WP--> estimator <--meas, seq-- ball (/ball/position, PointStamped in {P})
-#   reference --r--> ctl;  estimator --X--> ctl;  joints.age, ball.age --> gate (hold on stale data)
+#   reference --r--> ctl;  estimator --X--> ctl;  joints.age, ball.age, kin.R_WP --> gate
+#
+# The gate bounds every command (step and speed against the last one sent, joint limits, an
+# envelope around home), refuses to start away from home (unless --approach), holds on stale
+# data, stops on a fault, and levels the plate when the run ends. README: "Safety".
 #
 # Run: plateflow run graphs/robot_ros2.yaml --realtime [--duration S] [--rate 500] [--cpu 1 --priority 80]
 # Against the emulator: plateflow emulate-robot (in another shell).
@@ -15,16 +19,18 @@ outputs:
   q: {shape: [6], unit: rad, doc: "measured joints"}
   q_cmd: {shape: [6], unit: rad, doc: "joint target sent"}
   X_est: {shape: [4], unit: [m, m, m/s, m/s]}
-  mode: {unit: "1", doc: "0 waiting, 1 running, 2 holding"}
+  mode: {unit: "1", doc: "0 waiting, 1 running, 2 holding, 3 approaching home, 4 leaving safe, 5 stopped"}
 
 blocks:
   joints:    {type: ros2_joint_states, topic: /joint_states}
-  ball:      {type: ros2_ball, topic: /ball/position}
+  ball:      {type: ros2_ball, topic: /ball/position, frame: plate}
   kin:       {type: kinematics, plate_offset: [0, 0, 0.05]}
   estimator: {type: ball_estimator, latency: 0.033, noise: 0.001, q_acc: 0.0002}
   reference: {type: reference, kind: hold}
   ctl:       {include: ball_on_plate_pid.yaml}
-  gate:      {type: safety_gate, joint_timeout: 0.1, ball_timeout: 0.25, ramp: 1.0, hold: last}
+  gate:      {type: safety_gate, joint_timeout: 0.1, ball_timeout: 0.25, ramp: 1.0, hold: last,
+              max_step: 0.05, max_speed: 1.5, envelope: 0.5, max_deviation: 0.25,
+              start_tolerance: 0.25, start_tilt: 0.15, approach: false, approach_speed: 0.25, on_exit: level}
   command:   {type: ros2_joint_command, kind: trajectory}
 
 connections:
@@ -39,6 +45,7 @@ connections:
   - joints.q -> gate.q
   - joints.age -> gate.joint_age
   - ball.age -> gate.ball_age
+  - kin.R_WP -> gate.R_WP
   - gate.q_cmd -> command.q
   - gate.send -> command.send
   - joints.q -> q

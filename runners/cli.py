@@ -1,7 +1,8 @@
 """The `plateflow` command: check, run, analyze, sweep, draw a graph; list block types.
 
 Exit status: 0 done, 1 the run was ended by a `stop` block (the ball left the plate), 2 bad input
-(graph file, overrides, CSV), with the problems on stderr and no traceback.
+(graph file, overrides, CSV), with the problems on stderr and no traceback, 3 the safety gate
+refused to start (the arm is not at home) or stopped the commands (a fault).
 """
 
 from __future__ import annotations
@@ -16,6 +17,9 @@ from ..problems import GraphError
 
 if TYPE_CHECKING:
     from ..graph import Graph
+
+UNTIL_STOPPED = 10**12  # ticks: a wall-clock run without --duration goes on until Ctrl-C or SIGTERM
+
 
 class UsageError(Exception):
     """Bad input from the user: printed as one line, exit status 2."""
@@ -90,12 +94,23 @@ def _load_for_run(args):
     overrides = _overrides(args.set)
     if args.rate is not None and not args.rate > 0:
         raise UsageError(f"--rate {args.rate}: expected a positive rate in Hz")
+    for flag in ("cpu", "priority"):
+        if getattr(args, flag) is not None and not args.realtime:
+            raise UsageError(f"--{flag} goes with --realtime (a simulated run has no wall-clock deadlines)")
     sched = load_scheduled(args.graph, overrides, args.rate)
+    implied = {}
     if args.seed is not None:
         seeded = [b.name for b in sched.blocks if b.param("seed") is not None]
         if not seeded:
             raise UsageError(f"--seed: no block of {args.graph} has a seed parameter")
-        sched = load_scheduled(args.graph, {**{f"{n}.seed": args.seed for n in seeded}, **overrides}, args.rate)
+        implied.update({f"{n}.seed": args.seed for n in seeded})
+    if getattr(args, "approach", False):
+        gates = [b.name for b in sched.blocks if b.type_name == "safety_gate"]
+        if not gates:
+            raise UsageError(f"--approach: {args.graph} has no safety_gate block")
+        implied.update({f"{n}.approach": True for n in gates})
+    if implied:
+        sched = load_scheduled(args.graph, {**implied, **overrides}, args.rate)
     return Graph(sched)
 
 
@@ -157,9 +172,14 @@ def cmd_run(args) -> int:
         if replay.t.size > 1 and not np.allclose(np.diff(replay.t), graph.dt, rtol=1e-3, atol=0):
             print(f"note: {args.inputs}: t is not spaced by the graph period {graph.dt:g} s; "
                   "rows are fed one per tick", file=sys.stderr)
-    ticks = replay.t.size if replay is not None else round(args.duration * graph.rate)
-    if replay is not None and args.duration is not None:
-        ticks = min(ticks, round(args.duration * graph.rate))
+    if args.duration is not None:
+        ticks = round(args.duration * graph.rate)
+        if replay is not None:
+            ticks = min(ticks, replay.t.size)
+    elif replay is not None:
+        ticks = replay.t.size
+    else:  # on the wall clock: until stopped; simulated: 10 s
+        ticks = UNTIL_STOPPED if args.realtime else round(10.0 * graph.rate)
     columns = _log_columns(graph, args.signals)
     observers = []
     log = None
@@ -183,10 +203,15 @@ def cmd_run(args) -> int:
               "as fast as it can", file=sys.stderr)
     progress = _progress_bar if sys.stderr.isatty() and not args.realtime else None
     logging.basicConfig(format="%(asctime)s %(name)s: %(message)s", level=logging.INFO if args.realtime else logging.WARNING)
+    granted = []
     try:
         if args.realtime:
-            for warning in realtime.tune_process(args.cpu, args.priority):
+            granted, warnings = realtime.tune_process(args.cpu, args.priority)
+            for warning in warnings:
                 print(f"warning: {warning}", file=sys.stderr)
+            until = "until Ctrl-C or SIGTERM" if ticks >= UNTIL_STOPPED else f"for {ticks / graph.rate:g} s"
+            print(f"plateflow: running {graph.name} at {graph.rate:g} Hz on the wall clock {until}",
+                  file=sys.stderr, flush=True)
             with realtime.hot_path():
                 res = run(graph, ticks, clock, replay, observers, progress)
         else:
@@ -214,6 +239,7 @@ def cmd_run(args) -> int:
         if "compute_p50_us" in t:
             print(f"compute per tick: p50 {t['compute_p50_us']:.1f} us, p99 {t['compute_p99_us']:.1f} us, "
                   f"max {t['compute_max_us']:.1f} us")
+        print("; ".join(granted))
     if res.traffic:
         print("messages: " + "; ".join(f"{b} " + ", ".join(f"{k} {v}" for k, v in tr.items())
                                      for b, tr in res.traffic.items()))
@@ -231,7 +257,7 @@ def cmd_run(args) -> int:
             print(f"plot: {args.plot}")
     if args.log:
         print(f"log: {args.log} ({', '.join(c for c, _ in columns)})")
-    return 1 if res.stopped_by else 0
+    return graph.blocks[res.stopped_by].exit_status if res.stopped_by else 0
 
 
 def _op(args):
@@ -370,9 +396,32 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+FAULT_AFTER = 2.0  # s into the emulation: the runner is balancing by then
+FAULTS = {
+    "none": [],
+    "joint-jump": [("states.fault", "jump"), ("states.fault_after", FAULT_AFTER)],
+    "joint-offset": [("states.fault", "offset"), ("states.fault_after", FAULT_AFTER)],
+    "duplicate-names": [("states.fault", "duplicate"), ("states.fault_after", FAULT_AFTER)],
+    "silence": [("states.fault", "silent")],
+    "wrong-ball-frame": [("tracker.frame", "base")],
+    "upside-down": [(f"{block}.q0", "[0, -1.5707963267948966, 1.5707963267948966, -1.5707963267948966, "
+                                    "-1.5707963267948966, 0]") for block in ("firmware", "command")],
+}
+FAULT_DOCS = {
+    "none": "a healthy driver and tracker",
+    "joint-jump": f"from {FAULT_AFTER:g} s, wrist_1 1 rad off in one joint state every 0.5 s",
+    "joint-offset": f"from {FAULT_AFTER:g} s, wrist_1 reported 1 rad off for good",
+    "duplicate-names": f"from {FAULT_AFTER:g} s, wrist_1 named twice in every joint state",
+    "silence": "no joint states at all",
+    "wrong-ball-frame": "the tracker stamps its points frame_id 'base'",
+    "upside-down": "the arm starts with wrist_2 at -pi/2: the plate faces down",
+}
+
+
 def cmd_emulate(args) -> int:
     """`plateflow run EMULATOR --realtime`, for as long as it is let run."""
-    ns = argparse.Namespace(graph=args.graph, set=args.set, duration=args.duration or 1e9, realtime=True, inputs=None,
+    sets = list(args.set or []) + [f"{k}={v}" for k, v in FAULTS[args.fault]]
+    ns = argparse.Namespace(graph=args.graph, set=sets, duration=args.duration, realtime=True, inputs=None,
                             log=args.log, signals=None, log_rate=args.log_rate, seed=None, plot=None, rate=None,
                             cpu=None, priority=None)
     return cmd_run(ns)
@@ -520,7 +569,8 @@ def parser() -> argparse.ArgumentParser:
                           "plateflow run graphs/ball_on_plate_pid.yaml --inputs graphs/examples/step_replay.csv --log out.csv",
                           "plateflow run graphs/robot_ros2.yaml --realtime --priority 50 --cpu 1"])
     p.add_argument("--duration", type=float, default=None,
-                   help="seconds to run (default 10 s simulated, or the replay file's length)")
+                   help="seconds to run (default: 10 s simulated, the replay file's length, or with --realtime "
+                        "until Ctrl-C or SIGTERM)")
     p.add_argument("--realtime", action="store_true", help="tick on the wall clock at the base rate (default: simulated, as fast as it goes)")
     p.add_argument("--inputs", metavar="IN.csv", help="replay a CSV file: one row per tick into the graph inputs")
     p.add_argument("--log", metavar="OUT.csv", help="write t and the logged signals, one row per logged tick")
@@ -533,6 +583,9 @@ def parser() -> argparse.ArgumentParser:
                    help="run the schedule at this base rate (every block's rate scales with it)")
     p.add_argument("--cpu", type=int, help="with --realtime: pin the process to this CPU (Linux)")
     p.add_argument("--priority", type=int, help="with --realtime: SCHED_FIFO priority 1-99, where the OS allows (Linux)")
+    p.add_argument("--approach", action="store_true",
+                   help="on the robot: if the arm is away from home, move it there slowly first instead of refusing "
+                        "(sets approach: true on the safety gate)")
     p.set_defaults(fn=cmd_run)
 
     emulator = "graphs/robot_emulator.yaml"
@@ -542,6 +595,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None, help="seconds (default: until SIGINT or SIGTERM)")
     p.add_argument("--log", metavar="OUT.csv", help="log the emulator's outputs (true ball state, joints)")
     p.add_argument("--log-rate", type=float, metavar="HZ", help="log at this rate, a divisor of the base rate")
+    p.add_argument("--fault", choices=list(FAULTS), default="none",
+                   help="play a fault for the runner's safety checks: " + "; ".join(f"{k}: {d}" for k, d in FAULT_DOCS.items()))
     p.set_defaults(fn=cmd_emulate)
 
     p = graph_cmd("analyze", ["plateflow analyze graphs/sim_closed_loop.yaml --open-at ctl.pid_x.u --bode bode.png",
@@ -592,8 +647,6 @@ def main(argv=None) -> int:
     if args.cmd is None:
         print(_overview(), end="")
         return 2
-    if args.cmd == "run" and args.duration is None and not args.inputs:
-        args.duration = 10.0
     if getattr(args, "graph", None):
         from ..loader import shipped
 

@@ -12,21 +12,30 @@ import signal
 STOP: list[str] = []  # names of the signals received inside hot_path(); the run loop polls it
 
 
-def tune_process(cpu: int | None = None, priority: int | None = None) -> list[str]:
-    """Pin to `cpu` and ask for SCHED_FIFO `priority`; returns a warning per request refused."""
-    warnings = []
-    if cpu is not None:
+def tune_process(cpu: int | None = None, priority: int | None = None) -> tuple[list[str], list[str]]:
+    """Pin to `cpu` and ask for SCHED_FIFO `priority`. Returns (granted, warnings): a line for
+    each setting as the run has it (for the report), and a warning for each request refused."""
+    granted, warnings = [], []
+    if cpu is None:
+        granted.append("CPU affinity: any CPU (no --cpu)")
+    else:
         try:
             os.sched_setaffinity(0, {cpu})
+            granted.append(f"CPU affinity: CPU {cpu} (granted)")
         except (OSError, AttributeError, ValueError) as e:
             warnings.append(f"CPU affinity {cpu} refused ({e}); running unpinned")
-    if priority is not None:
+            granted.append(f"CPU affinity: any CPU (CPU {cpu} refused)")
+    if priority is None:
+        granted.append("scheduling: normal priority (no --priority)")
+    else:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            granted.append(f"scheduling: SCHED_FIFO priority {priority} (granted)")
         except (OSError, AttributeError, ValueError) as e:
             warnings.append(f"real-time priority SCHED_FIFO {priority} refused ({e}: needs CAP_SYS_NICE or "
                             "an rtprio limit); running at normal priority")
-    return warnings
+            granted.append(f"scheduling: normal priority (SCHED_FIFO {priority} refused)")
+    return granted, warnings
 
 
 @contextlib.contextmanager

@@ -1,10 +1,13 @@
 """The run loop: a graph on a clock, fed from defaults or a replay file, observed every N ticks.
 
 Observers are (every, fn(k)) pairs: fn runs after base ticks k = 0, every, 2 every, ... (the CSV
-log and the scenario recorder are observers). `stop` blocks end the run after the tick where
-their condition holds; Ctrl-C (inside runners.realtime.hot_path, also SIGTERM) ends it early.
-Blocks are activated before the first tick and deactivated after the last, however the run
-ends. On the wall clock each tick's compute time is kept (a ring) for the report.
+log and the scenario recorder are observers). Blocks that can stop a run (`stop`, the safety
+gate) end it after the tick where they set `stopped`; Ctrl-C (inside runners.realtime.hot_path,
+also SIGTERM) ends it early. Then every block's finish() is called and the graph ticks on, on
+the same clock, while a block is `finishing` (the safety gate levelling the plate), for at most
+`finish_limit` s; a second Ctrl-C cuts that short. Blocks are activated before the first tick
+and deactivated after the last, however the run ends. On the wall clock each tick's compute
+time is kept (a ring) for the report.
 """
 
 from __future__ import annotations
@@ -16,7 +19,6 @@ from typing import Callable
 
 import numpy as np
 
-from ..blocks.control.stop import Stop
 from ..graph import Graph
 from .clock import SimClock, WallClock
 from .csvio import Replay
@@ -38,13 +40,14 @@ class RunResult:
 
 def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | None = None,
         observers: list[tuple[int, Callable[[int], None]]] = (),
-        progress: Callable[[int, int, float], None] | None = None) -> RunResult:
-    """Run `ticks` base ticks. progress(k, ticks, wall s) is called about every 0.2 s of wall time."""
+        progress: Callable[[int, int, float], None] | None = None, finish_limit: float = 30.0) -> RunResult:
+    """Run `ticks` base ticks, then the finishing ticks. progress(k, ticks, wall s) is called
+    about every 0.2 s of wall time."""
     setters = [(graph.input_setter(name), values) for name, values in (replay.values.items() if replay else ())]
     realtime = clock.realtime
     compute = np.zeros(1 << 16) if realtime else None  # s per tick, a ring
     n_compute = 0
-    stops = [b for b in graph.blocks.values() if isinstance(b, Stop)]
+    stops = [b for b in graph.blocks.values() if b.can_stop]
     phases, period, k0 = graph.phases, len(graph.phases), graph.k
     wait = clock.wait
     perf = time.perf_counter
@@ -87,6 +90,7 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
                     next_progress = elapsed + 0.2
         else:
             k = ticks
+        k = _finish(graph, k, k0, clock, observers, int(finish_limit * graph.rate))
     except KeyboardInterrupt:
         interrupted = True
     finally:
@@ -101,3 +105,23 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
     return RunResult(k, k * graph.dt, wall, dict(graph.rejected), timing, interrupted,
                      stopped.name if stopped is not None else None, stopped.message if stopped is not None else "",
                      graph.traffic())
+
+
+def _finish(graph: Graph, k: int, k0: int, clock, observers, limit: int) -> int:
+    """finish() every block, then tick while any is finishing (at most `limit` ticks, or until a
+    second stop signal); returns the tick count after them."""
+    for b in graph.sched.blocks:
+        b.finish()
+    finishing = [b for b in graph.sched.blocks if b.finishing]
+    phases, period = graph.phases, len(graph.phases)
+    end = k + limit
+    while finishing and k < end and len(STOP) < 2:
+        if k and clock.realtime:
+            clock.wait()
+        phases[(k0 + k) % period]()
+        for every, fn in observers:
+            if k % every == 0:
+                fn(k)
+        k += 1
+        finishing = [b for b in finishing if b.finishing]
+    return k

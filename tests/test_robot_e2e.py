@@ -1,129 +1,256 @@
-"""The robot runner against the robot emulator: two processes over loopback DDS (see conftest)."""
+"""The robot runner against the robot emulator: two processes over loopback DDS (see conftest).
+
+Every wait is on an event (a process's own status line, or a DDS sample), never a fixed sleep:
+the suite has to hold on a loaded machine. Faults are played from the emulator's side
+(`plateflow emulate-robot --fault NAME`) and the runner's behaviour is read from its log and
+its report.
+"""
 
 import csv
-import logging
-import os
 import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
-from conftest import ROOT
-
-from plateflow.blocks.ros2 import dds
-from plateflow.runners.cli import main
+import pytest
+from conftest import Q_HOME, ROOT
 
 ROBOT = str(ROOT / "graphs" / "robot_ros2.yaml")
+BOUND = 0.05  # rad per tick at 30 Hz: min(max_step 0.05, max_speed 1.5 / 30)
+RUNNING = "gate: running"
 
 
-def emulator(tmp_path, *args, duration=12.0):
-    log = tmp_path / "emu.csv"
-    p = subprocess.Popen([sys.executable, "-m", "plateflow", "emulate-robot", "--duration", str(duration),
-                          "--log", str(log), "--log-rate", "100", *args],
-                         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    states = dds.reader("/joint_states", "sensor_msgs/msg/JointState")
-    t0 = time.monotonic()
-    while not states.take(1):  # until it publishes (its start takes longer on a loaded machine)
-        assert time.monotonic() - t0 < 30 and p.poll() is None, "the emulator did not start"
-        time.sleep(0.02)
-    return p, log
+class Proc:
+    """A plateflow process whose output lines are collected as they come, to wait on."""
+
+    def __init__(self, *args):
+        self.p = subprocess.Popen([sys.executable, "-m", "plateflow", *map(str, args)], cwd=ROOT,
+                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self.lines: list[str] = []
+        self._new = threading.Condition()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self):
+        for line in self.p.stdout:
+            with self._new:
+                self.lines.append(line.rstrip("\n"))
+                self._new.notify_all()
+        with self._new:
+            self._new.notify_all()
+
+    @property
+    def out(self) -> str:
+        return "\n".join(self.lines)
+
+    def wait_for(self, text: str, timeout: float = 90.0, count: int = 1) -> str:
+        """The `count`-th line containing `text`; fails if the process ends or `timeout` passes first."""
+        end = time.monotonic() + timeout
+        with self._new:
+            while True:
+                hits = [line for line in self.lines if text in line]
+                if len(hits) >= count:
+                    return hits[count - 1]
+                assert self.p.poll() is None or self._reader.is_alive(), f"ended before {text!r}:\n{self.out}"
+                left = end - time.monotonic()
+                assert left > 0, f"no {text!r} within {timeout} s:\n{self.out}"
+                self._new.wait(min(left, 0.5))
+
+    def end(self, sig=signal.SIGTERM, timeout: float = 60.0) -> int:
+        if self.p.poll() is None and sig is not None:
+            self.p.send_signal(sig)
+        rc = self.p.wait(timeout=timeout)
+        self._reader.join(timeout=10)
+        return rc
+
+
+def emulator(tmp_path, *args):
+    emu = Proc("emulate-robot", "--log", tmp_path / "emu.csv", "--log-rate", "100", *args)
+    emu.wait_for("running robot_emulator")
+    return emu
+
+
+def runner(tmp_path, *args):
+    return Proc("run", ROBOT, "--realtime", "--log", tmp_path / "run.csv", "--signals",
+                "q=joints.q,q_cmd=gate.q_cmd,send=gate.send,mode=gate.mode,joint_age=joints.age", *args)
 
 
 def rows(path):
-    return list(csv.DictReader(open(path)))
+    with open(path) as f:
+        return list(csv.DictReader(f))
 
 
-def vec(r, name, n):
-    return np.array([float(r[f"{name}[{i}]"]) for i in range(n)])
+def column(log, name, n=None):
+    if n is None:
+        return np.array([float(r[name]) for r in log])
+    return np.array([[float(r[f"{name}[{i}]"]) for i in range(n)] for r in log])
 
 
 def traffic(out, block, key):
     return int(re.search(rf"{block} (?:\w+ \d+, )*{key} (\d+)", out).group(1))
 
 
-def test_runner_balances_the_emulated_ball_and_streams_every_tick(tmp_path, capsys):
-    emu, emu_log = emulator(tmp_path)
-    try:
-        t0 = time.monotonic()
-        assert main(["run", ROBOT, "--realtime", "--duration", "6", "--log", str(tmp_path / "run.csv")]) == 0
-        t_run = time.monotonic() - t0
-    finally:
-        emu.send_signal(signal.SIGTERM)
-        emu_out, _ = emu.communicate(timeout=10)
-    out = capsys.readouterr().out
-    assert emu.returncode == 0, emu_out  # SIGTERM: a clean stop, log flushed
+def assert_bounded(log):
+    """Every command sent is finite and within the per-tick bound of the previous one sent."""
+    sent = column(log, "q_cmd", 6)[column(log, "send") == 1.0]
+    assert np.all(np.isfinite(sent))
+    assert np.abs(np.diff(sent, axis=0)).max() <= BOUND + 1e-9
+    return sent
+
+
+@pytest.fixture
+def procs():
+    started = []
+    yield started
+    for p in started:  # whatever happened, no process outlives its test
+        if p.p.poll() is None:
+            p.p.kill()
+            p.p.wait(timeout=10)
+
+
+def test_runner_balances_the_emulated_ball_then_levels_the_plate(tmp_path, procs):
+    procs.append(emu := emulator(tmp_path))
+    procs.append(run := runner(tmp_path, "--duration", "6"))
+    assert run.end(sig=None) == 0, run.out
+    emu.end()
     log = rows(tmp_path / "run.csv")
-    assert len(log) == 180 and 5.9 < t_run < 9.0
-    values = np.array([[float(v) for k, v in r.items()] for r in log])
-    assert np.all(np.isfinite(values))  # no NaN anywhere
-    modes = [float(r["mode"]) for r in log]
-    assert modes[-1] == 1.0 and modes.count(0.0) <= 3  # running within a few ticks of the start
-    sent_ticks = sum(m != 0.0 for m in modes)
-    assert traffic(out, "command", "out") == sent_ticks + 1  # every tick once the pose is known, and the final hold
-    assert int(re.search(r"missed (\d+)", out).group(1)) <= 5  # a shared machine's stalls, not the loop's
-    # the ball, as the emulator saw it: held within 5 mm of the centre after the 1 s ramp and settling
-    emu_rows = rows(emu_log)
-    t = np.array([float(r["t"]) for r in emu_rows])
-    X = np.array([vec(r, "X_true", 2) for r in emu_rows])
-    # the emulator stops right after the runner: its last 3.5 s are the runner's, well after the ramp
-    window = (t > t[-1] - 3.5) & (t < t[-1] - 0.3)
-    assert window.sum() > 200 and np.abs(X[window]).max() < 0.005
+    ticks = int(re.search(r"robot_ros2: (\d+) ticks", run.out).group(1))
+    assert len(log) == ticks >= 180  # every tick is in the log, the levelling ones too
+    mode = column(log, "mode")
+    assert list(mode[:3]).count(0.0) <= 3 and 1.0 in mode and mode[-1] == 4.0
+    sent = assert_bounded(log)
+    assert traffic(run.out, "command", "out") == len(sent)  # a command on every tick once the pose was known
+    np.testing.assert_allclose(sent[-1], Q_HOME, atol=1e-9)  # the run's end levelled the plate at home
+    assert "scheduling: normal priority (no --priority)" in run.out and "CPU affinity: any CPU" in run.out
+    # the ball, as the emulator saw it, within 5 mm of the centre after the 1 s ramp
+    emu_log = rows(tmp_path / "emu.csv")
+    t, X = column(emu_log, "t"), column(emu_log, "X_true", 4)[:, :2]
+    window = slice(len(t) - 300, len(t) - 50)  # the last 3 s of the emulator's run, the runner's last seconds
+    assert np.abs(X[window]).max() < 0.005
 
 
-def test_emulator_killed_mid_run_the_runner_holds_and_reports(tmp_path, capsys, caplog):
-    emu, _ = emulator(tmp_path)
-    caplog.set_level(logging.WARNING, logger="plateflow.safety")
-    killer = subprocess.Popen([sys.executable, "-c", f"import os, time; time.sleep(3); os.kill({emu.pid}, 9)"])
-    try:
-        assert main(["run", ROBOT, "--realtime", "--duration", "5", "--log", str(tmp_path / "run.csv")]) == 0
-    finally:
-        killer.wait(timeout=10)
-        emu.wait(timeout=10)
+def test_sigterm_ends_the_run_cleanly_and_levels_the_plate(tmp_path, procs):
+    procs.append(emu := emulator(tmp_path))
+    procs.append(run := runner(tmp_path))  # no --duration: until stopped
+    run.wait_for(RUNNING)
+    run.wait_for("on the wall clock until Ctrl-C or SIGTERM")
+    assert run.end(signal.SIGTERM) == 0, run.out
+    emu.end()
+    assert "(interrupted)" in run.out and "timing at 30 Hz" in run.out
     log = rows(tmp_path / "run.csv")
-    modes = [float(r["mode"]) for r in log]
-    assert 1.0 in modes and modes[-1] == 2.0  # ran, then held when the joint states stopped
-    held = [vec(r, "q_cmd", 6) for r, m in zip(log, modes) if m == 2.0][-10:]
-    assert all(np.array_equal(h, held[0]) for h in held)  # one pose, no new corrections
-    assert any("hold (joint states" in rec.getMessage() for rec in caplog.records)
-    out = capsys.readouterr().out
-    assert "timing at 30 Hz" in out and "messages:" in out
+    assert len(log) == int(re.search(r"(\d+) ticks", run.out).group(1))
+    sent = assert_bounded(log)
+    np.testing.assert_allclose(sent[-1], Q_HOME, atol=1e-9)
+    assert "gate: plate level at home" in run.out
 
 
-def test_no_ball_data_holds_the_plate_where_it_is(tmp_path, caplog):
-    emu, _ = emulator(tmp_path, "--set", "camera.dropout=1.0", duration=5.0)  # a tracker that sees nothing
-    caplog.set_level(logging.WARNING, logger="plateflow.safety")
-    try:
-        assert main(["run", ROBOT, "--realtime", "--duration", "2", "--log", str(tmp_path / "run.csv")]) == 0
-    finally:
-        emu.send_signal(signal.SIGTERM)
-        emu.wait(timeout=10)
+def test_emulator_killed_the_runner_holds_one_pose(tmp_path, procs):
+    procs.append(emu := emulator(tmp_path))
+    procs.append(run := runner(tmp_path))
+    run.wait_for(RUNNING)
+    emu.end(signal.SIGKILL)
+    run.wait_for("gate: hold (joint states")
+    assert run.end() == 0
     log = rows(tmp_path / "run.csv")
-    modes = [float(r["mode"]) for r in log]
-    assert 1.0 not in modes and modes[-1] == 2.0
-    q = [vec(r, "q", 6) for r in log][-1]
-    np.testing.assert_allclose(vec(log[-1], "q_cmd", 6), q, atol=1e-6)  # held at the measured pose
-    assert any("no ball data" in rec.getMessage() for rec in caplog.records)
+    mode, age = column(log, "mode"), column(log, "joint_age")
+    first_hold = int(np.argmax((mode == 2.0) & (np.arange(len(mode)) > np.argmax(mode == 1.0))))
+    assert age[first_hold] > 0.1 and age[first_hold - 1] <= 0.1  # the timeout, from the arrival, to the tick
+    held = column(log, "q_cmd", 6)[first_hold:]
+    assert np.all(held == held[0])  # no new corrections; the run's end cannot level without joint states
+    assert_bounded(log)
 
 
-def test_sigterm_stops_the_runner_cleanly(tmp_path):
-    emu, _ = emulator(tmp_path)
-    log = tmp_path / "run.csv"
-    try:
-        runner = subprocess.Popen([sys.executable, "-m", "plateflow", "run", ROBOT, "--realtime", "--duration", "60",
-                                   "--log", str(log)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                  text=True, env=os.environ)
-        time.sleep(4.0)
-        runner.send_signal(signal.SIGTERM)
-        out, err = runner.communicate(timeout=10)
-    finally:
-        emu.send_signal(signal.SIGTERM)
-        emu.wait(timeout=10)
-    assert runner.returncode == 0, err
-    assert "(interrupted)" in out and "timing at 30 Hz" in out
-    ticks = int(re.search(r"(\d+) ticks", out).group(1))
-    assert len(rows(log)) == ticks > 30  # every tick that ran is in the log
-    sent = traffic(out, "command", "out")
-    modes = [float(r["mode"]) for r in rows(log)]
-    assert sent == sum(m != 0.0 for m in modes) + 1  # and the final hold went out
+def test_a_glitching_joint_is_rejected_and_never_reaches_a_command(tmp_path, procs):
+    procs.append(emu := emulator(tmp_path, "--fault", "joint-jump"))
+    procs.append(run := runner(tmp_path))
+    run.wait_for(RUNNING)
+    run.wait_for("wrist_1_joint moved 1.000 rad")  # one line for the episode ...
+    run.wait_for("good samples again")  # ... and one when it is over
+    assert run.end() == 0
+    emu.end()
+    log = rows(tmp_path / "run.csv")
+    q = column(log, "q", 6)
+    assert np.abs(q[:, 3] - Q_HOME[3]).max() < 0.2  # no glitch got into the measured joints
+    assert_bounded(log)
+    assert traffic(run.out, "joints", "rejected") >= 1
+
+
+def test_a_driver_that_reports_a_joint_off_is_a_fault(tmp_path, procs):
+    procs.append(emu := emulator(tmp_path, "--fault", "joint-offset"))
+    procs.append(run := runner(tmp_path))
+    run.wait_for(RUNNING)
+    assert run.end(sig=None) == 3, run.out  # the gate stopped the run
+    emu.end()
+    assert "fault: wrist_1 measured +" in run.out and "commands stopped" in run.out
+    log = rows(tmp_path / "run.csv")
+    mode, send = column(log, "mode"), column(log, "send")
+    assert mode[-1] == 5.0 and send[-1] == 0.0
+    assert traffic(run.out, "command", "out") == int(send.sum())  # nothing went out after the fault
+    assert_bounded(log)
+
+
+def test_duplicated_joint_names_are_rejected_and_the_arm_holds(tmp_path, procs):
+    procs.append(emu := emulator(tmp_path, "--fault", "duplicate-names"))
+    procs.append(run := runner(tmp_path))
+    run.wait_for(RUNNING)
+    run.wait_for("joint wrist_1_joint named twice")
+    run.wait_for("gate: hold (joint states")
+    assert run.end() == 0
+    emu.end()
+    log = rows(tmp_path / "run.csv")
+    mode = column(log, "mode")
+    last_run = len(mode) - 1 - int(np.argmax(mode[::-1] == 1.0))
+    held = column(log, "q_cmd", 6)[last_run + 1:]
+    assert len(held) and set(mode[last_run + 1:]) <= {2.0, 4.0} and np.all(held == held[0])  # hold, then the end
+    assert_bounded(log)
+
+
+def test_a_ball_in_the_wrong_frame_is_never_taken_for_plate_coordinates(tmp_path, procs):
+    procs.append(emu := emulator(tmp_path, "--fault", "wrong-ball-frame"))
+    procs.append(run := runner(tmp_path, "--duration", "2"))
+    assert run.end(sig=None) == 0
+    emu.end()
+    assert "frame_id 'base', expected 'plate' (sample rejected)" in run.out
+    assert traffic(run.out, "ball", "in") == 0 and traffic(run.out, "ball", "rejected") > 0
+    log = rows(tmp_path / "run.csv")
+    assert 1.0 not in column(log, "mode")  # never balanced on it
+    np.testing.assert_allclose(column(log, "q_cmd", 6)[-1], column(log, "q", 6)[-1], atol=1e-6)
+
+
+def test_upside_down_start_is_refused_naming_the_joints(tmp_path, procs):
+    procs.append(emu := emulator(tmp_path, "--fault", "upside-down"))
+    procs.append(run := runner(tmp_path))
+    assert run.end(sig=None) == 3, run.out
+    emu.end()
+    assert "refusing to start: the arm is not at the graph's home pose: wrist_2 is -3.14 rad from home" in run.out
+    assert "the plate is tilted 180.0 deg from level" in run.out and "--approach" in run.out
+    assert traffic(run.out, "command", "out") == 0
+
+
+def test_upside_down_with_approach_moves_home_slowly_then_balances(tmp_path, procs):
+    procs.append(emu := emulator(tmp_path, "--fault", "upside-down"))
+    procs.append(run := runner(tmp_path, "--approach", "--set", "gate.approach_speed=1.5"))
+    run.wait_for("gate: approaching home first (wrist_2 is -3.14 rad from home")
+    run.wait_for("gate: at home")
+    run.wait_for(RUNNING)
+    assert run.end() == 0
+    emu.end()
+    log = rows(tmp_path / "run.csv")
+    sent = assert_bounded(log)
+    assert abs(sent[0][4] - (-np.pi / 2)) < 0.01  # the first command was the measured pose
+
+
+def test_silence_is_reported_every_second_and_nothing_is_sent(tmp_path, procs):
+    procs.append(emu := emulator(tmp_path, "--fault", "silence"))
+    procs.append(run := runner(tmp_path))
+    first = run.wait_for("joints: waiting for joint states on /joint_states (DDS topic rt/joint_states, ROS_DOMAIN_ID")
+    assert "1 publishers matched" in first or "0 publishers matched" in first
+    second = run.wait_for("waiting for joint states", count=2)  # one a second
+    t1, t2 = (float(line[17:23].replace(",", ".")) for line in (first, second))  # the log lines' seconds
+    assert 0.9 <= (t2 - t1) % 60 <= 1.2
+    assert run.end() == 0
+    emu.end()
+    assert traffic(run.out, "command", "out") == 0 and traffic(run.out, "joints", "in") == 0

@@ -17,6 +17,7 @@ class Stop(Block):
         Param("message", "str", "stop condition met", "why the run ended, as reported"),
     )
     state = (State("stopped", (), "1", abstract=True),)
+    can_stop = True
 
     def reset(self):
         self.stopped = 0.0

@@ -9,7 +9,8 @@ from ..core import Block, Param, Port, State, register
 class Camera(Block):
     """Each of its ticks (its rate is the frame rate) the camera captures the true position
     (x, y) plus Gaussian noise; the tracker delivers it `latency` s later, rounded to whole
-    frames and at least one (a frame captured at tick k is seen by the graph at tick k + 1). A dropped frame (probability `dropout`) delivers nothing: `meas` holds and `seq`,
+    frames and at least one (a frame captured at tick k is seen by the graph at tick k + 1). A
+    dropped frame (probability `dropout`) delivers nothing: `meas` holds and `seq`,
     the count of delivered frames, does not advance. Outputs depend on state only.
     """
 

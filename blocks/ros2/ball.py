@@ -1,6 +1,7 @@
 """The ball tracker over DDS: geometry_msgs/PointStamped positions in the plate frame, read (for
 the estimator) and, for the robot emulator, published; or a tracker's own state estimate."""
 
+import logging
 import math
 import time
 
@@ -11,45 +12,71 @@ from . import dds
 from .messages import message
 
 MSG = "geometry_msgs/msg/PointStamped"
+log = logging.getLogger("plateflow.ros2")
 
 
 @register("ros2_ball")
 class BallSource(Block):
     """The newest ball position (x, y in {P}, m) from PointStamped samples on `topic`, and `seq`,
-    the count of valid samples, which is what the ball estimator takes from a camera. A
-    non-finite position is rejected. `age`: wall time since the last valid sample (inf before).
+    the count of valid samples, which is what the ball estimator takes from a camera.
+
+    A sample is rejected (counted, one log line per episode) when its position is not finite or
+    its header.frame_id is not `frame` (a tracker publishing in the robot's base frame must not
+    be read as plate coordinates). `age` counts from the arrival of the last valid sample
+    (monotonic, at reception), or with `age_from: stamp` from its header stamp; inf before.
     """
 
     outputs = (
         Port("meas", (2,), "m", "last position"),
         Port("seq", (), "1", "valid samples so far"),
-        Port("age", (), "s", "time since the last valid sample"),
+        Port("age", (), "s", "time since the last valid sample arrived"),
     )
-    params = (Param("topic", "str", "/ball/position", "ROS topic (geometry_msgs/PointStamped)"),)
+    params = (
+        Param("topic", "str", "/ball/position", "ROS topic (geometry_msgs/PointStamped)"),
+        Param("frame", "str", "plate", "the frame_id a sample must carry: the plate frame {P} (empty: any)"),
+        Param("age_from", "str", "arrival", "age from each sample's arrival, or from its header stamp",
+              choices=("arrival", "stamp")),
+    )
     state = (State("t_fresh", (), "s", abstract=True), State("count", (), "1", abstract=True),
              State("rejected", (), "1", abstract=True))
 
     def setup(self):
         self._reader = None
+        self._arrivals = dds.Arrivals()
 
     def reset(self):
         self.meas = np.zeros(2)
         self.t_fresh = -math.inf
         self.count = self.rejected = 0.0
+        self._why = None
 
     def activate(self):
         if self._reader is None:
-            self._reader = dds.reader(self.topic, MSG)
+            self._reader = dds.reader(self.topic, MSG, arrivals=self._arrivals)
+
+    def _reject(self, why):
+        self.rejected += 1
+        if why != self._why:
+            self._why = why
+            log.warning("%s on %s: %s (sample rejected)", self.name, self.topic, why)
 
     def output(self):
+        arrived = self._arrivals.last
         for m in dds.take(self, self._reader):
             x, y = m.point.x, m.point.y
-            if not (math.isfinite(x) and math.isfinite(y)):
-                self.rejected += 1
+            if self.frame and m.header.frame_id != self.frame:
+                self._reject(f"frame_id {m.header.frame_id!r}, expected {self.frame!r}")
                 continue
+            if not (math.isfinite(x) and math.isfinite(y)):
+                self._reject("non-finite position")
+                continue
+            if self._why is not None:
+                log.warning("%s on %s: good samples again", self.name, self.topic)
+                self._why = None
             self.meas = np.array((x, y))
             self.count += 1
-            self.t_fresh = time.monotonic()
+            self.t_fresh = arrived if self.age_from == "arrival" else \
+                time.monotonic() - (time.time() - dds.stamp_s(m.header))
         return self.meas, self.count, time.monotonic() - self.t_fresh
 
     def traffic(self):
@@ -96,7 +123,8 @@ class BallStateSource(Block):
     """A tracker that estimates the state itself: X = (x, y, xdot, ydot) in {P} (m, m/s) from
     std_msgs/Float64MultiArray samples of four values on `topic`, wired straight to the
     controller instead of the estimator. A sample of another length or with a non-finite
-    value is rejected. `age`: wall time since the last valid sample (inf before)."""
+    value is rejected. `age`: time since the last valid sample arrived (inf before); the message
+    has no header, so the arrival is all there is (and no frame to check)."""
 
     outputs = (Port("X", (4,), ("m", "m", "m/s", "m/s"), "ball state"), Port("age", (), "s"))
     params = (Param("topic", "str", "/ball/state", "ROS topic (std_msgs/Float64MultiArray, 4 values)"),)
@@ -105,6 +133,7 @@ class BallStateSource(Block):
 
     def setup(self):
         self._reader = None
+        self._arrivals = dds.Arrivals()
 
     def reset(self):
         self.X = np.zeros(4)
@@ -113,9 +142,10 @@ class BallStateSource(Block):
 
     def activate(self):
         if self._reader is None:
-            self._reader = dds.reader(self.topic, "std_msgs/msg/Float64MultiArray")
+            self._reader = dds.reader(self.topic, "std_msgs/msg/Float64MultiArray", arrivals=self._arrivals)
 
     def output(self):
+        arrived = self._arrivals.last
         for m in dds.take(self, self._reader):
             X = np.array(m.data, float)
             if X.shape != (4,) or not np.all(np.isfinite(X)):
@@ -123,7 +153,7 @@ class BallStateSource(Block):
                 continue
             self.X = X
             self.count += 1
-            self.t_fresh = time.monotonic()
+            self.t_fresh = arrived
         return self.X, time.monotonic() - self.t_fresh
 
     def traffic(self):

@@ -31,7 +31,7 @@ class CommandSink(Block):
     tick of this block), header stamp 0 (= now for the driver), the UR joint names; with
     `velocities`, the point also carries (q - previous q) / lookahead, which the controller
     joins with cubic splines. kind forward: Float64MultiArray data = q, in joint order.
-    After the run (deactivate) the last target is sent once more: the arm holds there.
+    What goes out when the run ends is the safety gate's to decide (its on_exit), not the sink's.
     """
 
     inputs = (Port("q", (6,), "rad", "joint target"), Port("send", (), "1", "1: publish this tick"))
@@ -79,10 +79,6 @@ class CommandSink(Block):
             self._publish(q)
             self._last = q
 
-    def deactivate(self):
-        if self._writer is not None and self._last is not None:
-            self._publish(self._last)
-
     def traffic(self):
         return {"out": int(self.sent)}
 
@@ -93,7 +89,7 @@ class CommandSource(Block):
     q_target (joints matched by name for a trajectory), q0 until the first one. A target that
     names an unknown joint, lacks one, or is not finite is rejected."""
 
-    outputs = (Port("q_target", (6,), "rad"),)
+    outputs = (Port("q_target", (6,), "rad"), Port("received", (), "1", "valid commands received so far"))
     params = (
         Param("kind", "str", "trajectory", "trajectory or forward", choices=("trajectory", "forward")),
         Param("topic", "str", "", "ROS topic (default: the UR driver's topic for the kind)"),
@@ -136,7 +132,7 @@ class CommandSource(Block):
                 continue
             self.q = q
             self.received += 1
-        return self.q
+        return self.q, self.received
 
     def traffic(self):
         return {"in": int(self.received), "rejected": int(self.rejected)}

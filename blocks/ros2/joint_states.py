@@ -20,43 +20,57 @@ log = logging.getLogger("plateflow.ros2")
 class JointStateSource(Block):
     """q and qdot of the named joints from the newest valid JointState on `topic`.
 
-    The driver does not keep a fixed joint order: joints are matched by name. A sample that
-    lacks one of the joints, or has a non-finite position, is rejected (counted, and reported
-    once); a missing velocity reads as 0. `age` is the wall time since the last valid sample
-    (inf before the first): the safety gate holds the arm on stale data. Until the first sample
-    q is q0.
+    The driver does not keep a fixed joint order: joints are matched by name. A sample is
+    rejected (counted, one log line per episode) when it lacks one of the joints, names a joint
+    twice, has a non-finite value, or is implausible: some joint moved faster than
+    `plausible_speed` since the previous sample (by header stamps; by arrival where the
+    driver does not stamp). A missing velocity reads as 0. `age` counts from the arrival of
+    the last valid sample (monotonic, at reception), or with `age_from: stamp` from its header
+    stamp (the driver's and this machine's clocks synchronised); inf before the first. Until
+    the first sample q is q0, and a line each second says what it waits for.
     """
 
     outputs = (
         Port("q", (6,), "rad", "joint positions, in `joints` order"),
         Port("qdot", (6,), "rad/s", "joint velocities"),
-        Port("age", (), "s", "time since the last valid sample"),
+        Port("age", (), "s", "time since the last valid sample arrived"),
     )
     params = (
         Param("topic", "str", "/joint_states", "ROS topic"),
         Param("joints", "str", ",".join(UR_JOINTS), "joint names, comma-separated, in the order of q"),
         Param("q0", "vector", list(Q_HOME), "q before the first sample (rad)", size=6),
+        Param("plausible_speed", "float", 1.5 * math.pi, "a joint implied faster than this is a bad sample (rad/s)",
+              lo=0.0, open_lo=True),
+        Param("age_from", "str", "arrival", "age from each sample's arrival, or from its header stamp",
+              choices=("arrival", "stamp")),
     )
     state = (State("t_fresh", (), "s", abstract=True), State("received", (), "1", abstract=True),
              State("rejected", (), "1", abstract=True))
 
     def setup(self):
         self._names = [n.strip() for n in self.joints.split(",")]
-        if len(self._names) != 6:
-            raise ValueError(f"joints: expected 6 names, got {len(self._names)}")
+        if len(self._names) != 6 or len(set(self._names)) != 6:
+            raise ValueError(f"joints: expected 6 different names, got {self._names}")
         self._reader = None
+        self._arrivals = dds.Arrivals()
 
     def reset(self):
         self.q, self.qd = np.array(self.q0, float), np.zeros(6)
         self.t_fresh = -math.inf
         self.received = self.rejected = 0.0
         self._why = None
+        self._bad = 0  # samples rejected in the current episode
+        self._prev = None  # (q, stamp, arrival) of the previous well-formed sample, good or not
+        self._next_wait_line = -math.inf
 
     def activate(self):
         if self._reader is None:
-            self._reader = dds.reader(self.topic, MSG)
+            self._reader = dds.reader(self.topic, MSG, arrivals=self._arrivals)
 
-    def _parse(self, m):
+    def _parse(self, m, arrived):
+        if len(set(m.name)) != len(m.name):
+            twice = next(n for n in m.name if list(m.name).count(n) > 1)
+            return f"joint {twice} named twice"
         index = {n: i for i, n in enumerate(m.name)}
         missing = [n for n in self._names if n not in index]
         if missing:
@@ -68,24 +82,47 @@ class JointStateSource(Block):
             return "fewer positions than names"
         if not np.all(np.isfinite(q)) or not np.all(np.isfinite(qd)):
             return "non-finite value"
-        return q, qd
+        stamp = dds.stamp_s(m.header)
+        prev, self._prev = self._prev, (q, stamp, arrived)
+        if prev is not None:
+            if stamp > 0.0 and prev[1] > 0.0:
+                dt = stamp - prev[1]
+                if dt <= 0.0:
+                    return f"header stamp {dt * 1e3:+.1f} ms from the previous sample's (not increasing)"
+            else:  # unstamped: arrival times, never less than a tick (so a slow reader never over-rejects)
+                dt = max(arrived - prev[2], self.dt)
+            step = np.abs(q - prev[0])
+            j = int(np.argmax(step))
+            if step[j] > self.plausible_speed * dt:
+                return (f"{self._names[j]} moved {step[j]:.3f} rad in {dt * 1e3:.1f} ms "
+                        f"({step[j] / dt:.0f} rad/s > plausible {self.plausible_speed:.2f} rad/s)")
+        return q, qd, stamp
 
     def output(self):
+        arrived = self._arrivals.last
         for m in dds.take(self, self._reader):
-            got = self._parse(m)
+            got = self._parse(m, arrived)
             if isinstance(got, str):
                 self.rejected += 1
-                self._report(got)
+                self._bad += 1
+                if got != self._why:
+                    self._why = got
+                    log.warning("%s on %s: %s (sample rejected; the gate holds while no good one arrives)",
+                                self.name, self.topic, got)
                 continue
-            self.q, self.qd = got
-            self.t_fresh = time.monotonic()
+            if self._bad:
+                log.warning("%s on %s: good samples again after %d rejected", self.name, self.topic, self._bad)
+                self._bad, self._why = 0, None
+            self.q, self.qd, stamp = got
+            self.t_fresh = arrived if self.age_from == "arrival" else time.monotonic() - (time.time() - stamp)
             self.received += 1
-        return self.q, self.qd, time.monotonic() - self.t_fresh
-
-    def _report(self, why):
-        if why != self._why:
-            self._why = why
-            log.warning("%s on %s: %s (sample rejected)", self.name, self.topic, why)
+        now = time.monotonic()
+        if not self.received and self._reader is not None and now >= self._next_wait_line:
+            self._next_wait_line = now + 1.0
+            log.warning("%s: waiting for joint states on %s (DDS topic %s, ROS_DOMAIN_ID %d): %d publishers matched",
+                        self.name, self.topic, dds.dds_topic_name(self.topic), dds.domain_id(),
+                        dds.publishers(self._reader))
+        return self.q, self.qd, now - self.t_fresh
 
     def traffic(self):
         return {"in": int(self.received), "rejected": int(self.rejected)}
@@ -94,25 +131,38 @@ class JointStateSource(Block):
 @register("ros2_joint_states_pub")
 class JointStatePublisher(Block):
     """Publishes q, qdot as a JointState on `topic` every tick (the robot emulator's driver side),
-    joint names in a rotated order: a reader must match them by name."""
+    joint names in a rotated order: a reader must match them by name.
 
-    inputs = (Port("q", (6,), "rad"), Port("qdot", (6,), "rad/s"))
+    `fault` plays a misbehaving driver, for the runner's tests, from `fault_after` s after the
+    first command arrived (input `commanded`, the count of commands received): `jump`
+    puts wrist_1 1 rad off in one sample every 0.5 s (a glitch); `offset` reports wrist_1 1 rad off
+    from then on (a wrong driver); `duplicate` names wrist_1 twice, the second one 1 rad off;
+    `silent` publishes nothing.
+    """
+
+    inputs = (Port("q", (6,), "rad"), Port("qdot", (6,), "rad/s"), Port("commanded", (), "1", "commands received so far"))
     params = (
         Param("topic", "str", "/joint_states", "ROS topic"),
         Param("joints", "str", ",".join(UR_JOINTS), "joint names, comma-separated"),
         Param("rotate", "int", 2, "publish the joints starting at this index (the driver's order is not fixed)", lo=0),
+        Param("fault", "str", "none", "a driver fault to play", choices=("none", "jump", "offset", "duplicate", "silent")),
+        Param("fault_after", "float", 0.0, "when the fault starts (s after the first command; silent: from the start)",
+              lo=0.0),
     )
-    state = (State("sent", (), "1", abstract=True),)
+    state = (State("sent", (), "1", abstract=True), State("t", (), "s", abstract=True))
+    WRIST_1 = 3
 
     def setup(self):
         names = [n.strip() for n in self.joints.split(",")]
         k = self.rotate % len(names)
         self._order = list(range(k, len(names))) + list(range(k))
         self._names = [names[i] for i in self._order]
+        self._glitch_every = max(1, round(0.5 / self.dt))
         self._writer = None
 
     def reset(self):
         self.sent = 0.0
+        self.t = 0.0
 
     def activate(self):
         if self._writer is None:
@@ -120,15 +170,34 @@ class JointStatePublisher(Block):
             self._msg, self._header, self._time = message(MSG), message("std_msgs/msg/Header"), \
                 message("builtin_interfaces/msg/Time")
 
-    def output(self, q, qdot):
+    def _faulty(self, names, q, qd):
+        """Names, positions and velocities as the faulty driver sends them (None: nothing)."""
+        fault, w = self.fault, self._order.index(self.WRIST_1)
+        if fault == "silent":
+            return None
+        if fault == "offset" or (fault == "jump" and int(self.sent) % self._glitch_every == 0):
+            q = q[:w] + [q[w] + 1.0] + q[w + 1:]
+        elif fault == "duplicate":
+            names, q, qd = names + [names[w]], q + [q[w] + 1.0], qd + [qd[w]]
+        return names, q, qd
+
+    def output(self, q, qdot, commanded):
+        if commanded:
+            self.t += self.dt
         if self._writer is None:
             return
         now = time.time()
         sec = int(now)
         q, qd = q.tolist(), qdot.tolist()
+        names, pos, vel = self._names, [q[i] for i in self._order], [qd[i] for i in self._order]
+        if self.fault == "silent" or (self.fault != "none" and commanded and self.t > self.fault_after):
+            faulty = self._faulty(names, pos, vel)
+            if faulty is None:
+                return
+            names, pos, vel = faulty
         self._writer.write(self._msg(
             header=self._header(stamp=self._time(sec=sec, nanosec=int((now - sec) * 1e9)), frame_id=""),
-            name=self._names, position=[q[i] for i in self._order], velocity=[qd[i] for i in self._order], effort=[]))
+            name=names, position=pos, velocity=vel, effort=[]))
         self.sent += 1
 
     def traffic(self):

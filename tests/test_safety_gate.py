@@ -1,0 +1,211 @@
+"""The safety gate on its own: bounds against the last command, the start check, the approach,
+holds, faults, the run's end, and a property test over any inputs at all.
+
+Ticks of dt = 0.01 s with the defaults: max_step 0.05 rad and max_speed 1.5 rad/s make the
+per-tick bound min(0.05, 1.5 * 0.01) = 0.015 rad; approach_speed 0.25 rad/s gives 0.0025 rad.
+"""
+
+import logging
+import math
+
+import numpy as np
+import pytest
+from conftest import Q_HOME, make_block
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+DT = 0.01
+BOUND = 0.015
+LIMITS = np.array([2 * np.pi, 2 * np.pi, np.pi, 2 * np.pi, 2 * np.pi, 2 * np.pi])
+KIN = make_block("kinematics", "kin", DT)
+UPSIDE_DOWN = Q_HOME * np.array([1, 1, 1, 1, -1, 1])  # wrist_2 at -pi/2
+
+
+def R(q):
+    return KIN.output(np.asarray(q, float))[0].copy()
+
+
+def gate(**params):
+    return make_block("safety_gate", "gate", DT, **params)
+
+
+def tick(g, target, q, joint_age=0.0, ball_age=0.0):
+    cmd, send, mode = g.output(np.asarray(target, float), np.asarray(q, float), joint_age, ball_age, R(q))
+    return cmd.copy(), send, mode
+
+
+def test_waits_then_starts_from_the_measured_pose_and_ramps_within_the_bounds():
+    g = gate(ramp=0.5)
+    q = Q_HOME + np.array([0.05, 0.05, -0.05, 0.0, 0.0, 0.05])  # off home, the plate still level
+    assert tick(g, q, q, joint_age=np.inf)[1:] == (0.0, 0.0)  # no joint states: nothing sent
+    cmd, send, mode = tick(g, q + 0.3, q, ball_age=np.inf)  # joints fresh, no ball: hold the measured pose
+    np.testing.assert_array_equal(cmd, q)
+    assert (send, mode) == (1.0, 2.0)
+    target = q + 0.02  # a target the ramp reaches: 0.02 rad over 0.5 s
+    cmds = [tick(g, target, q)[0] for _ in range(60)]
+    np.testing.assert_allclose(cmds[24], q + 0.02 * 25 * DT / 0.5, atol=1e-12)  # half way through the ramp
+    np.testing.assert_allclose(cmds[-1], target, atol=1e-12)
+    # a far target: the command creeps toward it at the bound, the envelope (0.5 rad around home)
+    # caps it; the arm follows (the measured pose one tick behind)
+    far = [cmds[-1]]
+    for _ in range(80):
+        far.append(tick(g, Q_HOME + 3.0, far[-1])[0])
+    far = far[1:]
+    steps = np.abs(np.diff([cmds[-1]] + far, axis=0))
+    assert steps.max() <= BOUND + 1e-12 and steps[0].min() == pytest.approx(BOUND)
+    np.testing.assert_allclose(far[-1], Q_HOME + 0.5)
+
+
+def test_stale_data_and_nan_targets_hold_then_a_ramp_resumes():
+    g = gate(ramp=0.5)
+    q = np.array(Q_HOME)
+    tick(g, q, q)
+    for _ in range(60):
+        last = tick(g, q + 0.01, q)[0]
+    for ages in ((0.2, 0.0), (0.0, 0.3), (np.nan, 0.0)):  # joints old, ball old, joint age NaN
+        cmd, send, mode = tick(g, q + 0.04, q, *ages)
+        assert (send, mode) == (1.0, 2.0)
+        np.testing.assert_array_equal(cmd, last)
+    assert tick(g, q * np.nan, q)[2] == 2.0
+    cmd, _, mode = tick(g, q + 0.04, q)  # fresh again: a ramp from the held command
+    assert mode == 1.0
+    np.testing.assert_allclose(cmd, last + (q + 0.04 - last) * DT / 0.5, atol=1e-12)
+
+
+def test_refuses_to_start_upside_down_naming_the_joint_and_the_tilt(caplog):
+    caplog.set_level(logging.ERROR, logger="plateflow.safety")
+    g = gate()
+    cmd, send, mode = tick(g, UPSIDE_DOWN, UPSIDE_DOWN)
+    assert (send, mode) == (0.0, 5.0) and g.stopped
+    assert "wrist_2 is -3.14 rad from home" in g.message
+    assert "the plate is tilted 180.0 deg from level" in g.message
+    assert "--approach" in g.message and g.message in caplog.text
+    for _ in range(5):  # stays stopped, whatever comes
+        assert tick(g, Q_HOME, Q_HOME)[1:] == (0.0, 5.0)
+
+
+def test_start_tolerances_per_joint_and_tilt():
+    q = np.array(Q_HOME)
+    q[0] += 0.3  # shoulder_pan 0.3 rad off: the plate stays level, the joint check catches it
+    g = gate()
+    tick(g, q, q)
+    assert g.stopped and "shoulder_pan is +0.30 rad from home" in g.message and "tilted" not in g.message
+    q = np.array(Q_HOME)
+    q[3] += 0.2  # wrist_1 0.2 rad: inside 0.25 per joint but the plate tilts 0.2 rad > 0.15
+    g = gate()
+    tick(g, q, q)
+    assert g.stopped and "the plate is tilted 11.5 deg from level" in g.message
+    g = gate(start_tilt=0.25)
+    assert tick(g, q, q)[2] == 2.0  # within both tolerances: it starts
+
+
+def test_approach_moves_home_on_a_minimum_jerk_path_then_balances():
+    """From the upside-down pose: wrist_2 travels pi; T = 1.875 pi / 0.25 = 23.56 s; the peak
+    speed of s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 is 1.875 / T per unit travel = 0.25 rad/s."""
+    g = gate(approach=True)
+    cmds = [tick(g, UPSIDE_DOWN, UPSIDE_DOWN)[0]]
+    assert g.mode_ == 3.0
+    q = UPSIDE_DOWN
+    T = 1.875 * math.pi / 0.25
+    for _ in range(int(T / DT) + 5):
+        cmd, send, mode = tick(g, Q_HOME + 0.3, q)  # the controller's target is ignored while approaching
+        q = cmd  # the arm follows
+        cmds.append(cmd)
+        if mode == 2.0:
+            break
+    assert mode == 2.0 and len(cmds) == pytest.approx(T / DT, abs=3)
+    np.testing.assert_allclose(cmds[-1], Q_HOME, atol=1e-9)
+    speed = np.abs(np.diff(cmds, axis=0)).max(axis=0) / DT
+    assert speed[4] == pytest.approx(0.25, rel=1e-3) and speed[[0, 1, 2, 3, 5]].max() < 1e-9
+    half = cmds[round(T / 2 / DT)]
+    assert half[4] == pytest.approx(0.0, abs=2e-3)  # half way in time is half way in travel
+
+
+def test_a_measured_pose_far_from_the_command_is_a_fault_that_stops_everything(caplog):
+    g = gate()
+    q = np.array(Q_HOME)
+    tick(g, q, q)
+    tick(g, q, q)
+    jumped = q.copy()
+    jumped[3] += 1.0  # wrist_1 reported 1 rad away from where it was commanded
+    cmd, send, mode = tick(g, jumped, jumped)
+    assert (send, mode) == (0.0, 5.0) and g.stopped
+    assert "fault: wrist_1 measured +1.000 rad from the last command" in g.message
+    np.testing.assert_array_equal(cmd, q)  # nothing new, and nothing sent
+
+
+def test_run_end_levels_the_plate_at_home_slowly():
+    g = gate()
+    q = np.array(Q_HOME)
+    tick(g, q, q)
+    for _ in range(100):
+        last = tick(g, q + 0.02, q)[0]
+    g.finish()
+    assert g.finishing and g.mode_ == 4.0
+    cmds = [last]
+    while g.finishing:
+        cmds.append(tick(g, q + 0.2, cmds[-1])[0])
+    np.testing.assert_allclose(cmds[-1], Q_HOME, atol=1e-12)
+    steps = np.abs(np.diff(cmds, axis=0))
+    assert steps.max() == pytest.approx(0.25 * DT)  # approach_speed
+    assert len(cmds) - 1 == math.ceil(0.02 / (0.25 * DT))
+
+
+def test_run_end_hold_sends_the_last_command_once():
+    g = gate(on_exit="hold")
+    q = np.array(Q_HOME)
+    tick(g, q, q)
+    last = tick(g, q + 0.01, q)[0]
+    g.finish()
+    cmd, send, mode = tick(g, q + 0.3, q)
+    assert (send, mode) == (1.0, 4.0) and not g.finishing
+    np.testing.assert_array_equal(cmd, last)
+
+
+def test_nothing_to_finish_before_the_start_or_after_a_stop():
+    g = gate()
+    g.finish()
+    assert not g.finishing
+    tick(g, UPSIDE_DOWN, UPSIDE_DOWN)
+    g.finish()
+    assert not g.finishing
+
+
+joint = st.one_of(st.floats(-7.0, 7.0), st.sampled_from([float("nan"), float("inf"), -float("inf"), 1e300]))
+target = st.one_of(st.lists(joint, min_size=6, max_size=6),
+                   st.lists(st.floats(-0.2, 0.2), min_size=6, max_size=6).map(lambda d: list(Q_HOME + d)))
+measured = st.one_of(
+    st.lists(st.floats(-0.3, 0.3), min_size=6, max_size=6).map(lambda d: list(Q_HOME + d)),  # near home
+    st.lists(joint, min_size=6, max_size=6),  # anything: jumps, NaN, huge
+)
+age = st.one_of(st.floats(0.0, 0.4), st.sampled_from([float("nan"), float("inf"), 0.0]))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.tuples(target, measured, age, age, st.booleans()), min_size=1, max_size=60),
+       st.booleans(), st.sampled_from(["last", "level"]))
+def test_whatever_comes_in_consecutive_commands_stay_inside_the_bounds(ticks, approach, hold):
+    """For any sequence of controller targets, measured states (jumps, NaN, inf, huge), ages
+    (stale, NaN) and a run end at any tick: every command sent is finite, inside the joint
+    limits, and within the per-tick bound of the one sent before; the first one is the pose
+    measured then; the gate runs only on fresh data."""
+    g = gate(approach=approach, hold=hold)
+    sent = []
+    first_pose = None
+    for tgt, q, joint_age, ball_age, end in ticks:
+        q = np.asarray(q, float)
+        R_WP = R(q) if np.all(np.isfinite(q)) and np.abs(q).max() < 100 else np.full((3, 3), np.nan)
+        was_waiting = g.mode_ == 0.0
+        cmd, send, mode = g.output(np.asarray(tgt, float), q, joint_age, ball_age, R_WP)
+        if send:
+            assert np.all(np.isfinite(cmd)) and np.all(np.abs(cmd) <= LIMITS + 1e-12)
+            if sent:
+                assert np.abs(cmd - sent[-1]).max() <= BOUND + 1e-12
+            elif was_waiting:
+                first_pose = np.clip(q, -LIMITS, LIMITS)
+                np.testing.assert_array_equal(cmd, first_pose)
+            sent.append(cmd.copy())
+        fresh = joint_age <= 0.1 and ball_age <= 0.25 and np.all(np.isfinite(tgt)) and np.all(np.isfinite(q))
+        assert mode != 1.0 or fresh  # running only on fresh, finite data
+        if end:
+            g.finish()
