@@ -83,7 +83,7 @@ def cmd_check(args) -> int:
         e = sched.every[b.name]
         print(f"  {i:3d}  {b.name:<{width}}  {b.type_name:<18} every {e:<4d} {flat.rate / e:g} Hz")
     for kind, ios in (("inputs", flat.inputs), ("outputs", flat.outputs)):
-        print(f"{kind}: " + ", ".join(f"{n} {list(io.shape)}" for n, io in ios.items()))
+        print(f"{kind}: " + (", ".join(f"{n} {list(io.shape)}" for n, io in ios.items()) or "none"))
     return 0
 
 
@@ -159,7 +159,11 @@ def cmd_run(args) -> int:
     from .csvio import CsvLog, read_inputs
     from .run import run
 
+    import time
+
+    t_load = time.perf_counter()
     graph = _load_for_run(args)
+    t_load = time.perf_counter() - t_load
     replay = None
     if args.inputs:
         try:
@@ -197,7 +201,10 @@ def cmd_run(args) -> int:
         observers.append(rec.observer())
     elif args.plot:
         raise UsageError(f"--plot: {args.graph} is not a ball-on-plate closed loop (no ball_on_plate and reference blocks)")
-    clock = WallClock(graph.dt) if args.realtime else SimClock(graph.dt)
+    spin = getattr(args, "spin", False)
+    if spin and not args.realtime:
+        raise UsageError("--spin goes with --realtime")
+    clock = WallClock(graph.dt, spin=graph.dt if spin else 5e-4) if args.realtime else SimClock(graph.dt)
     if not args.realtime and any(b.type_name.startswith("ros2_") for b in graph.sched.blocks):
         print(f"note: {args.graph} talks to ROS 2 over DDS; without --realtime it runs on the simulated clock, "
               "as fast as it can", file=sys.stderr)
@@ -222,7 +229,8 @@ def cmd_run(args) -> int:
     if progress is not None and res.wall_time >= 2.0:
         print(file=sys.stderr)
     print(f"{graph.name}: {res.ticks} ticks, {res.sim_time:.3f} s simulated in {res.wall_time:.3f} s wall"
-          + (f" ({res.sim_time / res.wall_time:.0f}x real time)" if not args.realtime and res.wall_time > 0 else "")
+          + (f" ({res.sim_time / res.wall_time:.0f}x real time: the run loop alone; loading and compiling the graph "
+             f"took {t_load:.2f} s before it)" if not args.realtime and res.wall_time > 0 else "")
           + (" (interrupted)" if res.interrupted else ""))
     if res.stopped_by:
         print(f"stopped at t = {res.sim_time:.3f} s by {res.stopped_by}: {res.stop_message}")
@@ -238,7 +246,10 @@ def cmd_run(args) -> int:
               f"late ticks {t['late']}, missed {t['missed']}")
         if "compute_p50_us" in t:
             print(f"compute per tick: p50 {t['compute_p50_us']:.1f} us, p99 {t['compute_p99_us']:.1f} us, "
-                  f"max {t['compute_max_us']:.1f} us")
+                  f"max {t['compute_max_us']:.1f} us ("
+                  + ("busy-waiting between ticks: a warm core" if spin else
+                     "each tick starts after a sleep, with the caches and the core gone cold; --spin busy-waits "
+                     "the whole period to keep them warm, on a core of its own") + ")")
         print("; ".join(granted))
     if res.traffic:
         print("messages: " + "; ".join(f"{b} " + ", ".join(f"{k} {v}" for k, v in tr.items())
@@ -373,7 +384,7 @@ def cmd_sweep(args) -> int:
         raise UsageError(str(e)) from None
     rows = []
     for p in points:
-        rows.append({"f_hz": p.f_hz, "measured_db": 20 * np.log10(abs(p.measured)),
+        rows.append({"f_hz": p.f_hz, "requested_hz": p.requested_hz, "measured_db": 20 * np.log10(abs(p.measured)),
                      "measured_deg": float(np.degrees(np.angle(p.measured))),
                      "predicted_db": 20 * np.log10(abs(p.predicted)),
                      "predicted_deg": float(np.degrees(np.angle(p.predicted))),
@@ -388,6 +399,10 @@ def cmd_sweep(args) -> int:
         for r in rows:
             print(f"  {r['f_hz']:9.4f}   {r['measured_db']:8.2f} {r['measured_deg']:8.1f}"
                   f"          {r['predicted_db']:8.2f} {r['predicted_deg']:8.1f}   {r['error_db']:+.2f} dB {r['error_deg']:+.1f} deg")
+        moved = [(r["requested_hz"], r["f_hz"]) for r in rows if abs(r["f_hz"] - r["requested_hz"]) > 1e-9 * r["f_hz"]]
+        if moved:
+            print("  moved to fit a whole number of samples in the measured periods: "
+                  + ", ".join(f"{a:g} -> {b:.4f} Hz" for a, b in moved))
     if args.bode:
         from .analysis.plots import plot_bode
 
@@ -421,7 +436,7 @@ FAULT_DOCS = {
 def cmd_emulate(args) -> int:
     """`plateflow run EMULATOR --realtime`, for as long as it is let run."""
     sets = list(args.set or []) + [f"{k}={v}" for k, v in FAULTS[args.fault]]
-    ns = argparse.Namespace(graph=args.graph, set=sets, duration=args.duration, realtime=True, inputs=None,
+    ns = argparse.Namespace(graph=args.graph, set=sets, duration=args.duration, realtime=True, inputs=None, spin=False,
                             log=args.log, signals=None, log_rate=args.log_rate, seed=None, plot=None, rate=None,
                             cpu=None, priority=None)
     return cmd_run(ns)
@@ -583,6 +598,8 @@ def parser() -> argparse.ArgumentParser:
                    help="run the schedule at this base rate (every block's rate scales with it)")
     p.add_argument("--cpu", type=int, help="with --realtime: pin the process to this CPU (Linux)")
     p.add_argument("--priority", type=int, help="with --realtime: SCHED_FIFO priority 1-99, where the OS allows (Linux)")
+    p.add_argument("--spin", action="store_true",
+                   help="with --realtime: busy-wait the whole period instead of sleeping (a warm core; give it a CPU of its own)")
     p.add_argument("--approach", action="store_true",
                    help="on the robot: if the arm is away from home, move it there slowly first instead of refusing "
                         "(sets approach: true on the safety gate)")

@@ -138,3 +138,18 @@ def test_replaying_a_closed_loop_recording_reproduces_the_controller_exactly(tmp
     assert float(rows[1]["X[0]"]) != 0.0 and float(rows[-1]["q[3]"]) != float(rows[0]["q[3]"])  # a live loop
     for a, b in zip(replayed, rows):
         assert [a[f"q_target[{i}]"] for i in range(6)] == [b[f"q_target[{i}]"] for i in range(6)]
+
+
+def test_the_shipped_replay_example_is_what_its_recipe_makes(tmp_path):
+    """graphs/examples/step_replay.csv against the README's command that makes it, run again:
+    a change to the simulator or the controller that moves the recording fails here until the
+    example is regenerated with that command."""
+    readme = (ROOT / "README.md").read_text()
+    recipe = "plateflow run graphs/sim_closed_loop.yaml --signals X=ctl.X,r=ctl.r,q=ctl.q --log-rate 30 --log "
+    assert recipe + "graphs/examples/step_replay.csv" in readme
+    out = tmp_path / "again.csv"
+    assert main(recipe.split()[1:] + [str(out)]) == 0
+    shipped = np.loadtxt(ROOT / "graphs" / "examples" / "step_replay.csv", delimiter=",", skiprows=1)
+    again = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert shipped.shape == again.shape == (300, 15)
+    np.testing.assert_allclose(again, shipped, rtol=0, atol=1e-12)

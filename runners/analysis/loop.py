@@ -137,7 +137,7 @@ def closed_loop(op: OperatingPoint, tol: float = 1e-6) -> ClosedLoop:
     if on.any():  # the states with a share of at least 20 % in an orthonormal basis of those modes
         Q, _ = np.linalg.qr(V[:, on])
         share = np.linalg.norm(Q, axis=1)
-        neutral = [lin.states[i] for i in np.argsort(-share) if share[i] >= 0.2]
+        neutral = sorted(lin.states[i] for i in range(len(share)) if share[i] >= 0.2)
     return ClosedLoop(z[~on], lin.dt, neutral, lin.saturated)
 
 
@@ -156,9 +156,10 @@ def mimo_loop(op: OperatingPoint, signals: list[str], omega: np.ndarray) -> np.n
 
 @dataclass
 class SweepPoint:
-    f_hz: float
+    f_hz: float  # the frequency measured: the requested one moved to fit whole samples in the window
     measured: complex  # L at f, from the nonlinear simulation
     predicted: complex  # L at f, from the linearisation
+    requested_hz: float = math.nan
 
 
 def settling_time(op: OperatingPoint, decades: float = 5.0) -> float:
@@ -187,8 +188,8 @@ def sweep(op: OperatingPoint, signal: str, freqs_hz: list[float], amplitude: flo
     Ts = every * probe.graph.dt
     loop = loop_at(op, signal)
     points = []
-    for f in freqs_hz:
-        n_meas = max(1, round(periods / (f * Ts)))
+    for asked in freqs_hz:
+        n_meas = max(1, round(periods / (asked * Ts)))
         f = periods / (n_meas * Ts)
         n_settle = max(round(settle_s / Ts), round(2 / (f * Ts)))
         n = n_settle + n_meas
@@ -200,6 +201,6 @@ def sweep(op: OperatingPoint, signal: str, freqs_hz: list[float], amplitude: flo
         u = w + tap.samples[:, 0]
         ph = np.exp(-2j * math.pi * f * t[n_settle:])
         W, U = np.dot(w[n_settle:], ph), np.dot(u[n_settle:], ph)
-        points.append(SweepPoint(f, -W / U, loop.at(2 * math.pi * f)))
+        points.append(SweepPoint(f, -W / U, loop.at(2 * math.pi * f), asked))
     tap.samples = None
     return points

@@ -25,7 +25,11 @@ def plot_run(rec: BallRun, path: str, title: str, plate_size: float | None = Non
     if plate_size:
         h = plate_size * 500
         a.plot([-h, h, h, -h, -h], [-h, -h, h, h, -h], color="0.6", lw=1, label="plate edge")
-    a.plot(r[:, 0], r[:, 1], "--", color="C1", lw=1.2, label="reference")
+    targets = np.unique(np.round(r[:, :2], 6), axis=0)
+    if len(targets) <= 10:  # a step or a hold: the targets as marks (a line between them hides under the ball)
+        a.plot(targets[:, 0], targets[:, 1], "x", color="C3", ms=9, mew=2, label="reference (targets)", zorder=3)
+    else:
+        a.plot(r[:, 0], r[:, 1], "--", color="C1", lw=1.2, label="reference")
     a.plot(X[:, 0], X[:, 1], color="C0", lw=1.0, label="ball")
     a.set_aspect("equal", adjustable="datalim")
     a.set(xlabel="x_P (mm)", ylabel="y_P (mm)", title="ball path in the plate plane")
