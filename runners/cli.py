@@ -150,6 +150,7 @@ def _progress_bar(k: int, ticks: int, wall: float) -> None:
 
 def cmd_run(args) -> int:
     import logging
+    import time
 
     import numpy as np
 
@@ -158,8 +159,6 @@ def cmd_run(args) -> int:
     from .clock import SimClock, WallClock
     from .csvio import CsvLog, read_inputs
     from .run import run
-
-    import time
 
     t_load = time.perf_counter()
     graph = _load_for_run(args)
