@@ -31,6 +31,7 @@ REGISTRY: dict[str, type[Block]] = {}  # YAML type name -> class, for every type
 ORIGIN: dict[str, str] = {}  # YAML type name -> where it came from ("plateflow", "module x", ...)
 TYPE_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _origins: list[str] = []  # pushed by plateflow.registry while it imports a module of a known origin
+MAX_ELEMENTS = 100_000  # the most elements a port, a state or a buffer may have (a limit, enforced at load)
 # keys a graph file gives a block entry itself: no parameter may take one of these names
 RESERVED_PARAMS = ("type", "include", "set", "every", "rate", "doc")
 
@@ -73,6 +74,15 @@ def register(type_name: str):
     return deco
 
 
+def shown(value, width: int = 60) -> str:
+    """repr(value) cut to `width` characters, with the element count of a long list."""
+    text = repr(value.tolist() if isinstance(value, np.ndarray) else value)
+    if len(text) <= width:
+        return text
+    n = f" ({len(value)} elements)" if hasattr(value, "__len__") else ""
+    return text[:width] + "..." + n
+
+
 @dataclass(frozen=True)
 class Port:
     """A port: name, shape (ints or names of int parameters, or the name of a shape parameter) and unit.
@@ -111,32 +121,32 @@ class Param:
         k = self.kind
         if k == "bool":
             if not isinstance(value, bool):
-                raise ValueError(f"expected true or false, got {value!r}")
+                raise ValueError(f"expected true or false, got {shown(value)}")
             return value
         if k == "str":
             if not isinstance(value, str):
-                raise ValueError(f"expected a string, got {value!r}")
+                raise ValueError(f"expected a string, got {shown(value)}")
             if self.choices and value not in self.choices:
-                raise ValueError(f"expected one of {', '.join(self.choices)}, got {value!r}")
+                raise ValueError(f"expected one of {', '.join(self.choices)}, got {shown(value)}")
             return value
         if k == "unit":
             if isinstance(value, str) or (isinstance(value, list) and value and all(isinstance(u, str) for u in value)):
                 return value if isinstance(value, str) else list(value)
-            raise ValueError(f"expected a unit, or a list of one unit per element, got {value!r}")
+            raise ValueError(f"expected a unit, or a list of one unit per element, got {shown(value)}")
         if k == "int":
             if isinstance(value, bool) or not isinstance(value, int):
-                raise ValueError(f"expected an integer, got {value!r}")
+                raise ValueError(f"expected an integer, got {shown(value)}")
             self._check_range(value)
             return value
         if k == "float":
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"expected a number, got {value!r}")
+                raise ValueError(f"expected a number, got {shown(value)}")
             value = float(value)
             self._check_range(value)
             return value
         if k == "ints":
             if not isinstance(value, list) or any(isinstance(x, bool) or not isinstance(x, int) for x in value):
-                raise ValueError(f"expected a list of integers, got {value!r}")
+                raise ValueError(f"expected a list of integers, got {shown(value)}")
             for x in value:
                 self._check_range(x)
             return list(value)
@@ -148,14 +158,14 @@ class Param:
             try:
                 arr = np.array(value, dtype=float)
             except (TypeError, ValueError):
-                raise ValueError(f"expected a list of numbers, got {value!r}") from None
+                raise ValueError(f"expected a list of numbers, got {shown(value)}") from None
             want = sizes.get(self.size, self.size) if isinstance(self.size, str) else self.size
             if k == "vector":
                 if arr.ndim != 1 or (want is not None and arr.shape[0] != want):
                     raise ValueError(f"expected {want if want is not None else 'a list of'} numbers"
-                                     f"{' or one number' if self.scalar_ok else ''}, got {value!r}")
+                                     f"{' or one number' if self.scalar_ok else ''}, got {shown(value)}")
             elif arr.ndim != 2:
-                raise ValueError(f"expected a matrix (list of rows), got {value!r}")
+                raise ValueError(f"expected a matrix (list of rows), got {shown(value)}")
             for x in arr.ravel():
                 self._check_range(float(x))
             return arr
@@ -225,6 +235,11 @@ class Block:
         for p in self.params:
             setattr(self, p.name, params[p.name] if p.name in params else copy.deepcopy(p.default))
         self.setup()
+        for spec in (*self.inputs, *self.outputs, *self.state):
+            size = math.prod(self.shape_of(spec))
+            if size > MAX_ELEMENTS:
+                raise ValueError(f"{spec.name} would have {size} elements, more than the {MAX_ELEMENTS} a signal "
+                                 "or a state may have")
         self.reset()
 
     # --- what a subclass writes -------------------------------------------------------

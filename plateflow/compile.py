@@ -18,7 +18,7 @@ import numpy as np
 
 from . import registry
 from .blocks.core import Block
-from .loader import Connection, Endpoint, FlatGraph, IOSpec, flatten
+from .loader import MAX_SCHEDULE, Connection, Endpoint, FlatGraph, IOSpec, flatten
 from .problems import Problems, Where
 
 
@@ -105,7 +105,7 @@ def _instantiate(flat: FlatGraph, P: Problems, params_out, where_out) -> dict[st
                 raw = flat.resolve(raw)
                 v = p.validate(raw, sizes)
             except ValueError as e:
-                P.add(val.where if val else spec.where, f"{name}.{p.name}", f"bad parameter: {e}")
+                P.add(flat.origin(val) if val else spec.where, f"{name}.{p.name}", f"bad parameter: {e}")
                 ok = False
                 continue
             if p.kind == "int":
@@ -210,19 +210,25 @@ def schedule(flat: FlatGraph, P: Problems) -> Scheduled | None:
 
     for bname, b in built.items():
         for port in b.inputs:
-            if (bname, port.name) not in wires and (bname, port.name) not in by_dst:
+            key = (bname, port.name)
+            if key not in wires and key not in by_dst and key not in flat.orphaned:
                 P.add(flat.blocks[bname].where, f"{bname}.{port.name}", "input is not connected")
     for name, io in flat.outputs.items():
-        if name not in outputs and (name, None) not in by_dst:
+        if name not in outputs and (name, None) not in by_dst and (name, None) not in flat.orphaned:
             P.add(io.where, name, "graph output is not connected")
 
-    _check_shapes_and_units(flat, built, signals, wires, outputs, P)
+    _check_shapes_and_units(flat, built, signals, wires, outputs, ports, P)
     order = _order(flat, built, wires, P)
     if P or order is None:
         return None
     every = {b.name: flat.blocks[b.name].every for b in order}
-    return Scheduled(flat, order, every, signals, wires, outputs, ports,
-                     math.lcm(*every.values()) if every else 1, params, param_where)
+    period = math.lcm(*every.values()) if every else 1
+    if period > MAX_SCHEDULE:
+        P.add(Where(flat.file), "rate", f"the schedule would repeat every {period} base ticks (the least common multiple "
+                                        f"of the blocks' periods), more than {MAX_SCHEDULE}: choose rates with a "
+                                        "smaller common multiple")
+        return None
+    return Scheduled(flat, order, every, signals, wires, outputs, ports, period, params, param_where)
 
 
 def _elem(sig: Signal, index):
@@ -231,7 +237,11 @@ def _elem(sig: Signal, index):
     return (), (sig.unit[index],) if sig.unit else None
 
 
-def _check_shapes_and_units(flat, built, signals, wires, outputs, P: Problems):
+def _src(w: Wire) -> str:
+    return w.signal.name + ("" if w.index is None else f"[{w.index}]")
+
+
+def _check_shapes_and_units(flat, built, signals, wires, outputs, ports, P: Problems):
     # a generic ("*") output takes the unit of the block's generic inputs; propagate to a fixed point
     changed = True
     while changed:
@@ -239,7 +249,15 @@ def _check_shapes_and_units(flat, built, signals, wires, outputs, P: Problems):
         for bname, b in built.items():
             generic = [wires[(bname, p.name)] for p in b.inputs if b.unit_of(p) == "*" and (bname, p.name) in wires]
             units = {_elem(w.signal, w.index)[1] for w in generic}
-            if len(units) != 1 or None in units:
+            if not units or None in units:
+                continue
+            if len(units) > 1:  # every generic input of a block carries one unit: m + m/s is an error
+                first = generic[0]
+                for w in generic[1:]:
+                    u = _elem(w.signal, w.index)[1]
+                    if u != _elem(first.signal, first.index)[1]:
+                        P.add(w.where, w.dst, f"unit mismatch: {_src(w)} is {_show_units(u)}, expected "
+                                              f"{_show_units(_elem(first.signal, first.index)[1])} (the unit of {first.dst})")
                 continue
             (u,) = units
             for port in b.outputs:
@@ -260,6 +278,17 @@ def _check_shapes_and_units(flat, built, signals, wires, outputs, P: Problems):
         want_unit = _units(b.unit_of(port), want_shape, w.where, w.dst, Problems())
         if want_unit is not None and unit is not None and unit != want_unit:
             P.add(w.where, w.dst, f"unit mismatch: {w.signal.name} is {_show_units(unit)}, expected {_show_units(want_unit)}")
+    for name, w in ports.items():  # a subsystem's own ports carry the shape and unit its file declares
+        io = flat.io_nodes[name]
+        shape, unit = _elem(w.signal, w.index)
+        kind = "input" if any(c.dst.node == name for c in flat.connections if c.where == w.where) else "output"
+        if shape != io.shape:
+            P.add(w.where, name, f"shape mismatch: {_src(w)} is {list(shape)}, the subsystem's {kind} {name} is {list(io.shape)}")
+            continue
+        want = _units(io.unit, io.shape, io.where, name, Problems())
+        if want is not None and unit is not None and unit != want:
+            P.add(w.where, name, f"unit mismatch: {_src(w)} is {_show_units(unit)}, the subsystem's {kind} {name} "
+                                 f"is {_show_units(want)}")
     for name, w in outputs.items():
         io: IOSpec = flat.outputs[name]
         shape, unit = _elem(w.signal, w.index)

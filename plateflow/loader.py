@@ -23,17 +23,20 @@ Names are dotted after flattening (`ctl.pid_x.u`); the same names serve override
 
 from __future__ import annotations
 
+import math
 import os
 import re
+import stat
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from . import registry, yaml_marks
-from .blocks.core import RESERVED_PARAMS
+from .blocks.core import MAX_ELEMENTS, RESERVED_PARAMS, shown
 from .problems import Problems, Where
 
 ENDPOINT = re.compile(r"^\s*([A-Za-z_]\w*)(?:\.([A-Za-z_]\w*))?(?:\[(\d+)\])?\s*$")
@@ -41,6 +44,10 @@ IDENT = re.compile(r"^[A-Za-z_]\w*$")
 GRAPH_KEYS = {"name", "doc", "rate", "imports", "params", "inputs", "outputs", "blocks", "connections"}
 IO_KEYS = {"shape", "unit", "default", "doc"}
 RESERVED_BLOCK_KEYS = set(RESERVED_PARAMS)
+MAX_FILE_BYTES = 1 << 20  # a graph file: at most 1 MiB
+MAX_INCLUDE_DEPTH = 16  # files, the top one included
+RATE_MIN, RATE_MAX = 1e-3, 1e6  # Hz, any rate in a graph file or on the command line
+MAX_SCHEDULE = 10_000  # base ticks: a block's `every`, and the period after which the schedule repeats
 
 
 @dataclass(frozen=True)
@@ -112,6 +119,8 @@ class FlatGraph:
     io_nodes: dict[str, IOSpec] = field(default_factory=dict)  # every level's inputs and outputs
     inputs: dict[str, IOSpec] = field(default_factory=dict)  # the top graph's
     outputs: dict[str, IOSpec] = field(default_factory=dict)
+    # inputs and outputs wired to a subsystem that failed to load: not reported again as unconnected
+    orphaned: set = field(default_factory=set)
 
     def resolve(self, v: Any) -> Any:
         """Follow shared-parameter references to a value (ValueError on a cycle)."""
@@ -123,25 +132,69 @@ class FlatGraph:
             v = self.shared[v.name].value
         return v
 
+    def origin(self, value: Value) -> Where:
+        """Where the value a parameter resolves to was written: the shared parameter's own line,
+        or the --set that overrode it, rather than the line that says `$name`."""
+        where, v, hops = value.where, value.value, 0
+        while isinstance(v, Ref) and v.name in self.shared and hops < len(self.shared):
+            where, v, hops = self.shared[v.name].where, self.shared[v.name].value, hops + 1
+        return where
 
-def parse_override(text: str) -> tuple[str, Any]:
-    """`name=value` with a YAML value (`kp=1.5`, `clip.limit=[0.1, 0.2]`)."""
+
+@dataclass(frozen=True)
+class Override:
+    """A parameter value given on the command line, with its text for messages (`kp=fast`)."""
+
+    value: Any
+    text: str
+
+
+def parse_override(text: str) -> tuple[str, Override]:
+    """`name=value` with a YAML value (`kp=1.5`, `clip.limit=[0.1, 0.2]`, `camera.latency=1e-2`)."""
     if "=" not in text:
         raise ValueError(f"--set {text!r}: expected NAME=VALUE")
     name, raw = text.split("=", 1)
     try:
-        value = yaml.safe_load(raw)
+        value = yaml_marks.load(raw)
     except yaml.YAMLError:
         value = raw
-    return name.strip(), value
+    return name.strip(), Override(value, text)
+
+
+def _line_col(text: str, position: int | None) -> tuple[int, int]:
+    """1-based line and column of `position` in text (of its end when None)."""
+    before = text if position is None else text[:position]
+    return before.count("\n") + 1, len(before) - (before.rfind("\n") + 1) + 1
+
+
+def _rate_ok(r) -> bool:
+    return isinstance(r, (int, float)) and not isinstance(r, bool) and math.isfinite(r) and RATE_MIN <= r <= RATE_MAX
+
+
+def _default(raw, shape: tuple, where, name, problems):
+    """A port's `default:` as a list of the port's shape of finite numbers, or None (reported)."""
+    n = math.prod(shape)
+    want = "a number" if shape == () else f"{n} numbers (shape {list(shape)})"
+    try:
+        value = np.array(raw, dtype=float)
+        ok = value.shape == shape and bool(np.all(np.isfinite(value)))
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        problems.add(where, name, f"default: expected {want}, got {shown(raw)}")
+        return None
+    return value.tolist()
 
 
 def _shape(raw, where, name, problems) -> tuple | None:
     if raw is None or raw == [] or raw == "scalar":
         return ()
-    if isinstance(raw, int) and not isinstance(raw, bool) and raw > 0:
+    if isinstance(raw, int) and not isinstance(raw, bool) and 0 < raw <= MAX_ELEMENTS:
         return (raw,)
     if isinstance(raw, list) and all(isinstance(n, int) and not isinstance(n, bool) and n > 0 for n in raw):
+        if math.prod(raw) > MAX_ELEMENTS:
+            problems.add(where, name, f"shape {raw}: more than the {MAX_ELEMENTS} elements a signal may have")
+            return None
         return tuple(raw)
     problems.add(where, name, f"bad shape {raw!r} (expected a list of positive integers, [] for a scalar)")
     return None
@@ -151,33 +204,60 @@ class _Loader:
     def __init__(self, problems: Problems):
         self.problems = problems
 
-    def read(self, path: Path, stack: tuple[Path, ...], where: Where):
-        """The parsed top mapping of a file, or None (problem recorded)."""
-        shown = str(path)
+    def read(self, path: Path, stack: tuple[Path, ...], where: Where, who: str = ""):
+        """The parsed top mapping of a file, or None (problem recorded). Only a regular file of
+        at most MAX_FILE_BYTES of UTF-8 text, at most MAX_INCLUDE_DEPTH includes deep."""
+        fname = str(path)
+        P = self.problems
+        name = who or ("include" if stack else "")
         resolved = [p.resolve() for p in stack]
         if path.resolve() in resolved:
             cycle = " -> ".join(str(p) for p in stack[resolved.index(path.resolve()):] + (path,))
-            self.problems.add(where, "include", f"cyclic include: {cycle}")
+            P.add(where, "include", f"cyclic include: {cycle}")
+            return None
+        if len(stack) >= MAX_INCLUDE_DEPTH:
+            P.add(where, "include", f"includes nested deeper than {MAX_INCLUDE_DEPTH} files ({stack[0]} -> ... -> {fname})")
             return None
         try:
-            text = path.read_text()
+            st = path.stat()
+            if not stat.S_ISREG(st.st_mode):
+                P.add(where, name, f"{fname + ': ' if stack else ''}not a regular file (a graph file is a file of YAML text)")
+                return None
+            if st.st_size > MAX_FILE_BYTES:
+                P.add(Where(fname), "", f"{fname}: larger than the {MAX_FILE_BYTES >> 20} MiB a graph file may be "
+                                        f"({st.st_size} bytes)")
+                return None
+            with open(path, "rb") as fh:
+                data = fh.read(MAX_FILE_BYTES + 1)
         except OSError as e:
-            self.problems.add(where, "include" if stack else "", f"cannot read {shown}: {e.strerror or e}")
+            P.add(where, name, f"cannot read{' ' + fname if stack else ''}: {e.strerror or e}")
+            return None
+        try:
+            text = data.decode("utf-8")
+        except UnicodeDecodeError as e:
+            line, col = _line_col(data[: e.start].decode("utf-8", "replace"), None)
+            P.add(Where(fname, line), "", f"not UTF-8 text (byte 0x{data[e.start]:02x} at line {line}, column {col})")
             return None
         try:
             doc = yaml_marks.load(text)
         except yaml_marks.DuplicateKey as e:
-            self.problems.add(Where(shown, e.problem_mark.line + 1), str(e.key),
-                              f"duplicate key: {e.key} is defined twice (first on line {e.first_line})")
+            P.add(Where(fname, e.problem_mark.line + 1), str(e.key),
+                  f"duplicate key: {e.key} is defined twice (first on line {e.first_line})")
+            return None
+        except yaml.reader.ReaderError as e:  # a character YAML does not allow: located by position
+            line, col = _line_col(text, e.position)
+            char = chr(e.character) if isinstance(e.character, int) else e.character
+            P.add(Where(fname, line), "", f"malformed YAML: control character {char!r} at line {line}, "
+                                          f"column {col} is not allowed")
             return None
         except yaml.YAMLError as e:
             mark = getattr(e, "problem_mark", None)
             line = mark.line + 1 if mark else 0
             what = " ".join(filter(None, [getattr(e, "context", None), getattr(e, "problem", None)])) or str(e)
-            self.problems.add(Where(shown, line), "", f"malformed YAML: {what}")
+            P.add(Where(fname, line), "", what if isinstance(e, yaml_marks.TooLarge) else f"malformed YAML: {what}")
             return None
         if not isinstance(doc, dict):
-            self.problems.add(Where(shown, 1), "", "a graph file is a mapping (name, rate, blocks, connections, ...)")
+            P.add(Where(fname, 1), "", "a graph file is a mapping (name, rate, blocks, connections, ...)")
             return None
         return doc
 
@@ -187,7 +267,7 @@ class _Loader:
 
         `rate_override` (an include's `rate:`) runs the subsystem at that rate instead of its file's.
         """
-        doc = self.read(path, stack, where)
+        doc = self.read(path, stack, where, prefix.rstrip("."))
         if doc is None:
             return None
         f = str(path)
@@ -200,17 +280,23 @@ class _Loader:
             if key not in GRAPH_KEYS:
                 P.add(at(doc, key), str(key), f"unknown graph key (expected one of {', '.join(sorted(GRAPH_KEYS))})")
         rate = doc.get("rate") if rate_override is None else rate_override
-        if isinstance(rate, bool) or not isinstance(rate, (int, float)) or rate <= 0:
-            P.add(where if rate_override is not None else at(doc, "rate") if "rate" in doc else Where(f, 1),
-                  prefix.rstrip(".") if rate_override is not None else "rate",
-                  f"expected the base rate in Hz (a positive number), got {rate!r}")
+        if not _rate_ok(rate):
+            if rate_override is not None:
+                P.add(where, prefix.rstrip("."), f"rate: expected a rate in Hz, from {RATE_MIN:g} to {RATE_MAX:g}, "
+                                                 f"got {shown(rate)}")
+            else:
+                P.add(at(doc, "rate") if "rate" in doc else Where(f, 1), "rate",
+                      f"expected the base rate in Hz, from {RATE_MIN:g} to {RATE_MAX:g}, got {shown(rate)}"
+                      + ("" if "rate" in doc else " (the file has no `rate:`)"))
             rate = None
         if not stack:  # the top graph fixes the base rate
             into.rate = float(rate or 1.0)
             into.name = str(doc.get("name", path.stem))
             into.doc = str(doc.get("doc", ""))
             every_scale = Fraction(1)
-        elif rate is not None:
+        elif rate is None:
+            every_scale = Fraction(1)  # reported above; its blocks are still checked
+        else:
             ratio = Fraction(into.rate).limit_denominator(10**6) / Fraction(rate).limit_denominator(10**6)
             if ratio.denominator != 1:
                 P.add(where, prefix.rstrip("."),
@@ -252,8 +338,11 @@ class _Loader:
                         P.add(Where(f, spec.line_of(k)), f"{prefix}{name}",
                               f"unknown key {k!r} (expected {', '.join(sorted(IO_KEYS))})")
                 shape = _shape(spec.get("shape"), w, prefix + name, P)
+                default = spec.get("default")
+                if default is not None and shape is not None:
+                    default = _default(default, shape, w, prefix + name, P)
                 ios = IOSpec(prefix + name, shape if shape is not None else (), spec.get("unit", "1"),
-                             spec.get("default"), w, str(spec.get("doc", "")))
+                             default, w, str(spec.get("doc", "")))
                 into.io_nodes[prefix + name] = ios
                 if not stack:
                     (into.inputs if kind == "inputs" else into.outputs)[name] = ios
@@ -308,6 +397,8 @@ class _Loader:
             a, b = (s.strip() for s in text.split("->"))
             src = self._endpoint(a, prefix, io, kinds, "source", w)
             dst = self._endpoint(b, prefix, io, kinds, "destination", w)
+            if src is None and dst is not None and self._failed_subsystem(a, kinds):
+                into.orphaned.add((dst.node, dst.port))
             if src and dst:
                 if dst.index is not None:
                     P.add(w, str(dst), "an element can be selected on a source only")
@@ -330,23 +421,29 @@ class _Loader:
             except registry.ImportFailed as e:
                 self.problems.add(Where(str(path), items.line_of(i)), "imports", f"cannot import {item}: {e}")
 
+    @staticmethod
+    def _failed_subsystem(text, kinds) -> bool:
+        m = ENDPOINT.match(text)
+        return bool(m) and m.group(2) is not None and m.group(1) in kinds and kinds[m.group(1)] is None
+
     def _every(self, spec, name, base_rate, scale, f) -> int | None:
         P = self.problems
         if "every" in spec and "rate" in spec:
             P.add(Where(f, spec.line_of("rate")), name, "give `every` or `rate`, not both")
         if "every" in spec:
             e = spec["every"]
-            if isinstance(e, bool) or not isinstance(e, int) or e < 1:
-                P.add(Where(f, spec.line_of("every")), name, f"every: expected a whole number of base ticks >= 1, got {e!r}")
+            if isinstance(e, bool) or not isinstance(e, int) or not 1 <= e <= MAX_SCHEDULE:
+                P.add(Where(f, spec.line_of("every")), name,
+                      f"every: expected a whole number of base ticks from 1 to {MAX_SCHEDULE}, got {shown(e)}")
                 return None
             return int(e * scale)
         if "rate" in spec:
             r = spec["rate"]
-            ok = isinstance(r, (int, float)) and not isinstance(r, bool) and r > 0
+            ok = _rate_ok(r)
             ratio = Fraction(base_rate).limit_denominator(10**6) / Fraction(r).limit_denominator(10**6) if ok else None
             if not ok or ratio.denominator != 1:
                 P.add(Where(f, spec.line_of("rate")), name,
-                      f"rate: expected a rate in Hz that divides the base rate {base_rate:g} Hz, got {r!r}")
+                      f"rate: expected a rate in Hz that divides the base rate {base_rate:g} Hz, got {shown(r)}")
                 return None
             return int(ratio)
         return int(scale)
@@ -469,5 +566,8 @@ def flatten(path: str | Path, overrides: dict[str, Any] | None, problems: Proble
     if rate is not None:
         g.rate = float(rate)
     for name, value in (overrides or {}).items():
-        apply_override(g, name, value, Where("--set"), problems)
+        if isinstance(value, Override):
+            apply_override(g, name, value.value, Where(f"--set {value.text}"), problems)
+        else:
+            apply_override(g, name, value, Where("overrides"), problems)
     return g

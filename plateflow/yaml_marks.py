@@ -1,10 +1,14 @@
-"""A PyYAML loader that keeps line numbers and rejects duplicate keys.
+"""A PyYAML loader that keeps line numbers, rejects duplicate keys and bounds its input.
 
 Mappings load as MarkedDict (dict + `line` of the mapping and `key_lines` per key), sequences
-as MarkedList (list + `line` and `item_lines`). Scalars stay plain Python values.
+as MarkedList (list + `line` and `item_lines`). Scalars stay plain Python values. Limits: nesting
+at most MAX_DEPTH levels, at most MAX_ALIASES aliases (`*name`) in a file, so neither a deep
+document nor an alias bomb ("billion laughs") can take the loader's stack, time or memory.
 """
 
 from __future__ import annotations
+
+import re
 
 import yaml
 
@@ -32,7 +36,34 @@ class DuplicateKey(yaml.MarkedYAMLError):
         self.first_line = first_line
 
 
+MAX_DEPTH = 64
+MAX_ALIASES = 100
+
+
+class TooLarge(yaml.MarkedYAMLError):
+    """A document past one of the limits; `problem` says which."""
+
+
 class MarkedLoader(yaml.SafeLoader):
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._depth = 0
+        self._aliases = 0
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            self._aliases += 1
+            if self._aliases > MAX_ALIASES:
+                raise TooLarge(None, None, f"more than {MAX_ALIASES} YAML aliases (a graph file needs few; "
+                               "this looks like an alias bomb)", self.peek_event().start_mark)
+        self._depth += 1
+        if self._depth > MAX_DEPTH:
+            raise TooLarge(None, None, f"YAML nested deeper than {MAX_DEPTH} levels", self.peek_event().start_mark)
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
     def construct_mapping(self, node, deep=False):
         self.flatten_mapping(node)
         out = MarkedDict()
@@ -55,6 +86,11 @@ class MarkedLoader(yaml.SafeLoader):
 
 MarkedLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, MarkedLoader.construct_mapping)
 MarkedLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, MarkedLoader.construct_sequence)
+
+
+# YAML 1.2 floats without a dot (1e-3, 2E6), which PyYAML's 1.1 rules read as strings
+MarkedLoader.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(r"^[-+]?[0-9]+(?:\.[0-9]*)?[eE][-+]?[0-9]+$"),
+                                   list("-+0123456789"))
 
 
 def load(text: str):

@@ -92,8 +92,12 @@ def _load_for_run(args):
     from ..graph import Graph
 
     overrides = _overrides(args.set)
-    if args.rate is not None and not args.rate > 0:
-        raise UsageError(f"--rate {args.rate}: expected a positive rate in Hz")
+    _number(args.rate, "--rate", "rate in Hz")
+    _number(args.duration, "--duration", "number of seconds")
+    _number(args.log_rate, "--log-rate", "rate in Hz")
+    for flag in ("log", "plot"):
+        if getattr(args, flag):
+            _writable(getattr(args, flag), f"--{flag}")
     for flag in ("cpu", "priority"):
         if getattr(args, flag) is not None and not args.realtime:
             raise UsageError(f"--{flag} goes with --realtime (a simulated run has no wall-clock deadlines)")
@@ -126,8 +130,28 @@ def _log_columns(graph: Graph, spec: str | None) -> list[tuple[str, str]]:
         try:
             graph.reader(sig)
         except KeyError as e:
-            raise UsageError(e.args[0]) from None
+            raise UsageError(f"--signals {sig}: {e.args[0]}") from None
     return pairs
+
+
+def _number(value, flag: str, what: str, positive: bool = True):
+    """A command-line number that must be finite (and positive): UsageError naming the flag otherwise."""
+    import math
+
+    if value is not None and not (math.isfinite(value) and (value > 0 or not positive)):
+        raise UsageError(f"{flag} {value:g}: expected a positive, finite {what}")
+    return value
+
+
+def _writable(path, flag: str) -> None:
+    """Fail before a run, not after it, on an output file that cannot be written."""
+    import os
+
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise UsageError(f"{flag} {path}: cannot write there (No such file or directory: {folder})")
+    if os.path.isdir(path) or not os.access(folder, os.W_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
+        raise UsageError(f"{flag} {path}: cannot write there (permission denied, or a folder)")
 
 
 def _every(graph: Graph, hz: float | None, what: str) -> int:
@@ -166,7 +190,7 @@ def cmd_run(args) -> int:
     replay = None
     if args.inputs:
         try:
-            replay = read_inputs(args.inputs, {n: io.shape for n, io in graph.input_specs.items()})
+            replay = read_inputs(args.inputs, {n: io.shape for n, io in graph.input_specs.items()}, graph.name)
         except (OSError, ValueError) as e:
             raise UsageError(str(e)) from None
         if replay.missing:
@@ -175,10 +199,14 @@ def cmd_run(args) -> int:
         if replay.t.size > 1 and not np.allclose(np.diff(replay.t), graph.dt, rtol=1e-3, atol=0):
             print(f"note: {args.inputs}: t is not spaced by the graph period {graph.dt:g} s; "
                   "rows are fed one per tick", file=sys.stderr)
+        for line in replay.notes:
+            print(f"note: {line}", file=sys.stderr)
     if args.duration is not None:
-        ticks = round(args.duration * graph.rate)
-        if replay is not None:
-            ticks = min(ticks, replay.t.size)
+        ticks = max(1, round(args.duration * graph.rate))
+        if replay is not None and ticks > replay.t.size:
+            print(f"note: --duration {args.duration:g} s is longer than the replay ({replay.t.size} rows, "
+                  f"{replay.t.size / graph.rate:g} s): it ends there", file=sys.stderr)
+            ticks = replay.t.size
     elif replay is not None:
         ticks = replay.t.size
     else:  # on the wall clock: until stopped; simulated: 10 s
@@ -221,7 +249,8 @@ def cmd_run(args) -> int:
             with realtime.hot_path():
                 res = run(graph, ticks, clock, replay, observers, progress)
         else:
-            res = run(graph, ticks, clock, replay, observers, progress)
+            with realtime.stop_on_signals():
+                res = run(graph, ticks, clock, replay, observers, progress)
     finally:
         if log is not None:
             log.close()
@@ -234,7 +263,7 @@ def cmd_run(args) -> int:
     if res.stopped_by:
         print(f"stopped at t = {res.sim_time:.3f} s by {res.stopped_by}: {res.stop_message}")
     rejected = {k: v for k, v in res.rejected.items() if v}
-    if rejected or (replay is not None and replay.bad_cells):
+    if rejected or (replay is not None and replay.bad_cells):  # the cells were located in the notes above
         print("rejected non-finite inputs (held at the last finite value): "
               + ", ".join(f"{k} {v}" for k, v in rejected.items())
               + (f"; {replay.bad_cells} unreadable cells" if replay is not None and replay.bad_cells else ""))
@@ -276,7 +305,9 @@ def _op(args):
     try:
         return operating_point(args.graph, args.op, _overrides(args.set))
     except ValueError as e:
-        raise UsageError(str(e)) from None
+        text = str(e)
+        raise UsageError(f"--op {args.op}: {text.removeprefix('operating point: ')}"
+                         if text.startswith("operating point: ") else text) from None
 
 
 def _pole_rows(s, n: int = 6) -> list[dict]:
@@ -374,11 +405,18 @@ def cmd_sweep(args) -> int:
         freqs = [float(f) for f in args.freqs.split(",")]
     except ValueError:
         raise UsageError(f"--freqs {args.freqs!r}: expected comma-separated frequencies in Hz") from None
-    if not freqs or min(freqs) <= 0:
-        raise UsageError("--freqs: expected positive frequencies in Hz")
+    import math
+
+    if not freqs or not all(math.isfinite(f) and f > 0 for f in freqs):
+        raise UsageError("--freqs: expected positive, finite frequencies in Hz")
+    _number(args.amplitude, "--amplitude", "amplitude")
+    if not 1 <= args.periods <= 1000:
+        raise UsageError(f"--periods {args.periods}: expected 1 to 1000 periods")
     try:
         points = analysis.sweep(op, args.inject, freqs, args.amplitude, args.periods)
         loop = analysis.loop_at(op, args.inject)
+    except analysis.FrequencyError as e:
+        raise UsageError(f"--freqs {e}") from None
     except ValueError as e:
         raise UsageError(str(e)) from None
     rows = []

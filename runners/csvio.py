@@ -7,9 +7,12 @@ read_inputs parses a replay file into per-tick values of the graph inputs.
 from __future__ import annotations
 
 import csv
+import io
 import math
 import re
-from dataclasses import dataclass
+import stat
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -43,61 +46,96 @@ class CsvLog:
         self._f.close()
 
 
+MAX_REPLAY_BYTES = 1 << 30  # a replay file: at most 1 GiB
+SHOWN_BAD_CELLS = 5  # unreadable cells located one by one in the notes; the rest counted
+
+
 @dataclass
 class Replay:
     t: np.ndarray  # (rows,)
     values: dict[str, np.ndarray]  # input name -> (rows, *shape)
     missing: list[str]  # inputs without columns: held at their defaults
     bad_cells: int  # cells that were empty or not numbers: read as NaN (rejected, held)
+    notes: list[str] = field(default_factory=list)  # what the user should know: the bad cells, located
 
 
-def read_inputs(path, input_shapes: dict[str, tuple]) -> Replay:
-    """Parse a replay CSV; ValueError names the column or row at fault."""
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
+def _text(path) -> str:
+    p = Path(path)
+    try:
+        st = p.stat()
+        if not stat.S_ISREG(st.st_mode):
+            raise ValueError(f"{path}: not a regular file")
+        if st.st_size > MAX_REPLAY_BYTES:
+            raise ValueError(f"{path}: larger than the {MAX_REPLAY_BYTES >> 30} GiB a replay file may be")
+        data = p.read_bytes()
+    except OSError as e:
+        raise ValueError(f"{path}: cannot read: {e.strerror or e}") from None
+    try:
+        return data.decode("utf-8-sig")  # a byte-order mark, as spreadsheets write one, is not part of `t`
+    except UnicodeDecodeError as e:
+        line = data[: e.start].count(b"\n") + 1
+        raise ValueError(f"{path}:{line}: not UTF-8 text (byte 0x{data[e.start]:02x})") from None
+
+
+def read_inputs(path, input_shapes: dict[str, tuple], graph: str = "the graph") -> Replay:
+    """Parse a replay CSV; ValueError names the file, the line and the column at fault."""
+    rows = list(csv.reader(io.StringIO(_text(path), newline="")))
     if not rows:
         raise ValueError(f"{path}: empty file (expected a header `t,X[0],...`)")
     header, body = [h.strip() for h in rows[0]], rows[1:]
-    if "t" not in header:
-        raise ValueError(f"{path}:1: no column `t`")
+    if not header or header[0] != "t":
+        raise ValueError(f"{path}:1: the first column must be t, got {header[0] if header else ''!r}")
+    if not body:
+        raise ValueError(f"{path}: no rows after the header")
     where: dict[str, dict[int, int]] = {}
-    for c, h in enumerate(header):
-        if h == "t":
-            continue
+    seen: dict[str, int] = {}
+    for c, h in enumerate(header[1:], start=1):
+        if h in seen or h == "t":
+            raise ValueError(f"{path}:1: column {h} appears twice (columns {seen.get(h, 0) + 1} and {c + 1})")
+        seen[h] = c
         m = COLUMN.match(h)
         if not m or m.group("name") not in input_shapes:
-            raise ValueError(f"{path}:1: column {h!r} is not a graph input "
-                             f"(inputs: {', '.join(input_shapes)}; columns NAME[i])")
+            raise ValueError(f"{path}:1: column {h} is not an input of {graph} "
+                             f"(inputs: {', '.join(input_shapes) or 'none'}; columns NAME or NAME[i])")
         name, shape = m.group("name"), input_shapes[m.group("name")]
         size = int(np.prod(shape)) if shape else 1
         i = 0 if m.group("i") is None else int(m.group("i"))
         if i >= size or (m.group("i") is None) != (shape == ()):
-            raise ValueError(f"{path}:1: column {h!r} does not fit input {name} of shape {list(shape)}")
+            raise ValueError(f"{path}:1: column {h} does not fit input {name} of shape {list(shape)}")
         where.setdefault(name, {})[i] = c
     for name, cols in where.items():
         size = int(np.prod(input_shapes[name])) if input_shapes[name] else 1
         if len(cols) != size:
             absent = [f"{name}[{i}]" for i in range(size) if i not in cols]
             raise ValueError(f"{path}:1: input {name} lacks columns {', '.join(absent)}")
-    bad = 0
-
-    def num(cell):
-        nonlocal bad
-        try:
-            return float(cell)
-        except ValueError:
-            bad += 1
-            return math.nan
-
+    notes, bad = [], 0
     table = np.empty((len(body), len(header)))
     for r, row in enumerate(body):
+        line = r + 2
         if len(row) != len(header):
-            raise ValueError(f"{path}:{r + 2}: {len(row)} cells, expected {len(header)}")
-        table[r] = [num(c) for c in row]
-    tcol = header.index("t")
+            raise ValueError(f"{path}:{line}: {len(row)} cells, expected {len(header)}")
+        for c, cell in enumerate(row):
+            try:
+                table[r, c] = float(cell)
+            except ValueError:
+                if c == 0:
+                    raise ValueError(f"{path}:{line}: t is {cell!r}, not a number") from None
+                table[r, c] = math.nan
+                bad += 1
+                if bad <= SHOWN_BAD_CELLS:
+                    notes.append(f"{path}:{line}: column {header[c]} ({c + 1}): {cell[:40]!r} is not a number "
+                                 "(held at the last value)")
+        t = table[r, 0]
+        if not math.isfinite(t):
+            raise ValueError(f"{path}:{line}: t is {t}, expected a finite time")
+        if r and t < table[r - 1, 0]:
+            raise ValueError(f"{path}:{line}: t goes back ({body[r][0]} after {body[r - 1][0]}): rows are fed one "
+                             "per tick in time order")
+    if bad > SHOWN_BAD_CELLS:
+        notes.append(f"{path}: {bad - SHOWN_BAD_CELLS} more unreadable cells")
     values = {}
     for name, cols in where.items():
         shape = input_shapes[name]
         arr = table[:, [cols[i] for i in range(len(cols))]]
         values[name] = arr.reshape((len(body),) + shape)
-    return Replay(table[:, tcol], values, [n for n in input_shapes if n not in where], bad)
+    return Replay(table[:, 0], values, [n for n in input_shapes if n not in where], bad, notes)

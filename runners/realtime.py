@@ -39,26 +39,35 @@ def tune_process(cpu: int | None = None, priority: int | None = None) -> tuple[l
 
 
 @contextlib.contextmanager
-def hot_path():
-    """Collect garbage now, freeze what survives and keep the collector off during the run;
-    SIGINT and SIGTERM only record themselves in STOP, which the run loop checks after every
+def stop_on_signals():
+    """SIGINT and SIGTERM only record themselves in STOP, which the run loop checks after every
     tick (an exception raised from a handler could land inside a library call, half-way through
-    writing a message). Everything is restored after."""
+    writing a message): a simulated run and a wall-clock one end alike, with their report and
+    their log complete. The handlers are restored after."""
     def stop(signum, frame):
         STOP.append(signal.Signals(signum).name)
 
     STOP.clear()
-
     old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+@contextlib.contextmanager
+def hot_path():
+    """stop_on_signals(), and garbage collected now, what survives frozen, the collector off
+    during the run (a wall-clock run must not stall in a collection). Restored after."""
     gc.collect()
     gc.freeze()
     was = gc.isenabled()
     gc.disable()
     try:
-        yield
+        with stop_on_signals():
+            yield
     finally:
         if was:
             gc.enable()
         gc.unfreeze()
-        for s, h in old.items():
-            signal.signal(s, h)

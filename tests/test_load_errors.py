@@ -102,9 +102,9 @@ def test_bad_parameter(write_graph, edit, line, name, message):
 
 def test_bad_override_names_the_option(write_graph):
     _, msgs = problems(write_graph, GOOD, {"lp.tua": 1.0})
-    assert msgs == ["--set: lp.tua: unknown parameter of lowpass (parameters: n, tau)"]
+    assert msgs == ["overrides: lp.tua: unknown parameter of lowpass (parameters: n, tau)"]  # the API's dict
     _, msgs = problems(write_graph, GOOD, {"lp.tau": 0.0})
-    assert msgs == ["--set: lp.tau: bad parameter: expected > 0.0, got 0.0"]
+    assert msgs == ["overrides: lp.tau: bad parameter: expected > 0.0, got 0.0"]
 
 
 def test_duplicate_block_id(write_graph):
@@ -191,7 +191,7 @@ connections:
 
 def test_missing_and_cyclic_include(write_graph, tmp_path):
     path, msgs = problems(write_graph, "rate: 30\nblocks:\n  sub: {include: nowhere.yaml}\n")
-    assert msgs[0].startswith(f"{path}:3: include: cannot read {tmp_path}/nowhere.yaml")
+    assert msgs[0].startswith(f"{path}:3: sub: cannot read {tmp_path}/nowhere.yaml")
     write_graph("rate: 30\nblocks:\n  b: {include: a.yaml}\n", "b.yaml")
     path, msgs = problems(write_graph, "rate: 30\nblocks:\n  a: {include: b.yaml}\n", name="a.yaml")
     assert msgs == [f"{tmp_path}/b.yaml:3: include: cyclic include: {path} -> {tmp_path}/b.yaml -> {tmp_path}/a.yaml"]

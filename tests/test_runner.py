@@ -1,6 +1,7 @@
 """Multi-rate schedules, the clocks, CSV replay through the CLI, drawings."""
 
 import csv
+import re
 import subprocess
 import sys
 import time
@@ -101,7 +102,7 @@ def test_replay_unknown_column_exits_2(tmp_path):
     src.write_text("t,Z[0]\n0,1\n")
     r = subprocess.run([sys.executable, "-m", "plateflow", "run", str(CONTROLLER), "--inputs", str(src)],
                        capture_output=True, text=True)
-    assert r.returncode == 2 and "column 'Z[0]' is not a graph input" in r.stderr and "Traceback" not in r.stderr
+    assert r.returncode == 2 and "in.csv:1: column Z[0] is not an input of ball_on_plate_pid" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_check_json_and_draw(capsys):
@@ -153,3 +154,26 @@ def test_the_shipped_replay_example_is_what_its_recipe_makes(tmp_path):
     again = np.loadtxt(out, delimiter=",", skiprows=1)
     assert shipped.shape == again.shape == (300, 15)
     np.testing.assert_allclose(again, shipped, rtol=0, atol=1e-12)
+
+
+def test_sigterm_ends_a_simulated_run_like_sigint(tmp_path):
+    """Both signals end a simulated run after the tick they arrive in: exit 0, the report
+    printed, every tick up to there in the log. The test waits for the log to grow, not a time."""
+    import signal as sig
+
+    for s in (sig.SIGTERM, sig.SIGINT):
+        log = tmp_path / f"{s.name}.csv"
+        p = subprocess.Popen([sys.executable, "-m", "plateflow", "run", str(ROOT / "graphs" / "sim_closed_loop.yaml"),
+                              "--duration", "3000", "--log", str(log), "--log-rate", "100"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        while not (log.exists() and log.stat().st_size > 100_000):
+            assert p.poll() is None
+            time.sleep(0.05)
+        p.send_signal(s)
+        out, err = p.communicate(timeout=60)
+        assert p.returncode == 0, err
+        assert "(interrupted)" in out and "Traceback" not in err
+        ticks = int(re.search(r"(\d+) ticks", out).group(1))
+        with open(log) as f:
+            rows = list(csv.DictReader(f))
+        assert len(rows) == -(-ticks // 15)  # one row per 15 base ticks (1500 Hz logged at 100 Hz), the last included

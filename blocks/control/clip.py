@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from ..core import Block, Param, Port, register
+from ..core import MAX_ELEMENTS, Block, Param, Port, register
 
 
 @register("clip")
@@ -12,7 +12,7 @@ class Clip(Block):
     inputs = (Port("u", ("n",), "*"),)
     outputs = (Port("y", ("n",), "*"),)
     params = (
-        Param("n", "int", 6, "number of elements", lo=1),
+        Param("n", "int", 6, "number of elements", lo=1, hi=MAX_ELEMENTS),
         Param("limit", "vector", 0.05, "limit, one value or one per element", lo=0.0, size="n", scalar_ok=True),
     )
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from ..core import Block, Param, Port, State, register
+from ..core import MAX_ELEMENTS, Block, Param, Port, State, register
 
 
 @register("delay")
@@ -16,8 +16,8 @@ class Delay(Block):
     inputs = (Port("u", "shape", "*"),)
     outputs = (Port("y", "shape", "*"),)
     params = (
-        Param("shape", "ints", [], "shape of the signal ([] for a scalar)", lo=1),
-        Param("ticks", "int", 1, "delay in ticks of this block's period (0: y = u, feeds through)", lo=0),
+        Param("shape", "ints", [], "shape of the signal ([] for a scalar)", lo=1, hi=MAX_ELEMENTS),
+        Param("ticks", "int", 1, "delay in ticks of this block's period (0: y = u, feeds through)", lo=0, hi=MAX_ELEMENTS),
         Param("initial", "float", 0.0, "every element's output before the first sample arrives"),
     )
     # a shift register, oldest first: the state layout does not move from tick to tick, so the

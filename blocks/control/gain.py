@@ -1,6 +1,6 @@
 """Constant gain."""
 
-from ..core import Block, Param, Port, register
+from ..core import MAX_ELEMENTS, Block, Param, Port, register
 
 
 @register("gain")
@@ -10,7 +10,7 @@ class Gain(Block):
     inputs = (Port("u", "shape", "*"),)
     outputs = (Port("y", "shape", "*"),)
     params = (
-        Param("shape", "ints", [], "shape of the signal ([] for a scalar)", lo=1),
+        Param("shape", "ints", [], "shape of the signal ([] for a scalar)", lo=1, hi=MAX_ELEMENTS),
         Param("k", "float", 1.0, "gain"),
     )
 

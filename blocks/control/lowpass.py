@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from ..core import Block, Param, Port, State, register
+from ..core import MAX_ELEMENTS, Block, Param, Port, State, register
 
 
 @register("lowpass")
@@ -17,7 +17,7 @@ class LowPass(Block):
     inputs = (Port("u", "shape", "*"),)
     outputs = (Port("y", "shape", "*"),)
     params = (
-        Param("n", "int", 6, "number of elements (0: a scalar)", lo=0),
+        Param("n", "int", 6, "number of elements (0: a scalar)", lo=0, hi=MAX_ELEMENTS),
         Param("tau", "float", 0.05, "time constant (s)", lo=0.0, open_lo=True),
     )
     state = (State("y", "shape", "*"),)

@@ -1,6 +1,6 @@
 """Weighted sum of two signals of one shape (a summing junction)."""
 
-from ..core import Block, Param, Port, register
+from ..core import MAX_ELEMENTS, Block, Param, Port, register
 
 
 @register("sum")
@@ -10,7 +10,7 @@ class Sum(Block):
     inputs = (Port("a", "shape", "*"), Port("b", "shape", "*"))
     outputs = (Port("y", "shape", "*"),)
     params = (
-        Param("shape", "ints", [], "shape of the signals ([] for a scalar)", lo=1),
+        Param("shape", "ints", [], "shape of the signals ([] for a scalar)", lo=1, hi=MAX_ELEMENTS),
         Param("ka", "float", 1.0, "weight of a"),
         Param("kb", "float", 1.0, "weight of b"),
     )

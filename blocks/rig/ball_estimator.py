@@ -34,7 +34,7 @@ class BallEstimator(Block):
         Port("lost", (), "1", "1 when no frame arrived for lost_after s"),
     )
     params = (
-        Param("latency", "float", 0.033, "age of a delivered frame (s)", lo=0.0),
+        Param("latency", "float", 0.033, "age of a delivered frame (s)", lo=0.0, hi=10.0),
         Param("noise", "float", 0.001, "measurement noise standard deviation (m)", lo=0.0, open_lo=True),
         Param("q_acc", "float", 0.0002, "acceleration noise spectral density (m^2/s^3)", lo=0.0, open_lo=True),
         Param("lost_after", "float", 0.3, "time without a frame before the ball counts as lost (s)", lo=0.0),

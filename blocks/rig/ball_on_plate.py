@@ -62,7 +62,7 @@ class BallOnPlate(Block):
         Param("g", "float", 9.81, "gravity (m/s^2)", lo=0.0),
         Param("x0", "vector", [0.0, 0.0, 0.0, 0.0], "initial (x, y, xdot, ydot) (m, m/s)", size=4),
         Param("spin0", "float", 0.0, "initial spin about the plate normal (rad/s)"),
-        Param("step", "float", 0.001, "integration step (s); the period is split into whole steps", lo=0.0, open_lo=True),
+        Param("step", "float", 0.001, "integration step (s); the period is split into whole steps", lo=1e-6),
     )
     state = (State("s", (5,), "m, m, m/s, m/s, rad/s"), State("on", (), "1", abstract=True))
     feedthrough = {"X": (), "on_plate": ()}

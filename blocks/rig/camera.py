@@ -20,7 +20,7 @@ class Camera(Block):
         Port("seq", (), "1", "number of frames delivered so far"),
     )
     params = (
-        Param("latency", "float", 0.033, "capture to delivery (s), rounded to whole frames", lo=0.0),
+        Param("latency", "float", 0.033, "capture to delivery (s), rounded to whole frames", lo=0.0, hi=10.0),
         Param("noise", "float", 0.001, "position noise standard deviation (m)", lo=0.0),
         Param("dropout", "float", 0.0, "probability that a frame is lost", lo=0.0, hi=1.0),
         Param("seed", "int", 0, "random seed (same seed, same noise)", lo=0),

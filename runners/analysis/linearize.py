@@ -34,6 +34,7 @@ single-rate graph it is the ordinary transfer function.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -52,6 +53,9 @@ def _discover(path, overrides) -> dict:
     """The overrides that make a graph deterministic: every `stochastic` parameter at zero."""
     sched = load_scheduled(path, overrides)
     return {f"{b.name}.{p}": 0.0 for b in sched.blocks for p in b.stochastic}
+
+
+MAX_SIM_S = 3600.0  # the longest simulation to an operating point
 
 
 @dataclass
@@ -74,15 +78,13 @@ def operating_point(path: str | Path, op: str = "home", overrides: dict | None =
         sched = load_scheduled(path, over)
         over = {**{f"{b.name}.kind": "hold" for b in sched.blocks if b.type_name == "reference"}, **over}
         seconds = settle
-    elif op.startswith("sim:"):
-        try:
-            seconds = float(op[4:])
-        except ValueError:
-            raise ValueError(f"operating point {op!r}: expected home or sim:T (T in s)") from None
-        if seconds < 0:
-            raise ValueError(f"operating point {op!r}: T must be >= 0")
     else:
-        raise ValueError(f"operating point {op!r}: expected home or sim:T (T in s)")
+        try:
+            seconds = float(op[4:]) if op.startswith("sim:") else math.nan
+        except ValueError:
+            seconds = math.nan
+        if not 0 <= seconds <= MAX_SIM_S:
+            raise ValueError(f"operating point: expected home or sim:T (T in s, 0 to {MAX_SIM_S:g}), got {op!r}")
     over = {**_discover(path, over), **over}
     g = Graph(load_scheduled(path, over))
     period = len(g.phases)

@@ -154,6 +154,10 @@ def mimo_loop(op: OperatingPoint, signals: list[str], omega: np.ndarray) -> np.n
     return -lin.response(omega)
 
 
+class FrequencyError(ValueError):
+    """A sweep frequency the signal's sampling cannot carry."""
+
+
 @dataclass
 class SweepPoint:
     f_hz: float  # the frequency measured: the requested one moved to fit whole samples in the window
@@ -186,6 +190,10 @@ def sweep(op: OperatingPoint, signal: str, freqs_hz: list[float], amplitude: flo
         raise ValueError(f"{signal}: a sweep injects into a scalar signal")
     every = probe.every[signal.rpartition(".")[0]]
     Ts = every * probe.graph.dt
+    for f in freqs_hz:
+        if not f < 0.5 / Ts:
+            raise FrequencyError(f"{f:g}: above the Nyquist frequency {0.5 / Ts:g} Hz of {signal} (sampled at "
+                                 f"{1 / Ts:g} Hz): a sine there is an alias of a lower one")
     loop = loop_at(op, signal)
     points = []
     for asked in freqs_hz:

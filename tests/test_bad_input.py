@@ -1,0 +1,232 @@
+"""A corpus of bad graph files, command lines and replay files, run through the CLI as a user
+would: each one exits 2 (never 0, never a traceback), names the file and line or the option, says
+what is wrong in words a user can act on, and is refused fast and small (time and peak memory
+bounded). One row a case; CASES lists them by class.
+"""
+
+import os
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import pytest
+from conftest import ROOT
+
+CTL = str(ROOT / "graphs" / "ball_on_plate_pid.yaml")
+SIM = str(ROOT / "graphs" / "sim_closed_loop.yaml")
+TIME_LIMIT = 20.0  # s for a whole process (a rejection itself is well under a second; imports are not)
+MEMORY_LIMIT_MB = 600  # peak resident memory of the process
+SMALL = """\
+name: small
+rate: 100
+inputs:  {u: {shape: [2], unit: rad}}
+outputs: {y: {shape: [2], unit: rad}}
+blocks:
+  lp: {type: lowpass, n: 2, tau: 0.1}
+connections: [u -> lp.u, lp.y -> y]
+"""
+SUB = """\
+name: sub
+rate: 50
+inputs:  {a: {shape: [], unit: m}}
+outputs: {b: {shape: [], unit: m}}
+blocks:
+  k: {type: gain, k: 2.0}
+connections: [a -> k.u, k.y -> b]
+"""
+
+
+@dataclass
+class Case:
+    name: str
+    kind: str  # the class of the issue it covers
+    argv: list  # {d} is the case's folder
+    words: list  # what the output (stderr and stdout) must contain
+    files: dict = field(default_factory=dict)  # name -> text or bytes
+    status: int = 2
+
+
+def top(include_line: str) -> str:
+    return ("name: top\nrate: 100\ninputs: {a: {unit: m}}\noutputs: {b: {unit: m}}\nblocks:\n"
+            f"  s: {include_line}\nconnections: [a -> s.a, s.b -> b]\n")
+
+
+CASES = [
+    # --- tracebacks before -------------------------------------------------------------------
+    Case("include without a rate", "traceback", ["check", "{d}/g.yaml"],
+         ["{d}/sub.yaml:1: rate: expected the base rate in Hz"],
+         {"g.yaml": top("{include: sub.yaml}"), "sub.yaml": SUB.replace("rate: 50\n", "")}),
+    *[Case(f"include rate {r}", "traceback", ["check", "{d}/g.yaml"],
+           ["{d}/g.yaml:6: s: rate: expected a rate in Hz"],
+           {"g.yaml": top(f"{{include: sub.yaml, rate: {r}}}"), "sub.yaml": SUB})
+      for r in ("fast", "0", "-10", ".nan")],
+    *[Case(f"graph rate {r}", "traceback", ["check", "{d}/g.yaml"], ["{d}/g.yaml:2: rate: expected the base rate in Hz"],
+           {"g.yaml": SMALL.replace("rate: 100", f"rate: {r}")}) for r in (".inf", "1e-300", ".nan", "1e12")],
+    Case("camera latency 1e12 s", "traceback", ["check", SIM, "--set", "camera.latency=1e12"],
+         ["--set camera.latency=1e12: camera.latency: bad parameter: expected <= 10.0"]),
+    Case("ball integration step 1e-300", "traceback", ["check", SIM, "--set", "ball.step=1e-300"],
+         ["--set ball.step=1e-300: ball.step: bad parameter: expected >= 1e-06"]),
+    Case("graph file not UTF-8", "traceback", ["check", "{d}/g.yaml"],
+         ["{d}/g.yaml:3: not UTF-8 text (byte 0xff at line 3, column 7)"],
+         {"g.yaml": SMALL.encode().replace(b"inputs:  {u:", b"inputs\xff {u:")}),
+    Case("YAML nested 5000 deep", "traceback", ["check", "{d}/g.yaml"],
+         ["{d}/g.yaml:2: YAML nested deeper than 64 levels"],
+         {"g.yaml": "rate: 10\nblocks: " + "[" * 5000 + "]" * 5000 + "\n"}),
+    Case("include chain 300 deep", "traceback", ["check", "{d}/g0.yaml"],
+         ["include: includes nested deeper than 16 files"],
+         {f"g{i}.yaml": top(f"{{include: g{i + 1}.yaml}}") for i in range(300)} | {"g300.yaml": SUB}),
+    *[Case(f"--rate {v}", "traceback", ["run", CTL, "--rate", v], [f"--rate {v}: expected a positive, finite rate"])
+      for v in ("inf", "nan", "0")],
+    *[Case(f"--duration {v}", "traceback", ["run", CTL, "--duration", v],
+           [f"--duration {v}: expected a positive, finite number of seconds"]) for v in ("inf", "nan", "-1", "0")],
+    Case("--plot into a missing folder", "traceback", ["run", SIM, "--plot", "{d}/no/such/dir/p.png"],
+         ["--plot {d}/no/such/dir/p.png: cannot write there (No such file or directory"]),
+    Case("--log into a missing folder", "traceback", ["run", CTL, "--log", "{d}/no/such/dir/out.csv"],
+         ["--log {d}/no/such/dir/out.csv: cannot write there (No such file or directory"]),
+    Case("shared parameter of the wrong type from --set", "traceback", ["run", CTL, "--set", "kp=fast"],
+         ["--set kp=fast: pid_x.kp: bad parameter: expected a number, got 'fast'"]),
+    Case("--set without =", "traceback", ["run", CTL, "--set", "kp"], ["--set 'kp': expected NAME=VALUE"]),
+    # --- accepted before, wrongly ------------------------------------------------------------
+    Case("rate .nan on check", "accepted", ["check", "{d}/g.yaml"], ["rate: expected the base rate in Hz"],
+         {"g.yaml": SMALL.replace("rate: 100", "rate: .nan")}),
+    Case("input default of the wrong length", "accepted", ["check", "{d}/g.yaml"],
+         ["{d}/g.yaml:3: u: default: expected 2 numbers (shape [2])"],
+         {"g.yaml": SMALL.replace("unit: rad}}\nout", "unit: rad, default: [1, 2, 3]}}\nout")}),
+    Case("input default of strings", "accepted", ["check", "{d}/g.yaml"],
+         ["{d}/g.yaml:3: u: default: expected 2 numbers (shape [2])"],
+         {"g.yaml": SMALL.replace("unit: rad}}\nout", "unit: rad, default: [a, b]}}\nout")}),
+    Case("sum of m and m/s", "accepted", ["check", "{d}/g.yaml"],
+         ["{d}/g.yaml:6: s.b: unit mismatch: v is m/s, expected m (the unit of s.a)"],
+         {"g.yaml": "rate: 10\ninputs: {p: {unit: m}, v: {unit: m/s}}\noutputs: {y: {unit: m}}\nblocks:\n"
+                    "  s: {type: sum}\nconnections: [p -> s.a, v -> s.b, s.y -> y]\n"}),
+    Case("units on a subsystem's port", "accepted", ["check", "{d}/g.yaml"],
+         ["{d}/g.yaml:7: s.a: unit mismatch: a is rad, the subsystem's input s.a is m"],
+         {"g.yaml": top("{include: sub.yaml, rate: 50}").replace("inputs: {a: {unit: m}}", "inputs: {a: {unit: rad}}"),
+          "sub.yaml": SUB}),
+    Case("mixed units per element", "accepted", ["check", "{d}/g.yaml"],
+         ["error.X: unit mismatch: X is [m, rad, rad, rad], expected [m, m, m/s, m/s]"],
+         {"g.yaml": "rate: 30\ninputs: {X: {shape: [4], unit: [m, rad, rad, rad]}, r: {shape: [4], unit: [m, m, m/s, m/s]}}\n"
+                    "outputs: {e: {shape: [2], unit: m}}\nblocks:\n  error: {type: tracking_error}\n"
+                    "connections: [X -> error.X, r -> error.r, error.e_p -> e]\n"}),
+    Case("blocks nosuch", "accepted", ["blocks", "nosuch"], ["blocks nosuch: no such block type"]),
+    Case("sweep above Nyquist", "accepted", ["sweep", SIM, "--inject", "ctl.pid_x.u", "--freqs", "0.5,18"],
+         ["--freqs 18: above the Nyquist frequency 15 Hz of ctl.pid_x.u (sampled at 30 Hz)"]),
+    Case("--priority without --realtime", "accepted", ["run", CTL, "--priority", "50"], ["--priority goes with --realtime"]),
+    Case("--log-rate that does not divide", "accepted", ["run", CTL, "--log-rate", "7", "--log", "{d}/o.csv"],
+         ["--log-rate 7 Hz: expected a rate that divides the base rate 30 Hz"]),
+    # --- unbounded before --------------------------------------------------------------------
+    Case("include of /dev/zero", "unbounded", ["check", "{d}/g.yaml"], ["/dev/zero: not a regular file"],
+         {"g.yaml": top("{include: /dev/zero}")}),
+    Case("graph file over the size limit", "unbounded", ["check", "{d}/g.yaml"],
+         ["{d}/g.yaml: larger than the 1 MiB a graph file may be"],
+         {"g.yaml": SMALL + "#" * (1 << 20) + "\n"}),
+    Case("YAML alias bomb", "unbounded", ["check", "{d}/g.yaml"],
+         ["more than 100 YAML aliases"],
+         {"g.yaml": "rate: 10\na0: &a0 [x, x, x, x, x, x, x, x, x]\n"
+                    + "".join(f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 9)}]\n" for i in range(1, 13))
+                    + "blocks: {}\n"}),
+    Case("n: 1e8 on a vector block", "unbounded", ["check", "{d}/g.yaml"],
+         ["{d}/g.yaml:6: lp.n: bad parameter: expected <= 100000, got 100000000"],
+         {"g.yaml": SMALL.replace("n: 2", "n: 100000000")}),
+    Case("delay of 1e9 ticks", "unbounded", ["check", "{d}/g.yaml"], ["d.ticks: bad parameter: expected <= 100000"],
+         {"g.yaml": "rate: 10\ninputs: {u: {unit: m}}\noutputs: {y: {unit: m}}\nblocks:\n"
+                    "  d: {type: delay, ticks: 1000000000}\nconnections: [u -> d.u, d.y -> y]\n"}),
+    Case("a huge value in a message is cut", "unbounded", ["check", "{d}/g.yaml"],
+         ["lp.tau: bad parameter: expected a number, got [0, 0, 0, 0", "... (40000 elements)"],
+         {"g.yaml": SMALL.replace("tau: 0.1", "tau: [" + ", ".join(["0"] * 40000) + "]")}),
+    # --- imprecise before --------------------------------------------------------------------
+    Case("YAML control character", "imprecise", ["check", "{d}/g.yaml"],
+         ["{d}/g.yaml:6: malformed YAML: control character '\\x07' at line 6, column 37 is not allowed"],
+         {"g.yaml": SMALL.replace("tau: 0.1}", "tau: 0.1\x07}")}),
+    Case("--set kp=fast blames --set", "imprecise", ["check", CTL, "--set", "kp=fast"],
+         ["--set kp=fast: pid_x.kp: bad parameter"]),
+    Case("missing include first", "imprecise", ["check", "{d}/g.yaml"],
+         ["{d}/g.yaml:6: s: cannot read {d}/nope.yaml"],
+         {"g.yaml": top("{include: nope.yaml}")}),
+    # --- replay files ------------------------------------------------------------------------
+    Case("replay: duplicated column", "replay", ["run", CTL, "--inputs", "{d}/in.csv"],
+         ["{d}/in.csv:1: column X[0] appears twice (columns 2 and 3)"],
+         {"in.csv": "t,X[0],X[0]\n0,0.1,0.2\n"}),
+    Case("replay: header only", "replay", ["run", CTL, "--inputs", "{d}/in.csv"], ["{d}/in.csv: no rows after the header"],
+         {"in.csv": "t,X[0],X[1],X[2],X[3]\n"}),
+    Case("replay: t decreasing", "replay", ["run", CTL, "--inputs", "{d}/in.csv"],
+         ["{d}/in.csv:4: t goes back (0.0333 after 0.0667)"],
+         {"in.csv": "t,X[0],X[1],X[2],X[3]\n0,0,0,0,0\n0.0667,0,0,0,0\n0.0333,0,0,0,0\n"}),
+    Case("replay: unreadable cell located", "replay", ["run", CTL, "--inputs", "{d}/in.csv"],
+         ["{d}/in.csv:3: column X[0] (2): 'oops' is not a number (held at the last value)"],
+         {"in.csv": "t,X[0],X[1],X[2],X[3]\n0,0.1,0,0,0\n0.0333,oops,0,0,0\n"}, status=0),
+    Case("replay: not UTF-8", "replay", ["run", CTL, "--inputs", "{d}/in.csv"], ["{d}/in.csv:2: not UTF-8 text (byte 0xff)"],
+         {"in.csv": b"t,X[0],X[1],X[2],X[3]\n0,\xff,0,0,0\n"}),
+    Case("replay: a BOM before t", "replay", ["run", CTL, "--inputs", "{d}/in.csv", "--log", "{d}/o.csv"],
+         ["300 ticks"], {"in.csv": "\ufeff" + (ROOT / "graphs/examples/step_replay.csv").read_text()}, status=0),
+    Case("replay: --duration past its end", "replay",
+         ["run", CTL, "--inputs", str(ROOT / "graphs/examples/step_replay.csv"), "--duration", "20"],
+         ["--duration 20 s is longer than the replay (300 rows, 10 s): it ends there"], status=0),
+    Case("replay: no t column", "replay", ["run", CTL, "--inputs", "{d}/in.csv"],
+         ["{d}/in.csv:1: the first column must be t, got 'X[0]'"], {"in.csv": "X[0],t\n0,0\n"}),
+    Case("replay: unknown column", "replay", ["run", CTL, "--inputs", "{d}/in.csv"],
+         ["{d}/in.csv:1: column Y[0] is not an input of ball_on_plate_pid (inputs: X, r, q;"],
+         {"in.csv": "t,Y[0]\n0,0\n"}),
+    Case("replay: a missing file", "replay", ["run", CTL, "--inputs", "{d}/nope.csv"], ["{d}/nope.csv: cannot read: No such file or directory"]),
+    # --- other options -----------------------------------------------------------------------
+    Case("--signals of an unknown signal", "options", ["run", CTL, "--signals", "nope.x", "--log", "{d}/o.csv"],
+         ["--signals nope.x: no signal 'nope.x' in ball_on_plate_pid"]),
+    Case("--seed on a graph without seeds", "options", ["run", CTL, "--seed", "3"], ["--seed: no block of"]),
+    Case("analyze at a signal that is not there", "options", ["analyze", SIM, "--open-at", "ctl.nope.u"],
+         ["ctl.nope.u"]),
+    Case("analyze --op of a bad form", "options", ["analyze", SIM, "--open-at", "ctl.pid_x.u", "--op", "later"],
+         ["--op later: expected home or sim:T"]),
+    Case("a graph file that does not exist", "options", ["check", "{d}/nope.yaml"], ["{d}/nope.yaml: cannot read: No such file or directory"]),
+    Case("a folder as a graph file", "options", ["check", "{d}"], ["{d}: not a regular file"]),
+]
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    """Every case in its own folder, two at a time; peak memory from each child's rusage."""
+    dirs = [tmp_path_factory.mktemp(f"case{i}") for i in range(len(CASES))]
+
+    def one(i):
+        return i, measured(CASES[i], dirs[i])
+
+    with ThreadPoolExecutor(2) as pool:
+        out = dict(pool.map(one, range(len(CASES))))
+    return {CASES[i].name: (out[i], dirs[i]) for i in out}
+
+
+def measured(case: Case, d):
+    """(status, output, seconds, peak MB) of one case run as a child process."""
+    for name, text in case.files.items():
+        (d / name).write_bytes(text if isinstance(text, bytes) else text.encode())
+    argv = [a.replace("{d}", str(d)) for a in case.argv]
+    t0 = time.monotonic()
+    p = subprocess.Popen([sys.executable, "-m", "plateflow", *argv], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                         cwd=d)
+    chunks = []
+    while True:
+        chunk = p.stdout.read(65536)
+        if not chunk:
+            break
+        chunks.append(chunk)
+        if time.monotonic() - t0 > TIME_LIMIT:
+            p.kill()
+    _, status, usage = os.wait4(p.pid, 0)
+    p.returncode = os.waitstatus_to_exitcode(status)
+    return p.returncode, b"".join(chunks).decode(errors="replace"), time.monotonic() - t0, usage.ru_maxrss / 1024
+
+
+@pytest.mark.parametrize("case", CASES, ids=[f"{c.kind}: {c.name}" for c in CASES])
+def test_case(results, case):
+    (status, out, seconds, peak_mb), d = results[case.name]
+    assert "Traceback" not in out, out
+    assert status == case.status, out
+    for w in case.words:
+        assert w.replace("{d}", str(d)) in out, out
+    assert seconds < TIME_LIMIT and peak_mb < MEMORY_LIMIT_MB, (seconds, peak_mb)
+
+
+def test_every_class_is_covered():
+    kinds = {c.kind for c in CASES}
+    assert kinds == {"traceback", "accepted", "unbounded", "imprecise", "replay", "options"}
