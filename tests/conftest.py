@@ -9,9 +9,29 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).parent))
 
 # DDS in tests: loopback only (no multicast, no other interface), and a domain of this run's own
-# so that concurrent runs on one machine do not hear each other. Subprocesses inherit both.
+# so that concurrent runs on one machine do not hear each other. Subprocesses inherit both. A
+# caller's ROS_DOMAIN_ID stands; otherwise the first domain from 100 to 199 that no other test
+# run holds is taken, held by a lock on a file for as long as this process lives.
 os.environ["CYCLONEDDS_URI"] = (Path(__file__).parent / "cyclonedds-loopback.xml").as_uri()
-os.environ["ROS_DOMAIN_ID"] = str(100 + os.getpid() % 100)
+
+
+def _free_domain() -> tuple[int, object]:
+    import fcntl
+    import tempfile
+
+    for domain in range(100, 200):
+        f = open(Path(tempfile.gettempdir()) / f"plateflow-tests-dds-domain-{domain}.lock", "w")
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return domain, f
+        except OSError:
+            f.close()
+    raise RuntimeError("every DDS domain from 100 to 199 is taken by another test run")
+
+
+if "ROS_DOMAIN_ID" not in os.environ:
+    _domain, _domain_lock = _free_domain()  # the lock is released when the process ends
+    os.environ["ROS_DOMAIN_ID"] = str(_domain)
 
 Q_HOME = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, 0.0])
 CONTROLLER = ROOT / "graphs" / "ball_on_plate_pid.yaml"

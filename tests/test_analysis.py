@@ -72,9 +72,15 @@ def test_closed_form_loop_equals_the_hand_derived_one(write_graph):
     assert len(gc) == 1 and len(pc) == 2
     assert loop.w_gc == pytest.approx(gc[0], abs=1e-6)
     assert loop.pm_deg == pytest.approx(180 + math.degrees(np.angle(L(gc[0]))), abs=1e-6)
-    assert min(abs(loop.w_pc - x) for x in pc) < 1e-6
-    assert loop.gm_db == pytest.approx(-20 * math.log10(abs(L(loop.w_pc).real)), abs=1e-6)
-    assert loop.delay_margin_s == pytest.approx(math.radians(loop.pm_deg) / loop.w_gc, rel=1e-9)
+    # the gain margin is the one nearest instability on a log scale (python-control's convention):
+    # here the lower crossover, a gain reduction of 9.02 dB, not the upper one's +26.3 dB
+    gm_hand = [-20 * math.log10(abs(L(x).real)) for x in pc]
+    assert abs(gm_hand[0]) < abs(gm_hand[1])
+    assert loop.w_pc == pytest.approx(pc[0], abs=1e-6)
+    assert loop.gm_db == pytest.approx(gm_hand[0], abs=1e-6)
+    # delay margin from the hand-derived crossover alone: the phase margin over the crossover frequency
+    pm_hand = math.radians(180 + math.degrees(np.angle(L(gc[0]))))
+    assert loop.delay_margin_s == pytest.approx(pm_hand / gc[0], rel=1e-6)
     # the second route: each block's own model joined by python-control's interconnect
     ic = control.ss(interconnected(op, open_at="pid.u"))
     assert ic.input_labels == ["pid/u[0]"] and ic.output_labels == ["pid/u[0]"]
@@ -127,9 +133,9 @@ def test_sine_sweep_matches_the_prediction_around_crossover():
     fc = analysis.loop_at(op, "ctl.pid_x.u").w_gc / (2 * math.pi)
     points = analysis.sweep(op, "ctl.pid_x.u", [fc * k for k in (0.4, 0.6, 0.8, 1.0, 1.3, 1.8)], 0.005, periods=3)
     assert len(points) == 6
-    for p in points:
-        assert abs(20 * math.log10(abs(p.measured) / abs(p.predicted))) <= 1.0
-        assert abs(math.degrees(np.angle(p.measured / p.predicted))) <= 5.0
+    for p in points:  # measured agreement 0.002 dB / 0.006 deg at this amplitude; a few % off would fail
+        assert abs(20 * math.log10(abs(p.measured) / abs(p.predicted))) <= 0.01
+        assert abs(math.degrees(np.angle(p.measured / p.predicted))) <= 0.05
     assert min(abs(p.measured) for p in points) < 1 < max(abs(p.measured) for p in points)  # spans crossover
 
 

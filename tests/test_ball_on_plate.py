@@ -116,3 +116,42 @@ def test_ball_leaving_the_plate_freezes_and_reports():
         p.update(np.eye(3), np.zeros(3), np.zeros(3))
     X, on = p.output()
     assert on == 0.0 and abs(X[0]) <= 0.15 and np.all(np.isfinite(X))
+
+
+@pytest.mark.parametrize("inertia, c", [("solid", 2 / 5), ("shell", 2 / 3)])
+def test_ball_on_a_turntable_circles_at_c_over_1_plus_c_of_the_plate_rate(inertia, c):
+    """A classical closed form: on a level plate turning at Omega about its normal, a ball rolling
+    without slipping moves, seen from the world, on a circle at c / (1 + c) Omega (2/7 for a
+    solid ball, 2/5 for a shell) with constant speed, whatever its spin about the normal. The
+    ball starts at rest on the plate 5 cm from the axis, so its world velocity is Omega x r."""
+    Omega, r0 = 2.0, np.array([0.05, 0.0])
+    p = plant(dt=1e-3, inertia=inertia, damping=0.0, x0=[r0[0], r0[1], 0.0, 0.0], spin0=1.5)
+    motion = lambda t: (pin.exp3(np.array([0.0, 0.0, Omega * t])), np.array([0.0, 0.0, Omega]), np.zeros(3))  # noqa: E731
+    T = 3.0
+    X = run(p, T, motion)
+    t = np.arange(len(X)) * p.dt
+    # the block's state is in {P}; the world position is R_WP(t) r_P (the plate level, turning about z)
+    cos, sin = np.cos(Omega * t), np.sin(Omega * t)
+    world = np.column_stack([cos * X[:, 0] - sin * X[:, 1], sin * X[:, 0] + cos * X[:, 1]])
+    wb = c / (1 + c) * Omega
+    v0 = Omega * np.array([-r0[1], r0[0]])  # Omega z x r0
+    # r(t) = r0 + (R(wb t) - I) J v0 / wb with J a quarter turn: the circle the velocity v0 e^{i wb t} draws
+    expected = np.column_stack([r0[0] + (np.sin(wb * t) * v0[0] - (1 - np.cos(wb * t)) * v0[1]) / wb,
+                                r0[1] + (np.sin(wb * t) * v0[1] + (1 - np.cos(wb * t)) * v0[0]) / wb])
+    assert np.abs(world - expected).max() < 1e-6
+    assert np.abs(world - r0).max() > 0.03  # it did go round a good part of the circle
+
+
+def test_spin_about_the_normal_couples_into_a_plate_turning_about_its_x_axis():
+    """With gravity off, a plate turning at constant w about x_P and a ball spinning at sigma0
+    about the normal at the centre: the model's own equations reduce to xdd = k c rho w sigma,
+    sigma' = -w xd / rho, so xd(t) = (k c rho w sigma0 / W) sin(W t), W = w sqrt(k c), y = 0."""
+    w, sigma0, rho = 1.5, 20.0, 0.02
+    p = plant(dt=1e-3, damping=0.0, g=0.0, radius=rho, spin0=sigma0)
+    motion = lambda t: (pin.exp3(np.array([w * t, 0.0, 0.0])), np.array([w, 0.0, 0.0]), np.zeros(3))  # noqa: E731
+    X = run(p, 4.0, motion)
+    t = np.arange(len(X)) * p.dt
+    k, c = 1 / 1.4, 0.4
+    W = w * np.sqrt(k * c)
+    np.testing.assert_allclose(X[:, 2], (k * c * rho * w * sigma0 / W) * np.sin(W * t), atol=1e-7)
+    assert np.abs(X[:, 2]).max() > 0.05 and np.abs(X[:, 1]).max() < 1e-9

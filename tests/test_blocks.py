@@ -78,6 +78,18 @@ def test_rotation_residual_subtracts_current_rotation():
     np.testing.assert_allclose(d, 0.0, atol=1e-14)
 
 
+def test_rotation_residual_against_a_turned_reference_takes_the_product_in_the_world_frame():
+    """R_ref turned 0.5 rad about z and the plate turned further by w = (0.04, -0.02, 0) in {W}:
+    R_WP = Exp(w) R_ref, so theta_cur = Log(R_WP R_ref^T) = w exactly; the other order,
+    Log(R_ref^T R_WP) = R_ref^T w, would be (0.04 cos 0.5 - 0.02 sin 0.5, ...): a different vector."""
+    R_ref = pin.exp3(np.array([0.0, 0.0, 0.5]))
+    w = np.array([0.04, -0.02, 0.0])
+    theta_tar = np.array([0.01, 0.03, 0.0])
+    d = make("rotation_residual", R_ref=R_ref).output(theta_tar, pin.exp3(w) @ R_ref)
+    np.testing.assert_allclose(d, theta_tar - w, atol=1e-14)
+    assert np.abs(R_ref.T @ w - w).max() > 0.01  # the two orders differ by more than the tolerance
+
+
 def test_rotation_residual_exact_mode_is_the_rotation_still_to_make():
     R = pin.exp3(np.array([0.3, 0.2, -0.1]))
     theta_tar = np.array([-0.2, 0.4, 0.1])

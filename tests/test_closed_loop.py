@@ -75,10 +75,21 @@ def test_circle_is_tracked_within_4_mm_rms_after_the_first_lap():
     assert s["rms_error_m"] <= 0.004
 
 
-@pytest.mark.parametrize("kind", ["hold", "figure8", "square"])
-def test_other_shipped_scenarios_keep_the_ball_on_the_plate(kind):
-    _, rec, res = simulate(SIM, 12.0, {"reference.kind": kind})
-    assert res.stopped_by is None and rec.scores()["on_plate"]
+# The README's table (python bench/scenarios.py: median over camera seeds 0-4, 30 s, 30 Hz loop):
+# figure8 RMS 6.00 mm, square RMS 9.45 mm; hold RMS 0.78 mm, max 4.07 mm (noise-driven: by seed).
+@pytest.mark.parametrize("kind, rms_mm, rel", [("figure8", 6.00, 0.03), ("square", 9.45, 0.03)])
+def test_figure8_and_square_track_as_the_readme_says(kind, rms_mm, rel):
+    _, rec, res = simulate(SIM, 30.0, {"reference.kind": kind, "camera.seed": 0})
+    s = rec.scores()
+    assert res.stopped_by is None and s["on_plate"]
+    assert s["rms_error_m"] * 1e3 == pytest.approx(rms_mm, rel=rel)
+
+
+def test_hold_stays_within_the_camera_noise():
+    _, rec, res = simulate(SIM, 30.0, {"reference.kind": "hold", "camera.seed": 0})
+    s = rec.scores()
+    assert res.stopped_by is None and s["on_plate"]
+    assert s["rms_error_m"] < 1e-3 and s["max_error_m"] < 5e-3  # 1 mm camera noise, README: 0.78 / 4.07 mm
 
 
 def test_100_hz_variant_runs_the_controller_file_at_100_hz():
@@ -136,7 +147,22 @@ def test_subsystem_ports_read_the_signal_that_feeds_them():
     np.testing.assert_array_equal(g.reader("ctl.q_target")(), g.read("ctl.integrator.q_target"))
 
 
-def test_plot_writes_a_png(tmp_path):
+def test_plot_draws_the_run_in_four_panels(tmp_path):
+    """The PNG read back: its size, and in each quadrant (path, x and y, tilts, wrist joints) the
+    ball's or the first signal's colour (matplotlib's C0) drawn, and the step's target mark (C3)
+    in the path panel."""
+    import matplotlib.image
+
     p = tmp_path / "run.png"
     assert main(["run", str(SIM), "--duration", "2", "--plot", str(p)]) == 0
-    assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 20_000
+    img = matplotlib.image.imread(p)[:, :, :3]
+    h, w = img.shape[:2]
+    assert (w, h) == (1320, 935)
+
+    def count(region, rgb):
+        return int((np.abs(region - np.array(rgb) / 255).max(axis=2) < 0.06).sum())
+
+    quadrants = [img[: h // 2, : w // 2], img[: h // 2, w // 2:], img[h // 2:, : w // 2], img[h // 2:, w // 2:]]
+    assert [count(q, (31, 119, 180)) > 50 for q in quadrants] == [True] * 4  # C0 lines in every panel
+    assert count(quadrants[0], (214, 39, 40)) > 50  # the target's cross
+    assert count(quadrants[1], (214, 39, 40)) == 0

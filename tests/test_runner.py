@@ -7,6 +7,7 @@ import sys
 import time
 
 import numpy as np
+import pytest
 from conftest import CONTROLLER, ROOT
 from handfused import HandFused
 
@@ -51,16 +52,39 @@ def test_included_subsystem_runs_at_its_own_rate(write_graph):
     assert [g.step({"u": float(k)})["y"] for k in range(6)] == [0, 0, 0, 0, 12, 12]
 
 
-def test_wall_clock_counts_missed_deadlines():
-    clock = WallClock(0.005)
+class FakeTime:
+    """perf_counter and sleep of a clock that moves only when told: sleep() lands exactly, a tick's
+    work takes `work` s, and stall(s) adds a stall, so every lateness is known in advance."""
+
+    def __init__(self, work=0.0):
+        self.now, self.work = 100.0, work
+
+    def perf_counter(self):
+        self.now += 1e-7  # each reading costs a little, so a spin loop ends
+        return self.now
+
+    def sleep(self, s):
+        self.now += s
+
+
+def test_wall_clock_counts_missed_deadlines_and_lateness_exactly(monkeypatch):
+    """Period 5 ms. Tick 10 stalls 12.5 ms: its deadline (55 ms) is 7.5 ms behind, more than a
+    period, so one deadline is skipped (missed 1) and the tick runs at the next one (60 ms),
+    2.5 ms late (late: over 10 % of a period). Every other tick starts on time."""
+    from plateflow.runners import clock as clock_module
+
+    fake = FakeTime()
+    monkeypatch.setattr(clock_module, "time", fake)
+    clock = WallClock(0.005, spin=5e-4)
     clock.start()
     for k in range(20):
         if k == 10:
-            time.sleep(0.0125)  # a 2.5-period stall
+            fake.now += 0.0125
         clock.wait()
     r = clock.report()
-    assert r["missed"] >= 1 and r["ticks"] == 20
-    assert r["lateness_max_us"] >= 0 and r["lateness_p50_us"] <= r["lateness_max_us"]
+    assert r["ticks"] == 20 and r["missed"] == 1 and r["late"] == 1
+    assert r["lateness_max_us"] == pytest.approx(2500, abs=1)
+    assert r["lateness_p50_us"] == pytest.approx(0, abs=1)
 
 
 def test_replay_round_trip_reproduces_hand_fused(tmp_path):
@@ -93,8 +117,11 @@ def test_replay_with_bad_cells_holds_and_reports(tmp_path, capsys):
     assert main(["run", str(CONTROLLER), "--inputs", str(src), "--log", str(out), "--signals", "pid_x.u"]) == 0
     text = capsys.readouterr().out
     assert "X 1" in text and "1 unreadable cells" in text
-    rows = list(csv.DictReader(open(out)))
-    assert len(rows) == 2 and float(rows[1]["pid_x.u"]) != 0.0  # X held at 0.1, not NaN
+    with open(out) as f:
+        rows = list(csv.DictReader(f))
+    # X held at (0.1, 0, 0, 0) on the second tick: u = clip(kp e_p + ki I + kd e_v) with the
+    # controller file's kp 1.3, ki 0, kd 0.7 and u_max 0.15: 1.3 * 0.1 = 0.13 on both ticks
+    assert len(rows) == 2 and [float(r["pid_x.u"]) for r in rows] == pytest.approx([0.13, 0.13], abs=1e-12)
 
 
 def test_replay_unknown_column_exits_2(tmp_path):
