@@ -13,8 +13,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 from plateflow.runners.ballplate.scenario import simulate  # noqa: E402
 
-LOOPS = (("30 Hz controller, 30 Hz camera", "graphs/sim_closed_loop.yaml"),
-         ("100 Hz controller, 60 Hz camera", "graphs/sim_closed_loop_100hz.yaml"))
+LOOPS = (("PID, 30 Hz controller and camera", "graphs/sim_closed_loop.yaml"),
+         ("PID + feed-forward, 30 Hz, smooth step and square", "graphs/sim_closed_loop_ff.yaml"),
+         ("PID, 100 Hz controller, 60 Hz camera", "graphs/sim_closed_loop_100hz.yaml"))
 CIRCLE = {"reference.kind": "circle", "reference.amplitude": 0.08, "reference.period": 10.0}
 
 

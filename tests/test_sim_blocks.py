@@ -125,11 +125,42 @@ def test_estimator_driven_by_the_tilt_tracks_an_accelerating_ball_without_lag():
     assert errors[0.0][0] > 20 * errors[9.81][0] and errors[0.0][1] > 0.02
 
 
-def test_reference_velocity_is_the_derivative_of_position():
-    for kind in ("circle", "figure8", "square"):
-        ref = make("reference", 0.001, kind=kind, amplitude=0.08, period=10.0)
-        r = np.array([ref.output() for _ in range(20000)])
-        fd = np.gradient(r[:, :2], 0.001, axis=0)
+def test_reference_velocity_and_acceleration_are_the_derivatives_of_position():
+    """Central differences of the position give the velocity, and of the velocity the
+    acceleration, for every kind (the square's corners excepted: they turn at once)."""
+    for kind, extra in (("circle", {}), ("figure8", {}), ("square", {}), ("step", {"transition": "smooth"}),
+                        ("hold", {})):
+        ref = make("reference", 0.001, kind=kind, amplitude=0.08, period=10.0, t_start=0.5, **extra)
+        out = [ref.output() for _ in range(20000)]
+        r, a = np.array([o[0] for o in out]), np.array([o[1] for o in out])
+        fd_v = np.gradient(r[:, :2], 0.001, axis=0)
+        fd_a = np.gradient(r[:, 2:], 0.001, axis=0)
         smooth = np.all(np.abs(np.diff(r[:, 2:], axis=0)) < 1e-3, axis=1)  # away from square corners
         ok = np.r_[smooth, False] & np.r_[False, smooth]
-        np.testing.assert_allclose(fd[ok], r[ok, 2:], atol=2e-5)
+        ok[:502] = ok[-2:] = False  # the start at t_start and the ends of the window
+        if kind == "step":  # the quintic's jerk jumps where it ends: a difference across it is off by jerk h
+            end = round((0.5 + ref.T_step) / 0.001)
+            ok[end - 3:end + 3] = False
+        np.testing.assert_allclose(fd_v[ok], r[ok, 2:], atol=2e-5)
+        np.testing.assert_allclose(fd_a[ok], a[ok], atol=5e-4)
+        if kind == "circle":  # the centripetal acceleration A w^2 toward the centre
+            w = 2 * np.pi / 10.0
+            np.testing.assert_allclose(np.linalg.norm(a[600:], axis=1), 0.08 * w * w, rtol=1e-12)
+            np.testing.assert_allclose(np.einsum("ij,ij->i", a[600:], r[600:, :2]), -0.08 * w * w * 0.08, rtol=1e-9)
+
+
+def test_smooth_step_peak_acceleration_and_duration_are_as_the_formula_says():
+    """A quintic of amplitude A over T: peak acceleration 10 A / (sqrt(3) T^2) at t = T (3 - sqrt 3) / 6,
+    so accel_max 0.8 m/s^2 on 0.10 m gives T = sqrt(10 * 0.1 / (sqrt(3) * 0.8)) = 0.8495 s."""
+    ref = make("reference", 0.0005, kind="step", amplitude=0.10, transition="smooth", accel_max=0.8)
+    T = np.sqrt(10 * 0.1 / (np.sqrt(3) * 0.8))
+    assert ref.T_step == pytest.approx(T, rel=1e-12) and T == pytest.approx(0.8495, abs=1e-4)
+    out = [ref.output() for _ in range(4000)]
+    x, v, a = (np.array([o[0][0] for o in out]), np.array([o[0][2] for o in out]), np.array([o[1][0] for o in out]))
+    t = np.arange(4000) * 0.0005
+    assert np.abs(a).max() == pytest.approx(0.8, rel=1e-5)
+    assert t[np.argmax(a)] == pytest.approx(T * (3 - np.sqrt(3)) / 6, abs=0.0005)
+    assert x[t >= T].min() == pytest.approx(0.10) and np.all(v[t >= T] == 0) and np.all(a[t >= T] == 0)
+    assert v.max() == pytest.approx(1.875 * 0.10 / T, rel=1e-4)  # the quintic's peak speed 15 A / (8 T)
+    raw = make("reference", 0.0005, kind="step", amplitude=0.10)
+    assert raw.output()[0][0] == 0.10  # the raw step is still there
