@@ -239,3 +239,41 @@ connections:
     assert [g.step({"x": x})["u"] for x in (0.0, 0.5)] == pytest.approx([0.0, 2.0 * 0.5 + 0.1 * 5.0])
     with pytest.raises(plateflow.GraphError, match="pid.e_v: unknown port"):
         plateflow.load_graph(write_graph(text.replace("  - pid.u -> u\n", "  - pid.u -> u\n  - x -> pid.e_v\n")))
+
+
+def test_every_block_type_holds_its_declared_state_in_the_declared_shape():
+    """The contract the linearisation and snapshots rely on, for every built-in type with its
+    default parameters: each declared state attribute has the shape its declaration says."""
+    from plateflow.blocks import BUILTIN
+
+    for type_name in BUILTIN:
+        b = make(type_name, dt=0.002)
+        for spec in b.state:
+            value = getattr(b, spec.name)
+            assert np.shape(value) == b.shape_of(spec), (type_name, spec.name)
+
+
+def test_rotation_residual_refuses_a_scaled_rotation_and_a_reflection():
+    for bad in (0.9 * np.eye(3), np.diag([1.0, 1.0, -1.0]), pin.exp3(np.array([0.0, 0.0, 0.3])) * 1.001):
+        with pytest.raises(ValueError, match="R_ref must be a 3x3 rotation matrix"):
+            make("rotation_residual", R_ref=bad)
+
+
+def test_wrist_ik_refuses_a_negative_cut_off():
+    with pytest.raises(ValueError, match="expected >= 0.0"):
+        block_class("wrist_ik").param("rcond").validate(-0.1, {})
+
+
+def test_clip_default_limit():
+    c = make("clip", n=2)
+    np.testing.assert_array_equal(c.output(np.array([0.2, -0.2])), [0.05, -0.05])
+
+
+def test_pid_says_which_limit_is_active_and_on_which_side():
+    pid = make("pid", dt=1.0, kp=1.0, ki=1.0, kd=0.5, i_max=0.25, u_max=0.3)
+    assert pid.saturation(0.1, 0.0) is None
+    assert pid.saturation(1.0, 0.2) == "output clipped at +u_max = 0.3 rad (unclipped 1.1)"
+    assert pid.saturation(-1.0, -0.2) == "output clipped at -u_max = 0.3 rad (unclipped -1.1)"
+    for _ in range(5):
+        pid.output(-1.0, 0.0)  # the integral winds down to its clamp
+    assert pid.saturation(0.0, 0.0) == "integral clamped at -i_max = 0.25 m s"

@@ -209,3 +209,73 @@ def test_whatever_comes_in_consecutive_commands_stay_inside_the_bounds(ticks, ap
         assert mode != 1.0 or fresh  # running only on fresh, finite data
         if end:
             g.finish()
+
+
+def test_joint_limits_per_joint_are_the_ur7e_ones():
+    """With every other bound opened wide (a 1 s tick, the speed bound pi), a target far out is
+    clipped to +-2 pi on every joint but the elbow's +-pi."""
+    g = make_block("safety_gate", "gate", 1.0, max_step=100.0, max_speed=math.pi, envelope=100.0,
+                   max_deviation=100.0, start_tolerance=100.0, start_tilt=math.pi, ramp=0.0)
+    q = np.array(Q_HOME)
+    g.output(q, q, 0.0, 0.0, R(q))
+    for sign in (1, -1):
+        for _ in range(10):
+            cmd, _, _ = g.output(sign * np.full(6, 50.0), q, 0.0, 0.0, R(q))
+            q = cmd
+        np.testing.assert_allclose(cmd, sign * LIMITS, atol=1e-12)
+
+
+def test_ramp_zero_goes_to_the_target_at_the_bound():
+    g = gate(ramp=0.0)
+    q = np.array(Q_HOME)
+    tick(g, q, q)
+    cmd, _, mode = tick(g, q + 0.01, q)
+    assert mode == 1.0
+    np.testing.assert_allclose(cmd, q + 0.01, atol=1e-12)  # inside the bound: at once
+
+
+def test_stale_joints_pause_the_approach_and_keep_sending_the_held_command():
+    g = gate(approach=True)
+    tick(g, UPSIDE_DOWN, UPSIDE_DOWN)
+    moving = tick(g, Q_HOME, UPSIDE_DOWN)[0]
+    cmd, send, mode = tick(g, Q_HOME, UPSIDE_DOWN, joint_age=0.5)
+    assert (send, mode) == (1.0, 3.0)
+    np.testing.assert_array_equal(cmd, moving)
+
+
+def test_hold_messages_say_why_once_per_reason(caplog):
+    caplog.set_level(logging.WARNING, logger="plateflow.safety")
+    g = gate()
+    q = np.array(Q_HOME)
+    tick(g, q, q)
+    tick(g, q, q)  # running
+    for _ in range(3):
+        tick(g, q, q, ball_age=0.4)
+    for _ in range(3):
+        tick(g, q, q, ball_age=np.inf)
+    msgs = [r.getMessage() for r in caplog.records]
+    assert msgs.count("gate: hold (ball data 0.4 s old)") == 1
+    assert msgs.count("gate: still holding (no ball data)") == 1
+    assert not any("joint states" in m for m in msgs)
+
+
+@pytest.mark.parametrize("name", ["joint_timeout", "ball_timeout", "max_step", "max_speed", "envelope",
+                                  "max_deviation", "approach_speed"])
+def test_bounds_that_must_be_positive_refuse_zero(name):
+    from plateflow.registry import block_class
+
+    with pytest.raises(ValueError, match="expected > 0"):
+        block_class("safety_gate").param(name).validate(0.0, {})
+
+
+def test_the_robot_graph_loads_with_the_gate_wired_as_declared():
+    """Every port of the gate, every parameter default validated, in the graph that uses it."""
+    from conftest import ROOT
+
+    from plateflow.compile import load_scheduled
+
+    sched = load_scheduled(ROOT / "graphs" / "robot_ros2.yaml")
+    gate_block = next(b for b in sched.blocks if b.type_name == "safety_gate")
+    assert gate_block.exit_status == 3 and gate_block.can_stop
+    assert {w.dst for w in sched.wires.values() if w.dst.startswith("gate.")} == {
+        "gate.q_target", "gate.q", "gate.joint_age", "gate.ball_age", "gate.R_WP"}
