@@ -18,6 +18,8 @@ params:                        # shared by both axes (docs/pipeline.md stage 2),
   ki: 0.0                      # rad/(m s)
   kd: 0.7                      # rad s/m
   i_max: 0.05                  # m s, anti-windup clamp
+  plate_offset: [0, 0, 0.05]   # m, flange to plate centre in flange axes: the plate mount, with
+  plate_rpy: [0, 0, 1.5707963267948966]   # rad, the plate's orientation on the flange (one mount, every block)
   u_max: 0.15                  # rad, tilt command clip (on the sum of PID and feed-forward)
   ff_gain: -0.14271            # rad per m/s^2: -(1 + c) / g for a solid ball (c = 2/5, g = 9.81 m/s^2)
 
@@ -39,7 +41,7 @@ blocks:
   sum_y:      {type: sum}
   tilt_x:     {type: clip, n: 0, limit: $u_max}
   tilt_y:     {type: clip, n: 0, limit: $u_max}
-  kin:        {type: kinematics, plate_offset: [0, 0, 0.05]}
+  kin:        {type: kinematics, plate_offset: $plate_offset, plate_rpy: $plate_rpy}
   wiring:     {type: wiring}
   residual:   {type: rotation_residual, mode: subtract}
   ik:         {type: wrist_ik, locked: [0, 1, 2], rcond: 1.0e-6}
@@ -67,6 +69,7 @@ connections:
   - kin.R_WP -> wiring.R_WP
   - wiring.theta_tar -> residual.theta_tar
   - kin.R_WP -> residual.R_WP
+  - kin.R_home -> residual.R_ref
   - residual.delta_theta -> ik.delta_theta
   - kin.J_r -> ik.J_r
   - ik.dq -> clip.u

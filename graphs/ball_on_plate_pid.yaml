@@ -15,6 +15,8 @@ params:                        # shared by both axes (docs/pipeline.md stage 2),
   ki: 0.0                      # rad/(m s)
   kd: 0.7                      # rad s/m
   i_max: 0.05                  # m s, anti-windup clamp
+  plate_offset: [0, 0, 0.05]   # m, flange to plate centre in flange axes: the plate mount, with
+  plate_rpy: [0, 0, 1.5707963267948966]   # rad, the plate's orientation on the flange (one mount, every block)
   u_max: 0.15                  # rad, tilt command clip
 
 inputs:
@@ -29,7 +31,7 @@ blocks:
   error:      {type: tracking_error}
   pid_x:      {type: pid, kp: $kp, ki: $ki, kd: $kd, i_max: $i_max, u_max: $u_max}
   pid_y:      {type: pid, kp: $kp, ki: $ki, kd: $kd, i_max: $i_max, u_max: $u_max}
-  kin:        {type: kinematics, plate_offset: [0, 0, 0.05]}
+  kin:        {type: kinematics, plate_offset: $plate_offset, plate_rpy: $plate_rpy}
   wiring:     {type: wiring}
   residual:   {type: rotation_residual, mode: subtract}
   ik:         {type: wrist_ik, locked: [0, 1, 2], rcond: 1.0e-6}
@@ -50,6 +52,7 @@ connections:
   - kin.R_WP -> wiring.R_WP
   - wiring.theta_tar -> residual.theta_tar
   - kin.R_WP -> residual.R_WP
+  - kin.R_home -> residual.R_ref
   - residual.delta_theta -> ik.delta_theta
   - kin.J_r -> ik.J_r
   - ik.dq -> clip.u

@@ -8,6 +8,10 @@ name: robot_emulator
 doc: UR7e driver and ball tracker emulated over DDS by the simulator's blocks.
 rate: 1500
 
+params:                        # the plate mount, set once: the controller, the plant and the estimator share it
+  plate_offset: [0, 0, 0.05]   # m, flange to plate centre in flange axes
+  plate_rpy: [0, 0, 1.5707963267948966]   # rad, the plate's orientation on the flange
+
 outputs:
   X_true: {shape: [4], unit: [m, m, m/s, m/s]}
   q: {shape: [6], unit: rad}
@@ -17,7 +21,7 @@ outputs:
 blocks:
   command:   {type: ros2_joint_command_source, kind: trajectory, rate: 500}
   firmware:  {type: arm_firmware, lookahead: 0, rate: 500}
-  motion:    {type: plate_motion, rate: 500}
+  motion:    {type: plate_motion, plate_offset: $plate_offset, plate_rpy: $plate_rpy, rate: 500}
   ball:      {type: ball_on_plate, inertia: solid, radius: 0.02, size: 0.30, step: 0.001, rate: 500}
   camera:    {type: camera, latency: 0.033, noise: 0.001, dropout: 0.0, seed: 0, rate: 30}
   states:    {type: ros2_joint_states_pub, rate: 500}

@@ -15,6 +15,10 @@ name: robot_ros2
 doc: Ball-on-plate controller on a UR7e over ROS 2 (DDS), with the safety gate.
 rate: 30
 
+params:                        # the plate mount, set once: the controller, the plant and the estimator share it
+  plate_offset: [0, 0, 0.05]   # m, flange to plate centre in flange axes
+  plate_rpy: [0, 0, 1.5707963267948966]   # rad, the plate's orientation on the flange
+
 outputs:
   q: {shape: [6], unit: rad, doc: "measured joints"}
   q_cmd: {shape: [6], unit: rad, doc: "joint target sent"}
@@ -24,10 +28,10 @@ outputs:
 blocks:
   joints:    {type: ros2_joint_states, topic: /joint_states}
   ball:      {type: ros2_ball, topic: /ball/position, frame: plate}
-  kin:       {type: kinematics, plate_offset: [0, 0, 0.05]}
+  kin:       {type: kinematics, plate_offset: $plate_offset, plate_rpy: $plate_rpy}
   estimator: {type: ball_estimator, latency: 0.033, noise: 0.001, q_acc: 0.0002}
   reference: {type: reference, kind: hold}
-  ctl:       {include: ball_on_plate_pid.yaml}
+  ctl:       {include: ball_on_plate_pid.yaml, set: {plate_offset: $plate_offset, plate_rpy: $plate_rpy}}
   gate:      {type: safety_gate, joint_timeout: 0.1, ball_timeout: 0.25, ramp: 1.0, hold: last,
               max_step: 0.05, max_speed: 1.5, envelope: 0.5, max_deviation: 0.25,
               start_tolerance: 0.25, start_tilt: 0.15, approach: false, approach_speed: 0.25, on_exit: level}

@@ -15,6 +15,10 @@ name: sim_closed_loop_ff
 doc: Feed-forward ball-on-plate closed loop on the embedded simulator (deployed-like 30 Hz / 33 ms / 1 mm).
 rate: 1500
 
+params:                        # the plate mount, set once: the controller, the plant and the estimator share it
+  plate_offset: [0, 0, 0.05]   # m, flange to plate centre in flange axes
+  plate_rpy: [0, 0, 1.5707963267948966]   # rad, the plate's orientation on the flange
+
 inputs: {}
 outputs:
   X_true: {shape: [4], unit: [m, m, m/s, m/s], doc: "true ball state in {P}"}
@@ -25,15 +29,15 @@ outputs:
   on_plate: {unit: "1"}
 
 blocks:
-  reference: {type: reference, kind: step, amplitude: 0.10, t_start: 0.0, transition: smooth, accel_max: 0.6, a_lead: 0.06,
+  reference: {type: reference, kind: step, amplitude: 0.10, t_start: 0.0, transition: smooth, accel_max: 0.5, a_lead: 0.05,
               rate: 30}   # a_lead: the arm's lag from tilt command to tilt (low-pass, look-ahead, servo)
-  ctl:       {include: ball_on_plate_ff.yaml}
+  ctl:       {include: ball_on_plate_ff.yaml, set: {plate_offset: $plate_offset, plate_rpy: $plate_rpy}}
   firmware:  {type: arm_firmware, lookahead: 0.0333333333333, rate: 500}
-  motion:    {type: plate_motion, rate: 500}
+  motion:    {type: plate_motion, plate_offset: $plate_offset, plate_rpy: $plate_rpy, rate: 500}
   ball:      {type: ball_on_plate, inertia: solid, radius: 0.02, size: 0.30, step: 0.001, rate: 500}
   camera:    {type: camera, latency: 0.033, noise: 0.001, dropout: 0.0, seed: 0, rate: 30}
   estimator: {type: ball_estimator, latency: 0.033, noise: 0.001, q_acc: 0.0002, rate: 30}
-  kin:       {type: kinematics, plate_offset: [0, 0, 0.05], rate: 30}   # the estimator's plate tilt from the measured joints
+  kin:       {type: kinematics, plate_offset: $plate_offset, plate_rpy: $plate_rpy, rate: 30}   # the estimator's plate tilt from the measured joints
   fell:      {type: stop, when: zero, message: the ball left the plate, rate: 500}
 
 connections:

@@ -71,10 +71,10 @@ def test_wiring_uses_plate_axes_in_world():
 
 def test_rotation_residual_subtracts_current_rotation():
     R = pin.exp3(np.array([0.02, -0.01, 0.03]))
-    d = make("rotation_residual").output(np.array([0.05, 0.0, 0.0]), R)
+    d = make("rotation_residual").output(np.array([0.05, 0.0, 0.0]), R, np.eye(3))
     np.testing.assert_allclose(d, [0.03, 0.01, -0.03], atol=1e-14)
     R_ref = pin.exp3(np.array([0.0, 0.1, 0.0]))
-    d = make("rotation_residual", R_ref=R_ref).output(np.zeros(3), R_ref)
+    d = make("rotation_residual").output(np.zeros(3), R_ref, R_ref)
     np.testing.assert_allclose(d, 0.0, atol=1e-14)
 
 
@@ -85,7 +85,7 @@ def test_rotation_residual_against_a_turned_reference_takes_the_product_in_the_w
     R_ref = pin.exp3(np.array([0.0, 0.0, 0.5]))
     w = np.array([0.04, -0.02, 0.0])
     theta_tar = np.array([0.01, 0.03, 0.0])
-    d = make("rotation_residual", R_ref=R_ref).output(theta_tar, pin.exp3(w) @ R_ref)
+    d = make("rotation_residual").output(theta_tar, pin.exp3(w) @ R_ref, R_ref)
     np.testing.assert_allclose(d, theta_tar - w, atol=1e-14)
     assert np.abs(R_ref.T @ w - w).max() > 0.01  # the two orders differ by more than the tolerance
 
@@ -93,13 +93,8 @@ def test_rotation_residual_against_a_turned_reference_takes_the_product_in_the_w
 def test_rotation_residual_exact_mode_is_the_rotation_still_to_make():
     R = pin.exp3(np.array([0.3, 0.2, -0.1]))
     theta_tar = np.array([-0.2, 0.4, 0.1])
-    d = make("rotation_residual", mode="exact").output(theta_tar, R)
+    d = make("rotation_residual", mode="exact").output(theta_tar, R, np.eye(3))
     np.testing.assert_allclose(pin.exp3(d) @ R, pin.exp3(theta_tar), atol=1e-12)  # applied in {W}, it lands
-
-
-def test_rotation_residual_rejects_a_non_rotation():
-    with pytest.raises(ValueError, match="rotation"):
-        make("rotation_residual", R_ref=np.diag([1.0, 1.0, -1.0]))
 
 
 def test_clip_scalar_and_per_joint():
@@ -251,12 +246,6 @@ def test_every_block_type_holds_its_declared_state_in_the_declared_shape():
         for spec in b.state:
             value = getattr(b, spec.name)
             assert np.shape(value) == b.shape_of(spec), (type_name, spec.name)
-
-
-def test_rotation_residual_refuses_a_scaled_rotation_and_a_reflection():
-    for bad in (0.9 * np.eye(3), np.diag([1.0, 1.0, -1.0]), pin.exp3(np.array([0.0, 0.0, 0.3])) * 1.001):
-        with pytest.raises(ValueError, match="R_ref must be a 3x3 rotation matrix"):
-            make("rotation_residual", R_ref=bad)
 
 
 def test_wrist_ik_refuses_a_negative_cut_off():

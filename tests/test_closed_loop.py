@@ -76,8 +76,8 @@ def test_circle_is_tracked_within_4_mm_rms_after_the_first_lap():
 
 
 # The README's table (python bench/scenarios.py: median over camera seeds 0-4, 30 s, 30 Hz loop):
-# figure8 RMS 6.00 mm, square RMS 9.45 mm; hold RMS 0.78 mm, max 4.07 mm (noise-driven: by seed).
-@pytest.mark.parametrize("kind, rms_mm, rel", [("figure8", 6.00, 0.03), ("square", 9.45, 0.03)])
+# figure8 RMS 6.16 mm, square RMS 9.64 mm; hold RMS 0.79 mm, max 4.09 mm (noise-driven: by seed).
+@pytest.mark.parametrize("kind, rms_mm, rel", [("figure8", 6.16, 0.03), ("square", 9.64, 0.03)])
 def test_figure8_and_square_track_as_the_readme_says(kind, rms_mm, rel):
     _, rec, res = simulate(SIM, 30.0, {"reference.kind": kind, "camera.seed": 0})
     s = rec.scores()
@@ -89,7 +89,7 @@ def test_hold_stays_within_the_camera_noise():
     _, rec, res = simulate(SIM, 30.0, {"reference.kind": "hold", "camera.seed": 0})
     s = rec.scores()
     assert res.stopped_by is None and s["on_plate"]
-    assert s["rms_error_m"] < 1e-3 and s["max_error_m"] < 5e-3  # 1 mm camera noise, README: 0.78 / 4.07 mm
+    assert s["rms_error_m"] < 1e-3 and s["max_error_m"] < 5e-3  # 1 mm camera noise, README: 0.79 / 4.09 mm
 
 
 def test_100_hz_variant_runs_the_controller_file_at_100_hz():
@@ -166,3 +166,18 @@ def test_plot_draws_the_run_in_four_panels(tmp_path):
     assert [count(q, (31, 119, 180)) > 50 for q in quadrants] == [True] * 4  # C0 lines in every panel
     assert count(quadrants[0], (214, 39, 40)) > 50  # the target's cross
     assert count(quadrants[1], (214, 39, 40)) == 0
+
+
+def test_another_plate_mount_balances_as_well():
+    """The mount set once (plate_rpy (0, 0, 0) and an 8 cm offset instead of (0, 0, pi/2) and
+    5 cm) reaches the controller's kinematics and level reference, the plant's plate motion and
+    the estimator alike: the same targets as the default, and wrist_3 does not wind up."""
+    mount = {"plate_rpy": [0.0, 0.0, 0.0], "plate_offset": [0.0, 0.0, 0.08]}
+    g = plateflow.load_graph(SIM, mount)
+    assert np.abs(g.blocks["ctl.kin"]._R_home - np.eye(3)).max() > 0.5  # R_ref is no longer the identity
+    _, rec, res = simulate(SIM, 10.0, mount)
+    s = rec.scores()
+    assert s["on_plate"] and s["settling_s"] <= 2.5 and s["overshoot_pct"] <= 10.0
+    _, rec, _ = simulate(SIM, 20.0, {**mount, "reference.kind": "circle", "reference.amplitude": 0.08})
+    assert rec.scores()["rms_error_m"] <= 0.004
+    assert np.abs(rec.q[: rec.n, 5]).max() < 0.01  # wrist_3 (home 0) stays put

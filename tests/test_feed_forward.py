@@ -54,9 +54,9 @@ def test_the_feed_forward_leaves_the_loop_margins_as_they_were():
 
 
 @pytest.mark.parametrize("kind, seconds, key, bound", [
-    ("circle", 30.0, "rms_error_m", 0.002),   # the seed's loop: 3.28 mm
-    ("figure8", 30.0, "rms_error_m", 0.002),  # 6.00 mm
-    ("square", 30.0, "rms_error_m", 0.003),   # 9.45 mm (smooth corners here)
+    ("circle", 30.0, "rms_error_m", 0.002),   # the seed's loop: 3.38 mm
+    ("figure8", 30.0, "rms_error_m", 0.002),  # 6.16 mm
+    ("square", 30.0, "rms_error_m", 0.003),   # 9.64 mm (smooth corners here)
     ("step", 10.0, "overshoot_pct", 5.0),
 ])
 def test_the_variant_tracks_within_the_targets(kind, seconds, key, bound):

@@ -43,32 +43,39 @@ def load_arm(urdf: str = UR7E_URDF, frame: str = "plate", flange: str = "tool0",
 @register("kinematics")
 class Kinematics(Block):
     """R_WP(q) (orientation of {P} in {W}) and J_r(q), the angular rows of the plate frame's
-    Jacobian in world-aligned axes (pinocchio LOCAL_WORLD_ALIGNED): omega^W = J_r qdot.
+    Jacobian in world-aligned axes (pinocchio LOCAL_WORLD_ALIGNED): omega^W = J_r qdot; and
+    R_home = R_WP(q_home), the level reference of the rotation residual, for this plate mount.
 
-    One computeJointJacobians pass (forward kinematics included) serves both outputs.
+    One computeJointJacobians pass (forward kinematics included) serves R_WP and J_r; R_home is
+    computed once.
     """
 
     inputs = (Port("q", (6,), "rad", "joint angles, UR order"),)
     outputs = (
         Port("R_WP", (3, 3), "1", "plate orientation in {W}"),
         Port("J_r", (3, 6), "1", "rotational Jacobian, world-aligned (rad/s per rad/s)"),
+        Port("R_home", (3, 3), "1", "plate orientation at q_home: the level reference"),
     )
+    feedthrough = {"R_WP": ("q",), "J_r": ("q",), "R_home": ()}
     params = (
         Param("urdf", "str", UR7E_URDF, "URDF file of the arm"),
         Param("frame", "str", "plate", "frame of the plate centre"),
         Param("flange", "str", "tool0", "flange frame the plate is mounted on"),
         Param("plate_offset", "vector", [0.0, 0.0, 0.05], "flange to plate centre, flange axes (m)", size=3),
         Param("plate_rpy", "vector", list(urdf_from_dh.PLATE_RPY), "plate orientation on the flange (rad)", size=3),
+        Param("q_home", "vector", list(Q_HOME), "the home pose: plate level, ball side up (rad)", size=6),
     )
 
     def setup(self):
         self.model, self._fid = load_arm(self.urdf, self.frame, self.flange, self.plate_offset, self.plate_rpy)
         self.data = self.model.createData()
         self._pose = self.data.oMf[self._fid]  # a live reference into data
+        pin.framesForwardKinematics(self.model, self.data, np.asarray(self.q_home, float))
+        self._R_home = self._pose.rotation.copy()  # never mutated: the same array every tick
 
     def output(self, q):
         model, data, fid = self.model, self.data, self._fid
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacement(model, data, fid)
         J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
-        return self._pose.rotation.copy(), J[3:]  # rotation is a view into data: copy it
+        return self._pose.rotation.copy(), J[3:], self._R_home  # rotation is a view into data: copy it

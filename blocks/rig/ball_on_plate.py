@@ -57,7 +57,7 @@ class BallOnPlate(Block):
         Param("inertia", "str", "solid", "ball inertia: solid (c = 2/5), shell (2/3) or custom", choices=("solid", "shell", "custom")),
         Param("c", "float", 0.4, "inertia factor I / (m rho^2) when inertia is custom", lo=0.0),
         Param("radius", "float", 0.02, "ball radius rho (m)", lo=0.0, open_lo=True),
-        Param("damping", "float", 0.05, "viscous rolling resistance b (1/s)", lo=0.0),
+        Param("damping", "float", 0.0, "viscous rolling resistance b (1/s): 0, a ball rolling freely; see the README", lo=0.0),
         Param("size", "float", 0.30, "side of the square plate (m)", lo=0.0, open_lo=True),
         Param("g", "float", 9.81, "gravity (m/s^2)", lo=0.0),
         Param("x0", "vector", [0.0, 0.0, 0.0, 0.0], "initial (x, y, xdot, ydot) (m, m/s)", size=4),

@@ -4,6 +4,7 @@ import pinocchio as pin
 
 from ..control.kinematics import UR7E_URDF, load_arm
 from ..core import Block, Param, Port, register
+from ..models.urdf_from_dh import PLATE_RPY
 
 
 @register("plate_motion")
@@ -25,10 +26,11 @@ class PlateMotion(Block):
         Param("urdf", "str", UR7E_URDF, "URDF file of the arm"),
         Param("frame", "str", "plate", "frame of the plate centre"),
         Param("plate_offset", "vector", [0.0, 0.0, 0.05], "flange to plate centre, flange axes (m)", size=3),
+        Param("plate_rpy", "vector", list(PLATE_RPY), "plate orientation on the flange (rad)", size=3),
     )
 
     def setup(self):
-        self.model, self._fid = load_arm(self.urdf, self.frame, "tool0", self.plate_offset, None)
+        self.model, self._fid = load_arm(self.urdf, self.frame, "tool0", self.plate_offset, self.plate_rpy)
         self.data = self.model.createData()
         self._pose = self.data.oMf[self._fid]
 
