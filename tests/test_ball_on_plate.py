@@ -155,3 +155,73 @@ def test_spin_about_the_normal_couples_into_a_plate_turning_about_its_x_axis():
     W = w * np.sqrt(k * c)
     np.testing.assert_allclose(X[:, 2], (k * c * rho * w * sigma0 / W) * np.sin(W * t), atol=1e-7)
     assert np.abs(X[:, 2]).max() > 0.05 and np.abs(X[:, 1]).max() < 1e-9
+
+
+def _rx(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def _ry(b):
+    c, s = np.cos(b), np.sin(b)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def two_axis_motion(A=0.15, f=1.5, phase=1.0, B=0.15):
+    """R(t) = Rx(a) Ry(b), a = A sin(w t), b = B sin(w t + phase): exact orientation, angular
+    velocity omega = a' x + b' Rx(a) y and acceleration alpha = a'' x + b'' Rx(a) y + a' b' x X (Rx(a) y),
+    in world axes."""
+    w = 2 * np.pi * f
+    x = np.array([1.0, 0.0, 0.0])
+
+    def at(t):
+        a, da, dda = A * np.sin(w * t), A * w * np.cos(w * t), -A * w * w * np.sin(w * t)
+        b, db, ddb = B * np.sin(w * t + phase), B * w * np.cos(w * t + phase), -B * w * w * np.sin(w * t + phase)
+        y_rot = _rx(a) @ np.array([0.0, 1.0, 0.0])
+        return (_rx(a) @ _ry(b), da * x + db * y_rot, dda * x + ddb * y_rot + da * db * np.cross(x, y_rot))
+
+    return at
+
+
+def continuous_rhs(motion, c, rho, g):
+    """The plant's continuous equations in vector form (the block's module docstring), written
+    again with cross products: a second implementation, for solve_ivp."""
+    n = np.array([0.0, 0.0, 1.0])
+
+    def f(t, s):
+        x, y, xd, yd, sigma = s
+        R, w_W, al_W = motion(t)
+        w, al, gP = R.T @ w_W, R.T @ al_W, R.T @ np.array([0.0, 0.0, -g])
+        r, v = np.array([x, y, rho]), np.array([xd, yd, 0.0])
+        spin = sigma - w[2]
+        w_t = np.array([w[0], w[1], 0.0])
+        rhs = gP - (np.cross(al, r) + np.cross(w, np.cross(w, r)) + 2 * np.cross(w, v)) \
+            - c * (w[2] * np.cross(n, v) - rho * spin * w_t + rho * np.cross(al, n))
+        a_rel = rhs[:2] / (1 + c)
+        return [xd, yd, a_rel[0], a_rel[1], -(xd * w[0] + yd * w[1]) / rho]
+
+    return f
+
+
+@pytest.mark.parametrize("inertia, c, phase, B", [("solid", 2 / 5, 1.0, 0.15), ("shell", 2 / 3, 1.0, 0.15),
+                                                ("solid", 2 / 5, np.pi / 2, 0.15), ("solid", 2 / 5, 0.0, 0.0)])
+def test_the_plant_follows_a_brisk_tilt_to_within_0_05_mm(inertia, c, phase, B):
+    """0.15 rad at 1.5 Hz about one axis or two (out of phase), the ball starting off-centre with
+    the velocity that cancels the tilt's drift (so it stays near the plate), 4 s at the
+    simulator's 500 Hz with the plate's state given at the start of each 2 ms period, as the
+    firmware and plate_motion give it: within 0.05 mm of solve_ivp's DOP853 at tight
+    tolerances on the exact motion. (The motion held over the period was 1.8 to 22 mm off here:
+    the unstable centrifugal terms amplify any error.)"""
+    rho, g = 0.02, G
+    motion = two_axis_motion(phase=phase, B=B)
+    rhs = continuous_rhs(motion, c, rho, g)
+    s0 = np.array([0.02, -0.01, 0.0, 0.0, 0.0])
+    for _ in range(3):  # the initial velocity with no mean drift over the first two periods
+        first = solve_ivp(rhs, (0, 4 / 3), s0, method="DOP853", rtol=1e-10, atol=1e-12)
+        s0[2:4] -= (first.y[:2, -1] - first.y[:2, 0]) / (4 / 3)
+    p = plant(dt=0.002, inertia=inertia, damping=0.0, radius=rho, x0=list(s0[:4]), step=0.001)
+    X = run(p, 4.0, motion)
+    t = np.arange(len(X)) * 0.002
+    ref = solve_ivp(rhs, (0, 4.0), s0, method="DOP853", t_eval=t, rtol=1e-11, atol=1e-13)
+    assert np.abs(X[:, :2] - ref.y[:2].T).max() < 5e-5
+    assert 0.02 < np.abs(ref.y[:2]).max() < 0.3  # it moved, and stayed within 30 cm
