@@ -461,7 +461,7 @@ FAULTS = {
 }
 FAULT_DOCS = {
     "none": "a healthy driver and tracker",
-    "joint-jump": f"from {FAULT_AFTER:g} s, wrist_1 1 rad off in one joint state every 0.5 s",
+    "joint-jump": f"from {FAULT_AFTER:g} s, wrist_1 1 rad off for 20 ms every 0.53 s",
     "joint-offset": f"from {FAULT_AFTER:g} s, wrist_1 reported 1 rad off for good",
     "duplicate-names": f"from {FAULT_AFTER:g} s, wrist_1 named twice in every joint state",
     "silence": "no joint states at all",

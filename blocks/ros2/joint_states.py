@@ -135,7 +135,8 @@ class JointStatePublisher(Block):
 
     `fault` plays a misbehaving driver, for the runner's tests, from `fault_after` s after the
     first command arrived (input `commanded`, the count of commands received): `jump`
-    puts wrist_1 1 rad off in one sample every 0.5 s (a glitch); `offset` reports wrist_1 1 rad off
+    puts wrist_1 1 rad off for 20 ms every 0.53 s (a glitch shorter than a 30 Hz reader's
+    period, at an interval that is no multiple of it, so such a reader meets it once a time); `offset` reports wrist_1 1 rad off
     from then on (a wrong driver); `duplicate` names wrist_1 twice, the second one 1 rad off;
     `silent` publishes nothing.
     """
@@ -157,7 +158,8 @@ class JointStatePublisher(Block):
         k = self.rotate % len(names)
         self._order = list(range(k, len(names))) + list(range(k))
         self._names = [names[i] for i in self._order]
-        self._glitch_every = max(1, round(0.5 / self.dt))
+        self._glitch_every = max(1, round(0.53 / self.dt))
+        self._glitch_for = max(1, round(0.02 / self.dt))
         self._writer = None
 
     def reset(self):
@@ -175,7 +177,7 @@ class JointStatePublisher(Block):
         fault, w = self.fault, self._order.index(self.WRIST_1)
         if fault == "silent":
             return None
-        if fault == "offset" or (fault == "jump" and int(self.sent) % self._glitch_every == 0):
+        if fault == "offset" or (fault == "jump" and int(self.sent) % self._glitch_every < self._glitch_for):
             q = q[:w] + [q[w] + 1.0] + q[w + 1:]
         elif fault == "duplicate":
             names, q, qd = names + [names[w]], q + [q[w] + 1.0], qd + [qd[w]]
