@@ -3,6 +3,7 @@
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 import plateflow
@@ -235,3 +236,27 @@ def test_cli_exits_2_without_traceback(write_graph):
     r = subprocess.run([sys.executable, "-m", "plateflow", "check", str(path)], capture_output=True, text=True)
     assert r.returncode == 2
     assert "Traceback" not in r.stderr and f"{path}:9: clip: unknown block type 'clamp'" in r.stderr
+
+
+def test_a_block_fed_by_its_own_output_is_an_algebraic_loop(write_graph):
+    """The shortest loop there is: one feedthrough block wired to itself (two nodes on the
+    port-level graph: its input and its output)."""
+    _, msgs = problems(write_graph, "rate: 10\nblocks:\n  k: {type: gain, k: 2.0}\nconnections: [k.y -> k.u]\n")
+    assert msgs == [f"{msgs[0].split(':')[0]}:4: k: algebraic loop: k.y -> k.y (every block on it feeds through; "
+                    "break it with a block whose output depends on state only)"]
+
+
+def test_a_vector_parameter_sized_by_an_int_declared_after_it(write_graph, tmp_path):
+    """Integer parameters are resolved first, whatever the declaration order, so a vector sized
+    by one validates against its value."""
+    (tmp_path / "late.py").write_text(
+        "import plateflow\n\n@plateflow.register('late_sized')\nclass Late(plateflow.Block):\n"
+        "    outputs = (plateflow.Port('y', ('n',), '1'),)\n"
+        "    params = (plateflow.Param('w', 'vector', [1.0, 2.0, 3.0], 'weights', size='n'),\n"
+        "              plateflow.Param('n', 'int', 3, 'size', lo=1, hi=10))\n"
+        "    def output(self):\n        return self.w.copy()\n")
+    text = "rate: 10\nimports: [./late.py]\noutputs: {y: {shape: [2]}}\nblocks:\n  b: {type: late_sized, n: 2, w: [5, 6]}\nconnections: [b.y -> y]\n"
+    g = plateflow.load_graph(write_graph(text))
+    np.testing.assert_array_equal(g.step()["y"], [5.0, 6.0])
+    _, msgs = problems(write_graph, text.replace("w: [5, 6]", "w: [5, 6, 7]"))
+    assert "b.w: bad parameter: expected 2 numbers" in msgs[0]
