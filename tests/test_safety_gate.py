@@ -279,3 +279,44 @@ def test_the_robot_graph_loads_with_the_gate_wired_as_declared():
     assert gate_block.exit_status == 3 and gate_block.can_stop
     assert {w.dst for w in sched.wires.values() if w.dst.startswith("gate.")} == {
         "gate.q_target", "gate.q", "gate.joint_age", "gate.ball_age", "gate.R_WP"}
+
+
+def test_hold_level_moves_to_home_at_the_approach_speed_while_the_joints_are_fresh():
+    g = gate(hold="level")
+    q = Q_HOME + np.array([0.0, 0.0, 0.0, 0.04, 0.0, 0.0])  # wrist_1 0.04 rad off: inside the start check
+    tick(g, q, q)
+    cmds = [tick(g, q, q, ball_age=1.0)[0] for _ in range(20)]  # no ball: hold, level
+    steps = np.diff(np.vstack([q, *cmds]), axis=0)
+    np.testing.assert_allclose(steps[:16, 3], -0.25 * DT)  # toward home at approach_speed, 0.0025 rad a tick
+    assert cmds[-1][3] == pytest.approx(Q_HOME[3], abs=1e-12)  # there after 0.04 / 0.0025 = 16 ticks
+    cmd, _, mode = tick(g, q, q, joint_age=1.0, ball_age=1.0)  # and not blind: stale joints hold still
+    assert mode == 2.0
+    np.testing.assert_array_equal(cmd, cmds[-1])
+
+
+def test_a_sample_exactly_as_old_as_the_timeout_is_still_fresh():
+    g = gate()
+    q = np.array(Q_HOME)
+    tick(g, q, q)
+    assert tick(g, q, q, joint_age=0.1, ball_age=0.25)[2] == 1.0
+    assert tick(g, q, q, joint_age=0.1000001)[2] == 2.0
+
+
+def test_a_new_or_reset_gate_is_not_stopped(caplog):
+    g = gate()
+    assert not g.stopped and g.message == ""
+    tick(g, UPSIDE_DOWN, UPSIDE_DOWN)
+    assert g.stopped
+    g.reset()
+    assert not g.stopped and g.mode_ == 0.0
+
+
+@pytest.mark.parametrize("on_exit, line", [("level", "gate: run ended: moving the plate level at home"),
+                                            ("hold", "gate: run ended: holding the last command")])
+def test_the_run_end_says_what_it_does(caplog, on_exit, line):
+    caplog.set_level(logging.WARNING, logger="plateflow.safety")
+    g = gate(on_exit=on_exit)
+    q = np.array(Q_HOME)
+    tick(g, q, q)
+    g.finish()
+    assert line in caplog.text
