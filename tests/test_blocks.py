@@ -266,3 +266,14 @@ def test_pid_says_which_limit_is_active_and_on_which_side():
     for _ in range(5):
         pid.output(-1.0, 0.0)  # the integral winds down to its clamp
     assert pid.saturation(0.0, 0.0) == "integral clamped at -i_max = 0.25 m s"
+
+
+def test_defaults_and_ranges_of_the_stage_blocks():
+    assert make("clip").output(np.full(6, 1.0)).shape == (6,)  # six joints by default
+    assert make("clip", n=0, limit=0.2).output(0.5) == 0.2  # n = 0: a scalar
+    for block, name, bad in (("pid", "kd", -0.1), ("pid", "kp", -0.1), ("wrist_ik", "locked", [-1])):
+        with pytest.raises(ValueError):
+            block_class(block).param(name).validate(bad, {})
+    block_class("wrist_ik").param("locked").validate([5], {})  # wrist_3 may be locked
+    lp = make("lowpass", dt=0.1, n=0, tau=0.1)  # a scalar low-pass starts at 0
+    assert lp.output(1.0) == pytest.approx(1 - math.exp(-1.0))

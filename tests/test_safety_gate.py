@@ -42,7 +42,9 @@ def test_waits_then_starts_from_the_measured_pose_and_ramps_within_the_bounds():
     np.testing.assert_array_equal(cmd, q)
     assert (send, mode) == (1.0, 2.0)
     target = q + 0.02  # a target the ramp reaches: 0.02 rad over 0.5 s
-    cmds = [tick(g, target, q)[0] for _ in range(60)]
+    ticks = [tick(g, target, q) for _ in range(60)]
+    assert {(send, mode) for _, send, mode in ticks} == {(1.0, 1.0)}  # running, and sending every tick
+    cmds = [c for c, _, _ in ticks]
     np.testing.assert_allclose(cmds[24], q + 0.02 * 25 * DT / 0.5, atol=1e-12)  # half way through the ramp
     np.testing.assert_allclose(cmds[-1], target, atol=1e-12)
     # a far target: the command creeps toward it at the bound, the envelope (0.5 rad around home)
@@ -257,6 +259,10 @@ def test_hold_messages_say_why_once_per_reason(caplog):
     assert msgs.count("gate: hold (ball data 0.4 s old)") == 1
     assert msgs.count("gate: still holding (no ball data)") == 1
     assert not any("joint states" in m for m in msgs)
+    tick(g, q, q, joint_age=0.2)
+    tick(g, q, q, joint_age=np.inf)
+    msgs = [r.getMessage() for r in caplog.records]
+    assert "gate: still holding (joint states 0.2 s old)" in msgs and "gate: still holding (no joint states)" in msgs
 
 
 @pytest.mark.parametrize("name", ["joint_timeout", "ball_timeout", "max_step", "max_speed", "envelope",
