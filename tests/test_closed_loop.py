@@ -76,8 +76,8 @@ def test_circle_is_tracked_within_4_mm_rms_after_the_first_lap():
 
 
 # The README's table (python bench/scenarios.py: median over camera seeds 0-4, 30 s, 30 Hz loop):
-# figure8 RMS 6.15 mm, square RMS 9.63 mm; hold RMS 0.79 mm, max 4.10 mm (noise-driven: by seed).
-@pytest.mark.parametrize("kind, rms_mm, rel", [("figure8", 6.15, 0.03), ("square", 9.63, 0.03)])
+# figure8 RMS 6.16 mm, square RMS 9.50 mm; hold RMS 0.79 mm, max 3.96 mm (noise-driven: by seed).
+@pytest.mark.parametrize("kind, rms_mm, rel", [("figure8", 6.16, 0.03), ("square", 9.50, 0.03)])
 def test_figure8_and_square_track_as_the_readme_says(kind, rms_mm, rel):
     _, rec, res = simulate(SIM, 30.0, {"reference.kind": kind, "camera.seed": 0})
     s = rec.scores()
@@ -89,7 +89,7 @@ def test_hold_stays_within_the_camera_noise():
     _, rec, res = simulate(SIM, 30.0, {"reference.kind": "hold", "camera.seed": 0})
     s = rec.scores()
     assert res.stopped_by is None and s["on_plate"]
-    assert s["rms_error_m"] < 1e-3 and s["max_error_m"] < 5e-3  # 1 mm camera noise, README: 0.79 / 4.10 mm
+    assert s["rms_error_m"] < 1e-3 and s["max_error_m"] < 5e-3  # 1 mm camera noise, README: 0.79 / 3.96 mm
 
 
 def test_100_hz_variant_runs_the_controller_file_at_100_hz():

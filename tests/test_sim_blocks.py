@@ -164,3 +164,24 @@ def test_smooth_step_peak_acceleration_and_duration_are_as_the_formula_says():
     assert v.max() == pytest.approx(1.875 * 0.10 / T, rel=1e-4)  # the quintic's peak speed 15 A / (8 T)
     raw = make("reference", 0.0005, kind="step", amplitude=0.10)
     assert raw.output()[0][0] == 0.10  # the raw step is still there
+
+
+def test_estimator_latency_compensation_uses_each_ticks_own_acceleration():
+    """A tilt that flips between +-0.05 rad every 9 ticks, a camera 3 frames late and noise-free:
+    the ball's true motion is piecewise quadratic (the acceleration of each tick held over it), so
+    the estimate predicted over the latency must use the accelerations of the right ticks to stay
+    on it; the newest one in place of the oldest would put it millimetres off at each flip."""
+    dt, lat = 1 / 30, 0.1
+    cam = make("camera", dt, latency=lat, noise=0.0)
+    est = make("ball_estimator", dt, latency=lat, noise=1e-4, q_acc=1e-6)
+    x, v, worst = 0.0, 0.0, 0.0
+    for k in range(120):
+        tilt = 0.05 if (k // 9) % 2 == 0 else -0.05
+        R = np.array([[np.cos(tilt), 0, np.sin(tilt)], [0, 1, 0], [-np.sin(tilt), 0, np.cos(tilt)]])
+        a = (R.T @ [0, 0, -9.81])[0] / 1.4
+        X, _ = est.output(*cam.output(), R)
+        if k > 60:
+            worst = max(worst, abs(X[0] - x))
+        cam.update(np.array([x, 0.0, v, 0.0]))
+        x, v = x + v * dt + 0.5 * a * dt * dt, v + a * dt
+    assert worst < 2e-4

@@ -108,9 +108,10 @@ class BallEstimator(Block):
                 self.P = np.array([np.diag([self.noise**2, 1.0])] * 2)
             self.t_meas = t_frame
             self.seq_seen = seq
-        self.t = t + self.dt
         if not np.isfinite(self.t_meas):
+            self.t = t + self.dt
             return np.zeros(4), 1.0
-        (p0, v0), (p1, v1) = self._propagate(self.x.tolist(), self.t_meas, t)
+        (p0, v0), (p1, v1) = self._propagate(self.x.tolist(), self.t_meas, t)  # on this tick's clock
+        self.t = t + self.dt
         lost = 1.0 if t - self.t_meas - self.latency > self.lost_after else 0.0
         return np.array((p0, p1, v0, v1)), lost
