@@ -185,3 +185,20 @@ def test_estimator_latency_compensation_uses_each_ticks_own_acceleration():
         cam.update(np.array([x, 0.0, v, 0.0]))
         x, v = x + v * dt + 0.5 * a * dt * dt, v + a * dt
     assert worst < 2e-4
+
+
+def test_servo_holds_a_joint_at_rest_on_its_set_point_and_tracks_a_moving_one():
+    """servo_period per joint: at rest on its set-point nothing moves (q, 0, 0); at rest at the
+    goal of a segment that starts elsewhere it tracks the interpolated set-point: the acceleration
+    w^2 (s0 + f (s1 - s0) - q) + 2 w ((s1 - s0) ramp - qdot), by hand."""
+    from plateflow.blocks.rig.plant_kernels import compiled
+
+    servo = compiled()[1]
+    w, dt, f, ramp = 60.0, 0.002, 0.5, 30.0
+    q = np.array([0.3, 0.3, 0.0, 0.0, 0.0, 0.0])
+    start = np.array([0.3, 0.2, 0.0, 0.0, 0.0, 0.0])  # joint 1 segments from 0.2 to 0.3, q already at 0.3
+    goal = np.array([0.3, 0.3, 0.0, 0.0, 0.0, 0.0])
+    nq, nqd, nqdd = servo(q, np.zeros(6), start, goal, f, ramp, w * w, 2 * w, dt, 1e6, 1e6)
+    assert (nq[0], nqd[0], nqdd[0]) == (0.3, 0.0, 0.0) and np.all(nqd[2:] == 0.0)
+    acc = w * w * (0.2 + f * 0.1 - 0.3) + 2 * w * (0.1 * ramp - 0.0)
+    assert nqdd[1] == pytest.approx(acc) and nqd[1] == pytest.approx(acc * dt) and nq[1] == pytest.approx(0.3 + acc * dt * dt)
