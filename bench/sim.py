@@ -2,7 +2,8 @@
 
 Each graph runs --duration simulated seconds through plateflow.runners.run.run with the scenario recorder
 attached (what the CLI does without --log), --repeats times, alternating the graphs so that both
-see the same machine load; the median and the best run are printed. Target: >= 100x real time.
+see the same machine load; the median and the best run are printed. Targets: 200x (30 Hz loop)
+and 120x (100 Hz / 60 Hz loop).
 Run: python bench/sim.py [--duration 10] [--repeats 5]
 """
 
@@ -43,7 +44,7 @@ def main() -> None:
     for _ in range(args.repeats):
         for p in GRAPHS:
             speed[p].append(once(p, args.duration))
-    print(f"simulated s per wall s, {args.duration:g} s runs x {args.repeats} (target >= 100x real time)")
+    print(f"simulated s per wall s, {args.duration:g} s runs x {args.repeats} (targets 200x and 120x real time)")
     for p, s in speed.items():
         print(f"  {p:<38} median {statistics.median(s):6.1f}x   best {max(s):6.1f}x")
 

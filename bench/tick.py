@@ -29,9 +29,9 @@ def blocks_by_hand(b, X, r, q):
     e_p, e_v = b["error"].output(X, r)
     u_x = b["pid_x"].output(float(e_p[0]), float(e_v[0]))
     u_y = b["pid_y"].output(float(e_p[1]), float(e_v[1]))
-    R, J = b["kin"].output(q)
+    R, J, R_home = b["kin"].output(q)
     theta = b["wiring"].output(u_x, u_y, R)
-    d = b["residual"].output(theta, R)
+    d = b["residual"].output(theta, R, R_home)
     dq = b["lowpass"].output(b["clip"].output(b["ik"].output(d, J)))
     return b["integrator"].output(q, dq)
 

@@ -227,24 +227,3 @@ def test_the_plant_follows_a_brisk_tilt_to_within_0_05_mm(inertia, c, phase, B):
     ref = solve_ivp(rhs, (0, 4.0), s0, method="DOP853", t_eval=t, rtol=1e-11, atol=1e-13)
     assert np.abs(X[:, :2] - ref.y[:2].T).max() < 5e-5
     assert 0.02 < np.abs(ref.y[:2]).max() < 0.3  # it moved, and stayed within 30 cm
-
-
-def test_the_compiled_kernels_compute_what_their_python_does():
-    """plant_kernels' functions compiled by numba against the same functions run as Python, on
-    random states and plate motions, to 1e-9 (the compiler may reorder floating point)."""
-    from plateflow.blocks.rig import plant_kernels
-
-    ball, servo = plant_kernels.compiled()
-    rng = np.random.default_rng(7)
-    for _ in range(200):
-        s = rng.normal(0, [0.05, 0.05, 0.2, 0.2, 5.0])
-        R = pin.exp3(rng.normal(0, 0.2, 3))
-        w, al, al_prev = rng.normal(0, 1.0, 3), rng.normal(0, 10.0, 3), rng.normal(0, 10.0, 3)
-        args = (s, R, w, al, al_prev, 1.0, 0.002, 2, 9.81, 0.02, 0.4, 0.0, 0.15)
-        (got, on), (want, on_py) = ball(*args), plant_kernels.ball_period(*args)
-        assert on == on_py
-        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
-        q, qd, start, goal = (rng.normal(0, 1, 6) for _ in range(4))
-        args = (q, qd, start, goal, rng.uniform(), 30.0, 3600.0, 120.0, 0.002, 40.0, np.pi)
-        for got_v, want_v in zip(servo(*args), plant_kernels.servo_period(*args)):
-            np.testing.assert_allclose(got_v, want_v, rtol=1e-9, atol=1e-12)

@@ -188,17 +188,18 @@ def test_estimator_latency_compensation_uses_each_ticks_own_acceleration():
 
 
 def test_servo_holds_a_joint_at_rest_on_its_set_point_and_tracks_a_moving_one():
-    """servo_period per joint: at rest on its set-point nothing moves (q, 0, 0); at rest at the
-    goal of a segment that starts elsewhere it tracks the interpolated set-point: the acceleration
-    w^2 (s0 + f (s1 - s0) - q) + 2 w ((s1 - s0) ramp - qdot), by hand."""
-    from plateflow.blocks.rig.plant_kernels import compiled
-
-    servo = compiled()[1]
-    w, dt, f, ramp = 60.0, 0.002, 0.5, 30.0
-    q = np.array([0.3, 0.3, 0.0, 0.0, 0.0, 0.0])
-    start = np.array([0.3, 0.2, 0.0, 0.0, 0.0, 0.0])  # joint 1 segments from 0.2 to 0.3, q already at 0.3
-    goal = np.array([0.3, 0.3, 0.0, 0.0, 0.0, 0.0])
-    nq, nqd, nqdd = servo(q, np.zeros(6), start, goal, f, ramp, w * w, 2 * w, dt, 1e6, 1e6)
-    assert (nq[0], nqd[0], nqdd[0]) == (0.3, 0.0, 0.0) and np.all(nqd[2:] == 0.0)
+    """Per joint: at rest on its set-point nothing moves (q, 0, 0); at rest at the goal of a
+    segment that starts elsewhere it tracks the interpolated set-point: the acceleration
+    w^2 (s0 + f (s1 - s0) - q) + 2 w ((s1 - s0) ramp - qdot), by hand, f and ramp of the segment."""
+    w, dt = 60.0, 0.002
+    fw = make("arm_firmware", dt, bandwidth=w, lookahead=0.02, a_max=1e6, v_max=1e6)
+    target = np.array([0.3, 0.3, 0.0, 0.0, 0.0, 0.0])
+    fw.q, fw.qd = target.copy(), np.zeros(6)
+    fw.start, fw.goal = np.array([0.3, 0.2, 0.0, 0.0, 0.0, 0.0]), target.copy()
+    fw.t_seg, fw._seen = 0.008, target  # 8 ms into the segment; this target already seen
+    fw.update(target)
+    f, ramp = 0.010 / 0.02, 1 / 0.02  # 10 ms after this update
+    q, qd, qdd = fw.output()
+    assert (q[0], qd[0], qdd[0]) == (0.3, 0.0, 0.0) and np.all(qd[2:] == 0.0)
     acc = w * w * (0.2 + f * 0.1 - 0.3) + 2 * w * (0.1 * ramp - 0.0)
-    assert nqdd[1] == pytest.approx(acc) and nqd[1] == pytest.approx(acc * dt) and nq[1] == pytest.approx(0.3 + acc * dt * dt)
+    assert qdd[1] == pytest.approx(acc) and qd[1] == pytest.approx(acc * dt) and q[1] == pytest.approx(0.3 + acc * dt * dt)

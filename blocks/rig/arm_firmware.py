@@ -46,11 +46,6 @@ class ArmFirmware(Block):
              State("la", (), "s", abstract=True))
     feedthrough = {"q": (), "qdot": (), "qddot": ()}
 
-    def configure(self):
-        from .plant_kernels import compiled
-
-        self._servo = compiled()[1]  # plant_kernels.servo_period, compiled
-
     def reset(self):
         self.q = np.array(self.q0, float)
         self.qd = np.zeros(6)
@@ -79,9 +74,24 @@ class ArmFirmware(Block):
             self.t_seg = f = 0.0
         self.t_seg += self.dt
         f = min(1.0, self.t_seg / self.la)
+        w2, w1, dt, a, v = self.bandwidth**2, 2.0 * self.bandwidth, self.dt, self.a_max, self.v_max
         ramp = 1.0 / self.la if f < 1.0 else 0.0
-        self.q, self.qd, self.qdd = self._servo(self.q, self.qd, self.start, self.goal, f, ramp, self.bandwidth ** 2,
-                                                2.0 * self.bandwidth, self.dt, self.a_max, self.v_max)
+        q, qd, qdd = [], [], []
+        # six joints in Python floats: cheaper than a dozen numpy calls on 6-vectors
+        for qj, vj, s0, s1 in zip(self.q.tolist(), self.qd.tolist(), self.start.tolist(), self.goal.tolist()):
+            if vj == 0.0 and s0 == s1 == qj:  # at rest on its set-point (a held joint): nothing moves
+                qdd.append(0.0)
+                qd.append(0.0)
+                q.append(qj)
+                continue
+            acc = w2 * (s0 + f * (s1 - s0) - qj) + w1 * ((s1 - s0) * ramp - vj)
+            acc = a if acc > a else -a if acc < -a else acc
+            vn = vj + acc * dt
+            vn = v if vn > v else -v if vn < -v else vn
+            qdd.append((vn - vj) / dt)
+            qd.append(vn)
+            q.append(qj + vn * dt)
+        self.q, self.qd, self.qdd = np.array(q), np.array(qd), np.array(qdd)
 
     def saturation(self, q_target):
         active = []
