@@ -617,7 +617,7 @@ def parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=cmd_check)
 
     p = graph_cmd("run", ["plateflow run graphs/sim_closed_loop.yaml --plot step.png",
-                          "plateflow run graphs/sim_closed_loop.yaml --set ref.kind=circle --duration 20",
+                          "plateflow run graphs/sim_closed_loop.yaml --set reference.kind=circle --duration 20",
                           "plateflow run graphs/ball_on_plate_pid.yaml --inputs graphs/examples/step_replay.csv --log out.csv",
                           "plateflow run graphs/robot_ros2.yaml --realtime --priority 50 --cpu 1"])
     p.add_argument("--duration", type=float, default=None,
@@ -643,7 +643,7 @@ def parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=cmd_run)
 
     emulator = "graphs/robot_emulator.yaml"
-    p = command("emulate-robot", ["plateflow emulate-robot", "plateflow emulate-robot --set ball.x0=0.05 --log emu.csv"])
+    p = command("emulate-robot", ["plateflow emulate-robot", "plateflow emulate-robot --set ball.x0=[0.05,0,0,0] --log emu.csv"])
     p.add_argument("graph", nargs="?", default=emulator, help=f"emulator graph (default {emulator})")
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter; repeatable")
     p.add_argument("--duration", type=float, default=None, help="seconds (default: until SIGINT or SIGTERM)")

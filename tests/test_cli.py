@@ -48,3 +48,34 @@ def test_every_option_has_help_and_every_command_examples(name):
 def test_blocks_of_an_unknown_type_is_an_error():
     r = run("blocks", "nosuch")
     assert r.returncode == 2 and "blocks nosuch: no such block type (known: arm_firmware," in r.stderr
+
+
+def _examples():
+    """Every `plateflow COMMAND GRAPH ...` example in the README and in the commands' help."""
+    import re
+
+    from conftest import ROOT
+
+    lines = [line.strip() for line in (ROOT / "README.md").read_text().splitlines() if line.startswith("    plateflow ")]
+    for p in _subparsers().values():
+        lines += [line.strip() for line in (p.epilog or "").splitlines() if line.strip().startswith("plateflow ")]
+    out = []
+    for line in lines:
+        words = line.split("#")[0].split("|")[0].split()
+        graph = next((w for w in words[2:] if w.endswith(".yaml")), None)
+        if words[1] == "emulate-robot":
+            graph = "graphs/robot_emulator.yaml"
+        if graph:
+            sets = [w for a, w in zip(words, words[1:]) if a == "--set"]
+            out.append(pytest.param(graph, sets, id=re.sub(r"\s+", " ", line)[:90]))
+    return out
+
+
+@pytest.mark.parametrize("graph, sets", _examples())
+def test_every_documented_example_names_a_graph_and_overrides_that_load(graph, sets, capsys):
+    from conftest import ROOT
+
+    from plateflow.runners.cli import main
+
+    argv = ["check", str(ROOT / graph)] + [x for s in sets for x in ("--set", s)]
+    assert main(argv) == 0, capsys.readouterr().err
