@@ -2,15 +2,21 @@
 
 graphs/ball_on_plate_pid.yaml run at 500 Hz (plateflow.runners.run.run on a WallClock inside
 plateflow.runners.realtime.hot_path, as `plateflow run --realtime --rate 500` does, inputs fed every tick)
-and, in the same invocation, a loop with the same pacing and no work: the floor this machine
+and, in the same invocation, the same with --live's Foxglove server publishing to a subscribed
+client (another process), and a loop with the same pacing and no work: the floor this machine
 gives any Python loop. They alternate in chunks (the machine is shared and noisy), 30 s each by
 default. Printed for both: missed ticks, lateness p50 / p99 / max; and the ratio of the p99s.
-Target: ratio <= 1.2 and no missed tick beyond those the floor also misses. --priority N and
+Target: ratio <= 1.2 and no missed tick beyond those the floor also misses; with --live, p99
+within 1.2x of without. --priority N and
 --cpu K put both loops under SCHED_FIFO N on CPU K (as `plateflow run --priority --cpu` does).
 Run: python bench/realtime.py [--seconds 30] [--chunk 5] [--priority 50 --cpu 1]
 """
 
 import argparse
+import contextlib
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,15 +24,50 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 import plateflow  # noqa: E402
+from plateflow.runners.cli import LIVE_HZ  # noqa: E402
 from plateflow.runners.clock import WallClock  # noqa: E402
 from plateflow.runners.csvio import Replay  # noqa: E402
+from plateflow.runners.live import LiveView  # noqa: E402
 from plateflow.runners.realtime import hot_path, tune_process  # noqa: E402
 from plateflow.runners.run import run  # noqa: E402
 
 RATE = 500.0
 
 
-def graph_chunk(seconds: float):
+LIVE_CLIENT = """
+import json, sys, threading
+from websockets.sync.client import connect
+with connect(sys.argv[1], subprotocols=["foxglove.sdk.v1"]) as ws:
+    while True:
+        m = ws.recv()
+        if isinstance(m, str) and json.loads(m)["op"] == "advertise":
+            ids = [c["id"] for c in json.loads(m)["channels"]]
+            ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": i, "channelId": c} for i, c in enumerate(ids)]}))
+            break
+    threading.Thread(target=lambda: [None for _ in iter(ws.recv, None)], daemon=True).start()
+    print("subscribed", flush=True)
+    sys.stdin.read()  # until the bench closes it: then the connection closes cleanly
+"""
+
+
+@contextlib.contextmanager
+def untuned():
+    """This thread at normal priority on every CPU for the block (threads it starts keep that), then as before."""
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    cpus = os.sched_getaffinity(0)
+    if policy != os.SCHED_OTHER:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    os.sched_setaffinity(0, range(os.cpu_count()))
+    try:
+        yield
+    finally:
+        os.sched_setaffinity(0, cpus)
+        if policy != os.SCHED_OTHER:
+            os.sched_setscheduler(0, policy, param)
+
+
+def graph_chunk(seconds: float, live: bool = False):
+    """The controller at RATE on the wall clock; with `live`, serving a subscribed Foxglove client as --live does."""
     g = plateflow.load_graph(ROOT / "graphs" / "ball_on_plate_pid.yaml", rate=RATE)
     n = round(seconds * RATE)
     t = np.arange(n) / RATE
@@ -35,8 +76,22 @@ def graph_chunk(seconds: float):
     X[:, 2] = 0.05 * np.pi * np.cos(2 * np.pi * 0.5 * t)
     replay = Replay(t, {"X": X}, [], 0)
     clock = WallClock(1.0 / RATE)
-    with hot_path():
-        res = run(g, n, clock, replay)
+    observers, view, client = [], None, None
+    if live:
+        with untuned():  # as in `plateflow run --live`, the server's threads start before the process is tuned
+            view = LiveView(g, [("q_target", "q_target")] + [(n, n) for n in g.input_specs], port=0)
+            client = subprocess.Popen(["nice", "-n", "19", sys.executable, "-c", LIVE_CLIENT, f"ws://127.0.0.1:{view.port}"],
+                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        client.stdout.readline()  # "subscribed"
+        observers = [view.observer(max(1, round(RATE / LIVE_HZ)))]
+    try:
+        with hot_path():
+            res = run(g, n, clock, replay, observers)
+    finally:
+        if view is not None:
+            client.stdin.close()
+            client.wait()
+            view.close()
     return clock, res
 
 
@@ -65,14 +120,17 @@ def main() -> None:
     granted, warnings = tune_process(args.cpu, args.priority)
     for warning in warnings:
         print(f"warning: {warning}")
-    lat = {"graph": [], "floor": []}
-    missed = {"graph": 0, "floor": 0}
+    lat = {"graph": [], "live": [], "floor": []}
+    missed = {"graph": 0, "live": 0, "floor": 0}
     compute = []
     for _ in range(max(1, round(args.seconds / args.chunk))):
         clock, res = graph_chunk(args.chunk)
         lat["graph"].append(clock.lateness().copy())
         missed["graph"] += clock.missed
         compute.append(res.timing.get("compute_p50_us", float("nan")))
+        clock, _ = graph_chunk(args.chunk, live=True)
+        lat["live"].append(clock.lateness().copy())
+        missed["live"] += clock.missed
         clock = floor_chunk(args.chunk)
         lat["floor"].append(clock.lateness().copy())
         missed["floor"] += clock.missed
@@ -80,12 +138,15 @@ def main() -> None:
           + "; ".join(granted))
     rows = {k: summary(lat[k], missed[k]) for k in lat}
     for k, (m, p50, p99, mx) in rows.items():
-        name = "controller graph" if k == "graph" else "floor (no work)"
+        name = {"graph": "controller graph", "live": "graph + --live", "floor": "floor (no work)"}[k]
         print(f"  {name:<17} missed {m:4d}   lateness p50 {p50:7.1f} us   p99 {p99:7.1f} us   max {mx:8.1f} us")
     print(f"  compute per tick of the graph: p50 {np.nanmedian(compute):.1f} us")
     ratio = rows["graph"][2] / rows["floor"][2] if rows["floor"][2] > 0 else float("inf")
     print(f"  p99 lateness ratio graph / floor: {ratio:.2f} (target <= 1.2); missed beyond the floor's: "
           f"{max(0, rows['graph'][0] - rows['floor'][0])}")
+    ratio = rows["live"][2] / rows["graph"][2] if rows["graph"][2] > 0 else float("inf")
+    print(f"  p99 lateness ratio with --live (a Foxglove client subscribed to every channel) / without: {ratio:.2f} "
+          f"(target <= 1.2); missed beyond the graph's: {max(0, rows['live'][0] - rows['graph'][0])}")
 
 
 if __name__ == "__main__":

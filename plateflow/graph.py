@@ -134,6 +134,14 @@ class Graph:
             return w.signal.shape if w.index is None else ()
         return self.sched.signals[name].shape
 
+    def unit(self, name: str) -> tuple | None:
+        """Units of a signal or graph output, one per element (None where unresolved)."""
+        w = self.sched.outputs.get(name) or self.sched.ports.get(name)
+        sig = w.signal if w is not None else self.sched.signals[name]
+        if w is not None and w.index is not None:
+            return (sig.unit[w.index],) if sig.unit else None
+        return sig.unit
+
     @property
     def signal_names(self) -> list[str]:
         return list(self.sched.signals)

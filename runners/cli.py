@@ -95,9 +95,12 @@ def _load_for_run(args):
     _number(args.rate, "--rate", "rate in Hz")
     _number(args.duration, "--duration", "number of seconds")
     _number(args.log_rate, "--log-rate", "rate in Hz")
-    for flag in ("log", "plot"):
-        if getattr(args, flag):
-            _writable(getattr(args, flag), f"--{flag}")
+    for path in args.log or []:
+        _writable(path, "--log")
+    if len(set(args.log or [])) < len(args.log or []):
+        raise UsageError("--log: the same file twice")
+    if args.plot:
+        _writable(args.plot, "--plot")
     for flag in ("cpu", "priority"):
         if getattr(args, flag) is not None and not args.realtime:
             raise UsageError(f"--{flag} goes with --realtime (a simulated run has no wall-clock deadlines)")
@@ -172,6 +175,9 @@ def _progress_bar(k: int, ticks: int, wall: float) -> None:
     print(f"\r  [{bar:<30}] {100 * frac:5.1f} %  {wall:5.1f} s, {eta:5.1f} s to go", end="", file=sys.stderr, flush=True)
 
 
+LIVE_HZ = 30.0  # the --live view's publishing rate (the nearest divisor of the base rate)
+
+
 def cmd_run(args) -> int:
     import logging
     import time
@@ -188,9 +194,21 @@ def cmd_run(args) -> int:
     graph = _load_for_run(args)
     t_load = time.perf_counter() - t_load
     replay = None
+    if getattr(args, "map", None) and not args.inputs:
+        raise UsageError("--map goes with --inputs RECORDING (a rosbag2 folder, .mcap or .db3)")
     if args.inputs:
+        from .bagreplay import is_recording, read_recording
+
+        shapes = {n: io.shape for n, io in graph.input_specs.items()}
         try:
-            replay = read_inputs(args.inputs, {n: io.shape for n, io in graph.input_specs.items()}, graph.name)
+            if is_recording(args.inputs):
+                defaults = {n: np.zeros(io.shape) if io.default is None else np.array(io.default, float)
+                            for n, io in graph.input_specs.items()}
+                replay = read_recording(args.inputs, args.map, shapes, defaults, graph.dt)
+            elif args.map:
+                raise UsageError(f"--map: {args.inputs} is a CSV file, whose columns name the inputs")
+            else:
+                replay = read_inputs(args.inputs, shapes, graph.name)
         except (OSError, ValueError) as e:
             raise UsageError(str(e)) from None
         if replay.missing:
@@ -213,16 +231,45 @@ def cmd_run(args) -> int:
         ticks = UNTIL_STOPPED if args.realtime else round(10.0 * graph.rate)
     columns = _log_columns(graph, args.signals)
     observers = []
-    log = None
-    if args.log:
+    logs = []
+    for path in args.log or []:
+        names, shapes = [c for c, _ in columns], [graph.shape(s) for _, s in columns]
         try:
-            log = CsvLog(args.log, [c for c, _ in columns], [graph.shape(s) for _, s in columns])
+            if path.endswith(".mcap"):
+                from .. import __version__
+                from .mcaplog import McapLog
+
+                meta = {"graph": args.graph, "overrides": list(args.set or []), "seed": args.seed, "rate_hz": graph.rate,
+                        "signals": dict(columns), "clock": "wall" if args.realtime else "simulated",
+                        "plateflow": __version__}
+                logs.append(McapLog(path, names, shapes, [graph.unit(s) for _, s in columns], meta, wall_clock=args.realtime))
+            else:
+                logs.append(CsvLog(path, names, shapes))
         except OSError as e:
-            raise UsageError(f"cannot write {args.log}: {e.strerror}") from None
+            for log in logs:
+                log.close()
+            raise UsageError(f"cannot write {path}: {e.strerror}") from None
+    if logs:
         readers = [graph.reader(s) for _, s in columns]
         dt = graph.dt
-        observers.append((_every(graph, args.log_rate, "--log-rate"),
-                          lambda k: log.write(k * dt, [read() for read in readers])))
+
+        def write_logs(k):
+            values = [read() for read in readers]
+            for log in logs:
+                log.write(k * dt, values)
+
+        observers.append((_every(graph, args.log_rate, "--log-rate"), write_logs))
+    live = None
+    if getattr(args, "live", False):
+        from .live import LiveView
+
+        try:
+            live = LiveView(graph, columns, port=args.live_port)
+        except Exception as e:  # the server's bind error (port taken), raised by the Rust extension
+            raise UsageError(f"--live: cannot serve on 127.0.0.1:{args.live_port}: {e}") from None
+        observers.append(live.observer(max(1, round(graph.rate / LIVE_HZ))))
+        print(f"live: ws://127.0.0.1:{live.port} (Foxglove: open connection, Foxglove WebSocket)"
+              + ("" if args.realtime else "; the simulation is paced to real time"), file=sys.stderr, flush=True)
     rec = BallRun.find(graph, ticks)
     if rec is not None:
         observers.append(rec.observer())
@@ -231,11 +278,12 @@ def cmd_run(args) -> int:
     spin = getattr(args, "spin", False)
     if spin and not args.realtime:
         raise UsageError("--spin goes with --realtime")
-    clock = WallClock(graph.dt, spin=graph.dt if spin else 5e-4) if args.realtime else SimClock(graph.dt)
+    paced = args.realtime or live is not None
+    clock = WallClock(graph.dt, spin=graph.dt if spin else 5e-4) if paced else SimClock(graph.dt)
     if not args.realtime and any(b.type_name.startswith("ros2_") for b in graph.sched.blocks):
         print(f"note: {args.graph} talks to ROS 2 over DDS; without --realtime it runs on the simulated clock, "
               "as fast as it can", file=sys.stderr)
-    progress = _progress_bar if sys.stderr.isatty() and not args.realtime else None
+    progress = _progress_bar if sys.stderr.isatty() and not paced else None
     logging.basicConfig(format="%(asctime)s %(name)s: %(message)s", level=logging.INFO if args.realtime else logging.WARNING)
     granted = []
     try:
@@ -252,8 +300,10 @@ def cmd_run(args) -> int:
             with realtime.stop_on_signals():
                 res = run(graph, ticks, clock, replay, observers, progress)
     finally:
-        if log is not None:
+        for log in logs:
             log.close()
+        if live is not None:
+            live.close()
     if progress is not None and res.wall_time >= 2.0:
         print(file=sys.stderr)
     print(f"{graph.name}: {res.ticks} ticks, {res.sim_time:.3f} s simulated in {res.wall_time:.3f} s wall"
@@ -294,8 +344,8 @@ def cmd_run(args) -> int:
             size = graph.params.get(f"{rec.ball}.size")
             plot_run(rec, args.plot, f"{graph.name}: {rec.kind} ({args.graph})", size)
             print(f"plot: {args.plot}")
-    if args.log:
-        print(f"log: {args.log} ({', '.join(c for c, _ in columns)})")
+    for path in args.log or []:
+        print(f"log: {path} ({', '.join(c for c, _ in columns)})")
     return graph.blocks[res.stopped_by].exit_status if res.stopped_by else 0
 
 
@@ -474,9 +524,23 @@ def cmd_emulate(args) -> int:
     """`plateflow run EMULATOR --realtime`, for as long as it is let run."""
     sets = list(args.set or []) + [f"{k}={v}" for k, v in FAULTS[args.fault]]
     ns = argparse.Namespace(graph=args.graph, set=sets, duration=args.duration, realtime=True, inputs=None, spin=False,
-                            log=args.log, signals=None, log_rate=args.log_rate, seed=None, plot=None, rate=None,
+                            log=args.log, signals=None, log_rate=args.log_rate, map=None, live=False, seed=None, plot=None, rate=None,
                             cpu=None, priority=None)
     return cmd_run(ns)
+
+
+def cmd_plot(args) -> int:
+    from .logs import plot_log, read_log
+
+    _writable(args.output, "--output")
+    names = [n.strip() for n in args.signals.split(",")] if args.signals else None
+    try:
+        log = read_log(args.log)
+        drawn = plot_log(log, args.output, names, f"{args.log}" + (f" ({log.meta['graph']})" if "graph" in log.meta else ""))
+    except (OSError, ValueError) as e:
+        raise UsageError(str(e)) from None
+    print(f"plot: {args.output} ({', '.join(drawn)}; {log.t.size} samples, t {log.t[0]:g} to {log.t[-1]:g} s)")
+    return 0
 
 
 def cmd_draw(args) -> int:
@@ -573,6 +637,7 @@ COMMANDS = (
     ("analyze", "linearise a graph: margins, poles, Bode and Nyquist of the loop opened at a signal"),
     ("sweep", "measure the loop's frequency response with sines injected in the simulation"),
     ("emulate-robot", "play the UR driver and the ball tracker over DDS, driven by the simulator"),
+    ("plot", "redraw a run's plots from its log (CSV or MCAP), or the signals named"),
     ("draw", "print the block diagram as Graphviz DOT or Mermaid"),
     ("blocks", "list the block types with their ports, parameters and origin"),
     ("schema", "print the JSON Schema of graph files (for an editor's YAML language server)"),
@@ -624,13 +689,24 @@ def parser() -> argparse.ArgumentParser:
                    help="seconds to run (default: 10 s simulated, the replay file's length, or with --realtime "
                         "until Ctrl-C or SIGTERM)")
     p.add_argument("--realtime", action="store_true", help="tick on the wall clock at the base rate (default: simulated, as fast as it goes)")
-    p.add_argument("--inputs", metavar="IN.csv", help="replay a CSV file: one row per tick into the graph inputs")
-    p.add_argument("--log", metavar="OUT.csv", help="write t and the logged signals, one row per logged tick")
+    p.add_argument("--inputs", metavar="IN.csv|REC",
+                   help="replay a CSV file (one row per tick into the graph inputs) or a ROS 2 recording (a rosbag2 "
+                        "folder, .mcap or .db3; on its own time stamps, see --map)")
+    p.add_argument("--map", metavar="TOPIC=INPUT,...",
+                   help="with --inputs RECORDING: the topic (TOPIC.FIELD, TOPIC:age, TOPIC:seq) each graph input comes "
+                        "from (default: /NAME for input NAME)")
+    p.add_argument("--log", metavar="OUT.csv|OUT.mcap", action="append",
+                   help="write t and the logged signals, one row per logged tick (CSV), or as ROS 2 messages in an MCAP "
+                        "file (.mcap: Foxglove, PlotJuggler, ros2 bag); repeatable (both formats from one run)")
     p.add_argument("--signals", metavar="A,B",
                    help="signals to log by dotted name, or COLUMN=signal (default: the graph outputs)")
     p.add_argument("--log-rate", type=float, metavar="HZ", help="log at this rate, a divisor of the base rate (default: every tick)")
     p.add_argument("--seed", type=int, help="seed of every block with a `seed` parameter (camera noise, dropouts)")
     p.add_argument("--plot", metavar="FILE.png", help="plot a ball-on-plate run: path, x and y, tilts, wrist joints")
+    p.add_argument("--live", action="store_true",
+                   help=f"serve the run to Foxglove while it runs (WebSocket on 127.0.0.1, the logged signals and a 3D "
+                        f"scene at {LIVE_HZ:g} Hz); a simulation is then paced to real time")
+    p.add_argument("--live-port", type=int, default=8765, metavar="PORT", help="the --live server's port (default 8765; 0: any free one)")
     p.add_argument("--rate", type=float, metavar="HZ",
                    help="run the schedule at this base rate (every block's rate scales with it)")
     p.add_argument("--cpu", type=int, help="with --realtime: pin the process to this CPU (Linux)")
@@ -647,7 +723,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("graph", nargs="?", default=emulator, help=f"emulator graph (default {emulator})")
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter; repeatable")
     p.add_argument("--duration", type=float, default=None, help="seconds (default: until SIGINT or SIGTERM)")
-    p.add_argument("--log", metavar="OUT.csv", help="log the emulator's outputs (true ball state, joints)")
+    p.add_argument("--log", metavar="OUT.csv|OUT.mcap", action="append",
+                   help="log the emulator's outputs (true ball state, joints), as CSV or MCAP; repeatable")
     p.add_argument("--log-rate", type=float, metavar="HZ", help="log at this rate, a divisor of the base rate")
     p.add_argument("--fault", choices=list(FAULTS), default="none",
                    help="play a fault for the runner's safety checks: " + "; ".join(f"{k}: {d}" for k, d in FAULT_DOCS.items()))
@@ -672,6 +749,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--bode", metavar="FILE.png", help="predicted Bode plot with the measured points")
     p.add_argument("--json", action="store_true", help="print the points as JSON")
     p.set_defaults(fn=cmd_sweep)
+
+    p = command("plot", ["plateflow plot run.mcap", "plateflow plot out.csv --signals q_target,X_est -o targets.png"])
+    p.add_argument("log", help="a run log written by plateflow run --log (OUT.csv or OUT.mcap)")
+    p.add_argument("--signals", metavar="A,B", help="the signals to draw (default: all; a ball run's path first)")
+    p.add_argument("--output", "-o", metavar="FILE.png", default="run.png", help="the PNG to write (default: run.png)")
+    p.set_defaults(fn=cmd_plot)
 
     p = graph_cmd("draw", ["plateflow draw graphs/ball_on_plate_pid.yaml | dot -Tpng -o controller.png",
                            "plateflow draw graphs/sim_closed_loop.yaml --mermaid"])

@@ -254,3 +254,28 @@ def test_silence_is_reported_every_second_and_nothing_is_sent(tmp_path, procs):
     assert run.end() == 0
     emu.end()
     assert traffic(run.out, "command", "out") == 0 and traffic(run.out, "joints", "in") == 0
+
+
+def test_a_session_logged_as_mcap_reads_back_and_replays_through_the_controller(tmp_path, procs):
+    """Both sides of an emulated session log CSV and MCAP from one run; the MCAPs hold the CSVs'
+    values through two readers; the runner's recording replayed through the controller graph on its
+    own (wall-clock) stamps gives the joint targets the controller streamed live."""
+    from test_recordings import assert_mcap_equals_csv
+
+    from plateflow.runners.logs import read_log
+
+    procs.append(emu := Proc("emulate-robot", "--log", tmp_path / "emu.csv", "--log", tmp_path / "emu.mcap", "--log-rate", "100"))
+    emu.wait_for("running robot_emulator")
+    procs.append(run := Proc("run", ROBOT, "--realtime", "--duration", "4", "--log", tmp_path / "run.csv", "--log",
+                             tmp_path / "run.mcap", "--signals", "q=joints.q,X=estimator.X,r=reference.r,q_target=ctl.q_target"))
+    assert run.end(sig=None) == 0, run.out
+    emu.end()
+    assert_mcap_equals_csv(tmp_path / "run.mcap", tmp_path / "run.csv", wall_clock=True)
+    assert_mcap_equals_csv(tmp_path / "emu.mcap", tmp_path / "emu.csv", wall_clock=True)
+    replay = Proc("run", ROOT / "graphs" / "ball_on_plate_pid.yaml", "--inputs", tmp_path / "run.mcap",
+                  "--map", "/q=q,/X=X,/r=r", "--log", tmp_path / "replay.csv")
+    assert replay.end(sig=None) == 0, replay.out
+    live, again = read_log(tmp_path / "run.csv"), read_log(tmp_path / "replay.csv")
+    assert again.t.size == live.t.size >= 100
+    np.testing.assert_array_equal(again.signals["q_target"], live.signals["q_target"])
+    assert np.ptp(live.signals["q_target"][:, 3]) > 1e-3  # the controller was at work

@@ -1,0 +1,336 @@
+"""MCAP logs, recording replay, `plateflow plot` and the live Foxglove view.
+
+The MCAP log is read back by two readers that share no code with the writer's side of
+plateflow: rosbags' rosbag2 reader (CDR deserialised by rosbags) and the mcap package's reader
+with mcap_ros2's decoder (CDR decoded from the file's own ros2msg schemas). Both must give the
+values of the CSV log written by the same run, and the schemas must be the ROS 2 definitions.
+"""
+
+import json
+import re
+import struct
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from conftest import ROOT
+
+from plateflow.runners.cli import main
+from plateflow.runners.logs import read_log
+
+SIM = str(ROOT / "graphs" / "sim_closed_loop.yaml")
+CONTROLLER = str(ROOT / "graphs" / "ball_on_plate_pid.yaml")
+SIGNALS = "X_true,r,q,q_target,on_plate,plate=motion.R_WP,ctl.pid_x.u,qdot=firmware.qdot"
+UR = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
+# the ROS 2 Humble definitions as the ROS 2 sources write them (sensor_msgs/msg/JointState.msg,
+# geometry_msgs/msg/PointStamped.msg), without their comments, types named in full
+JOINT_STATE_MSG = ["std_msgs/Header header", "string[] name", "float64[] position", "float64[] velocity", "float64[] effort"]
+POINT_STAMPED_MSG = ["std_msgs/Header header", "geometry_msgs/Point point"]  # the type named in full, as rosbag2 writes it
+
+
+@pytest.fixture(scope="module")
+def sim_logs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("sim")
+    rc = main(["run", SIM, "--duration", "2", "--set", "camera.seed=3", "--signals", SIGNALS, "--log-rate", "100",
+               "--log", str(d / "run.csv"), "--log", str(d / "run.mcap")])
+    assert rc == 0
+    return d / "run.csv", d / "run.mcap"
+
+
+def csv_table(path):
+    log = read_log(path)
+    return log.t, log.signals
+
+
+def rosbags_read(path):
+    """{topic: [(stamp ns, message)]} and {topic: (msgtype, msgdef)} via rosbags."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    out, types = {}, {}
+    with Reader(path) as r:
+        for c in r.connections:
+            types[c.topic] = (c.msgtype, c.msgdef.data)
+        for conn, stamp, raw in r.messages():
+            out.setdefault(conn.topic, []).append((stamp, ts.deserialize_cdr(raw, conn.msgtype)))
+    return out, types
+
+
+def mcap_read(path):
+    """{topic: [(log time ns, decoded message)]}, the schemas and the metadata via mcap + mcap_ros2."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    out, schemas = {}, {}
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            out.setdefault(channel.topic, []).append((message.log_time, decoded))
+            schemas[channel.topic] = (schema.name, schema.encoding, channel.message_encoding)
+        f.seek(0)
+        meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    return out, schemas, meta
+
+
+def assert_mcap_equals_csv(mcap_path, csv_path, wall_clock=False):
+    """Every signal of the CSV, read from the MCAP by both readers by the topic conventions, is equal;
+    the stamps are the CSV's t (simulated) or increase by about a tick (wall clock)."""
+    t, cols = csv_table(csv_path)
+    for read in (rosbags_read, mcap_read):
+        msgs = read(mcap_path)[0]
+        for name, want in cols.items():
+            rows = msgs["/" + name.replace(".", "/")]
+            assert len(rows) == t.size, name
+            stamps = np.array([s for s, _ in rows]) / 1e9
+            if wall_clock:
+                assert np.all(np.diff(stamps) > 0) and abs(np.median(np.diff(stamps)) - np.median(np.diff(t))) < 2e-3
+            else:
+                np.testing.assert_allclose(stamps, t, atol=1e-9, rtol=0)
+            m = rows[0][1]
+            if hasattr(m, "position"):
+                got = [r.position if len(r.position) else r.velocity for _, r in rows]
+            elif hasattr(m, "point"):
+                got = [[r.point.x, r.point.y] for _, r in rows]
+                if want.shape[1:] == (4,):
+                    got = np.hstack([got, [[r.vector.x, r.vector.y] for _, r in msgs["/" + name + "/velocity"]]])
+            else:
+                got = np.array([r.data for _, r in rows]).reshape(want.shape)
+            np.testing.assert_array_equal(np.asarray(got, float), want, err_msg=name)
+
+
+def test_mcap_values_equal_the_csv_through_both_readers(sim_logs):
+    csv_path, mcap_path = sim_logs
+    t, cols = csv_table(csv_path)
+    assert t.size == 200
+    for read in (rosbags_read, mcap_read):
+        msgs = read(mcap_path)[0]
+        assert set(msgs) == {"/X_true", "/X_true/velocity", "/r", "/r/velocity", "/q", "/q_target", "/on_plate",
+                             "/plate", "/ctl/pid_x/u", "/qdot"}
+        for topic, rows in msgs.items():
+            assert len(rows) == t.size, topic
+            stamps = np.array([s for s, _ in rows]) / 1e9
+            np.testing.assert_allclose(stamps, t, atol=1e-9, rtol=0)
+            headers = [m.header.stamp.sec + m.header.stamp.nanosec / 1e9 for _, m in rows if hasattr(m, "header")]
+            if headers:
+                np.testing.assert_allclose(headers, t, atol=1e-9, rtol=0)
+        q = [m for _, m in msgs["/q"]]
+        assert all(list(m.name) == UR for m in q)
+        np.testing.assert_array_equal([m.position for m in q], cols["q"])
+        np.testing.assert_array_equal([m.velocity for _, m in msgs["/qdot"]], cols["qdot"])
+        assert all(len(m.velocity) == 0 for m in q) and all(len(m.position) == 0 for _, m in msgs["/qdot"])
+        ball = np.array([[m.point.x, m.point.y, m.point.z] for _, m in msgs["/X_true"]])
+        speed = np.array([[m.vector.x, m.vector.y, m.vector.z] for _, m in msgs["/X_true/velocity"]])
+        np.testing.assert_array_equal(ball[:, :2], cols["X_true"][:, :2])
+        np.testing.assert_array_equal(speed[:, :2], cols["X_true"][:, 2:])
+        assert not ball[:, 2].any() and all(m.header.frame_id == "plate" for _, m in msgs["/X_true"])
+        np.testing.assert_array_equal([[m.point.x, m.point.y] for _, m in msgs["/r"]], cols["r"][:, :2])
+        np.testing.assert_array_equal([m.data for _, m in msgs["/ctl/pid_x/u"]], cols["ctl.pid_x.u"][:, None])
+        np.testing.assert_array_equal([m.data for _, m in msgs["/on_plate"]], cols["on_plate"][:, None])
+        # the quaternion, turned back into a matrix by hand (Hamilton, x y z w), is the logged R_WP
+        for (_, m), R in zip(msgs["/plate"], cols["plate"].reshape(-1, 3, 3)):
+            x, y, z, w = m.quaternion.x, m.quaternion.y, m.quaternion.z, m.quaternion.w
+            Rq = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                           [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                           [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+            np.testing.assert_allclose(Rq, R, atol=1e-12)
+            assert m.header.frame_id == "world"
+    assert abs(cols["plate"][:, 2]).max() > 0.05  # the plate did tilt: the quaternion check has something to check
+
+
+def test_mcap_schemas_are_the_ros2_definitions_and_the_run_is_described(sim_logs):
+    _, mcap_path = sim_logs
+    _, schemas, meta = mcap_read(mcap_path)
+    assert schemas["/q"] == ("sensor_msgs/msg/JointState", "ros2msg", "cdr")
+    assert schemas["/X_true"][0] == "geometry_msgs/msg/PointStamped"
+    assert schemas["/X_true/velocity"][0] == "geometry_msgs/msg/Vector3Stamped"
+    assert schemas["/plate"][0] == "geometry_msgs/msg/QuaternionStamped"
+    assert schemas["/ctl/pid_x/u"][0] == "std_msgs/msg/Float64MultiArray"
+    types = rosbags_read(mcap_path)[1]
+    for topic, expected in (("/q", JOINT_STATE_MSG), ("/X_true", POINT_STAMPED_MSG)):
+        text = types[topic][1]
+        own = text.split("=" * 80)[0].strip().splitlines()
+        assert own == expected
+        assert "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec" in text  # ROS 2's Time, not ROS 1's `time`
+    run = {k: json.loads(v) for k, v in meta["plateflow"].items()}
+    assert run["graph"] == SIM and run["overrides"] == ["camera.seed=3"] and run["rate_hz"] == 1500
+    assert run["clock"] == "simulated" and run["signals"]["plate"] == "motion.R_WP"
+
+
+def test_read_log_gives_the_same_table_from_either_file(sim_logs):
+    a, b = read_log(sim_logs[0]), read_log(sim_logs[1])
+    np.testing.assert_allclose(a.t, b.t, atol=1e-9, rtol=0)
+    assert list(a.signals) == list(b.signals)
+    for name in a.signals:
+        np.testing.assert_allclose(a.signals[name].reshape(a.t.size, -1), b.signals[name].reshape(b.t.size, -1),
+                                   atol=1e-12, rtol=0, err_msg=name)
+
+
+def test_plot_redraws_a_log(sim_logs, tmp_path, capsys):
+    for log in sim_logs:
+        out = tmp_path / f"{log.suffix[1:]}.png"
+        assert main(["plot", str(log), "-o", str(out)]) == 0
+        assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert "X_true, r, q, q_target" in capsys.readouterr().out
+    assert main(["plot", str(sim_logs[1]), "--signals", "q,nope", "-o", str(tmp_path / "x.png")]) == 2
+    assert "no signal 'nope' in the log" in capsys.readouterr().err
+    (tmp_path / "bad.mcap").write_bytes(b"not an mcap file")
+    assert main(["plot", str(tmp_path / "bad.mcap"), "-o", str(tmp_path / "x.png")]) == 2
+    assert "not a readable MCAP file" in capsys.readouterr().err
+
+
+def test_a_recorded_run_replays_through_the_controller_with_identical_targets(tmp_path):
+    rec = tmp_path / "sim.mcap"
+    assert main(["run", SIM, "--duration", "3", "--log-rate", "30", "--log", str(rec),
+                 "--signals", "q=firmware.q,X=estimator.X,r=reference.r,q_target=ctl.q_target"]) == 0
+    out = tmp_path / "replay.csv"
+    assert main(["run", CONTROLLER, "--inputs", str(rec), "--map", "/q=q,/X=X,/r=r", "--log", str(out)]) == 0
+    live, replay = read_log(rec), read_log(out)
+    assert replay.t.size == live.t.size == 90
+    np.testing.assert_array_equal(replay.signals["q_target"], live.signals["q_target"])
+    assert np.ptp(live.signals["q_target"][:, 3]) > 0.02  # the wrist moved: the targets are worth comparing
+
+
+def write_bag(path, storage, joint_names, stamps, ball_delay=0, recorded=None):
+    """A rosbag2 recording written by rosbags: joint states (in `joint_names` order) on /joint_states
+    at `stamps` (ns) and, every other one, ball points on /ball stamped `ball_delay` ns later; each
+    recorded 5 ms after its stamp, or at `recorded` (ns, the joint states')."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    with Writer(path, version=8, storage_plugin=plugin) as w:
+        js = w.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=ts)
+        ball = w.add_connection("/ball", "geometry_msgs/msg/PointStamped", typestore=ts)
+        def header(ns):
+            return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9),
+                                            frame_id="plate")
+
+        for i, ns in enumerate(stamps):
+            q = {n: 0.01 * i + k for k, n in enumerate(UR)}
+            msg = T["sensor_msgs/msg/JointState"](header=header(ns), name=joint_names, position=np.array([q[n] for n in joint_names]),
+                                                  velocity=np.zeros(0), effort=np.zeros(0))
+            w.write(js, ns + 5_000_000 if recorded is None else recorded[i], ts.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
+            if i % 2 == 0:  # the ball at half the rate, recorded 5 ms after its stamp
+                point = T["geometry_msgs/msg/Point"](x=0.001 * i, y=-0.002 * i, z=0.0)
+                p = T["geometry_msgs/msg/PointStamped"](header=header(ns + ball_delay), point=point)
+                w.write(ball, ns + ball_delay + 5_000_000, ts.serialize_cdr(p, "geometry_msgs/msg/PointStamped"))
+
+
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+def test_a_rosbag2_folder_replays_on_its_stamps_joints_matched_by_name(tmp_path, storage):
+    from plateflow.runners.bagreplay import NEVER, read_recording
+
+    shuffled = [UR[i] for i in (3, 0, 5, 1, 4, 2)]
+    t0 = 1_700_000_000 * 10**9
+    dt = 1 / 30
+    stamps = [t0 + round(i * dt * 1e9) + (2_000_000 if i % 3 == 0 else -1_000_000) for i in range(12)]  # jitter < dt/2
+    write_bag(tmp_path / "rec", storage, shuffled, stamps)
+    shapes = {"q": (6,), "meas": (2,), "seq": (), "age": (), "qa": ()}
+    defaults = {n: np.zeros(s) for n, s in shapes.items()}
+    rep = read_recording(tmp_path / "rec", "/joint_states=q,/ball.point.x=seq,/ball=meas,/ball:age=age,/joint_states:seq=qa",
+                         {"q": (6,), "meas": (2,), "seq": (), "age": (), "qa": ()}, defaults, dt)
+    assert rep.t.size == 12 and rep.missing == []
+    # joints by name, in UR order: q[k] = 0.01 i + k at tick i
+    np.testing.assert_allclose(rep.values["q"], [[0.01 * i + k for k in range(6)] for i in range(12)], atol=1e-15)
+    np.testing.assert_array_equal(rep.values["qa"], np.arange(1, 13))
+    # the ball, sampled at even i (stamped as the joints: the header stamp is the time), held between
+    np.testing.assert_allclose(rep.values["meas"], [[0.001 * (i - i % 2), -0.002 * (i - i % 2)] for i in range(12)])
+    np.testing.assert_allclose(rep.values["seq"], [0.001 * (i - i % 2) for i in range(12)])
+    # age at tick i: tick time minus the stamp of the ball sample held
+    held = [stamps[i - i % 2] for i in range(12)]
+    np.testing.assert_allclose(rep.values["age"], [max(0.0, i * dt - (s - stamps[0]) / 1e9) for i, s in enumerate(held)],
+                               atol=1e-12)
+    assert rep.values["age"][1] > 0.03  # one tick after a ball sample, one tick old (plus the jitter)
+    assert NEVER > 1e6
+
+
+def test_before_a_topic_sends_its_input_keeps_the_default(tmp_path):
+    from plateflow.runners.bagreplay import NEVER, read_recording
+
+    t0, dt = 10**18, 0.1
+    write_bag(tmp_path / "rec", "mcap", UR, [t0 + round(i * dt * 1e9) for i in range(5)], ball_delay=5_000_000)
+    # ticks of 1 ms from the first joint state; the ball's first sample is stamped 5 ms later
+    rep = read_recording(tmp_path / "rec", "/joint_states=q,/ball:age=age,/ball:seq=seq", {"q": (6,), "age": (), "seq": ()},
+                         {"q": np.full(6, 7.0), "age": np.zeros(()), "seq": np.zeros(())}, 0.001)
+    first_ball = round(5e-3 / 0.001)
+    assert (rep.values["seq"][:first_ball] == 0).all() and rep.values["seq"][first_ball] == 1
+    assert (rep.values["age"][:first_ball] == NEVER).all() and rep.values["age"][first_ball] == 0.0
+    assert rep.values["q"][0].tolist() == [0.0, 1, 2, 3, 4, 5]
+
+
+def test_bad_recordings_get_clear_errors(tmp_path, capsys):
+    from mcap.writer import Writer
+
+    write_bag(tmp_path / "ok", "mcap", UR, [10**18 + i * 10**7 for i in range(4)])
+    write_bag(tmp_path / "back", "mcap", UR, [10**18 + i * 10**7 for i in (0, 1, 3, 2)],
+              recorded=[10**18 + i * 10**7 for i in range(4)])  # recorded in order, the stamps going back
+    with open(tmp_path / "odd.mcap", "wb") as f:
+        w = Writer(f)
+        w.start(profile="ros2")
+        sid = w.register_schema("my_msgs/msg/Thing", "ros2msg", b"float64 x\nfloat64 y\nThing2 z")
+        cid = w.register_channel("/thing", "cdr", sid)
+        w.add_message(cid, log_time=1, data=b"\x00\x01\x00\x00" + b"\x00" * 16, publish_time=1)
+        w.finish()
+    (tmp_path / "empty.mcap").write_bytes(b"")
+    cases = [
+        (["--inputs", str(tmp_path / "ok"), "--map", "/nothere=q"], "no topic /nothere in the recording (topics: /ball, /joint_states)"),
+        (["--inputs", str(tmp_path / "ok"), "--map", "/joint_states=nope"], "nope is not an input of the graph"),
+        (["--inputs", str(tmp_path / "ok"), "--map", "joint_states=q"], "expected TOPIC=INPUT"),
+        (["--inputs", str(tmp_path / "ok"), "--map", "/joint_states=q,/ball=q"], "input q is mapped twice"),
+        (["--inputs", str(tmp_path / "ok"), "--map", "/ball=q"], "3 values for an input of shape [6]"),
+        (["--inputs", str(tmp_path / "ok"), "--map", "/joint_states:age=q"], "a age is a scalar"),
+        (["--inputs", str(tmp_path / "back"), "--map", "/joint_states=q"], "/joint_states sample 4: its stamp goes back 0.010000 s"),
+        (["--inputs", str(tmp_path / "odd.mcap"), "--map", "/thing=q"], "/thing has the unknown type my_msgs/msg/Thing"),
+        (["--inputs", str(tmp_path / "empty.mcap"), "--map", "/x=q"], "not a readable ROS 2 recording"),
+        (["--inputs", str(ROOT / "graphs" / "examples" / "step_replay.csv"), "--map", "/x=q"], "is a CSV file"),
+        (["--map", "/x=q"], "--map goes with --inputs"),
+    ]
+    for args, message in cases:
+        assert main(["run", CONTROLLER, *args]) == 2, args
+        err = capsys.readouterr().err
+        assert message in err, (args, err)
+        assert "Traceback" not in err
+
+
+def test_live_view_serves_the_signals_and_the_scene():
+    from websockets.sync.client import connect
+
+    p = subprocess.Popen([sys.executable, "-m", "plateflow", "run", SIM, "--live", "--live-port", "0", "--duration", "20"],
+                         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        line = ""
+        while "live: ws://" not in line:
+            line = p.stdout.readline()
+            assert line or p.poll() is None, "the run ended before serving"
+        url = re.search(r"ws://[\d.]+:\d+", line).group(0)
+        with connect(url, subprotocols=["foxglove.sdk.v1"], open_timeout=30) as ws:
+            channels = {}
+            while not channels:
+                m = json.loads(ws.recv(timeout=30))
+                if m["op"] == "advertise":
+                    channels = {c["topic"]: c for c in m["channels"]}
+            assert {"/X_true", "/X_est", "/r", "/q", "/q_target", "/on_plate", "/scene"} <= set(channels)
+            assert channels["/scene"]["schemaName"] == "foxglove.SceneUpdate"
+            want = {1: "/X_true", 2: "/scene"}
+            ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": i, "channelId": channels[t]["id"]}
+                                                                      for i, t in want.items()]}))
+            got = {t: [] for t in want.values()}
+            end = time.monotonic() + 60
+            while min(map(len, got.values())) < 5 and time.monotonic() < end:
+                m = ws.recv(timeout=30)
+                if isinstance(m, bytes) and m[0] == 1:  # message data: opcode, subscription id, log time, payload
+                    sub, _ = struct.unpack_from("<IQ", m, 1)
+                    got[want[sub]].append(m[13:])
+        ball = [json.loads(b) for b in got["/X_true"]]
+        assert len(ball) >= 5 and all(len(b["value"]) == 4 for b in ball)
+        ts = [b["t"] for b in ball]
+        assert ts == sorted(ts) and 0.02 < np.median(np.diff(ts)) < 0.05  # 30 Hz
+        assert all(b"plate" in s and b"ball" in s and b"arm" in s and b"target" in s for s in got["/scene"])
+    finally:
+        p.terminate()
+        p.wait(timeout=30)
