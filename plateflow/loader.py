@@ -538,17 +538,18 @@ def apply_override(g: FlatGraph, name: str, value: Any, where: Where, problems: 
 
 
 def shipped(path: str | Path) -> Path:
-    """`path`, or the shipped graph it names when it does not exist here: `graphs/NAME.yaml`
-    (or `NAME.yaml`) finds the package's own copy from any working directory."""
+    """`path`, or the shipped file it names when it does not exist here: `graphs/NAME.yaml`
+    (or `NAME.yaml`) and `studies/NAME.yaml` find the package's own copy from any working directory."""
     p = Path(path)
     if p.exists() or p.is_absolute():
         return p
     from importlib import resources
 
-    parts = p.parts[1:] if p.parts[:1] == ("graphs",) else p.parts
+    package, parts = ("plateflow.studies", p.parts[1:]) if p.parts[:1] == ("studies",) else \
+        ("plateflow.graphs", p.parts[1:] if p.parts[:1] == ("graphs",) else p.parts)
     if not parts:
         return p
-    candidate = Path(str(resources.files("plateflow.graphs").joinpath(*parts)))
+    candidate = Path(str(resources.files(package).joinpath(*parts)))
     return candidate if candidate.is_file() else p
 
 

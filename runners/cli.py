@@ -8,8 +8,10 @@ refused to start (the arm is not at home) or stopped the commands (a fault).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from .. import __version__
@@ -36,6 +38,21 @@ def _overrides(sets: list[str]) -> dict:
             raise UsageError(str(e)) from None
         out[name] = value
     return out
+
+
+def _set_file(path: str) -> list[str]:
+    """NAME=VALUE texts from a YAML mapping of overrides."""
+    import yaml
+
+    try:
+        doc = yaml.safe_load(open(path))
+    except OSError as e:
+        raise UsageError(f"--set-file {path}: cannot read: {e.strerror or e}") from None
+    except yaml.YAMLError as e:
+        raise UsageError(f"--set-file {path}: not YAML: {e}") from None
+    if not isinstance(doc, dict) or not all(isinstance(k, str) for k in doc):
+        raise UsageError(f"--set-file {path}: expected a mapping of parameter names to values")
+    return [f"{k}={yaml.safe_dump(v, default_flow_style=True).strip().removesuffix('...').strip()}" for k, v in doc.items()]
 
 
 def _jsonable(v):
@@ -543,6 +560,102 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def _study_client(args, study):
+    from .study.engine import client_for
+
+    scheduler = args.scheduler or study.scheduler
+    try:
+        return client_for(scheduler, args.workers, dashboard=not args.no_dashboard)
+    except (OSError, TimeoutError, ValueError) as e:
+        raise UsageError(f"--scheduler {scheduler}: cannot connect ({e})") from None
+
+
+def cmd_study(args) -> int:
+    from .study import report
+    from .study.engine import close, run_study
+    from .study.spec import StudyError, load_study
+
+    try:
+        study = load_study(args.study)
+    except StudyError as e:
+        raise UsageError(str(e)) from None
+    out = args.out or f"{Path(args.study).stem}.results"
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: expected 1 or more")
+    if not (args.summary or args.plot) or args.run:
+        print(f"study {study.path}: {len(study.cells)} parameter sets x {len(study.scenarios)} scenarios x "
+              f"{study.seeds} seeds = {study.runs} runs" + (" (and the margins of each set)" if study.margins else "")
+              + f", into {out}", file=sys.stderr)
+        client = _study_client(args, study)
+        try:
+            if client.dashboard_link and not args.no_dashboard:
+                print(f"dashboard: {client.dashboard_link}", file=sys.stderr)
+            res = run_study(study, out, client, progress=sys.stderr.isatty() or args.progress)
+        finally:
+            close(client)
+        print(f"{res.runs} runs in {res.wall_s:.1f} s ({res.runs / max(res.wall_s, 1e-9):.1f} runs/s)"
+              + (f", {res.skipped} already in {out}" if res.skipped else "") + (f", {res.analysed} analyses" if res.analysed else ""))
+        if res.interrupted:
+            print(f"interrupted: rerun the same command to do the rest ({out} keeps every finished batch)")
+            return 130
+    if args.plot:
+        for path in report.plot(study, out, args.plot):
+            print(f"plot: {path}")
+    if args.summary or not args.plot:
+        print(report.summary(study, out))
+    return 0
+
+
+def cmd_tune(args) -> int:
+    import yaml
+
+    from .study.engine import close
+    from .study.spec import StudyError, load_study
+    from .study.tune import _show, load_tuning, robustness_table, tune
+
+    try:
+        study = load_study(args.study)
+        if study.tune is None:
+            raise StudyError(f"{args.study}: no tune: section (params:, objective:, constraints:, trials:)")
+        tuning = load_tuning(study, study.tune)
+    except StudyError as e:
+        raise UsageError(str(e)) from None
+    if args.trials is not None:
+        if args.trials < 1:
+            raise UsageError(f"--trials {args.trials}: expected 1 or more")
+        tuning.trials = args.trials
+    _writable(args.out, "--out")
+    per_trial = len(study.cells) * len(study.scenarios) * study.seeds
+    print(f"tune {study.path}: {', '.join(tuning.params)} over {len(study.cells)} cells x {len(study.scenarios)} scenarios "
+          f"x {study.seeds} seeds = {per_trial} runs a trial" + (" and the margins of each cell" if study.margins else "")
+          + f"; {tuning.trials} trials", file=sys.stderr)
+    client = _study_client(args, study)
+    try:
+        if client.dashboard_link and not args.no_dashboard:
+            print(f"dashboard: {client.dashboard_link}", file=sys.stderr)
+        _, best = tune(study, tuning, client, seed=study.seed, log=lambda line: print(line, flush=True))
+        if best is None:
+            print("no trial met every constraint: nothing written")
+            return 1
+        values = {k: float(v) for k, v in best.params.items()}
+        print(f"best trial {best.number}: " + ", ".join(f"{k}={v:.4g}" for k, v in values.items())
+              + "; its whole robustness set again, from scratch, beside the defaults:")
+        table, figures = robustness_table(study, tuning, client, {"defaults": {}, "tuned": values})
+    finally:
+        close(client)
+    print(table)
+    d, t = figures["defaults"]["objective"], figures["tuned"]["objective"]
+    if math.isfinite(d) and math.isfinite(t):
+        show = lambda v: _show(v, tuning.metric)  # noqa: E731
+        print(f"tuned {'beats' if t < d else 'does not beat'} the defaults: worst {tuning.metric} {show(t)} against "
+              f"{show(d)} ({100 * (d - t) / d:+.1f} %)")
+    with open(args.out, "w") as f:
+        f.write(f"# plateflow tune {args.study}: trial {best.number}; use with plateflow run GRAPH --set-file {args.out}\n")
+        yaml.safe_dump(values, f, sort_keys=False)
+    print(f"overrides: {args.out}")
+    return 0
+
+
 def cmd_draw(args) -> int:
     from ..compile import load_scheduled
     from . import draw
@@ -638,6 +751,8 @@ COMMANDS = (
     ("sweep", "measure the loop's frequency response with sines injected in the simulation"),
     ("emulate-robot", "play the UR driver and the ball tracker over DDS, driven by the simulator"),
     ("plot", "redraw a run's plots from its log (CSV or MCAP), or the signals named"),
+    ("study", "many runs over parameters, seeds and scenarios on a Dask cluster, into Parquet; summary and plots"),
+    ("tune", "search gains with Optuna over a robustness set on the Dask cluster, under margin and run constraints"),
     ("draw", "print the block diagram as Graphviz DOT or Mermaid"),
     ("blocks", "list the block types with their ports, parameters and origin"),
     ("schema", "print the JSON Schema of graph files (for an editor's YAML language server)"),
@@ -674,6 +789,8 @@ def parser() -> argparse.ArgumentParser:
         p.add_argument("graph", help="YAML graph file (graphs/NAME.yaml also finds a shipped graph from any folder)")
         p.add_argument("--set", action="append", metavar="NAME=VALUE",
                        help="override a parameter (pid_x.kp=1.5, or a shared one: kp=1.5); repeatable")
+        p.add_argument("--set-file", metavar="FILE.yaml",
+                       help="overrides from a YAML mapping NAME: VALUE (as plateflow tune writes); --set wins")
         return p
 
     p = graph_cmd("check", ["plateflow check graphs/ball_on_plate_pid.yaml",
@@ -756,6 +873,32 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--output", "-o", metavar="FILE.png", default="run.png", help="the PNG to write (default: run.png)")
     p.set_defaults(fn=cmd_plot)
 
+    p = command("study", ["plateflow study studies/robustness.yaml", "plateflow study studies/gains.yaml --summary --plot plots/",
+                          "plateflow study studies/robustness.yaml --scheduler tcp://10.0.0.5:8786"])
+    p.add_argument("study", help="a study file (studies/*.yaml: graph, scenarios, vary, seeds, metrics)")
+    p.add_argument("--out", metavar="DIR", help="the results folder of Parquet files (default: STUDY.results); a rerun "
+                                                "does only the runs not yet there")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask cluster (tcp://host:8786; default: the study "
+                                                          "file's, else a LocalCluster with a worker per core)")
+    p.add_argument("--workers", type=int, metavar="N", help="the LocalCluster's worker processes (default: one per core)")
+    p.add_argument("--summary", action="store_true", help="print the summary of what the results folder holds (no runs)")
+    p.add_argument("--plot", metavar="DIR", help="draw each metric against each varied parameter into DIR (no runs)")
+    p.add_argument("--run", action="store_true", help="with --summary or --plot: run the rest of the study first")
+    p.add_argument("--progress", action="store_true", help="show the progress bar even when stderr is not a terminal")
+    p.add_argument("--no-dashboard", action="store_true", help="start the LocalCluster without its dashboard")
+    p.set_defaults(fn=cmd_study)
+
+    p = command("tune", ["plateflow tune studies/tune_gains.yaml",
+                         "plateflow run graphs/sim_closed_loop.yaml --set-file tuned.yaml --set reference.kind=circle"])
+    p.add_argument("study", help="a study file with a tune: section (the robustness set is its vary:)")
+    p.add_argument("--out", metavar="FILE.yaml", default="tuned.yaml", help="the overrides file of the best trial "
+                                                                             "(default tuned.yaml)")
+    p.add_argument("--trials", type=int, metavar="N", help="trials (default: the file's)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask cluster (default: a LocalCluster)")
+    p.add_argument("--workers", type=int, metavar="N", help="the LocalCluster's worker processes (default: one per core)")
+    p.add_argument("--no-dashboard", action="store_true", help="start the LocalCluster without its dashboard")
+    p.set_defaults(fn=cmd_tune)
+
     p = graph_cmd("draw", ["plateflow draw graphs/ball_on_plate_pid.yaml | dot -Tpng -o controller.png",
                            "plateflow draw graphs/sim_closed_loop.yaml --mermaid"])
     p.add_argument("--mermaid", action="store_true", help="print Mermaid (for Markdown) instead of DOT")
@@ -784,6 +927,8 @@ def main(argv=None) -> int:
     if args.cmd is None:
         print(_overview(), end="")
         return 2
+    if getattr(args, "set_file", None):
+        args.set = _set_file(args.set_file) + list(args.set or [])
     if getattr(args, "graph", None):
         from ..loader import shipped
 
