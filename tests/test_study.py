@@ -241,3 +241,32 @@ tune:
     assert main(["check", str(SIM), "--set-file", str(out), "--json"]) == 0
     resolved = json.loads(capsys.readouterr().out)
     assert json.dumps(resolved).count(repr(values["ctl.kp"])) >= 2  # both axes' PIDs took it
+
+
+def test_a_study_logs_each_run_as_the_run_command_would(tmp_path, client):
+    from plateflow.runners.cli import main
+    from plateflow.runners.logs import read_log
+
+    study = load_study(study_file(tmp_path, """
+scenarios: {step: {reference.kind: step, duration: 1}}
+vary: {camera.latency: {values: [0.033, 0.066]}}
+seeds: 2
+log: {signals: [X_true, u=ctl.pid_x.u], rate: 100}
+"""))
+    run_study(study, tmp_path / "out", client, progress=False)
+    logs = sorted((tmp_path / "out" / "logs" / "step").glob("*.mcap"))
+    assert len(logs) == 4
+    for cell in study.cells:
+        import hashlib
+
+        name = hashlib.sha1(study.key(cell).encode()).hexdigest()[:12]
+        for seed in (0, 1):
+            mcap = read_log(tmp_path / "out" / "logs" / "step" / f"{name}-seed{seed}.mcap")
+            csv = tmp_path / f"{name}-{seed}.csv"
+            assert main(["run", str(SIM), "--duration", "1", "--set", "reference.kind=step", "--set",
+                         f"camera.latency={cell['camera.latency']}", "--seed", str(seed), "--log", str(csv),
+                         "--signals", "X_true,u=ctl.pid_x.u", "--log-rate", "100"]) == 0
+            want = read_log(csv)
+            np.testing.assert_allclose(mcap.t, want.t, atol=1e-9, rtol=0)
+            np.testing.assert_array_equal(mcap.signals["X_true"], want.signals["X_true"])
+            np.testing.assert_array_equal(mcap.signals["u"], want.signals["u"])

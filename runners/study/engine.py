@@ -15,6 +15,7 @@ import os
 import sys
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 from .runs import margins, run_batch
 from .spec import Study
@@ -95,7 +96,8 @@ def run_study(study: Study, out, client, progress: bool = True, after_batch=None
     to_analyse = [k for k in cells if k not in store.analysed()] if study.margins else []
     t0 = time.perf_counter()
     dash = getattr(client, "dashboard_link", None)
-    futures = [client.submit(run_batch, study.graph, b, study.metrics, pure=False) for b in batches(units, study.batch)]
+    log = None if study.log is None else {**study.log, "folder": str(Path(out).resolve() / "logs")}
+    futures = [client.submit(run_batch, study.graph, b, study.metrics, log, pure=False) for b in batches(units, study.batch)]
     futures += [client.submit(margins, study.graph, k, {**study.base, **study.overrides(cells[k])}, study.margins["open_at"],
                               pure=False) for k in to_analyse]
     bar = None

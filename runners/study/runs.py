@@ -19,8 +19,22 @@ import numpy as np
 ROW_FIXED = ("cell", "scenario", "seed", "status", "wall_s")
 
 
-def run_unit(graph_path: str, overrides: dict, duration: float, seeds: list[int], metrics: list[str]) -> list[dict]:
-    """Rows of the given seeds of one (cell, scenario): status, wall_s and the metrics."""
+def _log(g, spec: dict, path: str, meta: dict):
+    """An MCAP log of one run and its observer, as `plateflow run --log run.mcap --signals ...` writes it."""
+    from ..mcaplog import McapLog
+
+    pairs = [(c or s, s) for c, _, s in (item.rpartition("=") for item in spec["signals"])]
+    log = McapLog(path, [c for c, _ in pairs], [g.shape(s) for _, s in pairs], [g.unit(s) for _, s in pairs], meta)
+    readers = [g.reader(s) for _, s in pairs]
+    every = max(1, round(g.rate / spec["rate"])) if spec.get("rate") else 1
+    dt = g.dt
+    return log, (every, lambda k: log.write(k * dt, [read() for read in readers]))
+
+
+def run_unit(graph_path: str, overrides: dict, duration: float, seeds: list[int], metrics: list[str],
+             log: dict | None = None) -> list[dict]:
+    """Rows of the given seeds of one (cell, scenario): status, wall_s and the metrics. With `log`
+    ({signals, rate, folder, name}) each run also writes folder/name-seedS.mcap."""
     from ...graph import load_graph
     from ..ballplate.scenario import BallRun
     from ..clock import SimClock
@@ -42,7 +56,17 @@ def run_unit(graph_path: str, overrides: dict, duration: float, seeds: list[int]
                 b.seed = seed
             g.reset()
             rec = BallRun.find(g, ticks)
-            res = run(g, ticks, SimClock(g.dt), observers=[rec.observer()])
+            observers, writer = [rec.observer()], None
+            if log is not None:
+                path = f"{log['folder']}/{log['name']}-seed{seed}.mcap"
+                writer, obs = _log(g, log, path, {"graph": graph_path, "overrides": {k: str(v) for k, v in overrides.items()},
+                                                  "seed": seed, "rate_hz": g.rate, "clock": "simulated"})
+                observers.append(obs)
+            try:
+                res = run(g, ticks, SimClock(g.dt), observers=observers)
+            finally:
+                if writer is not None:
+                    writer.close()
             rec.finish(res.ticks)
             scores = rec.scores()
             status = "ok" if scores["on_plate"] else f"left the plate at {res.sim_time:.3f} s"
@@ -65,11 +89,20 @@ def _row(seed: int, status: str, wall: float, scores: dict, metrics: list[str]) 
     return row
 
 
-def run_batch(graph_path: str, units: list[tuple[str, dict, str, dict, float, list[int]]], metrics: list[str]) -> list[dict]:
-    """units: (cell key, cell values, scenario, overrides, duration, seeds); the rows of all."""
+def run_batch(graph_path: str, units: list[tuple[str, dict, str, dict, float, list[int]]], metrics: list[str],
+              log: dict | None = None) -> list[dict]:
+    """units: (cell key, cell values, scenario, overrides, duration, seeds); the rows of all. With
+    `log` ({signals, rate, folder}) every run's MCAP goes to folder/SCENARIO/CELLHASH-seedS.mcap."""
+    import hashlib
+    import os
+
     out = []
     for key, values, scenario, overrides, duration, seeds in units:
-        for row in run_unit(graph_path, overrides, duration, seeds, metrics):
+        unit_log = None
+        if log is not None:
+            os.makedirs(f"{log['folder']}/{scenario}", exist_ok=True)
+            unit_log = {**log, "folder": f"{log['folder']}/{scenario}", "name": hashlib.sha1(key.encode()).hexdigest()[:12]}
+        for row in run_unit(graph_path, overrides, duration, seeds, metrics, unit_log):
             out.append({"cell": key, "scenario": scenario, **values, **row})
     return out
 

@@ -14,6 +14,7 @@
     seeds: 3                                  # every block with a `seed` parameter gets 0 .. seeds-1
     metrics: [settling_s, overshoot_pct, rms_error_m]     # default: every metric of the run table
     margins: {open_at: ctl.pid_x.u}           # the linear analysis once per parameter set (PM, GM, Ms)
+    log: {signals: [X_true, r, q], rate: 100} # each run's MCAP log in OUT/logs/SCENARIO/ (as plateflow run --log)
     scheduler: tcp://host:8786                # an existing Dask cluster (default: a LocalCluster)
 
 A parameter set is a "cell"; its key is the JSON of its values, so that the same file gives the
@@ -40,7 +41,7 @@ METRICS = ("settling_s", "overshoot_pct", "steady_state_error_m", "rms_error_m",
 MARGINS = ("phase_margin_deg", "gain_margin_db", "peak_sensitivity")
 DISTRIBUTIONS = ("values", "range", "choice", "uniform", "normal", "loguniform")
 KEYS = {"graph", "set", "scenarios", "vary", "sampling", "samples", "seeds", "metrics", "margins", "scheduler", "seed",
-        "batch", "doc", "tune"}
+        "batch", "doc", "tune", "log"}
 
 
 class StudyError(ValueError):
@@ -102,6 +103,7 @@ class Study:
     seed: int
     batch: int
     tune: dict | None = None  # the `tune:` section, read by plateflow tune
+    log: dict | None = None  # {signals: [...], rate: Hz}: every run's MCAP log
     cells: list[dict] = field(default_factory=list)  # label -> value, one per parameter set
 
     def overrides(self, cell: dict) -> dict:
@@ -225,9 +227,14 @@ def load_study(path) -> Study:
     batch = doc.get("batch", 8)
     if not isinstance(batch, int) or isinstance(batch, bool) or not 1 <= batch <= 10_000:
         _fail(path, "batch", f"expected runs per task, 1 to 10000, got {batch!r}")
+    log = doc.get("log")
+    if log is not None and (not isinstance(log, dict) or not isinstance(log.get("signals"), list) or not log["signals"]
+                            or not all(isinstance(x, str) for x in log["signals"]) or set(log) - {"signals", "rate"}
+                            or not isinstance(log.get("rate", 1.0), (int, float)) or log.get("rate", 1.0) <= 0):
+        _fail(path, "log", "expected {signals: [NAME or COLUMN=signal, ...], rate: Hz}")
     seed = doc.get("seed", 0)
     study = Study(path, str(graph_path), base, scenarios, vary, sampling, samples, seeds, list(metrics), margins,
-                  doc.get("scheduler"), seed, batch, doc.get("tune"))
+                  doc.get("scheduler"), seed, batch, doc.get("tune"), log)
     study.cells = draw_cells(study)
     if len(study.cells) > MAX_CELLS or study.runs > MAX_RUNS:
         _fail(path, "vary", f"{len(study.cells)} parameter sets, {study.runs} runs: more than the {MAX_CELLS} sets "
