@@ -582,7 +582,7 @@ def cmd_study(args) -> int:
     out = args.out or f"{Path(args.study).stem}.results"
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers {args.workers}: expected 1 or more")
-    if not (args.summary or args.plot) or args.run:
+    if not args.summary:
         print(f"study {study.path}: {len(study.cells)} parameter sets x {len(study.scenarios)} scenarios x "
               f"{study.seeds} seeds = {study.runs} runs" + (" (and the margins of each set)" if study.margins else "")
               + f", into {out}", file=sys.stderr)
@@ -601,8 +601,7 @@ def cmd_study(args) -> int:
     if args.plot:
         for path in report.plot(study, out, args.plot):
             print(f"plot: {path}")
-    if args.summary or not args.plot:
-        print(report.summary(study, out))
+    print(report.summary(study, out))
     return 0
 
 
@@ -873,7 +872,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--output", "-o", metavar="FILE.png", default="run.png", help="the PNG to write (default: run.png)")
     p.set_defaults(fn=cmd_plot)
 
-    p = command("study", ["plateflow study studies/robustness.yaml", "plateflow study studies/gains.yaml --summary --plot plots/",
+    p = command("study", ["plateflow study studies/robustness.yaml", "plateflow study studies/gains.yaml --plot plots/",
+                          "plateflow study studies/gains.yaml --summary",
                           "plateflow study studies/robustness.yaml --scheduler tcp://10.0.0.5:8786"])
     p.add_argument("study", help="a study file (studies/*.yaml: graph, scenarios, vary, seeds, metrics)")
     p.add_argument("--out", metavar="DIR", help="the results folder of Parquet files (default: STUDY.results); a rerun "
@@ -881,9 +881,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask cluster (tcp://host:8786; default: the study "
                                                           "file's, else a LocalCluster with a worker per core)")
     p.add_argument("--workers", type=int, metavar="N", help="the LocalCluster's worker processes (default: one per core)")
-    p.add_argument("--summary", action="store_true", help="print the summary of what the results folder holds (no runs)")
-    p.add_argument("--plot", metavar="DIR", help="draw each metric against each varied parameter into DIR (no runs)")
-    p.add_argument("--run", action="store_true", help="with --summary or --plot: run the rest of the study first")
+    p.add_argument("--summary", action="store_true", help="no runs: the summary (and with --plot the plots) of what the "
+                                                          "results folder holds")
+    p.add_argument("--plot", metavar="DIR", help="also draw each metric against each varied parameter into DIR")
     p.add_argument("--progress", action="store_true", help="show the progress bar even when stderr is not a terminal")
     p.add_argument("--no-dashboard", action="store_true", help="start the LocalCluster without its dashboard")
     p.set_defaults(fn=cmd_study)

@@ -70,8 +70,11 @@ def client_for(scheduler: str | None, workers: int | None, dashboard: bool = Tru
 
     n = workers or os.cpu_count() or 1
     # the workers' statistical profiler samples every thread each 10 ms: a few % of a run, and the dashboard's
-    # profile page is not what a study needs (a cluster of the user's own keeps its own settings)
-    with dask.config.set({"distributed.worker.profile.enabled": False}):
+    # profile page is not what a study needs; and Dask's MALLOC_TRIM_THRESHOLD_ (64 KiB, to give a data-heavy
+    # worker's memory back) makes glibc trim after the small numpy arrays a tick frees: runs measured 10-25 %
+    # slower with it (a cluster of the user's own keeps its own settings)
+    environ = {k: v for k, v in dask.config.get("distributed.nanny.pre-spawn-environ").items() if k != "MALLOC_TRIM_THRESHOLD_"}
+    with dask.config.set({"distributed.worker.profile.enabled": False, "distributed.nanny.pre-spawn-environ": environ}):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                # without the dashboard the scheduler still serves /health and /metrics: any free port
                                dashboard_address="127.0.0.1:8787" if dashboard else "127.0.0.1:0", silence_logs=40)
