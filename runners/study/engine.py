@@ -12,6 +12,7 @@ stops the study with every finished batch on disk.
 from __future__ import annotations
 
 import os
+import signal
 import sys
 import time
 from dataclasses import dataclass
@@ -74,10 +75,16 @@ def client_for(scheduler: str | None, workers: int | None, dashboard: bool = Tru
     # worker's memory back) makes glibc trim after the small numpy arrays a tick frees: runs measured 10-25 %
     # slower with it (a cluster of the user's own keeps its own settings)
     environ = {k: v for k, v in dask.config.get("distributed.nanny.pre-spawn-environ").items() if k != "MALLOC_TRIM_THRESHOLD_"}
-    with dask.config.set({"distributed.worker.profile.enabled": False, "distributed.nanny.pre-spawn-environ": environ}):
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               # without the dashboard the scheduler still serves /health and /metrics: any free port
-                               dashboard_address="127.0.0.1:8787" if dashboard else "127.0.0.1:0", silence_logs=40)
+    # the workers ignore SIGINT (an ignored signal stays ignored in the processes spawned): Ctrl-C at the terminal
+    # reaches the whole process group, and it is the client's to stop the study and close the cluster
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with dask.config.set({"distributed.worker.profile.enabled": False, "distributed.nanny.pre-spawn-environ": environ}):
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                   # without the dashboard the scheduler still serves /health and /metrics: any free port
+                                   dashboard_address="127.0.0.1:8787" if dashboard else "127.0.0.1:0", silence_logs=40)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     return Client(cluster)
 
 
