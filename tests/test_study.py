@@ -270,3 +270,33 @@ log: {signals: [X_true, u=ctl.pid_x.u], rate: 100}
             np.testing.assert_allclose(mcap.t, want.t, atol=1e-9, rtol=0)
             np.testing.assert_array_equal(mcap.signals["X_true"], want.signals["X_true"])
             np.testing.assert_array_equal(mcap.signals["u"], want.signals["u"])
+
+
+def test_ctrl_c_at_the_terminal_stops_the_study_cleanly_and_a_rerun_finishes_it(tmp_path):
+    """SIGINT to the whole process group, as a terminal sends it: the client stops, the workers
+    (which ignore it) are closed by the client, exit status 130, no traceback; the rerun does the rest."""
+    import subprocess
+    import sys
+    import time
+
+    f = study_file(tmp_path, TINY.replace("seeds: 2", "seeds: 6").replace("batch: 3", "batch: 2"))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "plateflow", "study", str(f), "--workers", "2", "--no-dashboard", "--out", str(out)]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    end = time.monotonic() + 120
+    while not list((out / "runs").glob("*.parquet")) and time.monotonic() < end and p.poll() is None:
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGINT)
+    text, _ = p.communicate(timeout=120)
+    study = load_study(f)
+    kept = len(rows_of(out))
+    if p.returncode == 0:  # the study won the race and finished first: nothing to interrupt
+        assert kept == study.runs
+        return
+    assert p.returncode == 130 and "interrupted: rerun the same command" in text and "Traceback" not in text, text
+    assert 0 < kept < study.runs
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and f"{kept} already in" in again.stdout
+    keys = [(r["cell"], r["scenario"], r["seed"]) for r in rows_of(out)]
+    assert len(keys) == len(set(keys)) == study.runs
