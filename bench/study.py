@@ -2,16 +2,18 @@
 against the same runs in a plain serial loop, all in one invocation.
 
 The study: the 30 Hz closed loop, a 0.10 m step of 10 s, camera latency x ball type x noise
-(8 cells) x 16 seeds = 128 runs, about 16 s of work (`--seeds` changes it). Each is timed end to
+(8 cells) x 40 seeds = 320 runs, about 40 s of work (`--seeds` changes it). Each is timed end to
 end as a user runs it, a fresh process from start to results: `plateflow study FILE --workers N
 --no-dashboard` (cluster start-up, the workers' imports, the Parquet files and the summary
 included), and the plain serial loop, a `python -c` script that calls
 plateflow.runners.study.runs.run_unit per cell, the work a worker does, with no Dask and no
-Parquet. The three alternate, `--rounds` times (3; the machine is shared and noisy), and the
+Parquet. The three alternate, `--rounds` times (2; the machine is shared and noisy), and the
 medians of the per-round ratios are the figures. Targets: 2 workers >= 1.7x the runs per second of 1; the 1-worker study within 10 % of
 the serial loop. Also printed: the fixed cost of a study, a one-run study's time against the same
 run's in the serial script (the cluster's start-up and the workers' imports), which a study
-pays once. Run: python bench/study.py [--seeds 16] [--rounds 3]
+pays once; and the cost per run, one run at a time in a worker against a plain process, interleaved,
+for plateflow's embedded cluster and for a LocalCluster with Dask's defaults; and the machine's own
+parallel ceiling (a plain multiprocessing Pool of 2 against 1 on the same runs). Run: python bench/study.py [--seeds 40] [--rounds 2]
 """
 
 import argparse
@@ -51,6 +53,61 @@ with tempfile.TemporaryDirectory() as d:
 """
 
 
+def one_run(seed: int) -> float:
+    """Wall s of one 10 s step run (the study's unit of work)."""
+    from plateflow.runners.study.runs import run_unit
+
+    t = time.perf_counter()
+    run_unit(str(ROOT / "graphs" / "sim_closed_loop.yaml"), {"reference.kind": "step"}, 10.0, [seed], ["settling_s"])
+    return time.perf_counter() - t
+
+
+def plain_server(conn) -> None:
+    one_run(0)
+    while (seed := conn.recv()) is not None:
+        conn.send(one_run(seed))
+
+
+def per_run_ratio(plateflow_settings: bool, n: int = 30) -> float:
+    """Median over n runs of (run in a Dask worker) / (the same run in a plain process), interleaved run by
+    run; the worker of plateflow's embedded cluster, or of a LocalCluster with Dask's defaults."""
+    import multiprocessing as mp
+
+    from distributed import Client, LocalCluster
+
+    from plateflow.runners.study.engine import client_for, close
+
+    a, b = mp.Pipe()
+    plain = mp.get_context("spawn").Process(target=plain_server, args=(b,))
+    plain.start()
+    client = client_for(None, 1, dashboard=False) if plateflow_settings else Client(LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0", silence_logs=40))
+    client.submit(one_run, 0, pure=False).result()
+    ratios = []
+    for i in range(n):
+        a.send(i)
+        t_plain = a.recv()
+        ratios.append(client.submit(one_run, i, pure=False).result() / t_plain)
+    a.send(None)
+    plain.join()
+    close(client)
+    return statistics.median(ratios)
+
+
+def pool_scaling() -> float:
+    """The machine's own ceiling: the same runs on a plain multiprocessing Pool of 2 against a Pool of 1."""
+    import multiprocessing as mp
+
+    times = []
+    for n in (1, 2):
+        with mp.get_context("spawn").Pool(n) as pool:
+            pool.map(one_run, range(n))
+            t0 = time.perf_counter()
+            pool.map(one_run, range(48))
+            times.append(time.perf_counter() - t0)
+    return times[0] / times[1]
+
+
 def timed(*cmd) -> float:
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -59,8 +116,8 @@ def timed(*cmd) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=16)
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--seeds", type=int, default=40)
+    ap.add_argument("--rounds", type=int, default=2)
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "bench.yaml"
@@ -87,6 +144,9 @@ def main() -> None:
     print(f"  overhead of the 1-worker study against the serial loop: {100 * over:+.1f} % (target <= 10 %)")
     print(f"  scaling 2 workers / 1 worker: {scale:.2f}x (target >= 1.7x)")
     print(f"  fixed cost of a study (cluster start-up, the workers' imports): {fixed:.1f} s")
+    print(f"  the machine's own ceiling, the same runs on a multiprocessing Pool of 2 against 1: {pool_scaling():.2f}x")
+    print(f"  one run in a worker / in a plain process (30 interleaved runs, median): plateflow's cluster "
+          f"{per_run_ratio(True):.3f}, a LocalCluster with Dask's defaults {per_run_ratio(False):.3f}")
 
 
 if __name__ == "__main__":

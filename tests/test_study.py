@@ -300,3 +300,15 @@ def test_ctrl_c_at_the_terminal_stops_the_study_cleanly_and_a_rerun_finishes_it(
     assert again.returncode == 0 and f"{kept} already in" in again.stdout
     keys = [(r["cell"], r["scenario"], r["seed"]) for r in rows_of(out)]
     assert len(keys) == len(set(keys)) == study.runs
+
+
+def test_the_embedded_clusters_workers_wake_rarely(client):
+    """A run shares its worker's GIL with the worker's event loop: the embedded cluster's workers get
+    the quiet settings (engine.client_for) in their own processes, not only in the client's."""
+    import dask
+
+    got = list(client.run(lambda: [dask.config.get(k) for k in (
+        "distributed.admin.tick.interval", "distributed.worker.memory.monitor-interval",
+        "distributed.admin.system-monitor.interval", "distributed.admin.system-monitor.disk",
+        "distributed.worker.profile.enabled")] + [os.environ.get("MALLOC_TRIM_THRESHOLD_")]).values())
+    assert got == [["1s", "1s", "5s", False, False, None]] * 2

@@ -70,16 +70,22 @@ def client_for(scheduler: str | None, workers: int | None, dashboard: bool = Tru
     import dask
 
     n = workers or os.cpu_count() or 1
-    # the workers' statistical profiler samples every thread each 10 ms: a few % of a run, and the dashboard's
-    # profile page is not what a study needs; and Dask's MALLOC_TRIM_THRESHOLD_ (64 KiB, to give a data-heavy
-    # worker's memory back) makes glibc trim after the small numpy arrays a tick frees: runs measured 10-25 %
-    # slower with it (a cluster of the user's own keeps its own settings)
+    # A run executes in a worker's thread while the worker's event loop wakes on its timers; every wake takes
+    # the GIL from the run (a loop ticking every 20 ms slowed a run in another thread by 12 %, every 2 ms by
+    # 35 %, measured here). So the embedded cluster's workers wake rarely: the loop's blocked-loop tick and
+    # the memory monitor every 1 s (Dask: 20 ms, 100 ms), the system monitor every 5 s without disk counters
+    # (500 ms; py-spy showed psutil's /proc reads), no statistical profiler (every thread each 10 ms), and no
+    # MALLOC_TRIM_THRESHOLD_ (glibc trimming after the small arrays a tick frees). A cluster of the user's own
+    # keeps its own settings.
     environ = {k: v for k, v in dask.config.get("distributed.nanny.pre-spawn-environ").items() if k != "MALLOC_TRIM_THRESHOLD_"}
     # the workers ignore SIGINT (an ignored signal stays ignored in the processes spawned): Ctrl-C at the terminal
     # reaches the whole process group, and it is the client's to stop the study and close the cluster
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        with dask.config.set({"distributed.worker.profile.enabled": False, "distributed.nanny.pre-spawn-environ": environ}):
+        with dask.config.set({"distributed.worker.profile.enabled": False, "distributed.nanny.pre-spawn-environ": environ,
+                              "distributed.admin.system-monitor.disk": False,
+                              "distributed.admin.system-monitor.interval": "5s",
+                              "distributed.admin.tick.interval": "1s", "distributed.worker.memory.monitor-interval": "1s"}):
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                    # without the dashboard the scheduler still serves /health and /metrics: any free port
                                    dashboard_address="127.0.0.1:8787" if dashboard else "127.0.0.1:0", silence_logs=40)
