@@ -15,6 +15,7 @@ import os
 import signal
 import sys
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -86,9 +87,12 @@ def client_for(scheduler: str | None, workers: int | None, dashboard: bool = Tru
                               "distributed.admin.system-monitor.disk": False,
                               "distributed.admin.system-monitor.interval": "5s",
                               "distributed.admin.tick.interval": "1s", "distributed.worker.memory.monitor-interval": "1s"}):
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                   # without the dashboard the scheduler still serves /health and /metrics: any free port
-                                   dashboard_address="127.0.0.1:8787" if dashboard else "127.0.0.1:0", silence_logs=40)
+            with warnings.catch_warnings():
+                # without the dashboard (and bokeh, 0.35 s to import) the scheduler still serves /health and /metrics
+                # on 8787, or on any free port when that is taken: nothing to warn about
+                warnings.filterwarnings("ignore", "Port 8787 is already in use", UserWarning)
+                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                       dashboard_address="127.0.0.1:8787" if dashboard else None, silence_logs=40)
     finally:
         signal.signal(signal.SIGINT, previous)
     return Client(cluster)
