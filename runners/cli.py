@@ -250,7 +250,6 @@ def cmd_run(args) -> int:
     observers = []
     logs = []
     for path in args.log or []:
-        names, shapes = [c for c, _ in columns], [graph.shape(s) for _, s in columns]
         try:
             if path.endswith(".mcap"):
                 from .. import __version__
@@ -259,9 +258,9 @@ def cmd_run(args) -> int:
                 meta = {"graph": args.graph, "overrides": list(args.set or []), "seed": args.seed, "rate_hz": graph.rate,
                         "signals": dict(columns), "clock": "wall" if args.realtime else "simulated",
                         "plateflow": __version__}
-                logs.append(McapLog(path, names, shapes, [graph.unit(s) for _, s in columns], meta, wall_clock=args.realtime))
+                logs.append(McapLog.of_graph(path, graph, columns, meta, wall_clock=args.realtime))
             else:
-                logs.append(CsvLog(path, names, shapes))
+                logs.append(CsvLog(path, [c for c, _ in columns], [graph.shape(s) for _, s in columns]))
         except OSError as e:
             for log in logs:
                 log.close()
@@ -563,11 +562,16 @@ def cmd_plot(args) -> int:
 def _study_client(args, study):
     from .study.engine import client_for
 
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: expected 1 or more")
     scheduler = args.scheduler or study.scheduler
     try:
-        return client_for(scheduler, args.workers, dashboard=not args.no_dashboard)
+        client = client_for(scheduler, args.workers, dashboard=not args.no_dashboard)
     except (OSError, TimeoutError, ValueError) as e:
         raise UsageError(f"--scheduler {scheduler}: cannot connect ({e})") from None
+    if client.dashboard_link and not args.no_dashboard:
+        print(f"dashboard: {client.dashboard_link}", file=sys.stderr)
+    return client
 
 
 def cmd_study(args) -> int:
@@ -580,16 +584,12 @@ def cmd_study(args) -> int:
     except StudyError as e:
         raise UsageError(str(e)) from None
     out = args.out or f"{Path(args.study).stem}.results"
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers {args.workers}: expected 1 or more")
     if not args.summary:
         print(f"study {study.path}: {len(study.cells)} parameter sets x {len(study.scenarios)} scenarios x "
               f"{study.seeds} seeds = {study.runs} runs" + (" (and the margins of each set)" if study.margins else "")
               + f", into {out}", file=sys.stderr)
         client = _study_client(args, study)
         try:
-            if client.dashboard_link and not args.no_dashboard:
-                print(f"dashboard: {client.dashboard_link}", file=sys.stderr)
             res = run_study(study, out, client, progress=sys.stderr.isatty() or args.progress)
         finally:
             close(client)
@@ -610,7 +610,7 @@ def cmd_tune(args) -> int:
 
     from .study.engine import close
     from .study.spec import StudyError, load_study
-    from .study.tune import _show, load_tuning, robustness_table, tune
+    from .study.tune import load_tuning, robustness_table, shown, tune
 
     try:
         study = load_study(args.study)
@@ -630,8 +630,6 @@ def cmd_tune(args) -> int:
           + f"; {tuning.trials} trials", file=sys.stderr)
     client = _study_client(args, study)
     try:
-        if client.dashboard_link and not args.no_dashboard:
-            print(f"dashboard: {client.dashboard_link}", file=sys.stderr)
         _, best = tune(study, tuning, client, seed=study.seed, log=lambda line: print(line, flush=True))
         if best is None:
             print("no trial met every constraint: nothing written")
@@ -645,7 +643,7 @@ def cmd_tune(args) -> int:
     print(table)
     d, t = figures["defaults"]["objective"], figures["tuned"]["objective"]
     if math.isfinite(d) and math.isfinite(t):
-        show = lambda v: _show(v, tuning.metric)  # noqa: E731
+        show = lambda v: shown(v, tuning.metric)  # noqa: E731
         print(f"tuned {'beats' if t < d else 'does not beat'} the defaults: worst {tuning.metric} {show(t)} against "
               f"{show(d)} ({100 * (d - t) / d:+.1f} %)")
     with open(args.out, "w") as f:

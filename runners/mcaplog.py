@@ -114,6 +114,12 @@ class McapLog:
         self._Time, self._Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
         self._empty = np.zeros(0)
 
+    @classmethod
+    def of_graph(cls, path, graph, pairs: list[tuple[str, str]], metadata: dict, wall_clock: bool = False) -> McapLog:
+        """A log of the graph's signals: pairs of (column, dotted signal name), shapes and units from the graph."""
+        return cls(path, [c for c, _ in pairs], [graph.shape(s) for _, s in pairs], [graph.unit(s) for _, s in pairs],
+                   metadata, wall_clock)
+
     def _header(self, ns: int, frame: str):
         return self._Header(stamp=self._Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), frame_id=frame)
 

@@ -31,7 +31,6 @@ class Outcome:
     analysed: int
     interrupted: bool
     wall_s: float
-    dashboard: str | None
 
 
 def units_to_do(study: Study, store: Store) -> list[tuple]:
@@ -39,11 +38,10 @@ def units_to_do(study: Study, store: Store) -> list[tuple]:
     units = []
     for cell in study.cells:
         key = Study.key(cell)
-        over = {**study.base, **study.overrides(cell)}
         for sc in study.scenarios:
             missing = [s for s in range(study.seeds) if (key, sc.name, s) not in done]
             if missing:
-                units.append((key, cell, sc.name, {**study.base, **sc.overrides, **over}, sc.duration, missing))
+                units.append((key, cell, sc.name, study.overrides(cell, sc), sc.duration, missing))
     return units
 
 
@@ -115,10 +113,9 @@ def run_study(study: Study, out, client, progress: bool = True, after_batch=None
     cells = {Study.key(c): c for c in study.cells}
     to_analyse = [k for k in cells if k not in store.analysed()] if study.margins else []
     t0 = time.perf_counter()
-    dash = getattr(client, "dashboard_link", None)
     log = None if study.log is None else {**study.log, "folder": str(Path(out).resolve() / "logs")}
     futures = [client.submit(run_batch, study.graph, b, study.metrics, log, pure=False) for b in batches(units, study.batch)]
-    futures += [client.submit(margins, study.graph, k, {**study.base, **study.overrides(cells[k])}, study.margins["open_at"],
+    futures += [client.submit(margins, study.graph, k, study.overrides(cells[k]), study.margins["open_at"],
                               pure=False) for k in to_analyse]
     bar = None
     if progress and futures:
@@ -147,4 +144,4 @@ def run_study(study: Study, out, client, progress: bool = True, after_batch=None
     finally:
         if bar is not None:
             bar.close()
-    return Outcome(done_runs, study.runs - todo, analysed, interrupted, time.perf_counter() - t0, dash)
+    return Outcome(done_runs, study.runs - todo, analysed, interrupted, time.perf_counter() - t0)

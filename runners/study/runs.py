@@ -24,7 +24,7 @@ def _log(g, spec: dict, path: str, meta: dict):
     from ..mcaplog import McapLog
 
     pairs = [(c or s, s) for c, _, s in (item.rpartition("=") for item in spec["signals"])]
-    log = McapLog(path, [c for c, _ in pairs], [g.shape(s) for _, s in pairs], [g.unit(s) for _, s in pairs], meta)
+    log = McapLog.of_graph(path, g, pairs, meta)
     readers = [g.reader(s) for _, s in pairs]
     every = max(1, round(g.rate / spec["rate"])) if spec.get("rate") else 1
     dt = g.dt

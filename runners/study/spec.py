@@ -106,13 +106,13 @@ class Study:
     log: dict | None = None  # {signals: [...], rate: Hz}: every run's MCAP log
     cells: list[dict] = field(default_factory=list)  # label -> value, one per parameter set
 
-    def overrides(self, cell: dict) -> dict:
-        """The graph overrides of a cell."""
-        out = {}
+    def overrides(self, cell: dict, scenario: Scenario | None = None, extra: dict | None = None) -> dict:
+        """The graph overrides of a run: the file's `set`, then the scenario's, the cell's values, `extra`."""
+        out = {**self.base, **(scenario.overrides if scenario else {})}
         for v in self.vary:
             for n in v.names:
                 out[n] = cell[v.label]
-        return out
+        return {**out, **(extra or {})}
 
     @staticmethod
     def key(cell: dict) -> str:

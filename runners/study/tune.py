@@ -91,10 +91,10 @@ def _tasks(client, study: Study, tuning: Tuning, values: dict):
     units = []
     for cell in study.cells:
         for sc in study.scenarios:
-            units.append((Study.key(cell), cell, sc.name, {**study.base, **sc.overrides, **study.overrides(cell), **values},
-                          sc.duration, list(range(study.seeds))))
+            units.append((Study.key(cell), cell, sc.name, study.overrides(cell, sc, values), sc.duration,
+                          list(range(study.seeds))))
     runs = [client.submit(run_batch, study.graph, [u], metrics, pure=False) for u in units]
-    analyses = ([client.submit(margins, study.graph, Study.key(c), {**study.base, **study.overrides(c), **values},
+    analyses = ([client.submit(margins, study.graph, Study.key(c), study.overrides(c, extra=values),
                                study.margins["open_at"], pure=False) for c in study.cells] if study.margins else [])
     return runs, analyses
 
@@ -151,7 +151,7 @@ def tune(study: Study, tuning: Tuning, client, seed: int = 0, log=print):
             done += 1
             ok = all(c <= 0 for c in cons)
             log(f"trial {t.number:3d}: " + ", ".join(f"{k}={v:.4g}" for k, v in values.items())
-                + f"  worst {tuning.metric} {_show(res['objective'], tuning.metric)}" + ("" if ok else "  (infeasible)"))
+                + f"  worst {tuning.metric} {shown(res['objective'], tuning.metric)}" + ("" if ok else "  (infeasible)"))
     feasible = [t for t in ost.trials if t.user_attrs.get("constraints") and all(c <= 0 for c in t.user_attrs["constraints"])]
     best = min(feasible, key=lambda t: t.value) if feasible else None
     return ost, best
@@ -166,7 +166,7 @@ def robustness_table(study: Study, tuning: Tuning, client, candidates: dict[str,
     names = ["objective"] + [f"worst_{n}" for n in tuning.constraints if n != "on_plate"] + ["failed"]
     head = ["figure"] + list(candidates)
     rows = [[f"worst {tuning.metric} ({tuning.scenario})" if n == "objective" else n.replace("worst_", "worst ")]
-            + [_show(figures[c].get(n, math.nan), tuning.metric if n == "objective" else n) for c in candidates]
+            + [shown(figures[c].get(n, math.nan), tuning.metric if n == "objective" else n) for c in candidates]
             for n in names]
     widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
     text = "\n".join(["  ".join(h.ljust(w) for h, w in zip(head, widths))]
@@ -174,7 +174,7 @@ def robustness_table(study: Study, tuning: Tuning, client, candidates: dict[str,
     return text, figures
 
 
-def _show(v, name: str) -> str:
+def shown(v, name: str) -> str:
     """A figure as printed: lengths in mm, infinite as infeasible."""
     if isinstance(v, int):
         return str(v)
