@@ -42,14 +42,16 @@ batch: 6
 
 SERIAL = """
 import sys, tempfile
-from plateflow.runners.study.engine import units_to_do
+from plateflow.runners.study.engine import compiled_for, units_to_do
 from plateflow.runners.study.runs import run_unit
 from plateflow.runners.study.spec import load_study
 from plateflow.runners.study.store import Store
 study = load_study(sys.argv[1])
 with tempfile.TemporaryDirectory() as d:
-    for _, _, _, over, duration, seeds in units_to_do(study, Store(d)):
-        run_unit(study.graph, over, duration, seeds, study.metrics)
+    units = units_to_do(study, Store(d))
+    compiled = compiled_for(units, 1)
+    for _, _, _, over, duration, seeds in units:
+        run_unit(study.graph, over, duration, seeds, study.metrics, None, compiled)
 """
 
 

@@ -227,6 +227,7 @@ class Block:
     stochastic: ClassVar[tuple[str, ...]] = ()  # parameters that add randomness: zero for analysis
     can_stop: ClassVar[bool] = False  # may end the run: sets `stopped` (nonzero) and `message`
     exit_status: ClassVar[int] = 1  # the command's exit status when this block ended the run
+    compiled: bool = False  # the graph runs compiled kernels where a block has them (set before configure)
     finishing: bool = False  # after finish(): True while the block still needs ticks to leave things safe
 
     def __init__(self, name: str, dt: float, **params):

@@ -21,7 +21,7 @@ from .compile import Scheduled, load_scheduled
 
 
 class Graph:
-    def __init__(self, sched: Scheduled):
+    def __init__(self, sched: Scheduled, compiled: bool = False):
         self.sched = sched
         self.file = sched.flat.file
         self.name = sched.flat.name
@@ -32,11 +32,14 @@ class Graph:
         self.params: dict[str, Any] = dict(sched.params)
         self.input_specs = sched.flat.inputs
         self.output_specs = sched.flat.outputs
+        self.compiled = compiled
         for b in sched.blocks:
+            b.compiled = compiled
             b.configure()
         self._S: list = [None] * len(sched.signals)
         self.phases, self.source = generate(sched, self._S)  # phases[k % period]() is base tick k
         self._tick0 = self.phases[0] if sched.period == 1 else None
+        self.strides = _strides(sched)
         self._outs = [(name, w.signal.slot, w.index) for name, w in sched.outputs.items()]
         self.rejected = {name: 0 for name in self.input_specs}
         self._setters = {name: self._setter(name) for name in self.input_specs}
@@ -179,10 +182,21 @@ class Graph:
             self.blocks[name].set_state(values)
 
 
-def load_graph(path: str | Path, overrides: dict[str, Any] | None = None, rate: float | None = None) -> Graph:
+def _strides(sched: Scheduled) -> list[int]:
+    """strides[j]: base ticks from phase j to the next phase in which a block runs (1 to the
+    period): a simulated run steps over the phases in between, where nothing happens."""
+    busy = [j for j in range(sched.period) if any(j % sched.every[b.name] == 0 for b in sched.blocks)]
+    if not busy:
+        return [sched.period] * sched.period
+    return [min((b - j) % sched.period or sched.period for b in busy) for j in range(sched.period)]
+
+
+def load_graph(path: str | Path, overrides: dict[str, Any] | None = None, rate: float | None = None,
+               compiled: bool = False) -> Graph:
     """Load, check and compile a YAML graph. overrides: {dotted parameter name: value}; rate: run
-    the schedule at this base rate (every block's rate scales with it).
+    the schedule at this base rate (every block's rate scales with it); compiled: blocks that
+    have numba kernels run them (worth it for long runs: see blocks/rig/kernels.py).
 
     Raises runners.GraphError listing every problem (file:line: name: what is wrong).
     """
-    return Graph(load_scheduled(path, overrides, rate))
+    return Graph(load_scheduled(path, overrides, rate), compiled)

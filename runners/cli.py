@@ -21,6 +21,7 @@ if TYPE_CHECKING:
     from ..graph import Graph
 
 UNTIL_STOPPED = 10**12  # ticks: a wall-clock run without --duration goes on until Ctrl-C or SIGTERM
+DEFAULT_SIM_S = 10.0  # s: a simulated run without --duration (or a replay) runs this long
 
 
 class UsageError(Exception):
@@ -135,7 +136,17 @@ def _load_for_run(args):
         implied.update({f"{n}.approach": True for n in gates})
     if implied:
         sched = load_scheduled(args.graph, {**implied, **overrides}, args.rate)
-    return Graph(sched)
+    return Graph(sched, _compiled(args))
+
+
+def _compiled(args) -> bool:
+    """--jit: on, off, or auto (on for a simulated run of --duration COMPILE_FROM_S or more)."""
+    from .run import worth_compiling
+
+    mode = getattr(args, "jit", "off")
+    if mode == "auto":
+        return not args.realtime and worth_compiling(args.duration if args.duration is not None else DEFAULT_SIM_S)
+    return mode == "on"
 
 
 def _log_columns(graph: Graph, spec: str | None) -> list[tuple[str, str]]:
@@ -245,7 +256,7 @@ def cmd_run(args) -> int:
     elif replay is not None:
         ticks = replay.t.size
     else:  # on the wall clock: until stopped; simulated: 10 s
-        ticks = UNTIL_STOPPED if args.realtime else round(10.0 * graph.rate)
+        ticks = UNTIL_STOPPED if args.realtime else round(DEFAULT_SIM_S * graph.rate)
     columns = _log_columns(graph, args.signals)
     observers = []
     logs = []
@@ -830,6 +841,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--approach", action="store_true",
                    help="on the robot: if the arm is away from home, move it there slowly first instead of refusing "
                         "(sets approach: true on the safety gate)")
+    p.add_argument("--jit", choices=("auto", "on", "off"), default="auto",
+                   help="run the plant and estimator blocks' numba kernels (same results, about 2x the simulated speed; "
+                        "0.55 s to load, more the first time); auto: on for simulated runs of 100 s or more")
     p.set_defaults(fn=cmd_run)
 
     emulator = "graphs/robot_emulator.yaml"

@@ -7,7 +7,9 @@ also SIGTERM) ends it early. Then every block's finish() is called and the graph
 the same clock, while a block is `finishing` (the safety gate levelling the plate), for at most
 `finish_limit` s; a second Ctrl-C cuts that short. Blocks are activated before the first tick
 and deactivated after the last, however the run ends. On the wall clock each tick's compute
-time is kept (a ring) for the report.
+time is kept (a ring) for the report. On the simulated clock, without replayed inputs, the ticks
+in which no block runs and nothing is observed are stepped over (Graph.strides): a 500 Hz plant
+in a 1500 Hz schedule costs 500 calls a simulated second, not 1500.
 """
 
 from __future__ import annotations
@@ -23,6 +25,17 @@ from ..graph import Graph
 from .clock import SimClock, WallClock
 from .csvio import Replay
 from .realtime import STOP
+
+# From this many simulated seconds a run is worth compiling (`--jit auto`, the studies): numba's
+# kernels cost 0.5-0.6 s to load in a new process (1-2 s to compile after an install) and save
+# 4-6 ms a simulated second of the closed loops (bench/sim.py); `plateflow run --duration 60` took
+# as long either way, 120 s 1.8 s against 2.2 s, 300 s 3.0 s against 3.7 s.
+COMPILE_FROM_S = 100.0
+
+
+def worth_compiling(sim_seconds: float) -> bool:
+    """Whether `sim_seconds` of simulation in one process earn back loading the compiled kernels."""
+    return sim_seconds >= COMPILE_FROM_S
 
 
 @dataclass
@@ -49,11 +62,13 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
     n_compute = 0
     stops = [b for b in graph.blocks.values() if b.can_stop]
     phases, period, k0 = graph.phases, len(graph.phases), graph.k
+    # a simulated run without replayed inputs steps over the ticks where no block runs
+    strides = [1] * period if realtime or setters else graph.strides
     wait = clock.wait
     perf = time.perf_counter
     # observers and stop blocks only need looking at on multiples of their periods' gcd
     check = math.gcd(*[e for e, _ in observers], *[graph.sched.every[b.name] for b in stops]) or ticks + 1
-    k = 0
+    k = n = 0
     interrupted = False
     stopped = None
     t_wall = time.perf_counter()
@@ -61,13 +76,14 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
     graph.activate()
     clock.start()
     try:
-        for k in range(ticks):
+        while k < ticks:
             if k and realtime:
                 wait()
                 t_tick = perf()
             for setter, values in setters:
                 setter(values[k])
-            phases[(k0 + k) % period]()
+            j = (k0 + k) % period
+            phases[j]()
             if realtime:
                 compute[n_compute & 0xFFFF] = perf() - t_tick if k else 0.0
                 n_compute += 1
@@ -83,11 +99,13 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
                 interrupted = True
                 k += 1
                 break
-            if progress is not None and (k & 1023) == 0:
+            n += 1
+            if progress is not None and (n & 1023) == 0:
                 elapsed = time.perf_counter() - t_wall
                 if elapsed >= next_progress:
                     progress(k, ticks, elapsed)
                     next_progress = elapsed + 0.2
+            k += min(strides[j], check - k % check)
         else:
             k = ticks
         k = _finish(graph, k, k0, clock, observers, int(finish_limit * graph.rate))

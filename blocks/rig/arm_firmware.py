@@ -6,6 +6,26 @@ from ..control.kinematics import Q_HOME
 from ..core import Block, Param, Port, State, register
 
 
+def servo(q, qd, start, goal, f, ramp, w2, w1, dt, a, v, qn, qdn, qddn):
+    """One period dt of the six joint servos (the class docstring's law): qn, qdn, qddn get the
+    new positions, speeds and accelerations from q, qd and the set-point at progress f on the
+    segment start -> goal, moving at (goal - start) ramp. w2 = wn^2, w1 = 2 wn; a, v the limits.
+    The sequences are lists here (Python floats: cheaper than numpy calls on 6-vectors) and
+    float64 arrays in kernels.py, which compiles this same function."""
+    for j in range(6):
+        qj, vj, s0, s1 = q[j], qd[j], start[j], goal[j]
+        if vj == 0.0 and s0 == s1 and s1 == qj:  # at rest on its set-point (a held joint): nothing moves
+            qddn[j], qdn[j], qn[j] = 0.0, 0.0, qj
+            continue
+        acc = w2 * (s0 + f * (s1 - s0) - qj) + w1 * ((s1 - s0) * ramp - vj)
+        acc = a if acc > a else -a if acc < -a else acc
+        vn = vj + acc * dt
+        vn = v if vn > v else -v if vn < -v else vn
+        qddn[j] = (vn - vj) / dt
+        qdn[j] = vn
+        qn[j] = qj + vn * dt
+
+
 @register("arm_firmware")
 class ArmFirmware(Block):
     """Streamed joint targets in, actual joint motion out (rad, rad/s, rad/s^2).
@@ -46,6 +66,14 @@ class ArmFirmware(Block):
              State("la", (), "s", abstract=True))
     feedthrough = {"q": (), "qdot": (), "qddot": ()}
 
+    def configure(self):
+        self._servo = servo
+        if self.compiled:  # numba's compilation of servo(), the same arithmetic
+            from .kernels import arm_servo
+
+            self._servo = arm_servo
+        self._gains = (self.bandwidth**2, 2.0 * self.bandwidth, self.dt, self.a_max, self.v_max)
+
     def reset(self):
         self.q = np.array(self.q0, float)
         self.qd = np.zeros(6)
@@ -59,39 +87,32 @@ class ArmFirmware(Block):
     def output(self):
         return self.q, self.qd, self.qdd
 
-    def update(self, q_target):
+    def _new_segment(self, q_target):
+        """A new target: the segment restarts from where the set-point is now."""
         f = min(1.0, self.t_seg / self.la)  # progress on the running segment
+        self.start = self.start + f * (self.goal - self.start)
+        self.goal = np.array(q_target, float)
+        if not self.lookahead:  # auto: the period the targets arrive at (from 1 tick to 1 s)
+            self.la = min(1.0, max(self.dt, self.t_seg))
+        self.t_seg = 0.0
+
+    def update(self, q_target):
         if q_target is not self._seen:  # a new sample (the controller streams a new array per tick)
             self._seen = q_target
-            new = (q_target != self.goal).any() and np.isfinite(q_target).all()
-        else:
-            new = False
-        if new:
-            self.start = self.start + f * (self.goal - self.start)  # the set-point, where it is now
-            self.goal = np.array(q_target, float)
-            if not self.lookahead:  # auto: the period the targets arrive at (from 1 tick to 1 s)
-                self.la = min(1.0, max(self.dt, self.t_seg))
-            self.t_seg = f = 0.0
+            if (q_target != self.goal).any() and np.isfinite(q_target).all():
+                self._new_segment(q_target)
         self.t_seg += self.dt
         f = min(1.0, self.t_seg / self.la)
-        w2, w1, dt, a, v = self.bandwidth**2, 2.0 * self.bandwidth, self.dt, self.a_max, self.v_max
         ramp = 1.0 / self.la if f < 1.0 else 0.0
-        q, qd, qdd = [], [], []
-        # six joints in Python floats: cheaper than a dozen numpy calls on 6-vectors
-        for qj, vj, s0, s1 in zip(self.q.tolist(), self.qd.tolist(), self.start.tolist(), self.goal.tolist()):
-            if vj == 0.0 and s0 == s1 == qj:  # at rest on its set-point (a held joint): nothing moves
-                qdd.append(0.0)
-                qd.append(0.0)
-                q.append(qj)
-                continue
-            acc = w2 * (s0 + f * (s1 - s0) - qj) + w1 * ((s1 - s0) * ramp - vj)
-            acc = a if acc > a else -a if acc < -a else acc
-            vn = vj + acc * dt
-            vn = v if vn > v else -v if vn < -v else vn
-            qdd.append((vn - vj) / dt)
-            qd.append(vn)
-            q.append(qj + vn * dt)
-        self.q, self.qd, self.qdd = np.array(q), np.array(qd), np.array(qdd)
+        if self.compiled:  # float64 arrays, new every tick: a reader may keep the last ones
+            q, qd, qdd = np.empty(6), np.empty(6), np.empty(6)
+            self._servo(self.q, self.qd, self.start, self.goal, f, ramp, *self._gains, q, qd, qdd)
+            self.q, self.qd, self.qdd = q, qd, qdd
+        else:
+            q, qd, qdd = [0.0] * 6, [0.0] * 6, [0.0] * 6
+            self._servo(self.q.tolist(), self.qd.tolist(), self.start.tolist(), self.goal.tolist(), f, ramp, *self._gains,
+                        q, qd, qdd)
+            self.q, self.qd, self.qdd = np.array(q), np.array(qd), np.array(qdd)
 
     def saturation(self, q_target):
         active = []

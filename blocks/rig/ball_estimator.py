@@ -7,6 +7,69 @@ import numpy as np
 from ..core import Block, Param, Port, State, register
 
 
+def propagate(p0, v0, p1, v1, t0, t1, acc, t_now, dt):
+    """(p, v) per axis from t0 to t1 on the held accelerations: rows acc[i] = (a_x, a_y), newest
+    last; acc[-1 - m] was measured at t_now - m dt and applies until the next tick (the oldest
+    also before it)."""
+    last = len(acc) - 1
+    t = t0
+    while t1 - t > 1e-12:
+        m = math.ceil((t_now - t) / dt - 1e-9)  # t in [t_now - m dt, t_now - (m - 1) dt)
+        if m <= 0:
+            end, row = t1, acc[last]
+        else:
+            end = t_now - (m - 1) * dt
+            end = t1 if end > t1 else end
+            row = acc[last - m if m < last else 0]
+        h = end - t
+        a0, a1 = row[0], row[1]
+        p0, v0 = p0 + h * v0 + 0.5 * h * h * a0, v0 + h * a0
+        p1, v1 = p1 + h * v1 + 0.5 * h * h * a1, v1 + h * a1
+        t = end
+    return p0, v0, p1, v1
+
+
+def estimate(x, P, acc, ax, ay, m0, m1, new, t, t_meas, dt, latency, q, R, X):
+    """One tick at time t: the held accelerations acc shift, (ax, ay) appended; a new frame
+    (`new`, position (m0, m1)) corrects the filter at t - latency: covariance over h s (F = [[1,
+    h], [0, 1]], Q = q [[h^3/3, h^2/2], [h^2/2, h]]), then the update with H = [1, 0] and noise
+    variance R, 2x2 per axis; X (4) gets the estimate (p_x, p_y, v_x, v_y) predicted to t, zeros
+    before the first frame. x (axis, (p, v)), P (axis, 2, 2), acc and X are written in place
+    (nested lists here, float64 arrays in kernels.py, which compiles this same function);
+    returns the time of the last frame."""
+    n = len(acc)
+    for i in range(n - 1):
+        acc[i][0], acc[i][1] = acc[i + 1][0], acc[i + 1][1]
+    acc[n - 1][0], acc[n - 1][1] = ax, ay
+    if new:
+        t_frame = t - latency
+        if math.isfinite(t_meas):
+            h = t_frame - t_meas
+            p0, v0, p1, v1 = propagate(x[0][0], x[0][1], x[1][0], x[1][1], t_meas, t_frame, acc, t, dt)
+            q11, q12, q22 = q * h**3 / 3.0, q * h * h / 2.0, q * h
+            for i in range(2):
+                p, v, mi = (p0, v0, m0) if i == 0 else (p1, v1, m1)
+                a, b, d = P[i][0][0], P[i][0][1], P[i][1][1]
+                a, b = a + 2.0 * h * b + h * h * d + q11, b + h * d + q12
+                d += q22
+                S = a + R
+                k0, k1 = a / S, b / S
+                r = mi - p
+                x[i][0], x[i][1] = p + k0 * r, v + k1 * r
+                P[i][0][0], P[i][0][1], P[i][1][0], P[i][1][1] = a - k0 * a, b - k0 * b, b - k0 * b, d - k1 * b
+        else:  # the first frame: the position, at rest, with its noise
+            x[0][0], x[0][1], x[1][0], x[1][1] = m0, 0.0, m1, 0.0
+            for i in range(2):
+                P[i][0][0], P[i][0][1], P[i][1][0], P[i][1][1] = R, 0.0, 0.0, 1.0
+        t_meas = t_frame
+    if not math.isfinite(t_meas):
+        X[0], X[1], X[2], X[3] = 0.0, 0.0, 0.0, 0.0
+        return t_meas
+    p0, v0, p1, v1 = propagate(x[0][0], x[0][1], x[1][0], x[1][1], t_meas, t, acc, t, dt)
+    X[0], X[1], X[2], X[3] = p0, p1, v0, v1
+    return t_meas
+
+
 @register("ball_estimator")
 class BallEstimator(Block):
     """X = (x, y, xdot, ydot) in {P} at the controller rate from delayed camera positions.
@@ -50,6 +113,13 @@ class BallEstimator(Block):
         # accelerations of the last ticks, newest last: enough to span the latency and one tick
         self.acc_shape = [int(np.ceil(self.latency / self.dt)) + 2, 2]
 
+    def configure(self):
+        self._consts = (self.dt, self.latency, self.q_acc, self.noise**2)
+        if self.compiled:  # numba's compilation of estimate(), the same arithmetic
+            from .kernels import ball_estimate
+
+            self._estimate = ball_estimate
+
     def reset(self):
         self.x = np.zeros((2, 2))  # axis, (p, v): at measurement time t_meas
         self.P = np.array([np.diag([1.0, 1.0])] * 2)
@@ -58,60 +128,20 @@ class BallEstimator(Block):
         self.t_meas = -np.inf
         self.seq_seen = 0.0
 
-    def _propagate(self, x, t0, t1):
-        """(p, v) per axis from t0 to t1 on the held accelerations: acc[-1 - m] was measured at
-        t_now - m dt and applies until the next tick (the oldest also before it)."""
-        (p0, v0), (p1, v1) = x
-        acc = self.acc.tolist()
-        n, dt, t_now = len(acc), self.dt, self.t
-        t = t0
-        while t1 - t > 1e-12:
-            m = math.ceil((t_now - t) / dt - 1e-9)  # t in [t_now - m dt, t_now - (m - 1) dt)
-            end = t1 if m <= 0 else min(t1, t_now - (m - 1) * dt)
-            a0, a1 = acc[n - 1 - min(max(m, 0), n - 1)]
-            h = end - t
-            p0, v0 = p0 + h * v0 + 0.5 * h * h * a0, v0 + h * a0
-            p1, v1 = p1 + h * v1 + 0.5 * h * h * a1, v1 + h * a1
-            t = end
-        return [[p0, v0], [p1, v1]]
-
-    def _correct(self, h, x, meas):
-        """Covariance over h s (F = [[1, h], [0, 1]], Q = q_acc [[h^3/3, h^2/2], [h^2/2, h]]),
-        then the update with the measured positions (H = [1, 0], R = noise^2); 2x2 per axis."""
-        q, R = self.q_acc, self.noise**2
-        q11, q12, q22 = q * h**3 / 3.0, q * h * h / 2.0, q * h
-        P = self.P.tolist()
-        for i in range(2):
-            p, v = x[i]
-            (a, b), (_, d) = P[i]
-            a, b = a + 2.0 * h * b + h * h * d + q11, b + h * d + q12
-            d += q22
-            S = a + R
-            k0, k1 = a / S, b / S
-            r = meas[i] - p
-            x[i] = [p + k0 * r, v + k1 * r]
-            P[i] = [[a - k0 * a, b - k0 * b], [b - k0 * b, d - k1 * b]]
-        self.x, self.P = np.array(x), np.array(P)
-
     def output(self, meas, seq, R_WP):
-        t = self.t
-        k = self.g / (1.0 + self.c)
-        acc = self.acc
-        acc[:-1] = acc[1:]
-        acc[-1] = (-k * R_WP[2, 0], -k * R_WP[2, 1])  # g_P,xy / (1 + c), g_P = R^T (0, 0, -g)
-        if seq != self.seq_seen:
-            t_frame = t - self.latency
-            if np.isfinite(self.t_meas):
-                self._correct(t_frame - self.t_meas, self._propagate(self.x.tolist(), self.t_meas, t_frame), meas)
-            else:
-                self.x = np.array([[meas[0], 0.0], [meas[1], 0.0]])
-                self.P = np.array([np.diag([self.noise**2, 1.0])] * 2)
-            self.t_meas = t_frame
-            self.seq_seen = seq
-        if not np.isfinite(self.t_meas):
-            self.t = t + self.dt
-            return np.zeros(4), 1.0
-        (p0, v0), (p1, v1) = self._propagate(self.x.tolist(), self.t_meas, t)  # on this tick's clock
+        t, k = self.t, self.g / (1.0 + self.c)
+        new = bool(seq != self.seq_seen)
+        self.seq_seen = seq
+        ax, ay = -k * float(R_WP[2, 0]), -k * float(R_WP[2, 1])  # g_P,xy / (1 + c), g_P = R^T (0, 0, -g)
+        m0, m1 = float(meas[0]), float(meas[1])
+        if self.compiled:
+            X = np.empty(4)
+            self.t_meas = self._estimate(self.x, self.P, self.acc, ax, ay, m0, m1, new, t, self.t_meas, *self._consts, X)
+        else:
+            x, P, acc, X = self.x.tolist(), self.P.tolist(), self.acc.tolist(), [0.0] * 4
+            self.t_meas = estimate(x, P, acc, ax, ay, m0, m1, new, t, self.t_meas, *self._consts, X)
+            self.x, self.P, self.acc, X = np.array(x), np.array(P), np.array(acc), np.array(X)
         self.t = t + self.dt
-        lost = 1.0 if t - self.t_meas - self.latency > self.lost_after else 0.0
-        return np.array((p0, p1, v0, v1)), lost
+        if not math.isfinite(self.t_meas):
+            return X, 1.0
+        return X, 1.0 if t - self.t_meas - self.latency > self.lost_after else 0.0

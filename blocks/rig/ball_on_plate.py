@@ -37,23 +37,85 @@ from ..core import Block, Param, Port, State, register
 INERTIA = {"solid": 2.0 / 5.0, "shell": 2.0 / 3.0}
 
 
-def _turned(p0: float, p1: float, p2: float, R: list) -> tuple:
-    """Exp(p) R for a rotation vector p (rad, world axes) and R as nested lists: Rodrigues,
-    E = I + (sin a / a) [p]x + ((1 - cos a) / a^2) [p]x^2, with their series for small a."""
-    a2 = p0 * p0 + p1 * p1 + p2 * p2
-    if a2 < 1e-4:  # |p| < 0.01 rad (a 2 ms period turns the plate by a few mrad): series, error < 1e-10
-        s, c = 1.0 - a2 / 6.0 + a2 * a2 / 120.0, 0.5 - a2 / 24.0 + a2 * a2 / 720.0
+def advance(x, y, xd, yd, sg, r00, r01, r02, r10, r11, r12, r20, r21, r22, w0, w1, w2, a0, a1, a2, b0, b1, b2,
+            started, dt, n, grav, rho, c, b, half):
+    """One period dt of the plant: the state (x, y, xdot, ydot, sigma) after it, and 1.0, or the
+    state where the ball crossed the edge (|x| or |y| > half) and 0.0.
+
+    The plate's motion at the period's start, world axes: R_WP row by row, omega, alpha, and
+    alpha one period before (b; `started` 0 on the first period, which has none), which give
+    the angular jerk j = (alpha - b) / dt. At the middle of the period (t = dt / 2)
+        alpha(t) = alpha0 + j t,  omega(t) = omega0 + alpha0 t + j t^2 / 2,
+        R(t) = Exp(omega0 t + alpha0 t^2 / 2 + j t^3 / 6) R0,
+    the coefficients of the affine right-hand side (module docstring) are taken there, which
+    makes the held-input error second order in the period instead of a half-period lag; then n
+    classical RK4 steps. Float arithmetic only: kernels.py compiles this same function.
+    """
+    if started:
+        j0, j1, j2 = (a0 - b0) / dt, (a1 - b1) / dt, (a2 - b2) / dt
     else:
-        a = math.sqrt(a2)
-        s, c = math.sin(a) / a, (1.0 - math.cos(a)) / a2
-    e00, e11, e22 = 1.0 - c * (p1 * p1 + p2 * p2), 1.0 - c * (p0 * p0 + p2 * p2), 1.0 - c * (p0 * p0 + p1 * p1)
-    e01, e10 = c * p0 * p1 - s * p2, c * p0 * p1 + s * p2
-    e02, e20 = c * p0 * p2 + s * p1, c * p0 * p2 - s * p1
-    e12, e21 = c * p1 * p2 - s * p0, c * p1 * p2 + s * p0
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
-    return ((e00 * r00 + e01 * r10 + e02 * r20, e00 * r01 + e01 * r11 + e02 * r21, e00 * r02 + e01 * r12 + e02 * r22),
-            (e10 * r00 + e11 * r10 + e12 * r20, e10 * r01 + e11 * r11 + e12 * r21, e10 * r02 + e11 * r12 + e12 * r22),
-            (e20 * r00 + e21 * r10 + e22 * r20, e20 * r01 + e21 * r11 + e22 * r21, e20 * r02 + e21 * r12 + e22 * r22))
+        j0 = j1 = j2 = 0.0
+    t = 0.5 * dt
+    h2, h3 = 0.5 * t * t, t * t * t / 6.0
+    p0, p1, p2 = t * w0 + h2 * a0 + h3 * j0, t * w1 + h2 * a1 + h3 * j1, t * w2 + h2 * a2 + h3 * j2
+    o0, o1, o2 = w0 + t * a0 + h2 * j0, w1 + t * a1 + h2 * j1, w2 + t * a2 + h2 * j2
+    a0, a1, a2 = a0 + t * j0, a1 + t * j1, a2 + t * j2
+    # R(t) = E R0, E = Exp(p) by Rodrigues, I + (sin a / a) [p]x + ((1 - cos a) / a^2) [p]x^2
+    a2p = p0 * p0 + p1 * p1 + p2 * p2
+    if a2p < 1e-4:  # |p| < 0.01 rad (a 2 ms period turns the plate by a few mrad): series, error < 1e-10
+        sa, ca = 1.0 - a2p / 6.0 + a2p * a2p / 120.0, 0.5 - a2p / 24.0 + a2p * a2p / 720.0
+    else:
+        ang = math.sqrt(a2p)
+        sa, ca = math.sin(ang) / ang, (1.0 - math.cos(ang)) / a2p
+    e00, e11, e22 = 1.0 - ca * (p1 * p1 + p2 * p2), 1.0 - ca * (p0 * p0 + p2 * p2), 1.0 - ca * (p0 * p0 + p1 * p1)
+    e01, e10 = ca * p0 * p1 - sa * p2, ca * p0 * p1 + sa * p2
+    e02, e20 = ca * p0 * p2 + sa * p1, ca * p0 * p2 - sa * p1
+    e12, e21 = ca * p1 * p2 - sa * p0, ca * p1 * p2 + sa * p0
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = (
+        e00 * r00 + e01 * r10 + e02 * r20, e00 * r01 + e01 * r11 + e02 * r21, e00 * r02 + e01 * r12 + e02 * r22,
+        e10 * r00 + e11 * r10 + e12 * r20, e10 * r01 + e11 * r11 + e12 * r21, e10 * r02 + e11 * r12 + e12 * r22,
+        e20 * r00 + e21 * r10 + e22 * r20, e20 * r01 + e21 * r11 + e22 * r21, e20 * r02 + e21 * r12 + e22 * r22)
+    g = -grav
+    gx, gy = g * r20, g * r21  # g_P = R^T (0, 0, -g)
+    wx, wy, wz = o0 * r00 + o1 * r10 + o2 * r20, o0 * r01 + o1 * r11 + o2 * r21, o0 * r02 + o1 * r12 + o2 * r22
+    ax, ay, az = a0 * r00 + a1 * r10 + a2 * r20, a0 * r01 + a1 * r11 + a2 * r21, a0 * r02 + a1 * r12 + a2 * r22
+    k = 1.0 / (1.0 + c)
+    # the affine right-hand side of the module docstring: xdd = p . s + p0, ydd = q . s + q0
+    kc = k * (2.0 + c) * wz
+    p1, p2, p4 = k * (wy * wy + wz * wz), k * (az - wx * wy), k * c * rho * wx
+    q1, q2, q4 = -k * (az + wx * wy), k * (wz * wz + wx * wx), k * c * rho * wy
+    p0, q0 = k * gx - rho * (ay + wx * wz), k * gy + rho * (ax - wy * wz)
+    r2, r3 = -wx / rho, -wy / rho
+    h = dt / n
+    h2, h6 = 0.5 * h, h / 6.0
+    on = 1.0
+    for _ in range(n):
+        # classical RK4; the four stages of the affine rhs written out (no call per stage)
+        a2 = p1 * x + p2 * y - b * xd + kc * yd + p4 * sg + p0
+        a3 = q1 * x + q2 * y - kc * xd - b * yd + q4 * sg + q0
+        a4 = r2 * xd + r3 * yd
+        bx, by, bxd, byd, bsg = x + h2 * xd, y + h2 * yd, xd + h2 * a2, yd + h2 * a3, sg + h2 * a4
+        b2 = p1 * bx + p2 * by - b * bxd + kc * byd + p4 * bsg + p0
+        b3 = q1 * bx + q2 * by - kc * bxd - b * byd + q4 * bsg + q0
+        b4 = r2 * bxd + r3 * byd
+        cx, cy, cxd, cyd, csg = x + h2 * bxd, y + h2 * byd, xd + h2 * b2, yd + h2 * b3, sg + h2 * b4
+        c2 = p1 * cx + p2 * cy - b * cxd + kc * cyd + p4 * csg + p0
+        c3 = q1 * cx + q2 * cy - kc * cxd - b * cyd + q4 * csg + q0
+        c4 = r2 * cxd + r3 * cyd
+        dx, dy, dxd, dyd, dsg = x + h * cxd, y + h * cyd, xd + h * c2, yd + h * c3, sg + h * c4
+        d2 = p1 * dx + p2 * dy - b * dxd + kc * dyd + p4 * dsg + p0
+        d3 = q1 * dx + q2 * dy - kc * dxd - b * dyd + q4 * dsg + q0
+        d4 = r2 * dxd + r3 * dyd
+        nx = x + h6 * (xd + 2.0 * (bxd + cxd) + dxd)
+        ny = y + h6 * (yd + 2.0 * (byd + cyd) + dyd)
+        if not (abs(nx) <= half and abs(ny) <= half):  # off the edge (or NaN): freeze here
+            on = 0.0
+            break
+        x, y = nx, ny
+        xd += h6 * (a2 + 2.0 * (b2 + c2) + d2)
+        yd += h6 * (a3 + 2.0 * (b3 + c3) + d3)
+        sg += h6 * (a4 + 2.0 * (b4 + c4) + d4)
+    return x, y, xd, yd, sg, on
 
 
 @register("ball_on_plate")
@@ -93,6 +155,13 @@ class BallOnPlate(Block):
         self._half = self.size / 2.0
         self._n = max(1, round(self.dt / self.step))
 
+    def configure(self):
+        self._p = (self.dt, self._n, self.g, self.radius, self._c, self.damping, self._half)
+        if self.compiled:
+            from .kernels import ball_update, f64c
+
+            self._update, self._f64c = ball_update, f64c
+
     def reset(self):
         self.s = np.array(list(np.asarray(self.x0, float)) + [self.spin0])
         self.on = 1.0
@@ -103,70 +172,16 @@ class BallOnPlate(Block):
         return self.s[:4].copy(), self.on
 
     def update(self, R_WP, omega, alpha):
-        if not self.on:
-            self.alpha_prev = alpha.copy()
-            return
-        # The plate's motion at the middle of the period, from its state at the start and the
-        # angular jerk j = (alpha - alpha_prev) / period (world axes, t = period / 2):
-        #   alpha(t) = alpha0 + j t,  omega(t) = omega0 + alpha0 t + j t^2 / 2,
-        #   R(t) = Exp(omega0 t + alpha0 t^2 / 2 + j t^3 / 6) R0.
-        # Coefficients taken there make the held-input error second order in the period
-        # instead of a half-period lag.
-        dt = self.dt
-        t = 0.5 * dt
-        a0, a1, a2 = alpha.tolist()
-        w0, w1, w2 = omega.tolist()
-        if self.started:
-            j0, j1, j2 = ((a - b) / dt for a, b in zip((a0, a1, a2), self.alpha_prev.tolist()))
+        was_on = self.on
+        if self.compiled:  # advance() compiled, on the arrays: s and alpha_prev in place
+            f64c = self._f64c
+            self.on = self._update(self.s, self.alpha_prev, f64c(R_WP), f64c(omega), f64c(alpha), self.on, self.started,
+                                   *self._p)
         else:
-            j0 = j1 = j2 = 0.0
-        self.alpha_prev, self.started = alpha.copy(), 1.0
-        h2, h3 = 0.5 * t * t, t * t * t / 6.0
-        p0, p1, p2 = t * w0 + h2 * a0 + h3 * j0, t * w1 + h2 * a1 + h3 * j1, t * w2 + h2 * a2 + h3 * j2
-        o0, o1, o2 = w0 + t * a0 + h2 * j0, w1 + t * a1 + h2 * j1, w2 + t * a2 + h2 * j2
-        a0, a1, a2 = a0 + t * j0, a1 + t * j1, a2 + t * j2
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = _turned(p0, p1, p2, R_WP.tolist())
-        g = -self.g
-        gx, gy = g * r20, g * r21  # g_P = R^T (0, 0, -g)
-        wx, wy, wz = o0 * r00 + o1 * r10 + o2 * r20, o0 * r01 + o1 * r11 + o2 * r21, o0 * r02 + o1 * r12 + o2 * r22
-        ax, ay, az = a0 * r00 + a1 * r10 + a2 * r20, a0 * r01 + a1 * r11 + a2 * r21, a0 * r02 + a1 * r12 + a2 * r22
-        rho, c, b, k = self.radius, self._c, self.damping, 1.0 / (1.0 + self._c)
-        # the affine right-hand side of the module docstring: xdd = p . s + p0, ydd = q . s + q0
-        kc = k * (2.0 + c) * wz
-        p1, p2, p4 = k * (wy * wy + wz * wz), k * (az - wx * wy), k * c * rho * wx
-        q1, q2, q4 = -k * (az + wx * wy), k * (wz * wz + wx * wx), k * c * rho * wy
-        p0, q0 = k * gx - rho * (ay + wx * wz), k * gy + rho * (ax - wy * wz)
-        r2, r3 = -wx / rho, -wy / rho
-
-        n = self._n
-        h = self.dt / n
-        h2, h6 = 0.5 * h, h / 6.0
-        x, y, xd, yd, sg = self.s.tolist()
-        half = self._half
-        for _ in range(n):
-            # classical RK4; the four stages of the affine rhs written out (no call per stage)
-            a2 = p1 * x + p2 * y - b * xd + kc * yd + p4 * sg + p0
-            a3 = q1 * x + q2 * y - kc * xd - b * yd + q4 * sg + q0
-            a4 = r2 * xd + r3 * yd
-            bx, by, bxd, byd, bsg = x + h2 * xd, y + h2 * yd, xd + h2 * a2, yd + h2 * a3, sg + h2 * a4
-            b2 = p1 * bx + p2 * by - b * bxd + kc * byd + p4 * bsg + p0
-            b3 = q1 * bx + q2 * by - kc * bxd - b * byd + q4 * bsg + q0
-            b4 = r2 * bxd + r3 * byd
-            cx, cy, cxd, cyd, csg = x + h2 * bxd, y + h2 * byd, xd + h2 * b2, yd + h2 * b3, sg + h2 * b4
-            c2 = p1 * cx + p2 * cy - b * cxd + kc * cyd + p4 * csg + p0
-            c3 = q1 * cx + q2 * cy - kc * cxd - b * cyd + q4 * csg + q0
-            c4 = r2 * cxd + r3 * cyd
-            dx, dy, dxd, dyd, dsg = x + h * cxd, y + h * cyd, xd + h * c2, yd + h * c3, sg + h * c4
-            d2 = p1 * dx + p2 * dy - b * dxd + kc * dyd + p4 * dsg + p0
-            d3 = q1 * dx + q2 * dy - kc * dxd - b * dyd + q4 * dsg + q0
-            d4 = r2 * dxd + r3 * dyd
-            nx = x + h6 * (xd + 2.0 * (bxd + cxd) + dxd)
-            ny = y + h6 * (yd + 2.0 * (byd + cyd) + dyd)
-            if not (abs(nx) <= half and abs(ny) <= half):  # off the edge (or NaN): freeze here
-                self.on = 0.0
-                break
-            x, y = nx, ny
-            xd += h6 * (a2 + 2.0 * (b2 + c2) + d2)
-            yd += h6 * (a3 + 2.0 * (b3 + c3) + d3)
-            sg += h6 * (a4 + 2.0 * (b4 + c4) + d4)
-        self.s = np.array((x, y, xd, yd, sg))
+            if self.on:
+                *s, self.on = advance(*self.s.tolist(), *R_WP.ravel().tolist(), *omega.tolist(), *alpha.tolist(),
+                                      *self.alpha_prev.tolist(), self.started, *self._p)
+                self.s = np.array(s)
+            self.alpha_prev = alpha.copy()
+        if was_on:
+            self.started = 1.0

@@ -10,7 +10,10 @@ from ..models.urdf_from_dh import PLATE_RPY
 @register("plate_motion")
 class PlateMotion(Block):
     """R_WP(q), omega^W = J_r qdot and alpha^W = d(omega^W)/dt (world-aligned axes), from one
-    pinocchio forward pass of second order."""
+    pinocchio forward pass of second order. omega and alpha are those of the joint the plate is
+    fixed to (a rigid body has one angular velocity, and the angular part of its spatial
+    acceleration is d(omega)/dt at any point): pinocchio's joint velocity and acceleration,
+    which it does not move to the frame first."""
 
     inputs = (
         Port("q", (6,), "rad"),
@@ -33,12 +36,13 @@ class PlateMotion(Block):
         self.model, self._fid = load_arm(self.urdf, self.frame, "tool0", self.plate_offset, self.plate_rpy)
         self.data = self.model.createData()
         self._pose = self.data.oMf[self._fid]
+        self._joint = self.model.frames[self._fid].parentJoint
 
     def output(self, q, qdot, qddot):
-        model, data, fid = self.model, self.data, self._fid
+        model, data, joint = self.model, self.data, self._joint
         pin.forwardKinematics(model, data, q, qdot, qddot)
-        pin.updateFramePlacement(model, data, fid)
+        pin.updateFramePlacement(model, data, self._fid)
         frame = pin.LOCAL_WORLD_ALIGNED
-        omega = pin.getFrameVelocity(model, data, fid, frame).angular
-        alpha = pin.getFrameAcceleration(model, data, fid, frame).angular
+        omega = pin.getVelocity(model, data, joint, frame).angular
+        alpha = pin.getAcceleration(model, data, joint, frame).angular
         return self._pose.rotation.copy(), omega.copy(), alpha.copy()

@@ -19,6 +19,7 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..run import worth_compiling
 from .runs import margins, run_batch
 from .spec import Study
 from .store import Store
@@ -43,6 +44,12 @@ def units_to_do(study: Study, store: Store) -> list[tuple]:
             if missing:
                 units.append((key, cell, sc.name, study.overrides(cell, sc), sc.duration, missing))
     return units
+
+
+def compiled_for(units: list[tuple], workers: int) -> bool:
+    """Whether the runs use the compiled kernels: when a worker's share of the simulated time
+    earns back loading them (runners.run.worth_compiling)."""
+    return worth_compiling(sum(u[4] * len(u[5]) for u in units) / max(1, workers))
 
 
 def batches(units: list[tuple], size: int) -> list[list[tuple]]:
@@ -114,7 +121,9 @@ def run_study(study: Study, out, client, progress: bool = True, after_batch=None
     to_analyse = [k for k in cells if k not in store.analysed()] if study.margins else []
     t0 = time.perf_counter()
     log = None if study.log is None else {**study.log, "folder": str(Path(out).resolve() / "logs")}
-    futures = [client.submit(run_batch, study.graph, b, study.metrics, log, pure=False) for b in batches(units, study.batch)]
+    compiled = compiled_for(units, len(client.nthreads()))
+    futures = [client.submit(run_batch, study.graph, b, study.metrics, log, compiled, pure=False)
+               for b in batches(units, study.batch)]
     futures += [client.submit(margins, study.graph, k, study.overrides(cells[k]), study.margins["open_at"],
                               pure=False) for k in to_analyse]
     bar = None

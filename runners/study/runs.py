@@ -32,16 +32,17 @@ def _log(g, spec: dict, path: str, meta: dict):
 
 
 def run_unit(graph_path: str, overrides: dict, duration: float, seeds: list[int], metrics: list[str],
-             log: dict | None = None) -> list[dict]:
+             log: dict | None = None, compiled: bool = False) -> list[dict]:
     """Rows of the given seeds of one (cell, scenario): status, wall_s and the metrics. With `log`
-    ({signals, rate, folder, name}) each run also writes folder/name-seedS.mcap."""
+    ({signals, rate, folder, name}) each run also writes folder/name-seedS.mcap; `compiled`: the
+    graph runs its numba kernels (the same results)."""
     from ...graph import load_graph
     from ..ballplate.scenario import BallRun
     from ..clock import SimClock
     from ..run import run
 
     try:
-        g = load_graph(graph_path, overrides)
+        g = load_graph(graph_path, overrides, compiled=compiled)
         seeded = [b for b in g.sched.blocks if b.param("seed") is not None]
         ticks = max(1, round(duration * g.rate))
         if BallRun.find(g, ticks) is None:
@@ -90,7 +91,7 @@ def _row(seed: int, status: str, wall: float, scores: dict, metrics: list[str]) 
 
 
 def run_batch(graph_path: str, units: list[tuple[str, dict, str, dict, float, list[int]]], metrics: list[str],
-              log: dict | None = None) -> list[dict]:
+              log: dict | None = None, compiled: bool = False) -> list[dict]:
     """units: (cell key, cell values, scenario, overrides, duration, seeds); the rows of all. With
     `log` ({signals, rate, folder}) every run's MCAP goes to folder/SCENARIO/CELLHASH-seedS.mcap."""
     import hashlib
@@ -102,7 +103,7 @@ def run_batch(graph_path: str, units: list[tuple[str, dict, str, dict, float, li
         if log is not None:
             os.makedirs(f"{log['folder']}/{scenario}", exist_ok=True)
             unit_log = {**log, "folder": f"{log['folder']}/{scenario}", "name": hashlib.sha1(key.encode()).hexdigest()[:12]}
-        for row in run_unit(graph_path, overrides, duration, seeds, metrics, unit_log):
+        for row in run_unit(graph_path, overrides, duration, seeds, metrics, unit_log, compiled):
             out.append({"cell": key, "scenario": scenario, **values, **row})
     return out
 

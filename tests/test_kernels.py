@@ -1,0 +1,146 @@
+"""The compiled (numba) paths of the plant, firmware and estimator blocks against their Python
+paths, the straightforward implementations; the run loop's stepping over idle ticks against
+ticking every one."""
+
+import argparse
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from test_ball_on_plate import two_axis_motion
+
+import plateflow
+from plateflow.registry import block_class
+from plateflow.runners.ballplate.scenario import BallRun
+from plateflow.runners.clock import SimClock
+from plateflow.runners.run import COMPILE_FROM_S, run
+
+
+def pair(type_name, dt, **params):
+    """The same block twice, Python and compiled."""
+    out = []
+    for compiled in (False, True):
+        b = block_class(type_name)(type_name, dt, **params)
+        b.compiled = compiled
+        b.configure()
+        out.append(b)
+    return out
+
+
+@pytest.mark.parametrize("inertia", ["solid", "shell"])
+def test_the_compiled_ball_follows_the_python_ball_to_the_edge_and_stops_there(inertia):
+    py, jit = pair("ball_on_plate", 0.002, inertia=inertia, size=0.30, damping=0.1,
+                   x0=[0.03, -0.02, 0.05, 0.08], spin0=2.0)
+    motion = two_axis_motion(A=0.15, f=1.5, phase=1.0, B=0.1)
+    Xp, Xj = [], []
+    for k in range(3000):  # 6 s: the brisk tilt throws the ball off the plate
+        R, w, a = motion(k * 0.002)
+        py.update(R, w, a)
+        jit.update(R, w, a)
+        Xp.append(py.output())
+        Xj.append(jit.output())
+    assert py.on == 0.0, "the test motion should throw the ball off"
+    assert [o for _, o in Xp] == [o for _, o in Xj]
+    np.testing.assert_allclose(np.array([x for x, _ in Xj]), np.array([x for x, _ in Xp]), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(jit.s, py.s, rtol=0, atol=1e-12)
+
+
+def test_the_ball_takes_its_inputs_in_any_array_layout():
+    """A Fortran-order rotation and integer vectors give what C-order float64 ones give."""
+    py, jit = pair("ball_on_plate", 0.002, x0=[0.01, 0.0, 0.0, 0.0])
+    R = pin.exp3(np.array([0.05, -0.08, 0.3]))
+    w, a = np.array([1, 0, 0]), np.array([0, 2, 0])
+    for _ in range(50):
+        py.update(R, w.astype(float), a.astype(float))
+        jit.update(np.asfortranarray(R), w, a)
+    np.testing.assert_allclose(jit.s, py.s, rtol=0, atol=1e-12)
+    assert not np.array_equal(py.s, [0.01, 0, 0, 0, 0])
+
+
+def test_the_compiled_servo_matches_the_python_servo_through_its_limits():
+    py, jit = pair("arm_firmware", 0.002, lookahead=0.0, v_max=1.0, a_max=20.0)
+    rng = np.random.default_rng(3)
+    q0 = np.array(py.q0)
+    target = q0.copy()
+    limits = set()
+    for k in range(2000):
+        if k % 17 == 0:  # a new target every 34 ms, some far enough to hit the speed and acceleration limits
+            target = q0 + rng.normal(0.0, 0.3, 6) * (rng.random(6) < 0.7)  # some joints held
+        if k == 900:
+            target = np.full(6, np.nan)  # refused: the set-point holds
+        if k % 17 == 0:
+            target = target.copy()  # a new array, as the controller streams
+        py.update(target)
+        jit.update(target)
+        for a, b in zip(py.output(), jit.output()):
+            np.testing.assert_array_equal(a, b)
+        limits.add(py.saturation(target))
+    assert {"joint speed limit 1 rad/s", "joint acceleration limit 20 rad/s^2"} <= {x for s in limits if s for x in s.split("; ")}
+
+
+def test_the_compiled_estimator_matches_the_python_estimator_with_gaps_in_the_frames():
+    py, jit = pair("ball_estimator", 1 / 30, latency=0.033, noise=0.001, q_acc=2e-4)
+    rng = np.random.default_rng(5)
+    seq = 0.0
+    meas = np.zeros(2)
+    for k in range(600):
+        R = pin.exp3(np.array([0.1 * np.sin(0.7 * k / 30), 0.08 * np.cos(1.1 * k / 30), 0.0]))
+        if k > 3 and rng.random() > 0.2 and not 300 <= k < 320:  # dropouts, and a 0.67 s gap (lost)
+            seq += 1.0
+            meas = np.array([0.05 * np.sin(k / 20), 0.04 * np.cos(k / 25)]) + rng.normal(0, 0.001, 2)
+        (Xp, lp), (Xj, lj) = py.output(meas, seq, R), jit.output(meas, seq, R)
+        np.testing.assert_allclose(Xj, Xp, rtol=0, atol=1e-12)
+        assert lp == lj
+    assert py.seq_seen == seq
+
+
+@pytest.mark.parametrize("path, kind", [("graphs/sim_closed_loop.yaml", "circle"), ("graphs/sim_closed_loop_100hz.yaml", "step"),
+                                        ("graphs/sim_closed_loop_ff.yaml", "square")])
+def test_a_compiled_closed_loop_gives_the_python_loops_run(path, kind):
+    recs = []
+    for compiled in (False, True):
+        g = plateflow.load_graph(path, {"reference.kind": kind, "camera.dropout": 0.1}, compiled=compiled)
+        ticks = round(4 * g.rate)
+        rec = BallRun.find(g, ticks)
+        run(g, ticks, SimClock(g.dt), observers=[rec.observer()])
+        recs.append(rec)
+    py, jit = recs
+    assert py.n == jit.n > 100
+    for name in ("X", "r", "q", "qdot", "tilt"):
+        np.testing.assert_allclose(getattr(jit, name)[: jit.n], getattr(py, name)[: py.n], rtol=0, atol=1e-9)
+
+
+def test_a_simulated_run_steps_over_idle_ticks_with_the_same_results():
+    """Graph.strides skips the phases where nothing runs; observers still see every multiple of
+    their period. Against the same graph ticked one tick at a time."""
+    g = plateflow.load_graph("graphs/sim_closed_loop.yaml")
+    every = g.sched.every
+    assert g.sched.period == 150 and every["ball"] == 3 and every["ctl.pid_x"] == 50
+    # phase 48 -> 50 (the controller), 50 -> 51 (the plant), 1 -> 3, 149 -> 150 = 0
+    assert (g.strides[48], g.strides[50], g.strides[1], g.strides[149], g.strides[0]) == (2, 1, 2, 1, 3)
+    seen = {}
+    for stride_one in (False, True):
+        g = plateflow.load_graph("graphs/sim_closed_loop.yaml", {"reference.kind": "figure8"})
+        if stride_one:
+            g.strides = [1] * g.sched.period
+        calls = []
+        X = g.reader("ball.X")
+        res = run(g, 1000, SimClock(g.dt), observers=[(7, lambda k: calls.append((k, *X())))])  # 7: not a divisor
+        seen[stride_one] = (res.ticks, g.k, np.array(calls))
+    (t1, k1, a), (t2, k2, b) = seen[False], seen[True]
+    assert t1 == t2 == k1 == k2 == 1000
+    np.testing.assert_array_equal(a[:, 0], np.arange(0, 1000, 7))
+    np.testing.assert_array_equal(a, b)
+
+
+def test_jit_auto_compiles_long_simulated_runs_only():
+    from plateflow.runners.cli import _compiled
+
+    def args(**kw):
+        return argparse.Namespace(**{"jit": "auto", "realtime": False, "duration": None, **kw})
+
+    assert not _compiled(args())  # the default 10 s
+    assert not _compiled(args(duration=COMPILE_FROM_S / 2))
+    assert _compiled(args(duration=COMPILE_FROM_S))
+    assert not _compiled(args(duration=COMPILE_FROM_S, realtime=True))
+    assert _compiled(args(jit="on")) and not _compiled(args(jit="off", duration=1e4))
