@@ -25,7 +25,7 @@ def once() -> tuple[float, dict]:
     t1 = time.perf_counter()
     loop = analysis.loop_at(op, "ctl.pid_x.u")
     t2 = time.perf_counter()
-    cl = analysis.closed_loop(op)
+    cl = analysis.closed_loop(op, cut=loop.lifted)  # as plateflow analyze: the loop model closed again
     t3 = time.perf_counter()
     return t3 - t0, {"operating point": t1 - t0, "loop and margins": t2 - t1, "closed-loop poles": t3 - t2,
                      "pm": loop.pm_deg, "gm": loop.gm_db, "stable": cl.stable, "states": loop.lifted.A.shape[0]}

@@ -1,7 +1,7 @@
 # The controller file, unchanged, on the real arm: UR ROS 2 driver and ball tracker over DDS.
 #
 #   joints (/joint_states) --q--> ctl --q_target--> gate --q_cmd, send--> command (/scaled_joint_trajectory_controller/joint_trajectory)
-#          \--q--> kin --R_WP--> estimator <--meas, seq-- ball (/ball/position, PointStamped in {P})
+#          \--q--> kin --R_WP, J_r--> estimator <--meas, seq-- ball (/ball/position, PointStamped in {P});  joints.qdot --> estimator
 #   reference --r--> ctl;  estimator --X--> ctl;  joints.age, ball.age, kin.R_WP --> gate
 #
 # The gate bounds every command (step and speed against the last one sent, joint limits, an
@@ -29,7 +29,7 @@ blocks:
   joints:    {type: ros2_joint_states, topic: /joint_states}
   ball:      {type: ros2_ball, topic: /ball/position, frame: plate}
   kin:       {type: kinematics, plate_offset: $plate_offset, plate_rpy: $plate_rpy}
-  estimator: {type: ball_estimator, latency: 0.033, noise: 0.001, q_acc: 0.0002}
+  estimator: {type: ball_estimator, latency: 0.033, noise: 0.001, q_acc: 0.0002, tilt_rate: true}
   reference: {type: reference, kind: hold}
   ctl:       {include: ball_on_plate_pid.yaml, set: {plate_offset: $plate_offset, plate_rpy: $plate_rpy}}
   gate:      {type: safety_gate, joint_timeout: 0.1, ball_timeout: 0.25, ramp: 1.0, hold: last,
@@ -41,6 +41,8 @@ connections:
   - joints.q -> ctl.q
   - joints.q -> kin.q
   - kin.R_WP -> estimator.R_WP
+  - kin.J_r -> estimator.J_r
+  - joints.qdot -> estimator.qdot
   - ball.meas -> estimator.meas
   - ball.seq -> estimator.seq
   - estimator.X -> ctl.X

@@ -3,6 +3,7 @@
 #   reference --r--> ctl (controller) --q_target--> firmware --q, qdot, qddot--> motion --R, omega, alpha--> ball
 #        estimator --X--^        ^--q-- firmware                                                          |
 #        camera (latency, noise, dropouts) <---------------------- X (true) --------------------------------+
+#        kin (R_WP, J_r from firmware.q) and firmware.qdot --> estimator (the tilt and its rate)
 #
 # Rates: firmware, plate motion and ball 500 Hz (the UR controller box; the ball integrates RK4 in
 # 1 ms steps), camera, estimator and controller 30 Hz (the deployed rig). Base rate 1500 Hz: the
@@ -33,7 +34,7 @@ blocks:
   motion:    {type: plate_motion, plate_offset: $plate_offset, plate_rpy: $plate_rpy, rate: 500}
   ball:      {type: ball_on_plate, inertia: solid, radius: 0.02, size: 0.30, step: 0.001, rate: 500}
   camera:    {type: camera, latency: 0.033, noise: 0.001, dropout: 0.0, seed: 0, rate: 30}
-  estimator: {type: ball_estimator, latency: 0.033, noise: 0.001, q_acc: 0.0002, rate: 30}
+  estimator: {type: ball_estimator, latency: 0.033, noise: 0.001, q_acc: 0.0002, tilt_rate: true, rate: 30}
   kin:       {type: kinematics, plate_offset: $plate_offset, plate_rpy: $plate_rpy, rate: 30}   # the estimator's plate tilt from the measured joints
   fell:      {type: stop, when: zero, message: the ball left the plate, rate: 500}
 
@@ -52,6 +53,8 @@ connections:
   - camera.meas -> estimator.meas
   - camera.seq -> estimator.seq
   - kin.R_WP -> estimator.R_WP
+  - kin.J_r -> estimator.J_r
+  - firmware.qdot -> estimator.qdot
   - firmware.q -> kin.q
   - ball.X -> X_true
   - estimator.X -> X_est

@@ -185,10 +185,17 @@ class Graph:
 def _strides(sched: Scheduled) -> list[int]:
     """strides[j]: base ticks from phase j to the next phase in which a block runs (1 to the
     period): a simulated run steps over the phases in between, where nothing happens."""
-    busy = [j for j in range(sched.period) if any(j % sched.every[b.name] == 0 for b in sched.blocks)]
-    if not busy:
-        return [sched.period] * sched.period
-    return [min((b - j) % sched.period or sched.period for b in busy) for j in range(sched.period)]
+    P, every = sched.period, {sched.every[b.name] for b in sched.blocks}
+    busy = [any(j % e == 0 for e in every) for j in range(P)]
+    strides, gap = [P] * P, None  # gap: ticks from j to the next busy phase, going backwards from the end
+    for j in range(2 * P - 1, -1, -1):  # two laps, so that the last phases see the first busy one
+        if gap is not None:
+            gap += 1
+        if j < P:
+            strides[j] = gap if gap is not None else P
+        if busy[j % P]:
+            gap = 0
+    return strides
 
 
 def load_graph(path: str | Path, overrides: dict[str, Any] | None = None, rate: float | None = None,

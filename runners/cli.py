@@ -413,7 +413,7 @@ def cmd_analyze(args) -> int:
         loops = [analysis.loop_at(op, sig) for sig in signals]
     except ValueError as e:
         raise UsageError(str(e)) from None
-    cl = analysis.closed_loop(op)
+    cl = analysis.closed_loop(op, cut=loops[0].lifted)  # the loop model closed again: no second linearisation
     z, H, saturated = cl.z, cl.H, cl.saturated
     poles = _pole_rows(analysis.continuous_poles(z, H))
     coupling = {}

@@ -98,6 +98,9 @@ def test_closed_form_loop_equals_the_hand_derived_one(write_graph):
     cl = analysis.closed_loop(op)
     assert cl.neutral == [] and len(cl.z) == len(roots) and cl.stable
     np.testing.assert_allclose(np.sort_complex(cl.z), roots, atol=1e-6)
+    # the loop's own model closed again (what `plateflow analyze` does) gives the same poles
+    closed = analysis.closed_loop(op, cut=loop.lifted)
+    np.testing.assert_allclose(np.sort_complex(closed.z), roots, atol=1e-6)
 
 
 def test_shipped_defaults_have_45_degrees_and_6_db_at_the_pid_output():

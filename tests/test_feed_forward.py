@@ -54,10 +54,11 @@ def test_the_feed_forward_leaves_the_loop_margins_as_they_were():
 
 
 @pytest.mark.parametrize("kind, seconds, key, bound", [
-    ("circle", 30.0, "rms_error_m", 0.002),   # the seed's loop: 3.38 mm
-    ("figure8", 30.0, "rms_error_m", 0.002),  # 6.16 mm
-    ("square", 30.0, "rms_error_m", 0.003),   # 9.64 mm (smooth corners here)
+    ("circle", 30.0, "rms_error_m", 0.002),   # the seed's loop: 3.39 mm
+    ("figure8", 30.0, "rms_error_m", 0.002),  # 6.21 mm
+    ("square", 30.0, "rms_error_m", 0.003),   # 9.72 mm (smooth corners here)
     ("step", 10.0, "overshoot_pct", 5.0),
+    ("step", 10.0, "settling_s", 1.0),        # the seed's loop: 1.30 s (a raw step)
 ])
 def test_the_variant_tracks_within_the_targets(kind, seconds, key, bound):
     over = {"reference.kind": kind, "camera.seed": 0}

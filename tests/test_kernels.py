@@ -78,8 +78,9 @@ def test_the_compiled_servo_matches_the_python_servo_through_its_limits():
     assert {"joint speed limit 1 rad/s", "joint acceleration limit 20 rad/s^2"} <= {x for s in limits if s for x in s.split("; ")}
 
 
-def test_the_compiled_estimator_matches_the_python_estimator_with_gaps_in_the_frames():
-    py, jit = pair("ball_estimator", 1 / 30, latency=0.033, noise=0.001, q_acc=2e-4)
+@pytest.mark.parametrize("tilt_rate", [False, True])
+def test_the_compiled_estimator_matches_the_python_estimator_with_gaps_in_the_frames(tilt_rate):
+    py, jit = pair("ball_estimator", 1 / 30, latency=0.033, noise=0.001, q_acc=2e-4, tilt_rate=tilt_rate)
     rng = np.random.default_rng(5)
     seq = 0.0
     meas = np.zeros(2)
@@ -88,7 +89,9 @@ def test_the_compiled_estimator_matches_the_python_estimator_with_gaps_in_the_fr
         if k > 3 and rng.random() > 0.2 and not 300 <= k < 320:  # dropouts, and a 0.67 s gap (lost)
             seq += 1.0
             meas = np.array([0.05 * np.sin(k / 20), 0.04 * np.cos(k / 25)]) + rng.normal(0, 0.001, 2)
-        (Xp, lp), (Xj, lj) = py.output(meas, seq, R), jit.output(meas, seq, R)
+        rate = (np.hstack([np.eye(3), np.zeros((3, 3))]), np.array([0.07 * np.cos(0.7 * k / 30), -0.09, 0, 0, 0, 0])) \
+            if tilt_rate else ()
+        (Xp, lp), (Xj, lj) = py.output(meas, seq, R, *rate), jit.output(meas, seq, R, *rate)
         np.testing.assert_allclose(Xj, Xp, rtol=0, atol=1e-12)
         assert lp == lj
     assert py.seq_seen == seq

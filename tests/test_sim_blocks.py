@@ -125,6 +125,53 @@ def test_estimator_driven_by_the_tilt_tracks_an_accelerating_ball_without_lag():
     assert errors[0.0][0] > 20 * errors[9.81][0] and errors[0.0][1] > 0.02
 
 
+def _tilting(rate, t):
+    """The plate turning about world y at `rate` rad/s from level: R = R_y(rate t), and what a
+    plate-mounted Jacobian and joint speeds report for it (omega = J_r qdot = (0, rate, 0))."""
+    th = rate * t
+    R = np.array([[np.cos(th), 0, np.sin(th)], [0, 1, 0], [-np.sin(th), 0, np.cos(th)]])
+    return R, np.hstack([np.eye(3), np.zeros((3, 3))]), np.array([0.0, rate, 0.0, 0.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_estimator_with_the_tilt_rate_follows_a_plate_tilting_between_ticks(compiled):
+    """Tilting at w = 0.6 rad/s, the ball's acceleration a = (5/7) g sin(w t) grows between the
+    30 Hz ticks: x = k g (t / w - sin(w t) / w^2), xdot = k g (1 - cos(w t)) / w in closed form.
+    Noise-free frames 33 ms late: with the tilt rate (a first-order hold on the measured rate)
+    the estimate stays within 2 um and 0.06 mm/s of it (measured 1 um, 0.03 mm/s); holding the
+    tilt, 0.22 mm and 5.9 mm/s off."""
+    dt, lat, w, kg = 1 / 30, 1 / 30, 0.6, 9.81 / 1.4
+    errors = {}
+    for rate in (True, False):
+        cam = make("camera", dt, latency=lat, noise=0.0)
+        est = make("ball_estimator", dt, latency=lat, noise=1e-5, q_acc=1e-6, tilt_rate=rate)
+        est.compiled = compiled
+        est.configure()
+        worst = np.zeros(2)
+        for k in range(40):  # 1.33 s, to a 0.8 rad tilt
+            t = k * dt
+            R, J, qdot = _tilting(w, t)
+            X, _ = est.output(*cam.output(), R, *((J, qdot) if rate else ()))
+            x, xd = kg * (t / w - np.sin(w * t) / w**2), kg * (1 - np.cos(w * t)) / w
+            if k >= 10:
+                worst = np.maximum(worst, [abs(X[0] - x), abs(X[2] - xd)])
+            cam.update(np.array([x, 0.0, xd, 0.0]))
+        errors[rate] = worst
+    assert errors[True][0] < 2e-6 and errors[True][1] < 6e-5
+    assert errors[False][0] > 100 * errors[True][0] and errors[False][1] > 100 * errors[True][1]
+
+
+def test_estimator_takes_a_joint_speed_that_is_not_finite_as_a_hold():
+    dt, lat = 1 / 30, 1 / 30
+    rate, hold = (make("ball_estimator", dt, latency=lat, tilt_rate=t) for t in (True, False))
+    R, J, qdot = _tilting(0.6, 0.4)
+    for k in range(5):
+        Xr, _ = rate.output(np.array([0.01 * k, 0.0]), float(k), R, J, np.full(6, np.nan))
+        Xh, _ = hold.output(np.array([0.01 * k, 0.0]), float(k), R)
+        np.testing.assert_array_equal(Xr, Xh)
+    assert np.isfinite(Xr).all() and Xr[0] > 0
+
+
 def test_reference_velocity_and_acceleration_are_the_derivatives_of_position():
     """Central differences of the position give the velocity, and of the velocity the
     acceleration, for every kind (the square's corners excepted: they turn at once)."""

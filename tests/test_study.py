@@ -67,7 +67,7 @@ def test_a_study_gives_exactly_the_metrics_of_the_runs_one_by_one(tmp_path, clie
                 w = math.inf  # a step that never settled: the study's row says so with inf
             assert (math.isnan(w) and math.isnan(r[m])) or r[m] == w, (r, m, w)
     # the seeds differ (the noise is the seed's) and the cells differ (the study varied something)
-    steps = {(r["cell"], r["seed"]): r["overshoot_pct"] for r in rows if r["scenario"] == "step"}
+    steps = {(r["cell"], r["seed"]): (r["overshoot_pct"], r["max_tilt_rad"]) for r in rows if r["scenario"] == "step"}
     assert len(set(steps.values())) == len(steps)
 
 

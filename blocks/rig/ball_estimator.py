@@ -8,28 +8,36 @@ from ..core import Block, Param, Port, State, register
 
 
 def propagate(p0, v0, p1, v1, t0, t1, acc, t_now, dt):
-    """(p, v) per axis from t0 to t1 on the held accelerations: rows acc[i] = (a_x, a_y), newest
-    last; acc[-1 - m] was measured at t_now - m dt and applies until the next tick (the oldest
-    also before it)."""
+    """(p, v) per axis from t0 to t1 on the accelerations of the last ticks: row acc[-1 - m] was
+    measured at t_now - m dt and applies until the next tick (the oldest also before it), held
+    (rows (a_x, a_y)) or along its measured rate (rows (a_x, a_y, a_x', a_y'))."""
     last = len(acc) - 1
     t = t0
     while t1 - t > 1e-12:
         m = math.ceil((t_now - t) / dt - 1e-9)  # t in [t_now - m dt, t_now - (m - 1) dt)
         if m <= 0:
-            end, row = t1, acc[last]
+            end, i = t1, last
         else:
             end = t_now - (m - 1) * dt
             end = t1 if end > t1 else end
-            row = acc[last - m if m < last else 0]
+            i = last - m if m < last else 0
+        row = acc[i]
         h = end - t
         a0, a1 = row[0], row[1]
-        p0, v0 = p0 + h * v0 + 0.5 * h * h * a0, v0 + h * a0
-        p1, v1 = p1 + h * v1 + 0.5 * h * h * a1, v1 + h * a1
+        if len(row) > 2:  # a(t) = a_i + a_i' (t - t_i), t_i = t_now - (last - i) dt
+            j0, j1 = row[2], row[3]
+            s = t - (t_now - (last - i) * dt)
+            a0, a1 = a0 + j0 * s, a1 + j1 * s
+            p0, v0 = p0 + h * v0 + 0.5 * h * h * a0 + h * h * h / 6.0 * j0, v0 + h * a0 + 0.5 * h * h * j0
+            p1, v1 = p1 + h * v1 + 0.5 * h * h * a1 + h * h * h / 6.0 * j1, v1 + h * a1 + 0.5 * h * h * j1
+        else:
+            p0, v0 = p0 + h * v0 + 0.5 * h * h * a0, v0 + h * a0
+            p1, v1 = p1 + h * v1 + 0.5 * h * h * a1, v1 + h * a1
         t = end
     return p0, v0, p1, v1
 
 
-def estimate(x, P, acc, ax, ay, m0, m1, new, t, t_meas, dt, latency, q, R, X):
+def estimate(x, P, acc, row, m0, m1, new, t, t_meas, dt, latency, q, R, X):
     """One tick at time t: the held accelerations acc shift, (ax, ay) appended; a new frame
     (`new`, position (m0, m1)) corrects the filter at t - latency: covariance over h s (F = [[1,
     h], [0, 1]], Q = q [[h^3/3, h^2/2], [h^2/2, h]]), then the update with H = [1, 0] and noise
@@ -37,10 +45,12 @@ def estimate(x, P, acc, ax, ay, m0, m1, new, t, t_meas, dt, latency, q, R, X):
     before the first frame. x (axis, (p, v)), P (axis, 2, 2), acc and X are written in place
     (nested lists here, float64 arrays in kernels.py, which compiles this same function);
     returns the time of the last frame."""
-    n = len(acc)
+    n, w = len(acc), len(row)
     for i in range(n - 1):
-        acc[i][0], acc[i][1] = acc[i + 1][0], acc[i + 1][1]
-    acc[n - 1][0], acc[n - 1][1] = ax, ay
+        for j in range(w):
+            acc[i][j] = acc[i + 1][j]
+    for j in range(w):
+        acc[n - 1][j] = row[j]
     if new:
         t_frame = t - latency
         if math.isfinite(t_meas):
@@ -81,7 +91,15 @@ class BallEstimator(Block):
 
     with w white (spectral density q_acc) for what the model leaves out (rotating-plate terms,
     rolling resistance, a wrong c). R_WP is the measured plate orientation at each tick; a is
-    held between ticks. With g = 0 it is the plain constant-velocity filter.
+    held between ticks, or, with `tilt_rate`, follows its measured rate from the tick on,
+
+        a(t) = a_k + a_k' (t - t_k),   a' = -g / (1 + c) d/dt R_WP[2, :2],
+        d/dt R_WP = [omega]x R_WP,   omega = J_r qdot
+
+    (omega^W from the measured joint speeds, which the UR driver publishes with the positions):
+    at 30 Hz a plate tilting at 1 rad/s turns 0.03 rad between ticks, 0.2 m/s^2 of rolling
+    acceleration a hold misses. A joint speed that is not finite counts as zero (a hold).
+    With g = 0 it is the plain constant-velocity filter.
 
     A new frame (seq advanced) is the position `latency` s ago: the filter is predicted to that
     time and updated there (measurement noise r = noise^2), then X is the filter predicted to
@@ -103,6 +121,9 @@ class BallEstimator(Block):
         Param("lost_after", "float", 0.3, "time without a frame before the ball counts as lost (s)", lo=0.0),
         Param("c", "float", 0.4, "ball inertia factor of the model (2/5 solid, 2/3 shell)", lo=0.0),
         Param("g", "float", 9.81, "gravity of the model (m/s^2); 0: constant velocity", lo=0.0),
+        Param("tilt_rate", "bool", False, "also take the measured joint speeds and the plate's rotational Jacobian "
+              "(inputs qdot, J_r): the model acceleration then follows its measured rate between ticks instead of "
+              "holding"),
     )
     # P follows the Riccati recursion whatever the data: held, like the clocks, when linearising
     state = (State("x", (2, 2), "m, m/s"), State("acc", "acc_shape", "m/s^2"),
@@ -111,7 +132,10 @@ class BallEstimator(Block):
 
     def setup(self):
         # accelerations of the last ticks, newest last: enough to span the latency and one tick
-        self.acc_shape = [int(np.ceil(self.latency / self.dt)) + 2, 2]
+        self.acc_shape = [int(np.ceil(self.latency / self.dt)) + 2, 4 if self.tilt_rate else 2]
+        if self.tilt_rate:
+            self.inputs = self.inputs + (Port("J_r", (3, 6), "1", "rotational Jacobian of the plate, world-aligned"),
+                                         Port("qdot", (6,), "rad/s", "measured joint speeds"))
 
     def configure(self):
         self._consts = (self.dt, self.latency, self.q_acc, self.noise**2)
@@ -128,18 +152,24 @@ class BallEstimator(Block):
         self.t_meas = -np.inf
         self.seq_seen = 0.0
 
-    def output(self, meas, seq, R_WP):
+    def output(self, meas, seq, R_WP, J_r=None, qdot=None):
         t, k = self.t, self.g / (1.0 + self.c)
         new = bool(seq != self.seq_seen)
         self.seq_seen = seq
-        ax, ay = -k * float(R_WP[2, 0]), -k * float(R_WP[2, 1])  # g_P,xy / (1 + c), g_P = R^T (0, 0, -g)
+        (r00, r01, _), (r10, r11, _), (r20, r21, _) = R_WP.tolist()
+        row = [-k * r20, -k * r21]  # g_P,xy / (1 + c), g_P = R^T (0, 0, -g)
+        if J_r is not None:  # and their rates: d/dt R[2, j] = w_x R[1, j] - w_y R[0, j]
+            wx, wy, _ = (J_r @ qdot).tolist()
+            if not (math.isfinite(wx) and math.isfinite(wy)):
+                wx = wy = 0.0
+            row += [-k * (wx * r10 - wy * r00), -k * (wx * r11 - wy * r01)]
         m0, m1 = float(meas[0]), float(meas[1])
         if self.compiled:
             X = np.empty(4)
-            self.t_meas = self._estimate(self.x, self.P, self.acc, ax, ay, m0, m1, new, t, self.t_meas, *self._consts, X)
+            self.t_meas = self._estimate(self.x, self.P, self.acc, np.array(row), m0, m1, new, t, self.t_meas, *self._consts, X)
         else:
             x, P, acc, X = self.x.tolist(), self.P.tolist(), self.acc.tolist(), [0.0] * 4
-            self.t_meas = estimate(x, P, acc, ax, ay, m0, m1, new, t, self.t_meas, *self._consts, X)
+            self.t_meas = estimate(x, P, acc, row, m0, m1, new, t, self.t_meas, *self._consts, X)
             self.x, self.P, self.acc, X = np.array(x), np.array(P), np.array(acc), np.array(X)
         self.t = t + self.dt
         if not math.isfinite(self.t_meas):

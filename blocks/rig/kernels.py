@@ -61,5 +61,5 @@ def _ball_update(s, alpha_prev, R, w, a, on, started, dt, n, grav, rho, c, b, ha
 
 ball_update = _entry(_ball_update, _f(_F1, _F1, _F2, _F1, _F1, _f, _f, _f, _i, _f, _f, _f, _f, _f), calls=(advance,))
 arm_servo = _entry(servo, numba.void(_F1, _F1, _F1, _F1, *[_f] * 7, _F1, _F1, _F1))
-ball_estimate = _entry(estimate, _f(_F2, _F3, _F2, _f, _f, _f, _f, numba.boolean, _f, _f, _f, _f, _f, _f, _F1),
+ball_estimate = _entry(estimate, _f(_F2, _F3, _F2, _F1, _f, _f, numba.boolean, _f, _f, _f, _f, _f, _f, _F1),
                        calls=(propagate,))

@@ -214,6 +214,15 @@ class Lifted:
     op: OperatingPoint
     states: list[str]
 
+    def closed(self) -> np.ndarray:
+        """The state map with the loop closed at the signals it was cut at (drive = measure): the
+        drive takes the measured values, v = w = C x + D v, so A + B (I - D)^-1 C over H."""
+        if self.drive != self.measure:
+            raise ValueError("a model closes only where it was cut: drive and measure the same signals")
+        if not self.B.size:
+            return self.A
+        return self.A + self.B @ np.linalg.solve(np.eye(self.D.shape[0]) - self.D, self.C)
+
     @property
     def ss(self) -> control.StateSpace:
         """The lifted model as a python-control system; `s[i]@j` is element i of signal s at its

@@ -124,14 +124,15 @@ class ClosedLoop:
         return bool(np.all(np.abs(self.z) < 1.0))
 
 
-def closed_loop(op: OperatingPoint, tol: float = 1e-6) -> ClosedLoop:
+def closed_loop(op: OperatingPoint, tol: float = 1e-6, cut: Lifted | None = None) -> ClosedLoop:
     """Closed-loop poles over one hyperperiod. Modes on the unit circle (|z| = 1 within tol:
     states the loop neither moves nor sees, like joints held by the firmware or the ball's
-    spin) are listed apart as neutral rather than called unstable."""
-    lin = linearize(op)
+    spin) are listed apart as neutral rather than called unstable. `cut`: a model of op already
+    linearised with a loop cut open (loop_at's), closed again instead of linearising anew."""
+    lin = cut if cut is not None else linearize(op)
     if not lin.A.size:
         return ClosedLoop(np.zeros(0), lin.dt, [], lin.saturated)
-    z, V = np.linalg.eig(lin.A)
+    z, V = np.linalg.eig(lin.closed() if cut is not None else lin.A)
     on = np.abs(np.abs(z) - 1.0) < tol
     neutral = []
     if on.any():  # the states with a share of at least 20 % in an orthonormal basis of those modes
