@@ -31,6 +31,7 @@ from .realtime import STOP
 # 4-6 ms a simulated second of the closed loops (bench/sim.py); `plateflow run --duration 60` took
 # as long either way, 120 s 1.8 s against 2.2 s, 300 s 3.0 s against 3.7 s.
 COMPILE_FROM_S = 100.0
+MAX_STEP_TABLE = 1 << 16  # entries: above, a simulated run ticks every base tick (observers with huge periods)
 
 
 def worth_compiling(sim_seconds: float) -> bool:
@@ -62,12 +63,17 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
     n_compute = 0
     stops = [b for b in graph.blocks.values() if b.can_stop]
     phases, period, k0 = graph.phases, len(graph.phases), graph.k
-    # a simulated run without replayed inputs steps over the ticks where no block runs
-    strides = [1] * period if realtime or setters else graph.strides
     wait = clock.wait
     perf = time.perf_counter
     # observers and stop blocks only need looking at on multiples of their periods' gcd
-    check = math.gcd(*[e for e, _ in observers], *[graph.sched.every[b.name] for b in stops]) or ticks + 1
+    check = math.gcd(*[e for e, _ in observers], *[graph.sched.every[b.name] for b in stops]) or period
+    # tick k runs at[k % L] and is followed by tick k + step[k % L]: a simulated run without
+    # replayed inputs steps over the ticks where no block runs and nothing is looked at
+    L = math.lcm(period, check)
+    skip = not (realtime or setters) and L <= MAX_STEP_TABLE
+    L = L if skip else period
+    at = [phases[(k0 + i) % period] for i in range(L)]
+    step = [min(graph.strides[(k0 + i) % period], check - i % check) for i in range(L)] if skip else [1] * L
     k = n = 0
     interrupted = False
     stopped = None
@@ -82,8 +88,8 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
                 t_tick = perf()
             for setter, values in setters:
                 setter(values[k])
-            j = (k0 + k) % period
-            phases[j]()
+            i = k % L
+            at[i]()
             if realtime:
                 compute[n_compute & 0xFFFF] = perf() - t_tick if k else 0.0
                 n_compute += 1
@@ -91,7 +97,10 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
                 for every, fn in observers:
                     if k % every == 0:
                         fn(k)
-                stopped = next((b for b in stops if b.stopped), None)
+                for b in stops:
+                    if b.stopped:
+                        stopped = b
+                        break
                 if stopped is not None:
                     k += 1
                     break
@@ -105,7 +114,7 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
                 if elapsed >= next_progress:
                     progress(k, ticks, elapsed)
                     next_progress = elapsed + 0.2
-            k += min(strides[j], check - k % check)
+            k += step[i]
         else:
             k = ticks
         k = _finish(graph, k, k0, clock, observers, int(finish_limit * graph.rate))

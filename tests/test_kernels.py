@@ -147,3 +147,22 @@ def test_jit_auto_compiles_long_simulated_runs_only():
     assert _compiled(args(duration=COMPILE_FROM_S))
     assert not _compiled(args(duration=COMPILE_FROM_S, realtime=True))
     assert _compiled(args(jit="on")) and not _compiled(args(jit="off", duration=1e4))
+
+
+def test_the_compiled_wrist_ik_solves_as_lapack_does_through_scipy():
+    """Random Jacobians, singular ones (two equal columns) and non-finite inputs: the same
+    minimum-norm steps, and zero steps where the Python block gives zero."""
+    rng = np.random.default_rng(11)
+    for locked in ([0, 1, 2], [0, 1]):
+        py, jit = pair("wrist_ik", 1 / 30, locked=locked, rcond=1e-6)
+        for i in range(300):
+            J, d = rng.normal(size=(3, 6)), rng.normal(size=3) * 0.05
+            if i % 7 == 0:
+                J[:, 4] = J[:, 3]
+            if i % 50 == 1:
+                d[1] = np.nan
+            if i % 50 == 2:
+                J[2, 5] = np.inf
+            a, b = py.output(d, J), jit.output(d, np.asfortranarray(J))
+            np.testing.assert_allclose(b, a, rtol=0, atol=1e-12)
+            assert np.isfinite(a).all() and (np.any(a) or i % 50 in (1, 2))

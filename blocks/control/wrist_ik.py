@@ -37,6 +37,7 @@ class WristIK(Block):
         self._free = slice(free[0], free[0] + n) if contiguous else np.array(free)
         self._n = n
         self._rhs = np.zeros(max(3, n))
+        self._free_idx = np.array(free, dtype=np.int64)
 
     def configure(self):
         from scipy.linalg import (
@@ -47,6 +48,20 @@ class WristIK(Block):
         self._lwork = int(work)
         self._iwork = int(iwork)
         self._dgelsd = lapack.dgelsd
+        if self.compiled:  # numba's numpy.linalg.lstsq: the same LAPACK dgelsd without f2py's call overhead
+            from ..rig.kernels import f64c, wrist_ik
+
+            self._kernel, self._f64c = wrist_ik, f64c
+            self.output = self._output_compiled
+
+    def _output_compiled(self, delta_theta, J_r):
+        dq = np.zeros(6)
+        f64c = self._f64c
+        try:
+            self._kernel(f64c(J_r), f64c(delta_theta), self.rcond, self._free_idx, dq)
+        except np.linalg.LinAlgError:  # the SVD did not converge: a zero step, as below
+            dq[:] = 0.0
+        return dq
 
     def output(self, delta_theta, J_r):
         rhs = self._rhs

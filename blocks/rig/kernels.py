@@ -1,6 +1,7 @@
 """numba compilations of the rig blocks' per-tick arithmetic: the ball's advance(), the arm
 firmware's servo() and the estimator's estimate(), the functions themselves, not copies (the
-ball's with a few lines of glue that take its state arrays apart).
+ball's with a few lines of glue that take its state arrays apart); and the wrist IK's
+least-squares solve, numpy.linalg.lstsq in numba (LAPACK's dgelsd, as the block's scipy call).
 
 A graph built with `compiled=True` (plateflow.load_graph, `plateflow run --jit`) has those blocks
 call these. numba is imported here only; each function is compiled for one signature and cached
@@ -22,6 +23,7 @@ from .ball_estimator import estimate, propagate
 from .ball_on_plate import advance
 
 _f, _i = numba.float64, numba.int64
+_I1 = _i[::1]
 _F1, _F2, _F3 = _f[::1], _f[:, ::1], _f[:, :, ::1]
 _F64 = np.dtype(np.float64)
 
@@ -63,3 +65,22 @@ ball_update = _entry(_ball_update, _f(_F1, _F1, _F2, _F1, _F1, _f, _f, _f, _i, _
 arm_servo = _entry(servo, numba.void(_F1, _F1, _F1, _F1, *[_f] * 7, _F1, _F1, _F1))
 ball_estimate = _entry(estimate, _f(_F2, _F3, _F2, _F1, _f, _f, numba.boolean, _f, _f, _f, _f, _f, _f, _F1),
                        calls=(propagate,))
+
+
+def _wrist_ik(J, d, rcond, free, dq):
+    """WristIK.output: dq[free] = the minimum-norm least-squares solution of J[:, free] x = d
+    (numpy.linalg.lstsq, LAPACK dgelsd, singular values below rcond sigma_max as zero); dq stays
+    zero when an input or the solution is not finite."""
+    n = free.shape[0]
+    if not (np.isfinite(J).all() and np.isfinite(d).all()):
+        return
+    A = np.empty((3, n))
+    for c in range(n):
+        A[:, c] = J[:, free[c]]
+    x = np.linalg.lstsq(A, d, rcond)[0]
+    if np.isfinite(x @ x):
+        for c in range(n):
+            dq[free[c]] = x[c]
+
+
+wrist_ik = _entry(_wrist_ik, numba.void(_F2, _F1, _f, _I1, _F1))
