@@ -2,7 +2,7 @@
 against the same runs in a plain serial loop, all in one invocation.
 
 The study: the 30 Hz closed loop, a 0.10 m step of 10 s, camera latency x ball type x noise
-(8 cells) x 40 seeds = 320 runs, about 40 s of work (`--seeds` changes it). Each is timed end to
+(8 cells) x 80 seeds = 640 runs, about 40 s of work compiled (`--seeds` changes it). Each is timed end to
 end as a user runs it, a fresh process from start to results: `plateflow study FILE --workers N
 --no-dashboard` (cluster start-up, the workers' imports, the Parquet files and the summary
 included), and the plain serial loop, a `python -c` script that calls
@@ -13,7 +13,7 @@ the serial loop. Also printed: the fixed cost of a study, a one-run study's time
 run's in the serial script (the cluster's start-up and the workers' imports), which a study
 pays once; and the cost per run, one run at a time in a worker against a plain process, interleaved,
 for plateflow's embedded cluster and for a LocalCluster with Dask's defaults; and the machine's own
-parallel ceiling (a plain multiprocessing Pool of 2 against 1 on the same runs). Run: python bench/study.py [--seeds 40] [--rounds 2]
+parallel ceiling (a plain multiprocessing Pool of 2 against 1 on the same runs). Run: python bench/study.py [--seeds 80] [--rounds 2]
 """
 
 import argparse
@@ -118,7 +118,7 @@ def timed(*cmd) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=40)
+    ap.add_argument("--seeds", type=int, default=80)
     ap.add_argument("--rounds", type=int, default=2)
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:

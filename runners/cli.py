@@ -842,7 +842,7 @@ def parser() -> argparse.ArgumentParser:
                    help="on the robot: if the arm is away from home, move it there slowly first instead of refusing "
                         "(sets approach: true on the safety gate)")
     p.add_argument("--jit", choices=("auto", "on", "off"), default="auto",
-                   help="run the plant and estimator blocks' numba kernels (same results, about 2x the simulated speed; "
+                   help="run the rig blocks' and the wrist IK's numba kernels (same results, about 2x the simulated speed; "
                         "0.55 s to load, more the first time); auto: on for simulated runs of 100 s or more")
     p.set_defaults(fn=cmd_run)
 
