@@ -46,16 +46,13 @@ def _entry(fn, sig, calls=()):
     return kernel.overloads[kernel.signatures[0]].entry_point
 
 
-_advance = numba.njit(cache=True)(advance)
-
-
 def _ball_update(s, alpha_prev, R, w, a, on, started, dt, n, grav, rho, c, b, half):
     """BallOnPlate.update on arrays: advance() on s, in place, while the ball is on; alpha kept
     in alpha_prev; returns on."""
     if on:
-        x, y, xd, yd, sg, on = _advance(s[0], s[1], s[2], s[3], s[4], R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2],
-                                        R[2, 0], R[2, 1], R[2, 2], w[0], w[1], w[2], a[0], a[1], a[2],
-                                        alpha_prev[0], alpha_prev[1], alpha_prev[2], started, dt, n, grav, rho, c, b, half)
+        x, y, xd, yd, sg, on = advance(s[0], s[1], s[2], s[3], s[4], R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2],
+                                       R[2, 0], R[2, 1], R[2, 2], w[0], w[1], w[2], a[0], a[1], a[2],
+                                       alpha_prev[0], alpha_prev[1], alpha_prev[2], started, dt, n, grav, rho, c, b, half)
         s[0], s[1], s[2], s[3], s[4] = x, y, xd, yd, sg
     alpha_prev[0], alpha_prev[1], alpha_prev[2] = a[0], a[1], a[2]
     return on
