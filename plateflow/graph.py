@@ -32,7 +32,6 @@ class Graph:
         self.params: dict[str, Any] = dict(sched.params)
         self.input_specs = sched.flat.inputs
         self.output_specs = sched.flat.outputs
-        self.compiled = compiled
         for b in sched.blocks:
             b.compiled = compiled
             b.configure()
@@ -184,18 +183,11 @@ class Graph:
 
 def _strides(sched: Scheduled) -> list[int]:
     """strides[j]: base ticks from phase j to the next phase in which a block runs (1 to the
-    period): a simulated run steps over the phases in between, where nothing happens."""
+    period): a simulated run steps over the phases in between, where nothing happens. Every
+    block runs in phase 0, so the last busy phase is followed by phase 0 of the next period."""
     P, every = sched.period, {sched.every[b.name] for b in sched.blocks}
-    busy = [any(j % e == 0 for e in every) for j in range(P)]
-    strides, gap = [P] * P, None  # gap: ticks from j to the next busy phase, going backwards from the end
-    for j in range(2 * P - 1, -1, -1):  # two laps, so that the last phases see the first busy one
-        if gap is not None:
-            gap += 1
-        if j < P:
-            strides[j] = gap if gap is not None else P
-        if busy[j % P]:
-            gap = 0
-    return strides
+    busy = [j for j in range(P) if any(j % e == 0 for e in every)] or [0]  # [0]: a graph without blocks
+    return [nxt - j for b, nxt in zip(busy, busy[1:] + [P]) for j in range(b, nxt)]
 
 
 def load_graph(path: str | Path, overrides: dict[str, Any] | None = None, rate: float | None = None,

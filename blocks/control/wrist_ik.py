@@ -59,8 +59,8 @@ class WristIK(Block):
         f64c = self._f64c
         try:
             self._kernel(f64c(J_r), f64c(delta_theta), self.rcond, self._free_idx, dq)
-        except np.linalg.LinAlgError:  # the SVD did not converge: a zero step, as below
-            dq[:] = 0.0
+        except np.linalg.LinAlgError:  # the SVD did not converge: dq stays a zero step, as below
+            pass
         return dq
 
     def output(self, delta_theta, J_r):

@@ -38,7 +38,8 @@ def propagate(p0, v0, p1, v1, t0, t1, acc, t_now, dt):
 
 
 def estimate(x, P, acc, row, m0, m1, new, t, t_meas, dt, latency, q, R, X):
-    """One tick at time t: the held accelerations acc shift, (ax, ay) appended; a new frame
+    """One tick at time t: the rows of the last ticks' accelerations acc shift and this tick's
+    `row` is appended ((a_x, a_y), or (a_x, a_y, a_x', a_y') with their rates); a new frame
     (`new`, position (m0, m1)) corrects the filter at t - latency: covariance over h s (F = [[1,
     h], [0, 1]], Q = q [[h^3/3, h^2/2], [h^2/2, h]]), then the update with H = [1, 0] and noise
     variance R, 2x2 per axis; X (4) gets the estimate (p_x, p_y, v_x, v_y) predicted to t, zeros
