@@ -43,4 +43,6 @@ BUILTIN: dict[str, str] = {
     "ros2_ball_state": "ros2.ball",
     "ros2_joint_command": "ros2.command",
     "ros2_joint_command_source": "ros2.command",
+    "ros2_robot_status": "ros2.robot_status",
+    "ros2_robot_status_pub": "ros2.robot_status",
 }

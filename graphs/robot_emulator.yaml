@@ -1,7 +1,7 @@
 # The robot side for graphs/robot_ros2.yaml, over the same DDS topics: the UR driver (joint
 # targets in, /joint_states out at 500 Hz, joints in a rotated order) and the ball tracker
 # (PointStamped at 30 Hz), driven by the simulator's firmware, plate-motion, ball and camera
-# blocks. Run: plateflow emulate-robot [--log emu.csv --log-rate 100]. The firmware interpolates
+# blocks, and the driver's status topics (robot mode, safety mode, program running). Run: plateflow emulate-robot [--log emu.csv --log-rate 100]. The firmware interpolates
 # each target over the period the targets arrive at (lookahead: 0), at 30 Hz or 500 Hz alike.
 # `plateflow emulate-robot --fault NAME` plays a faulty driver or tracker (--help lists them).
 name: robot_emulator
@@ -26,6 +26,7 @@ blocks:
   camera:    {type: camera, latency: 0.033, noise: 0.001, dropout: 0.0, seed: 0, rate: 30}
   states:    {type: ros2_joint_states_pub, rate: 500}
   tracker:   {type: ros2_ball_pub, rate: 30}
+  status:    {type: ros2_robot_status_pub, rate: 30}
 
 connections:
   - command.q_target -> firmware.q_target
@@ -41,6 +42,8 @@ connections:
   - command.received -> states.commanded
   - camera.meas -> tracker.meas
   - camera.seq -> tracker.seq
+  - command.received -> tracker.commanded
+  - command.received -> status.commanded
   - ball.X -> X_true
   - firmware.q -> q
   - command.q_target -> q_target

@@ -2,11 +2,14 @@
 #
 #   joints (/joint_states) --q--> ctl --q_target--> gate --q_cmd, send--> command (/scaled_joint_trajectory_controller/joint_trajectory)
 #          \--q--> kin --R_WP, J_r--> estimator <--meas, seq-- ball (/ball/position, PointStamped in {P});  joints.qdot --> estimator
-#   reference --r--> ctl;  estimator --X--> ctl;  joints.age, ball.age, kin.R_WP --> gate
+#   reference --r--> ctl;  estimator --X--> ctl;  joints.age, ball.age --> gate
+#   status (the driver's robot mode, safety mode, program running) --> gate;  command.ready --> gate.link
 #
-# The gate bounds every command (step and speed against the last one sent, joint limits, an
-# envelope around home), refuses to start away from home (unless --approach), holds on stale
-# data, stops on a fault, and levels the plate when the run ends. README: "Safety".
+# The gate bounds every command (step, speed, acceleration and jerk against the commands sent,
+# joint limits, an envelope around home, the plate's tilt from its own kinematics), refuses to
+# start away from home (unless --approach) or before the driver listens, holds on stale data or
+# an arm that is not running normally, stops on a fault (deviation, path, stall, tilt held), and
+# levels the plate when the run ends, within exit_limit. README: "Safety".
 #
 # Run: plateflow run graphs/robot_ros2.yaml --realtime [--duration S] [--rate 500] [--cpu 1 --priority 80]
 # Against the emulator: plateflow emulate-robot (in another shell).
@@ -32,9 +35,12 @@ blocks:
   estimator: {type: ball_estimator, latency: 0.033, noise: 0.001, q_acc: 0.0002, tilt_rate: true}
   reference: {type: reference, kind: hold}
   ctl:       {include: ball_on_plate_pid.yaml, set: {plate_offset: $plate_offset, plate_rpy: $plate_rpy}}
-  gate:      {type: safety_gate, joint_timeout: 0.1, ball_timeout: 0.25, ramp: 1.0, hold: last,
-              max_step: 0.05, max_speed: 1.5, envelope: 0.5, max_deviation: 0.25,
-              start_tolerance: 0.25, start_tilt: 0.15, approach: false, approach_speed: 0.25, on_exit: level}
+  status:    {type: ros2_robot_status, namespace: /io_and_status_controller}
+  gate:      {type: safety_gate, plate_rpy: $plate_rpy, joint_timeout: 0.1, ball_timeout: 0.25, ramp: 1.0, hold: last,
+              max_step: 0.05, max_speed: 1.5, max_accel: 16.0, max_jerk: 10000.0, envelope: 0.5, max_tilt: 0.20,
+              max_deviation: 0.25, path_tolerance: 0.03, path_lag: 0.15, stall_s: 0.5,
+              start_tolerance: 0.25, start_tilt: 0.15, approach: false, approach_speed: 0.25,
+              on_exit: level, exit_limit: 8.0, exit_speed: 0.5}
   command:   {type: ros2_joint_command, kind: trajectory}
 
 connections:
@@ -51,7 +57,10 @@ connections:
   - joints.q -> gate.q
   - joints.age -> gate.joint_age
   - ball.age -> gate.ball_age
-  - kin.R_WP -> gate.R_WP
+  - status.robot_mode -> gate.robot_mode
+  - status.safety_mode -> gate.safety_mode
+  - status.program_running -> gate.program_running
+  - command.ready -> gate.link
   - gate.q_cmd -> command.q
   - gate.send -> command.send
   - joints.q -> q

@@ -531,6 +531,14 @@ FAULTS = {
     "joint-jump": [("states.fault", "jump"), ("states.fault_after", FAULT_AFTER)],
     "joint-offset": [("states.fault", "offset"), ("states.fault_after", FAULT_AFTER)],
     "duplicate-names": [("states.fault", "duplicate"), ("states.fault_after", FAULT_AFTER)],
+    "joint-bias": [("states.fault", "bias"), ("states.fault_after", FAULT_AFTER), ("states.fault_value", 0.1)],
+    "joint-drift": [("states.fault", "drift"), ("states.fault_after", FAULT_AFTER), ("states.fault_value", 0.05)],
+    "freeze": [("states.fault", "freeze"), ("states.fault_after", FAULT_AFTER)],
+    "protective-stop": [("status.fault", "protective_stop"), ("status.fault_after", FAULT_AFTER),
+                        ("status.fault_for", 2.0)],
+    "no-status": [("status.fault", "silent")],
+    "future-stamp": [("states.fault", "future_stamp"), ("states.fault_after", FAULT_AFTER)],
+    "ball-outlier": [("tracker.fault", "outlier"), ("tracker.fault_after", FAULT_AFTER)],
     "silence": [("states.fault", "silent")],
     "wrong-ball-frame": [("tracker.frame", "base")],
     "upside-down": [(f"{block}.q0", "[0, -1.5707963267948966, 1.5707963267948966, -1.5707963267948966, "
@@ -541,6 +549,13 @@ FAULT_DOCS = {
     "joint-jump": f"from {FAULT_AFTER:g} s, wrist_1 1 rad off for 20 ms every 0.53 s",
     "joint-offset": f"from {FAULT_AFTER:g} s, wrist_1 reported 1 rad off for good",
     "duplicate-names": f"from {FAULT_AFTER:g} s, wrist_1 named twice in every joint state",
+    "joint-bias": f"from {FAULT_AFTER:g} s, wrist_1 reported 0.1 rad off (states.fault_value, states.fault_joint)",
+    "joint-drift": f"from {FAULT_AFTER:g} s, wrist_1's reading drifts at 0.05 rad/s (states.fault_value)",
+    "freeze": f"from {FAULT_AFTER:g} s, the joint states report a frozen arm",
+    "protective-stop": f"from {FAULT_AFTER:g} s for 2 s, the safety mode is PROTECTIVE_STOP, the program stopped",
+    "no-status": "no robot mode, safety mode or program state topics (an older driver)",
+    "future-stamp": f"at {FAULT_AFTER:g} s, 50 ms of joint states stamped 1000 s ahead, wrist_1 0.2 rad off",
+    "ball-outlier": f"at {FAULT_AFTER:g} s, one ball sample at x = 5 m",
     "silence": "no joint states at all",
     "wrong-ball-frame": "the tracker stamps its points frame_id 'base'",
     "upside-down": "the arm starts with wrist_2 at -pi/2: the plate faces down",
@@ -549,7 +564,7 @@ FAULT_DOCS = {
 
 def cmd_emulate(args) -> int:
     """`plateflow run EMULATOR --realtime`, for as long as it is let run."""
-    sets = list(args.set or []) + [f"{k}={v}" for k, v in FAULTS[args.fault]]
+    sets = [f"{k}={v}" for k, v in FAULTS[args.fault]] + list(args.set or [])  # the user's --set win
     ns = argparse.Namespace(graph=args.graph, set=sets, duration=args.duration, realtime=True, inputs=None, spin=False,
                             log=args.log, signals=None, log_rate=args.log_rate, map=None, live=False, seed=None, plot=None, rate=None,
                             cpu=None, priority=None)

@@ -14,6 +14,8 @@ from conftest import Q_HOME, make_block
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from plateflow.blocks.ros2.ur_modes import arm_state_problem
+
 DT = 0.01
 BOUND = 0.015
 LIMITS = np.array([2 * np.pi, 2 * np.pi, np.pi, 2 * np.pi, 2 * np.pi, 2 * np.pi])
@@ -25,13 +27,26 @@ def R(q):
     return KIN.output(np.asarray(q, float))[0].copy()
 
 
+NAN = float("nan")
+NORMAL = (7.0, 1.0, 1.0)  # robot mode RUNNING, safety mode NORMAL, program running
+
+
 def gate(**params):
-    return make_block("safety_gate", "gate", DT, **params)
+    return make_block("safety_gate", "gate", DT, **{"send_clock": "nominal", **params})
 
 
-def tick(g, target, q, joint_age=0.0, ball_age=0.0):
-    cmd, send, mode = g.output(np.asarray(target, float), np.asarray(q, float), joint_age, ball_age, R(q))
+def tick(g, target, q, joint_age=0.0, ball_age=0.0, status=NORMAL, link=1.0):
+    cmd, send, mode = g.output(np.asarray(target, float), np.asarray(q, float), joint_age, ball_age, *status, link)
     return cmd.copy(), send, mode
+
+
+def follow(g, target, q, n, **kw):
+    """n ticks toward a fixed target with an arm that follows: measured = the last command."""
+    out = []
+    for _ in range(n):
+        out.append(tick(g, target, q, **kw))
+        q = out[-1][0]
+    return out
 
 
 def test_waits_then_starts_from_the_measured_pose_and_ramps_within_the_bounds():
@@ -42,20 +57,24 @@ def test_waits_then_starts_from_the_measured_pose_and_ramps_within_the_bounds():
     np.testing.assert_array_equal(cmd, q)
     assert (send, mode) == (1.0, 2.0)
     target = q + 0.02  # a target the ramp reaches: 0.02 rad over 0.5 s
-    ticks = [tick(g, target, q) for _ in range(60)]
+    ticks = follow(g, target, q, 60)
     assert {(send, mode) for _, send, mode in ticks} == {(1.0, 1.0)}  # running, and sending every tick
     cmds = [c for c, _, _ in ticks]
     np.testing.assert_allclose(cmds[24], q + 0.02 * 25 * DT / 0.5, atol=1e-12)  # half way through the ramp
     np.testing.assert_allclose(cmds[-1], target, atol=1e-12)
     # a far target: the command creeps toward it at the bound, the envelope (0.5 rad around home)
     # caps it; the arm follows (the measured pose one tick behind)
-    far = [cmds[-1]]
-    for _ in range(80):
-        far.append(tick(g, Q_HOME + 3.0, far[-1])[0])
-    far = far[1:]
+    # a far target (the tilt bound opened): the command speeds up at max_accel (16 rad/s^2: the
+    # step grows by 16 DT^2 = 0.0016 rad a tick) to the step bound, the envelope (0.5 rad
+    # around home) caps it; the arm follows (the measured pose one tick behind)
+    g = gate(ramp=0.0, max_tilt=math.pi)
+    tick(g, cmds[-1], cmds[-1])
+    far = [c for c, _, _ in follow(g, Q_HOME + 3.0, cmds[-1], 120)]
     steps = np.abs(np.diff([cmds[-1]] + far, axis=0))
-    assert steps.max() <= BOUND + 1e-12 and steps[0].min() == pytest.approx(BOUND)
-    np.testing.assert_allclose(far[-1], Q_HOME + 0.5)
+    np.testing.assert_allclose(steps[:9, 1], 0.0016 * np.arange(1, 10), atol=1e-12)
+    assert steps.max() <= BOUND + 1e-12 and steps.max() == pytest.approx(BOUND)
+    np.testing.assert_allclose(far[-1], Q_HOME + 0.5, atol=1e-12)
+    assert np.all(np.array(far) <= Q_HOME + 0.5 + 1e-12)  # braked into the envelope's edge, never past it
 
 
 def test_stale_data_and_nan_targets_hold_then_a_ramp_resumes():
@@ -137,20 +156,25 @@ def test_a_measured_pose_far_from_the_command_is_a_fault_that_stops_everything(c
 
 
 def test_run_end_levels_the_plate_at_home_slowly():
+    """A minimum-jerk path home: 0.02 rad at approach_speed 0.25 rad/s takes T = 1.875 * 0.02 /
+    0.25 = 0.15 s, its peak speed 0.25 rad/s half way, s(0.5) = 1/2."""
     g = gate()
     q = np.array(Q_HOME)
     tick(g, q, q)
-    for _ in range(100):
-        last = tick(g, q + 0.02, q)[0]
+    last = follow(g, q + 0.02, q, 100)[-1][0]
+    np.testing.assert_allclose(last, q + 0.02, atol=1e-9)
     g.finish()
     assert g.finishing and g.mode_ == 4.0
     cmds = [last]
-    while g.finishing:
+    while g.finishing and len(cmds) < 100:
         cmds.append(tick(g, q + 0.2, cmds[-1])[0])
     np.testing.assert_allclose(cmds[-1], Q_HOME, atol=1e-12)
     steps = np.abs(np.diff(cmds, axis=0))
-    assert steps.max() == pytest.approx(0.25 * DT)  # approach_speed
-    assert len(cmds) - 1 == math.ceil(0.02 / (0.25 * DT))
+    assert steps.max() <= 0.25 * DT + 1e-12 and steps.max() == pytest.approx(0.25 * DT, rel=0.06)  # 15 samples of the peak
+    assert len(cmds) - 1 == pytest.approx(0.15 / DT, abs=2)
+    T, tau = 0.15, np.clip((np.arange(len(cmds)) - 1) * DT / 0.15, 0.0, 1.0)  # the path starts at the first exit tick
+    path = last + np.outer(tau ** 3 * (10 - 15 * tau + 6 * tau ** 2), Q_HOME - last)
+    np.testing.assert_allclose(cmds, path, atol=1e-3)  # the closed form, within the limiter's lag (under half a tick)
 
 
 def test_run_end_hold_sends_the_last_command_once():
@@ -183,46 +207,72 @@ measured = st.one_of(
 age = st.one_of(st.floats(0.0, 0.4), st.sampled_from([float("nan"), float("inf"), 0.0]))
 
 
+status = st.one_of(st.just(NORMAL), st.just((NAN, NAN, NAN)),
+                   st.tuples(st.sampled_from([7.0, 5.0, NAN]), st.sampled_from([1.0, 3.0, 6.0, NAN]),
+                             st.sampled_from([1.0, 0.0, NAN])))
+
+
 @settings(max_examples=300, deadline=None)
-@given(st.lists(st.tuples(target, measured, age, age, st.booleans()), min_size=1, max_size=60),
+@given(st.lists(st.tuples(target, measured, age, age, status, st.sampled_from([1.0, 1.0, 0.0]), st.booleans()),
+                min_size=1, max_size=60),
        st.booleans(), st.sampled_from(["last", "level"]))
 def test_whatever_comes_in_consecutive_commands_stay_inside_the_bounds(ticks, approach, hold):
     """For any sequence of controller targets, measured states (jumps, NaN, inf, huge), ages
-    (stale, NaN) and a run end at any tick: every command sent is finite, inside the joint
-    limits, and within the per-tick bound of the one sent before; the first one is the pose
-    measured then; the gate runs only on fresh data."""
+    (stale, NaN), arm states, command links and a run end at any tick: every command sent is
+    finite, inside the joint limits, within the per-tick bound of the one sent before; while
+    balancing it tilts the plate no further than max_tilt (or the last command did), and a
+    moving command changes its speed by at most max_accel dt; the first one is the pose
+    measured then, exactly; nothing is sent without the link or while the arm is not normal;
+    the gate runs only on fresh data."""
     g = gate(approach=approach, hold=hold)
-    sent = []
-    first_pose = None
-    for tgt, q, joint_age, ball_age, end in ticks:
+    last_sent = None
+    sent, modes, gap = [], [], True  # the commands sent on consecutive ticks; gap: the tick before sent nothing
+    for tgt, q, joint_age, ball_age, arm, link, end in ticks:
         q = np.asarray(q, float)
-        R_WP = R(q) if np.all(np.isfinite(q)) and np.abs(q).max() < 100 else np.full((3, 3), np.nan)
         was_waiting = g.mode_ == 0.0
-        cmd, send, mode = g.output(np.asarray(tgt, float), q, joint_age, ball_age, R_WP)
-        if send:
-            assert np.all(np.isfinite(cmd)) and np.all(np.abs(cmd) <= LIMITS + 1e-12)
-            if sent:
-                assert np.abs(cmd - sent[-1]).max() <= BOUND + 1e-12
-            elif was_waiting:
-                first_pose = np.clip(q, -LIMITS, LIMITS)
-                np.testing.assert_array_equal(cmd, first_pose)
-            sent.append(cmd.copy())
-        fresh = joint_age <= 0.1 and ball_age <= 0.25 and np.all(np.isfinite(tgt)) and np.all(np.isfinite(q))
+        cmd, send, mode = tick(g, tgt, q, joint_age, ball_age, arm, link)
+        if not send:
+            sent, modes, gap = [], [], True
+            continue
+        assert np.all(np.isfinite(cmd)) and np.all(np.abs(cmd) <= LIMITS + 1e-12)
+        assert link == 1.0 or not was_waiting
+        assert arm_state_problem(*arm) is None
+        if was_waiting:
+            np.testing.assert_array_equal(cmd, q)  # the first command is the measured pose, exactly (not clipped)
+        elif gap and last_sent is not None and np.abs(cmd - last_sent).max() > BOUND + 1e-12:
+            np.testing.assert_array_equal(cmd, q)  # after the arm's own stop: from the measured pose only
+        elif sent:
+            assert np.abs(cmd - sent[-1]).max() <= BOUND + 1e-12
+            if mode == 1.0 and modes[-1] == 1.0:
+                assert tilt_of(cmd) <= max(0.20, tilt_of(sent[-1])) + 1e-9
+            if len(sent) >= 2 and mode == modes[-1] == modes[-2] and np.any(cmd != sent[-1]):
+                dv = (cmd - 2 * sent[-1] + sent[-2]) / DT
+                assert np.abs(dv).max() <= 16.0 * DT * (1 + 1e-9)
+        sent.append(cmd.copy())
+        modes.append(mode)
+        last_sent, gap = cmd.copy(), False
+        fresh = joint_age <= 0.085 and ball_age <= 0.25 and np.all(np.isfinite(tgt)) and np.all(np.isfinite(q))
         assert mode != 1.0 or fresh  # running only on fresh, finite data
         if end:
             g.finish()
 
 
+def tilt_of(q):
+    """The plate's tilt from level (rad), from the kinematics block's R_WP: a second implementation."""
+    return math.acos(min(1.0, R(q)[2, 2]))
+
+
 def test_joint_limits_per_joint_are_the_ur7e_ones():
     """With every other bound opened wide (a 1 s tick, the speed bound pi), a target far out is
     clipped to +-2 pi on every joint but the elbow's +-pi."""
-    g = make_block("safety_gate", "gate", 1.0, max_step=100.0, max_speed=math.pi, envelope=100.0,
-                   max_deviation=100.0, start_tolerance=100.0, start_tilt=math.pi, ramp=0.0)
+    g = make_block("safety_gate", "gate", 1.0, max_step=100.0, max_speed=math.pi, envelope=100.0, max_accel=1e6,
+                   max_jerk=1e9, max_tilt=math.pi, max_deviation=100.0, start_tolerance=100.0, start_tilt=math.pi,
+                   ramp=0.0, send_clock="nominal", path_tolerance=100.0)
     q = np.array(Q_HOME)
-    g.output(q, q, 0.0, 0.0, R(q))
+    tick(g, q, q)
     for sign in (1, -1):
         for _ in range(10):
-            cmd, _, _ = g.output(sign * np.full(6, 50.0), q, 0.0, 0.0, R(q))
+            cmd, _, _ = tick(g, sign * np.full(6, 50.0), q)
             q = cmd
         np.testing.assert_allclose(cmd, sign * LIMITS, atol=1e-12)
 
@@ -231,9 +281,13 @@ def test_ramp_zero_goes_to_the_target_at_the_bound():
     g = gate(ramp=0.0)
     q = np.array(Q_HOME)
     tick(g, q, q)
-    cmd, _, mode = tick(g, q + 0.01, q)
-    assert mode == 1.0
-    np.testing.assert_allclose(cmd, q + 0.01, atol=1e-12)  # inside the bound: at once
+    cmds = [c for c, _, mode in follow(g, q + 0.01, q, 20)]
+    # no ramp: straight at the bounds, speeding up at max_accel (0.0016 rad, then 0.0032 rad more)
+    # and braking so as to stop on the target, not past it
+    np.testing.assert_allclose(cmds[0] - q, 0.0016, atol=1e-12)
+    np.testing.assert_allclose(cmds[1] - q, 0.0048, atol=1e-12)
+    assert np.all(np.diff(np.array(cmds)[:, 0]) >= -1e-15) and np.all(np.array(cmds) <= q + 0.01 + 1e-12)
+    np.testing.assert_allclose(cmds[-1], q + 0.01, atol=1e-9)
 
 
 def test_stale_joints_pause_the_approach_and_keep_sending_the_held_command():
@@ -284,17 +338,20 @@ def test_the_robot_graph_loads_with_the_gate_wired_as_declared():
     gate_block = next(b for b in sched.blocks if b.type_name == "safety_gate")
     assert gate_block.exit_status == 3 and gate_block.can_stop
     assert {w.dst for w in sched.wires.values() if w.dst.startswith("gate.")} == {
-        "gate.q_target", "gate.q", "gate.joint_age", "gate.ball_age", "gate.R_WP"}
+        "gate.q_target", "gate.q", "gate.joint_age", "gate.ball_age", "gate.robot_mode", "gate.safety_mode",
+        "gate.program_running", "gate.link"}
 
 
 def test_hold_level_moves_to_home_at_the_approach_speed_while_the_joints_are_fresh():
     g = gate(hold="level")
     q = Q_HOME + np.array([0.0, 0.0, 0.0, 0.04, 0.0, 0.0])  # wrist_1 0.04 rad off: inside the start check
     tick(g, q, q)
-    cmds = [tick(g, q, q, ball_age=1.0)[0] for _ in range(20)]  # no ball: hold, level
+    cmds = [c for c, _, _ in follow(g, q, q, 30, ball_age=1.0)]  # no ball: hold, level
     steps = np.diff(np.vstack([q, *cmds]), axis=0)
-    np.testing.assert_allclose(steps[:16, 3], -0.25 * DT)  # toward home at approach_speed, 0.0025 rad a tick
-    assert cmds[-1][3] == pytest.approx(Q_HOME[3], abs=1e-12)  # there after 0.04 / 0.0025 = 16 ticks
+    # toward home at approach_speed, 0.0025 rad a tick, after speeding up at max_accel (0.0016 rad first)
+    assert steps[0, 3] == pytest.approx(-0.0016, abs=1e-12) and np.all(steps[1:12, 3] == pytest.approx(-0.0025))
+    assert np.all(steps[:, 3] <= 1e-15) and np.abs(steps[:, [0, 1, 2, 4, 5]]).max() == 0.0
+    assert cmds[-1][3] == pytest.approx(Q_HOME[3], abs=1e-12)  # there, braked (0.04 rad: some 17 ticks)
     cmd, _, mode = tick(g, q, q, joint_age=1.0, ball_age=1.0)  # and not blind: stale joints hold still
     assert mode == 2.0
     np.testing.assert_array_equal(cmd, cmds[-1])
@@ -304,8 +361,8 @@ def test_a_sample_exactly_as_old_as_the_timeout_is_still_fresh():
     g = gate()
     q = np.array(Q_HOME)
     tick(g, q, q)
-    assert tick(g, q, q, joint_age=0.1, ball_age=0.25)[2] == 1.0
-    assert tick(g, q, q, joint_age=0.1000001)[2] == 2.0
+    assert tick(g, q, q, joint_age=0.085, ball_age=0.25)[2] == 1.0  # joint_timeout 0.1 less hold_margin 0.015
+    assert tick(g, q, q, joint_age=0.0850001)[2] == 2.0
 
 
 def test_a_new_or_reset_gate_is_not_stopped(caplog):

@@ -9,6 +9,7 @@ import numpy as np
 
 from ..core import Block, Param, Port, State, register
 from . import dds
+from .joint_states import stamp_problem
 from .messages import message
 
 MSG = "geometry_msgs/msg/PointStamped"
@@ -20,10 +21,15 @@ class BallSource(Block):
     """The newest ball position (x, y in {P}, m) from PointStamped samples on `topic`, and `seq`,
     the count of valid samples, which is what the ball estimator takes from a camera.
 
-    A sample is rejected (counted, one log line per episode) when its position is not finite or
+    A sample is rejected (counted, one log line per episode) when its position is not finite,
     its header.frame_id is not `frame` (a tracker publishing in the robot's base frame must not
-    be read as plate coordinates). `age` counts from the arrival of the last valid sample
-    (monotonic, at reception), or with `age_from: stamp` from its header stamp; inf before.
+    be read as plate coordinates), it lies off the plate (|x| or |y| > plate_size / 2 +
+    plate_margin), it implies a speed above `max_ball_speed` from the last valid sample (by
+    header stamps, else by arrival), or its stamp is more than `stamp_tolerance` ahead of this
+    machine's clock or not after the last valid one's. A rejected sample is used for nothing: a
+    run of them ages the ball data, and the safety gate holds after its ball_timeout. `age`
+    counts from the arrival of the last valid sample (monotonic, at reception), or with
+    `age_from: stamp` from its header stamp; inf before.
     """
 
     outputs = (
@@ -36,6 +42,11 @@ class BallSource(Block):
         Param("frame", "str", "plate", "the frame_id a sample must carry: the plate frame {P} (empty: any)"),
         Param("age_from", "str", "arrival", "age from each sample's arrival, or from its header stamp",
               choices=("arrival", "stamp")),
+        Param("plate_size", "float", 0.30, "the plate's side (m)", lo=0.0, open_lo=True),
+        Param("plate_margin", "float", 0.02, "how far off the plate's edge a sample may still lie (m)", lo=0.0),
+        Param("max_ball_speed", "float", 2.0, "a sample implying a faster ball is rejected (m/s)", lo=0.0, open_lo=True),
+        Param("stamp_tolerance", "float", 0.1, "a sample stamped further ahead of this machine's clock is rejected (s)",
+              lo=0.0, open_lo=True),
     )
     state = (State("t_fresh", (), "s", abstract=True), State("count", (), "1", abstract=True),
              State("rejected", (), "1", abstract=True))
@@ -43,16 +54,22 @@ class BallSource(Block):
     def setup(self):
         self._reader = None
         self._arrivals = dds.Arrivals()
+        self._edge = self.plate_size / 2 + self.plate_margin
 
     def reset(self):
         self.meas = np.zeros(2)
         self.t_fresh = -math.inf
         self.count = self.rejected = 0.0
         self._why = None
+        self._good = None  # (x, y, stamp, arrival) of the last valid sample
 
     def activate(self):
         if self._reader is None:
             self._reader = dds.reader(self.topic, MSG, arrivals=self._arrivals)
+
+    def deactivate(self):
+        dds.close(self._reader)
+        self._reader = None
 
     def _reject(self, why):
         self.rejected += 1
@@ -70,13 +87,29 @@ class BallSource(Block):
             if not (math.isfinite(x) and math.isfinite(y)):
                 self._reject("non-finite position")
                 continue
+            if abs(x) > self._edge or abs(y) > self._edge:
+                self._reject(f"({x:.3g}, {y:.3g}) m is off the plate (|x|, |y| <= {self._edge:g} m)")
+                continue
+            stamp = dds.stamp_s(m.header)
+            bad = stamp_problem(stamp, self._good[2] if self._good is not None else 0.0, self.stamp_tolerance)
+            if bad:
+                self._reject(bad)
+                continue
+            if self._good is not None:
+                gx, gy, gstamp, garrived = self._good
+                dt = stamp - gstamp if stamp > 0.0 and gstamp > 0.0 else max(arrived - garrived, self.dt)
+                speed = math.hypot(x - gx, y - gy) / dt
+                if speed > self.max_ball_speed:
+                    self._reject(f"a jump of {math.hypot(x - gx, y - gy) * 1e3:.0f} mm in {dt * 1e3:.0f} ms "
+                                 f"({speed:.1f} m/s > max_ball_speed {self.max_ball_speed:g} m/s)")
+                    continue
+            self._good = (x, y, stamp, arrived)
             if self._why is not None:
                 log.warning("%s on %s: good samples again", self.name, self.topic)
                 self._why = None
             self.meas = np.array((x, y))
             self.count += 1
-            self.t_fresh = arrived if self.age_from == "arrival" else \
-                time.monotonic() - (time.time() - dds.stamp_s(m.header))
+            self.t_fresh = arrived if self.age_from == "arrival" else time.monotonic() - (time.time() - stamp)
         return self.meas, self.count, time.monotonic() - self.t_fresh
 
     def traffic(self):
@@ -85,17 +118,25 @@ class BallSource(Block):
 
 @register("ros2_ball_pub")
 class BallPublisher(Block):
-    """Publishes meas as a PointStamped (frame `frame`) whenever seq advances: the emulator's tracker."""
+    """Publishes meas as a PointStamped (frame `frame`) whenever seq advances: the emulator's tracker.
+    `fault: outlier` sends one sample at x = `outlier_x` m, `fault_after` s after the first
+    command arrived (input `commanded`): a tracker that locked onto something else for a frame."""
 
-    inputs = (Port("meas", (2,), "m"), Port("seq", (), "1"))
-    params = (Param("topic", "str", "/ball/position", "ROS topic"), Param("frame", "str", "plate", "frame_id"))
-    state = (State("seen", (), "1", abstract=True), State("sent", (), "1", abstract=True))
+    inputs = (Port("meas", (2,), "m"), Port("seq", (), "1"), Port("commanded", (), "1", "commands received so far"))
+    params = (Param("topic", "str", "/ball/position", "ROS topic"), Param("frame", "str", "plate", "frame_id"),
+              Param("fault", "str", "none", "a tracker fault to play", choices=("none", "outlier")),
+              Param("fault_after", "float", 0.0, "when (s after the first command)", lo=0.0),
+              Param("outlier_x", "float", 5.0, "the outlier's x (m)"))
+    state = (State("seen", (), "1", abstract=True), State("sent", (), "1", abstract=True),
+             State("t", (), "s", abstract=True))
 
     def setup(self):
         self._writer = None
 
     def reset(self):
         self.seen = self.sent = 0.0
+        self.t = 0.0
+        self._played = False
 
     def activate(self):
         if self._writer is None:
@@ -103,13 +144,22 @@ class BallPublisher(Block):
             self._msg, self._header, self._time, self._point = (message(n) for n in (
                 MSG, "std_msgs/msg/Header", "builtin_interfaces/msg/Time", "geometry_msgs/msg/Point"))
 
-    def output(self, meas, seq):
+    def deactivate(self):
+        dds.close(self._writer)
+        self._writer = None
+
+    def output(self, meas, seq, commanded):
+        if commanded:
+            self.t += self.dt
         if seq == self.seen or self._writer is None:
             return
         self.seen = seq
         now = time.time()
         sec = int(now)
         x, y = meas.tolist()
+        if self.fault == "outlier" and commanded and self.t > self.fault_after and not self._played:
+            self._played = True
+            x = self.outlier_x
         self._writer.write(self._msg(header=self._header(stamp=self._time(sec=sec, nanosec=int((now - sec) * 1e9)),
                                                          frame_id=self.frame), point=self._point(x=x, y=y, z=0.0)))
         self.sent += 1
@@ -143,6 +193,10 @@ class BallStateSource(Block):
     def activate(self):
         if self._reader is None:
             self._reader = dds.reader(self.topic, "std_msgs/msg/Float64MultiArray", arrivals=self._arrivals)
+
+    def deactivate(self):
+        dds.close(self._reader)
+        self._reader = None
 
     def output(self):
         arrived = self._arrivals.last

@@ -25,7 +25,11 @@ def _duration(seconds: float):
 
 @register("ros2_joint_command")
 class CommandSink(Block):
-    """Publishes q every tick where `send` is 1.
+    """Publishes q every tick where `send` is 1, and says (`ready`) whether its writer has
+    matched a reader on the topic: the safety gate sends nothing before (a command written
+    before the driver's subscriber matched would be lost, and the first command the arm gets
+    would not be the measured pose). `ready` depends on no input, so the gate reads it in the
+    tick whose command this block then publishes (in update(), after every output).
 
     kind trajectory: one JointTrajectory point, positions q, time_from_start = lookahead (0: one
     tick of this block), header stamp 0 (= now for the driver), the UR joint names; with
@@ -35,6 +39,8 @@ class CommandSink(Block):
     """
 
     inputs = (Port("q", (6,), "rad", "joint target"), Port("send", (), "1", "1: publish this tick"))
+    outputs = (Port("ready", (), "1", "1: the writer has matched the driver's reader"),)
+    feedthrough = {"ready": ()}
     params = (
         Param("kind", "str", "trajectory", "trajectory or forward", choices=("trajectory", "forward")),
         Param("topic", "str", "", "ROS topic (default: the UR driver's topic for the kind)"),
@@ -53,10 +59,15 @@ class CommandSink(Block):
     def reset(self):
         self.sent = 0.0
         self._last = None
+        self._ready = False
 
     def activate(self):
         if self._writer is None:
             self._writer = dds.writer(self._topic, TRAJECTORY if self.kind == "trajectory" else FORWARD)
+
+    def deactivate(self):
+        dds.close(self._writer)
+        self._writer = None
 
     def _publish(self, q):
         if self.kind == "forward":
@@ -71,7 +82,14 @@ class CommandSink(Block):
             self._writer.write(message(TRAJECTORY)(header=header, joint_names=self._names, points=[point]))
         self.sent += 1
 
-    def output(self, q, send):
+    def output(self):
+        if self._writer is None:
+            return 0.0
+        if not self._ready:
+            self._ready = dds.subscribers(self._writer) > 0
+        return 1.0 if self._ready else 0.0
+
+    def update(self, q, send):
         if send and self._writer is not None:
             if not np.all(np.isfinite(q)):  # the gate never lets one through; a last guard all the same
                 log.error("%s: non-finite target withheld", self.name)
@@ -110,6 +128,10 @@ class CommandSource(Block):
     def activate(self):
         if self._reader is None:
             self._reader = dds.reader(self._topic, TRAJECTORY if self.kind == "trajectory" else FORWARD, dds.COMMAND_QOS)
+
+    def deactivate(self):
+        dds.close(self._reader)
+        self._reader = None
 
     def _target(self, m):
         if self.kind == "forward":

@@ -6,7 +6,9 @@ reader and writer asks for classic CDR (XCDR1), as rmw_cyclonedds does.
 
 QoS: commands are reliable, volatile, keep-last 1 (what the UR controllers' subscribers
 accept; a newer target replaces an older one); sensor readers are best effort, keep-last 1
-(they match reliable and best-effort publishers alike, and only the newest sample matters).
+(they match reliable and best-effort publishers alike, and only the newest sample matters); the
+UR driver's status topics are latched (reliable, transient local: published on change, so a
+late reader gets the current value).
 """
 
 from __future__ import annotations
@@ -17,11 +19,11 @@ import os
 import time
 from functools import cache
 
-from cyclonedds.core import Listener
+from cyclonedds.core import Entity, Listener
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.pub import DataWriter
 from cyclonedds.qos import Policy, Qos
-from cyclonedds.sub import DataReader
+from cyclonedds.sub import DataReader, InvalidSample
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
@@ -32,6 +34,8 @@ RELIABLE = Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=1
 COMMAND_QOS = Qos(RELIABLE, Policy.Durability.Volatile, Policy.History.KeepLast(1), XCDR1)
 SENSOR_QOS = Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile, Policy.History.KeepLast(1), XCDR1)
 STATE_QOS = Qos(RELIABLE, Policy.Durability.Volatile, Policy.History.KeepLast(1), XCDR1)
+LATCHED_QOS = Qos(RELIABLE, Policy.Durability.TransientLocal, Policy.History.KeepLast(1), XCDR1)  # published on change
+_open: set[int] = set()  # the readers and writers made here and not yet closed
 
 
 def domain_id() -> int:
@@ -68,12 +72,19 @@ def topic(ros_topic: str, msg: str) -> Topic:
 
 def reader(ros_topic: str, msg: str, qos: Qos = SENSOR_QOS, arrivals: Arrivals | None = None) -> DataReader:
     listener = Listener(on_data_available=arrivals) if arrivals is not None else None
-    return DataReader(participant(), topic(ros_topic, msg), qos=qos, listener=listener)
+    r = DataReader(participant(), topic(ros_topic, msg), qos=qos, listener=listener)
+    _open.add(id(r))
+    return r
 
 
 def publishers(reader: DataReader) -> int:
     """How many writers the reader is matched with now (0: nobody publishes on its topic here)."""
     return int(reader.get_subscription_matched_status().current_count)
+
+
+def subscribers(writer: DataWriter) -> int:
+    """How many readers the writer is matched with now."""
+    return int(writer.get_publication_matched_status().current_count)
 
 
 def stamp_s(header) -> float:
@@ -82,16 +93,36 @@ def stamp_s(header) -> float:
 
 
 def writer(ros_topic: str, msg: str, qos: Qos = COMMAND_QOS) -> DataWriter:
-    return DataWriter(participant(), topic(ros_topic, msg), qos=qos)
+    w = DataWriter(participant(), topic(ros_topic, msg), qos=qos)
+    _open.add(id(w))
+    return w
+
+
+def close(entity) -> None:
+    """Delete a reader or writer now (its listener first), not whenever the collector or the
+    interpreter's exit gets to it: a listener called from Cyclone's receive thread while the
+    interpreter shuts down crashed the process (seen with SCHED_FIFO and CPU pinning, where the
+    receive thread inherits the run's priority). When the last one is gone, so is the participant."""
+    if entity is None:
+        return
+    if isinstance(entity, DataReader):
+        entity.set_listener(None)
+    _open.discard(id(entity))
+    Entity.__del__(entity)
+    if not _open and participant.cache_info().currsize:
+        Entity.__del__(participant())
+        topic.cache_clear()
+        participant.cache_clear()
 
 
 def take(block, reader: DataReader | None, n: int = 16) -> list:
     """The samples waiting on a source block's reader (none before activate()). A sample that
-    does not deserialise is garbage on the topic: counted in block.rejected and logged, not raised."""
+    does not deserialise is garbage on the topic: counted in block.rejected and logged, not raised.
+    A writer that goes away leaves an invalid sample (its instance's state, no data): skipped."""
     if reader is None:
         return []
     try:
-        return reader.take(n)
+        return [s for s in reader.take(n) if not isinstance(s, InvalidSample)]
     except Exception as e:
         block.rejected += 1
         logging.getLogger("plateflow.ros2").warning("%s: unreadable sample on %s (%s)", block.name,

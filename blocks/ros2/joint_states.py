@@ -16,14 +16,29 @@ MSG = "sensor_msgs/msg/JointState"
 log = logging.getLogger("plateflow.ros2")
 
 
+def stamp_problem(stamp: float, previous: float, tolerance: float) -> str | None:
+    """Why a sample's header stamp (s since the epoch; 0: unstamped) cannot be believed: more
+    than `tolerance` ahead of this machine's clock, or not after the previous sample's."""
+    if stamp <= 0.0:
+        return None
+    ahead = stamp - time.time()
+    if ahead > tolerance:
+        return f"header stamp {ahead:.3f} s ahead of this machine's clock (stamp_tolerance {tolerance:g} s)"
+    if previous > 0.0 and stamp <= previous:
+        return f"header stamp {(stamp - previous) * 1e3:+.1f} ms from the previous sample's (not increasing)"
+    return None
+
+
 @register("ros2_joint_states")
 class JointStateSource(Block):
     """q and qdot of the named joints from the newest valid JointState on `topic`.
 
     The driver does not keep a fixed joint order: joints are matched by name. A sample is
     rejected (counted, one log line per episode) when it lacks one of the joints, names a joint
-    twice, has a non-finite value, or is implausible: some joint moved faster than
-    `plausible_speed` since the previous sample (by header stamps; by arrival where the
+    twice, has a non-finite value, is stamped more than `stamp_tolerance` ahead of this
+    machine's clock or not after the last sample's stamp (such a sample is then not used for
+    anything, staleness and plausibility included), or is implausible: some joint moved faster
+    than `plausible_speed` since the previous sample (by header stamps; by arrival where the
     driver does not stamp). A missing velocity reads as 0. `age` counts from the arrival of
     the last valid sample (monotonic, at reception), or with `age_from: stamp` from its header
     stamp (the driver's and this machine's clocks synchronised); inf before the first. Until
@@ -43,6 +58,8 @@ class JointStateSource(Block):
               lo=0.0, open_lo=True),
         Param("age_from", "str", "arrival", "age from each sample's arrival, or from its header stamp",
               choices=("arrival", "stamp")),
+        Param("stamp_tolerance", "float", 0.1, "a sample stamped further ahead of this machine's clock is rejected (s)",
+              lo=0.0, open_lo=True),
     )
     state = (State("t_fresh", (), "s", abstract=True), State("received", (), "1", abstract=True),
              State("rejected", (), "1", abstract=True))
@@ -67,6 +84,10 @@ class JointStateSource(Block):
         if self._reader is None:
             self._reader = dds.reader(self.topic, MSG, arrivals=self._arrivals)
 
+    def deactivate(self):
+        dds.close(self._reader)
+        self._reader = None
+
     def _parse(self, m, arrived):
         if len(set(m.name)) != len(m.name):
             twice = next(n for n in m.name if list(m.name).count(n) > 1)
@@ -83,12 +104,13 @@ class JointStateSource(Block):
         if not np.all(np.isfinite(q)) or not np.all(np.isfinite(qd)):
             return "non-finite value"
         stamp = dds.stamp_s(m.header)
+        bad = stamp_problem(stamp, self._prev[1] if self._prev is not None else 0.0, self.stamp_tolerance)
+        if bad:
+            return bad
         prev, self._prev = self._prev, (q, stamp, arrived)
         if prev is not None:
             if stamp > 0.0 and prev[1] > 0.0:
                 dt = stamp - prev[1]
-                if dt <= 0.0:
-                    return f"header stamp {dt * 1e3:+.1f} ms from the previous sample's (not increasing)"
             else:  # unstamped: arrival times, never less than a tick (so a slow reader never over-rejects)
                 dt = max(arrived - prev[2], self.dt)
             step = np.abs(q - prev[0])
@@ -134,11 +156,15 @@ class JointStatePublisher(Block):
     joint names in a rotated order: a reader must match them by name.
 
     `fault` plays a misbehaving driver, for the runner's tests, from `fault_after` s after the
-    first command arrived (input `commanded`, the count of commands received): `jump`
-    puts wrist_1 1 rad off for 20 ms every 0.53 s (a glitch shorter than a 30 Hz reader's
-    period, at an interval that is no multiple of it, so such a reader meets it once a time); `offset` reports wrist_1 1 rad off
-    from then on (a wrong driver); `duplicate` names wrist_1 twice, the second one 1 rad off;
-    `silent` publishes nothing.
+    first command arrived (input `commanded`, the count of commands received), on joint
+    `fault_joint` (default wrist_1): `jump` puts it 1 rad off for 20 ms every 0.53 s (a glitch
+    shorter than a 30 Hz reader's period, at an interval that is no multiple of it, so such a
+    reader meets it once a time); `offset` reports it 1 rad off from then on (a wrong driver);
+    `bias` reports it `fault_value` rad off (a miscalibrated joint); `drift` adds `fault_value`
+    rad/s of bias; `freeze` reports the pose of that moment from then on (an arm that stopped,
+    its states still flowing); `future_stamp` sends samples stamped 1000 s ahead with the
+    joint 0.2 rad off for 50 ms (a 30 Hz reader, which keeps only the newest, meets one); `duplicate` names it twice, the second one 1 rad off; `silent`
+    publishes nothing.
     """
 
     inputs = (Port("q", (6,), "rad"), Port("qdot", (6,), "rad/s"), Port("commanded", (), "1", "commands received so far"))
@@ -146,12 +172,14 @@ class JointStatePublisher(Block):
         Param("topic", "str", "/joint_states", "ROS topic"),
         Param("joints", "str", ",".join(UR_JOINTS), "joint names, comma-separated"),
         Param("rotate", "int", 2, "publish the joints starting at this index (the driver's order is not fixed)", lo=0),
-        Param("fault", "str", "none", "a driver fault to play", choices=("none", "jump", "offset", "duplicate", "silent")),
+        Param("fault", "str", "none", "a driver fault to play",
+              choices=("none", "jump", "offset", "bias", "drift", "freeze", "future_stamp", "duplicate", "silent")),
         Param("fault_after", "float", 0.0, "when the fault starts (s after the first command; silent: from the start)",
               lo=0.0),
+        Param("fault_joint", "int", 3, "the joint the fault plays on (index in UR order; 3: wrist_1)", lo=0, hi=5),
+        Param("fault_value", "float", 0.1, "bias: rad; drift: rad/s"),
     )
     state = (State("sent", (), "1", abstract=True), State("t", (), "s", abstract=True))
-    WRIST_1 = 3
 
     def setup(self):
         names = [n.strip() for n in self.joints.split(",")]
@@ -165,6 +193,7 @@ class JointStatePublisher(Block):
     def reset(self):
         self.sent = 0.0
         self.t = 0.0
+        self._frozen = None
 
     def activate(self):
         if self._writer is None:
@@ -172,16 +201,30 @@ class JointStatePublisher(Block):
             self._msg, self._header, self._time = message(MSG), message("std_msgs/msg/Header"), \
                 message("builtin_interfaces/msg/Time")
 
+    def deactivate(self):
+        dds.close(self._writer)
+        self._writer = None
+
     def _faulty(self, names, q, qd):
-        """Names, positions and velocities as the faulty driver sends them (None: nothing)."""
-        fault, w = self.fault, self._order.index(self.WRIST_1)
+        """Names, positions and velocities as the faulty driver sends them (None: nothing), and
+        the stamp's offset from now (s)."""
+        fault, w = self.fault, self._order.index(self.fault_joint)
+        off = {"offset": 1.0, "bias": self.fault_value, "drift": self.fault_value * (self.t - self.fault_after)}.get(fault)
+        if fault == "jump" and int(self.sent) % self._glitch_every < self._glitch_for:
+            off = 1.0
         if fault == "silent":
             return None
-        if fault == "offset" or (fault == "jump" and int(self.sent) % self._glitch_every < self._glitch_for):
-            q = q[:w] + [q[w] + 1.0] + q[w + 1:]
+        if fault == "freeze":
+            if self._frozen is None:
+                self._frozen = list(q)
+            return names, self._frozen, [0.0] * len(q), 0.0
+        if fault == "future_stamp" and self.t <= self.fault_after + 0.05:  # 50 ms of them: a 30 Hz reader meets one
+            return names, q[:w] + [q[w] + 0.2] + q[w + 1:], qd, 1000.0
+        if off is not None:
+            q = q[:w] + [q[w] + off] + q[w + 1:]
         elif fault == "duplicate":
             names, q, qd = names + [names[w]], q + [q[w] + 1.0], qd + [qd[w]]
-        return names, q, qd
+        return names, q, qd, 0.0
 
     def output(self, q, qdot, commanded):
         if commanded:
@@ -189,14 +232,15 @@ class JointStatePublisher(Block):
         if self._writer is None:
             return
         now = time.time()
-        sec = int(now)
         q, qd = q.tolist(), qdot.tolist()
         names, pos, vel = self._names, [q[i] for i in self._order], [qd[i] for i in self._order]
         if self.fault == "silent" or (self.fault != "none" and commanded and self.t > self.fault_after):
             faulty = self._faulty(names, pos, vel)
             if faulty is None:
                 return
-            names, pos, vel = faulty
+            names, pos, vel, ahead = faulty
+            now += ahead
+        sec = int(now)
         self._writer.write(self._msg(
             header=self._header(stamp=self._time(sec=sec, nanosec=int((now - sec) * 1e9)), frame_id=""),
             name=names, position=pos, velocity=vel, effort=[]))

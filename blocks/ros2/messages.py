@@ -13,7 +13,7 @@ from functools import cache
 
 from cyclonedds.idl import IdlStruct, make_idl_struct
 from cyclonedds.idl import types as t
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Nodetype
 
 BASE = {"bool": bool, "byte": t.uint8, "char": t.uint8, "int8": t.int8, "uint8": t.uint8, "int16": t.int16,
@@ -21,9 +21,25 @@ BASE = {"bool": bool, "byte": t.uint8, "char": t.uint8, "int8": t.int8, "uint8":
         "float32": t.float32, "float64": t.float64, "string": str}
 
 
+# The UR driver's status messages (ur_dashboard_msgs), which rosbags does not ship: their .msg text
+UR_MSGS = {
+    "ur_dashboard_msgs/msg/RobotMode": "int8 NO_CONTROLLER=-1\nint8 DISCONNECTED=0\nint8 CONFIRM_SAFETY=1\n"
+    "int8 BOOTING=2\nint8 POWER_OFF=3\nint8 POWER_ON=4\nint8 IDLE=5\nint8 BACKDRIVE=6\nint8 RUNNING=7\n"
+    "int8 UPDATING_FIRMWARE=8\nint8 mode\n",
+    "ur_dashboard_msgs/msg/SafetyMode": "uint8 NORMAL=1\nuint8 REDUCED=2\nuint8 PROTECTIVE_STOP=3\nuint8 RECOVERY=4\n"
+    "uint8 SAFEGUARD_STOP=5\nuint8 SYSTEM_EMERGENCY_STOP=6\nuint8 ROBOT_EMERGENCY_STOP=7\nuint8 VIOLATION=8\n"
+    "uint8 FAULT=9\nuint8 VALIDATE_JOINT_ID=10\nuint8 UNDEFINED_SAFETY_MODE=11\n"
+    "uint8 AUTOMATIC_MODE_SAFEGUARD_STOP=12\nuint8 SYSTEM_THREE_POSITION_ENABLING_STOP=13\nuint8 mode\n",
+}
+
+
 @cache
 def rosbags_typestore():
-    return get_typestore(Stores.ROS2_HUMBLE)
+    """ROS 2 Humble's message types, and the UR driver's status messages."""
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    for name, text in UR_MSGS.items():
+        store.register(get_types_from_msg(text, name))
+    return store
 
 
 def dds_typename(name: str) -> str:

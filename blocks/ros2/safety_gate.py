@@ -2,11 +2,15 @@
 
 import logging
 import math
+import time
 
 import numpy as np
 
 from ..control.kinematics import Q_HOME, UR_JOINTS
 from ..core import Block, Param, Port, State, register
+from ..models.urdf_from_dh import PLATE_RPY
+from .gate_kinematics import mount_normal, plate_normal, tilt
+from .ur_modes import arm_state_problem
 
 log = logging.getLogger("plateflow.safety")
 UR_Q_MAX = [2 * np.pi, 2 * np.pi, np.pi, 2 * np.pi, 2 * np.pi, 2 * np.pi]  # rad (elbow held to +-pi)
@@ -14,27 +18,57 @@ WAIT, RUN, HOLD, APPROACH, EXIT, STOPPED = 0.0, 1.0, 2.0, 3.0, 4.0, 5.0
 MODES = {WAIT: "waiting", RUN: "running", HOLD: "holding", APPROACH: "approaching home", EXIT: "leaving the arm safe",
          STOPPED: "stopped"}
 JOINT = [n.removesuffix("_joint") for n in UR_JOINTS]
+HISTORY_S = 2.0  # the longest window (path_lag, stall_s) the command history may cover
+
+
+def _braking(distance, rate, dt):
+    """The largest v that still stops exactly on `distance` when it falls by at most rate dt a
+    step (a speed under an acceleration bound, or an acceleration under a jerk bound): n + 1
+    steps v, v - r dt, ..., v - n r dt cover (n + 1) v dt - r dt^2 n (n + 1) / 2 = distance, so
+    v = distance / ((n + 1) dt) + n r dt / 2 with n = floor((sqrt(1 + 8 distance / (r dt^2)) - 1) / 2)."""
+    n = np.floor((np.sqrt(1.0 + 8.0 * distance / (rate * dt * dt)) - 1.0) / 2.0)
+    return distance / ((n + 1.0) * dt) + n * rate * dt / 2.0
 
 
 @register("safety_gate")
 class SafetyGate(Block):
     """q_cmd = what may go to the arm, `send` whether anything may, `mode` what the gate does.
 
-    Bounds, whatever the controller or the measurements say (ros2_control's joint limiters):
-      |q_cmd[n] - q_cmd[n-1]| <= min(max_step, max_speed dt) per joint, against the last command
-      sent, never the measurement; q_cmd inside the joint limits (+-q_max) and, once balancing,
-      within `envelope` of q_home; q_cmd finite. The first command is the measured pose.
-    Start: at the first fresh joint state the arm must be within `start_tolerance` of q_home on
-      every joint and the plate within `start_tilt` of level; otherwise the gate refuses (nothing
-      is sent, the run ends, exit status 3) naming the joints, unless `approach` is set: then it
-      first moves the arm to q_home on a minimum-jerk path at `approach_speed`.
-    Hold: joint states older than joint_timeout (from their arrival), ball data older than
-      ball_timeout, or a non-finite target: no new corrections; the last command is sent again
-      (`hold: level` moves to q_home at approach_speed while the joints are fresh). When data is
-      fresh again the command ramps from where it was to the controller's target over `ramp` s.
-    Fault: measured joints more than max_deviation from the last command (a protective stop, a
-      collision, a wrong driver): commands stop at once and the run ends (exit status 3).
-    Exit (finish): `on_exit: level` moves to q_home at approach_speed before the process ends;
+    Bounds on every command sent, whatever the controller or the measurements say, evaluated on
+    the actual send times (monotonic clock; `send_clock: nominal` takes the tick period):
+      step    |c[n] - c[n-1]| <= min(max_step, max_speed dt) per joint, against the last command
+              sent, never the measurement;
+      accel   |v[n] - v[n-1]| <= max_accel dt and jerk |a[n] - a[n-1]| <= max_jerk dt, with
+              v[n] = (c[n] - c[n-1]) / dt[n] and a[n] = (v[n] - v[n-1]) / dt[n] (ros2_control's
+              joint_limits names): the command's speed ramps up and down;
+      place   inside the joint limits (+-q_max) and, once balancing, within `envelope` of q_home;
+      tilt    the plate's tilt at the command, from the gate's own kinematics (DH, not the
+              controller's pinocchio), within `max_tilt` of its tilt at q_home; a command beyond
+              it is not sent (the last one is), and held there longer than `tilt_fault_s` is a fault.
+    Start: the first command is the measured pose exactly; a pose outside the joint limits, a
+      joint more than `start_tolerance` from q_home or the plate tilted more than `start_tilt`
+      refuses (nothing is sent, exit status 3), unless `approach`: then the arm first moves to
+      q_home on a minimum-jerk path at `approach_speed`. Nothing is sent before `link` says the
+      command writer has matched the driver.
+    Hold (the last command is sent again; `hold: level` moves to q_home at approach_speed while
+      the joints are fresh): joint states older than joint_timeout - hold_margin, ball data
+      older than ball_timeout, or a non-finite target. The arm's own state (robot mode,
+      safety mode, program running from the UR driver): anything but running, normal and
+      running sends nothing until it is normal again, and resumes only with the arm within
+      start_tolerance of the last command (else it refuses as at start). NaN: not published.
+      When fresh again the command ramps from where it was to the controller's target in `ramp` s.
+    Faults (commands stop at once, the run ends with exit status 3), on fresh joint states:
+      deviation  a joint measured more than max_deviation from the last command;
+      path       a joint measured outside the span of the commands sent over the last
+                 `path_lag` s (and the one before), widened by `path_tolerance`: the arm is
+                 where no recent command put it (a joint bias makes the controller's command
+                 run away: the arm then leads the command, which no healthy arm does);
+      stall      over `stall_s`, a joint's commands span more than `stall_motion` while the
+                 measured joint moves less than a fifth of that (a frozen arm);
+      tilt       held at max_tilt for longer than tilt_fault_s.
+    Exit (finish): `on_exit: level` moves to q_home on a minimum-jerk path at approach_speed,
+      faster (up to exit_speed) if that would take longer than `exit_limit`; where even
+      exit_speed cannot make it, or the levelling runs past exit_limit, it holds where it is.
       `hold` sends the last command once more.
     One log line per event. mode: 0 waiting, 1 running, 2 holding, 3 approaching home,
     4 leaving the arm safe, 5 stopped (refused or faulted).
@@ -45,7 +79,10 @@ class SafetyGate(Block):
         Port("q", (6,), "rad", "measured joints"),
         Port("joint_age", (), "s", "age of the joint states"),
         Port("ball_age", (), "s", "age of the ball data"),
-        Port("R_WP", (3, 3), "1", "plate orientation at the measured joints"),
+        Port("robot_mode", (), "1", "the UR driver's robot mode (7 running; NaN: not published)"),
+        Port("safety_mode", (), "1", "the UR driver's safety mode (1 normal; NaN: not published)"),
+        Port("program_running", (), "1", "1: the External Control program runs (NaN: not published)"),
+        Port("link", (), "1", "1: the command writer has matched the driver's reader"),
     )
     outputs = (
         Port("q_cmd", (6,), "rad", "target for the arm"),
@@ -53,19 +90,38 @@ class SafetyGate(Block):
         Port("mode", (), "1", "0 waiting, 1 running, 2 holding, 3 approaching, 4 leaving safe, 5 stopped"),
     )
     params = (
-        Param("joint_timeout", "float", 0.1, "joint states older than this hold the arm (s)", lo=0.0, open_lo=True),
+        Param("joint_timeout", "float", 0.1, "joint states older than this hold the arm, at the arm (s)", lo=0.0,
+              open_lo=True),
+        Param("hold_margin", "float", 0.015, "the hold is decided this much before joint_timeout, for the tick's "
+              "compute and the send (s)", lo=0.0),
         Param("ball_timeout", "float", 0.25, "ball data older than this hold the arm (s)", lo=0.0, open_lo=True),
         Param("ramp", "float", 1.0, "ramp time from the held pose to the controller's target (s)", lo=0.0),
         Param("hold", "str", "last", "hold at the last command, or move to q_home", choices=("last", "level")),
         Param("q_home", "vector", list(Q_HOME), "the graph's home pose: plate level, ball side up (rad)", size=6),
+        Param("plate_rpy", "vector", list(PLATE_RPY), "the plate's orientation on the flange (rad), for the tilt",
+              size=3),
         Param("q_max", "vector", UR_Q_MAX, "joint limits, symmetric (rad)", size=6, lo=0.0),
         Param("max_step", "float", 0.05, "largest change of a joint's command in one tick (rad)", lo=0.0, open_lo=True),
         Param("max_speed", "float", 1.5, "largest joint speed a command may ask for (rad/s; the UR7e's limit is pi)",
               lo=0.0, hi=math.pi, open_lo=True),
+        Param("max_accel", "float", 16.0, "largest change of a command's joint speed (rad/s^2)", lo=0.0, open_lo=True),
+        Param("max_jerk", "float", 10000.0, "largest change of a command's joint acceleration (rad/s^3)", lo=0.0,
+              open_lo=True),
         Param("envelope", "float", 0.5, "while balancing, each joint's command stays within this of q_home (rad)",
               lo=0.0, open_lo=True),
+        Param("max_tilt", "float", 0.20, "no command tilts the plate more than this from its tilt at q_home (rad)",
+              lo=0.0, open_lo=True),
+        Param("tilt_fault_s", "float", 0.5, "held at max_tilt this long: fault (s)", lo=0.0),
         Param("max_deviation", "float", 0.25, "measured joints this far from the last command: fault (rad)",
               lo=0.0, open_lo=True),
+        Param("path_tolerance", "float", 0.03, "a joint measured this far outside its recent commands: fault (rad)",
+              lo=0.0, open_lo=True),
+        Param("path_lag", "float", 0.15, "the commands a measured joint may still be following (s)", lo=0.0,
+              hi=HISTORY_S, open_lo=True),
+        Param("stall_s", "float", 0.5, "commands moving, the arm not, this long: fault (s)", lo=0.0, hi=HISTORY_S,
+              open_lo=True),
+        Param("stall_motion", "float", 0.01, "the commands' span over stall_s that the arm must follow (rad)", lo=0.0,
+              open_lo=True),
         Param("start_tolerance", "float", 0.25, "at the start, each joint within this of q_home (rad)", lo=0.0),
         Param("start_tilt", "float", 0.15, "at the start, the plate within this of level (rad)", lo=0.0),
         Param("approach", "bool", False, "outside the start tolerances, move to q_home first instead of refusing"),
@@ -73,8 +129,17 @@ class SafetyGate(Block):
               lo=0.0, open_lo=True),
         Param("on_exit", "str", "level", "when the run ends: move to q_home (plate level), or hold the last command",
               choices=("level", "hold")),
+        Param("exit_limit", "float", 8.0, "the levelling on exit ends within this (s; below docker's 10 s stop timeout)",
+              lo=0.0, open_lo=True),
+        Param("exit_speed", "float", 0.5, "the levelling's peak joint speed may rise to this to end in time (rad/s)",
+              lo=0.0, open_lo=True),
+        Param("link_timeout", "float", 10.0, "joint states in, but no reader of the commands this long: refuse (s)",
+              lo=0.0, open_lo=True),
+        Param("send_clock", "str", "monotonic", "the send times the bounds are evaluated on: measured (monotonic), "
+              "or the tick period (nominal)", choices=("monotonic", "nominal")),
     )
     state = (State("mode_", (), "1", abstract=True), State("last", (6,), "rad"), State("start", (6,), "rad"),
+             State("v", (6,), "rad/s"), State("a", (6,), "rad/s^2"),
              State("t_ramp", (), "s", abstract=True), State("t_path", (), "s", abstract=True),
              State("stopped", (), "1", abstract=True))
     feedthrough = None
@@ -83,34 +148,61 @@ class SafetyGate(Block):
 
     def setup(self):
         self._lim = np.asarray(self.q_max, float)
-        self._home = np.clip(np.asarray(self.q_home, float), -self._lim, self._lim)
+        self._home = np.asarray(self.q_home, float)
         self._env_lo = np.maximum(self._home - self.envelope, -self._lim)
         self._env_hi = np.minimum(self._home + self.envelope, self._lim)
-        self._bound = min(self.max_step, self.max_speed * self.dt)
-        self._slow = min(self._bound, self.approach_speed * self.dt)
+        self._n6 = mount_normal(self.plate_rpy)
+        self._n_home = plate_normal(self._home, self._n6)
+        self._ring = max(4, math.ceil(HISTORY_S / self.dt) + 2)
 
     def reset(self):
         self.mode_ = WAIT
         self.last = self._home.copy()
         self.start = self._home.copy()
+        self.v, self.a = np.zeros(6), np.zeros(6)
         self.t_ramp = self.t_path = 0.0
         self.stopped = 0.0
         self.message = ""
+        self.bounded = {"step": 0, "accel": 0, "tilt": 0, "envelope": 0}  # commands each bound cut, for the report
         self._why = "no joint states yet"
         self._finishing = False
+        self._t_send = None  # the clock at the last command sent
+        self._clock = 0.0  # the nominal clock (send_clock: nominal), s
+        self._sent_t = np.full(self._ring, -np.inf)  # the commands sent and the measured joints, a ring
+        self._sent_c = np.zeros((self._ring, 6))
+        self._meas_t = np.full(self._ring, -np.inf)
+        self._meas_q = np.zeros((self._ring, 6))
+        self._n_sent = self._n_meas = 0
+        self._t_tilted = None  # since when the commands are held at max_tilt
+        self._arm = None  # the arm's reported state while it is not normal (a line), else None
+        self._exit_path = None
+        self._t_link = None  # since when the joint states are in and the command link is not
+        self._link_lines = 0.0
 
-    # --- the checks -----------------------------------------------------------------------
-    def start_problems(self, q, R_WP) -> list[str]:
-        """What keeps the arm at q from starting to balance: joints off home, plate off level."""
+    # --- time -------------------------------------------------------------------------------
+    def _now(self) -> float:
+        return time.monotonic() if self.send_clock == "monotonic" else self._clock
+
+    # --- the checks -------------------------------------------------------------------------
+    def _tilt(self, q) -> float:
+        return tilt(plate_normal(q, self._n6), self._n_home)
+
+    def start_problems(self, q) -> list[str]:
+        """What keeps the arm at q from starting to balance: joints outside their limits or off
+        home, the plate off level (its normal at q_home)."""
+        out = [f"{JOINT[j]} is at {q[j]:+.3f} rad, outside its limits +-{self._lim[j]:.3f}" for j in range(6)
+               if not abs(q[j]) <= self._lim[j]]
+        if out:
+            return out
         off = [(JOINT[j], float(q[j] - self._home[j])) for j in range(6) if abs(q[j] - self._home[j]) > self.start_tolerance]
         problems = [f"{name} is {d:+.2f} rad from home" for name, d in off]
-        tilt = math.acos(min(1.0, max(-1.0, float(R_WP[2, 2]))))  # plate normal against the world's z
-        if not tilt <= self.start_tilt:
-            problems.append(f"the plate is tilted {math.degrees(tilt):.1f} deg from level")
+        t = self._tilt(q)
+        if not t <= self.start_tilt:
+            problems.append(f"the plate is tilted {math.degrees(t):.1f} deg from level")
         return problems
 
     def _stale(self, q_target, q, joint_age, ball_age):
-        if not joint_age <= self.joint_timeout:  # also NaN and inf
+        if not joint_age <= self.joint_timeout - self.hold_margin:  # also NaN and inf
             return f"joint states {joint_age:.3g} s old" if np.isfinite(joint_age) else "no joint states"
         if not np.all(np.isfinite(q)):
             return "non-finite joint state"
@@ -120,62 +212,175 @@ class SafetyGate(Block):
             return "non-finite target"
         return None
 
+    def _fault(self, q, now) -> str | None:
+        """The tracking supervision on fresh joint states: deviation, path, stall, tilt held."""
+        dev = np.abs(q - self.last)
+        j = int(np.argmax(dev))
+        if dev[j] > self.max_deviation:
+            return (f"fault: {JOINT[j]} measured {q[j] - self.last[j]:+.3f} rad from the last command "
+                    f"(max_deviation {self.max_deviation:g} rad): a protective stop, a collision or a wrong driver")
+        t, c = self._sent_t, self._sent_c
+        recent = t >= now - self.path_lag
+        if recent.any():
+            before = t < now - self.path_lag
+            if before.any():  # the command before the window: the arm may still be on its way from it
+                recent = recent | (t == t[before].max())
+            lo, hi = c[recent].min(axis=0), c[recent].max(axis=0)
+            out = np.maximum(q - hi, lo - q)
+            j = int(np.argmax(out))
+            if out[j] > self.path_tolerance:
+                return (f"fault: {JOINT[j]} measured {out[j]:.3f} rad outside the commands of the last "
+                        f"{self.path_lag:g} s (path_tolerance {self.path_tolerance:g} rad): a joint bias or a drift "
+                        "(the arm is where no command put it)")
+        window = t >= now - self.stall_s
+        if window.sum() >= 2 and np.any(np.isfinite(t) & (t < now - self.stall_s)):  # a whole window of history
+            span = np.ptp(c[window], axis=0)
+            mw = self._meas_t >= now - self.stall_s
+            moved = np.ptp(self._meas_q[mw], axis=0) if mw.sum() >= 2 else np.zeros(6)
+            stalled = (span > self.stall_motion) & (moved < 0.2 * span)
+            if stalled.any():
+                j = int(np.argmax(np.where(stalled, span, 0.0)))
+                return (f"fault: {JOINT[j]} commanded over {span[j]:.3f} rad in the last {self.stall_s:g} s but moved "
+                        f"{moved[j]:.4f} rad (stall_motion {self.stall_motion:g} rad): the arm is not following "
+                        "(a protective stop or a frozen arm)")
+        if self._t_tilted is not None and now - self._t_tilted > self.tilt_fault_s:
+            return (f"fault: the commands were held at max_tilt {math.degrees(self.max_tilt):.1f} deg for "
+                    f"{now - self._t_tilted:.2f} s (tilt_fault_s {self.tilt_fault_s:g} s): the controller keeps "
+                    "asking for more tilt")
+        return None
+
     def _stop(self, what: str):
         self.mode_, self.stopped, self.message = STOPPED, 1.0, what
         log.error("%s: %s", self.name, what)
         return self.last, 0.0, STOPPED
 
-    def _toward(self, goal, bound):
-        """One bounded step of the command toward goal (inside the joint limits)."""
-        step = np.clip(np.clip(goal, -self._lim, self._lim) - self.last, -bound, bound)
-        self.last = np.clip(self.last + step, -self._lim, self._lim)
+    # --- the bounded command ----------------------------------------------------------------
+    def _dt(self, now) -> float:
+        """The time since the last command was sent (the tick period before the first)."""
+        return self.dt if self._t_send is None else max(now - self._t_send, 1e-4)
+
+    def _toward(self, goal, speed, now, balancing):
+        """The next command toward goal: the joint limits (and while balancing the envelope),
+        the step and speed bound, the acceleration and jerk limits, then the tilt bound."""
+        dt = self._dt(now)
+        goal = np.clip(goal, -self._lim, self._lim)
+        if balancing:
+            inside = np.clip(goal, self._env_lo, self._env_hi)
+            if not np.array_equal(inside, goal):
+                self.bounded["envelope"] += 1
+            goal = inside
+        bound = min(self.max_step, speed * dt)
+        if np.abs(goal - self.last).max() > bound:
+            self.bounded["step"] += 1
+        # the speed toward the goal from which braking at max_accel, a step of dt at a time, still
+        # stops on it, and the acceleration toward that speed from
+        # which max_jerk still brings the acceleration to zero on it: no overshoot to chatter
+        x = goal - self.last
+        v_goal = np.sign(x) * np.minimum(np.minimum(np.abs(x) / dt, bound / dt), _braking(np.abs(x), self.max_accel, dt))
+        w = v_goal - self.v
+        a_goal = np.sign(w) * np.minimum(np.minimum(np.abs(w) / dt, self.max_accel), _braking(np.abs(w), self.max_jerk, dt))
+        a = np.clip(a_goal, self.a - self.max_jerk * dt, self.a + self.max_jerk * dt)
+        if not np.array_equal(a, (x / dt - self.v) / dt):
+            self.bounded["accel"] += 1
+        v = self.v + a * dt
+        # the speed the acceleration limits allow can exceed the step bound for a tick when the
+        # command turns back hard: the step bound wins (and the acceleration is what results)
+        v = np.clip(v, -bound / dt, bound / dt)
+        cmd = np.clip(self.last + v * dt, -self._lim, self._lim)
+        if balancing:
+            cmd = np.clip(cmd, self._env_lo, self._env_hi)
+        if balancing:
+            cmd = self._tilt_bound(cmd, v, dt, now)
+        self._sent(cmd, dt, now)
         return self.last
 
-    def _path(self, t):
-        """Minimum-jerk path from `start` to q_home: s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5,
-        duration T = 1.875 max|dq| / approach_speed (so the peak joint speed is approach_speed)."""
-        d = self._home - self.start
-        T = 1.875 * float(np.abs(d).max()) / self.approach_speed
-        tau = 1.0 if T == 0.0 else min(1.0, t / T)
-        return self.start + (tau ** 3 * (10 - 15 * tau + 6 * tau * tau)) * d, tau >= 1.0
+    def _tilt_bound(self, cmd, v, dt, now):
+        """cmd, or a braked one if cmd's stopping point (cmd + v|v| / 2 max_accel) would tilt the
+        plate past max_tilt, further than the last command does; the last one if even braking
+        would pass it. Held there (tilt_fault_s) is a fault; the episode ends 0.01 rad inside."""
+        t_last = self._tilt(self.last)
+        stop = cmd + v * np.abs(v) / (2 * self.max_accel)
+        t_stop = self._tilt(stop)
+        if t_stop <= self.max_tilt or t_stop <= t_last:
+            if self._t_tilted is not None and self._tilt(cmd) < self.max_tilt - 0.01:
+                self._t_tilted = None
+            return cmd
+        self.bounded["tilt"] += 1
+        if self._t_tilted is None:
+            self._t_tilted = now
+            log.warning("%s: the controller asks for more than max_tilt %.1f deg: braking, commands held there",
+                        self.name, math.degrees(self.max_tilt))
+        braked = self.last + (self.v + np.clip(-self.v / dt, -self.max_accel, self.max_accel) * dt) * dt
+        t_braked = self._tilt(braked)
+        return braked if t_braked <= self.max_tilt or t_braked <= t_last else self.last.copy()
 
-    # --- one tick -------------------------------------------------------------------------
-    def output(self, q_target, q, joint_age, ball_age, R_WP):
+    def _sent(self, cmd, dt, now):
+        """Bookkeeping for a command that goes out now: its speed and acceleration, the history."""
+        v = (cmd - self.last) / dt
+        self.a = (v - self.v) / dt if self._t_send is not None else np.zeros(6)
+        self.v = v if self._t_send is not None else np.zeros(6)
+        self.last = np.array(cmd, float)
+        self._t_send = now
+        i = self._n_sent % self._ring
+        self._sent_t[i], self._sent_c[i] = now, self.last
+        self._n_sent += 1
+
+    def _resend(self, now):
+        """The last command once more (a hold stops the command where it is: the one place where
+        stopping comes before the acceleration bound)."""
+        if self._t_send is not None:
+            self._sent(self.last, self._dt(now), now)
+        return self.last
+
+    def _measured(self, q, now):
+        i = self._n_meas % self._ring
+        self._meas_t[i], self._meas_q[i] = now, q
+        self._n_meas += 1
+
+    def _clear_history(self):
+        self._sent_t[:] = -np.inf
+        self._meas_t[:] = -np.inf
+        self._n_sent = self._n_meas = 0
+        self.v, self.a = np.zeros(6), np.zeros(6)
+
+    @staticmethod
+    def _min_jerk(start, goal, T, t):
+        """s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 from start to goal over T s: the peak speed is
+        1.875 |goal - start| / T, speed and acceleration zero at both ends."""
+        tau = 1.0 if T <= 0.0 else min(1.0, t / T)
+        return start + (tau ** 3 * (10 - 15 * tau + 6 * tau * tau)) * (goal - start), tau >= 1.0
+
+    def _approach_time(self) -> float:
+        return 1.875 * float(np.abs(self._home - self.start).max()) / self.approach_speed
+
+    # --- one tick ---------------------------------------------------------------------------
+    def output(self, q_target, q, joint_age, ball_age, robot_mode, safety_mode, program_running, link):
+        now = self._now()
+        self._clock += self.dt
         mode = self.mode_
         if mode == STOPPED:
             return self.last, 0.0, STOPPED
-        joints_fresh = joint_age <= self.joint_timeout and bool(np.all(np.isfinite(q)))
+        joints_fresh = joint_age <= self.joint_timeout - self.hold_margin and bool(np.all(np.isfinite(q)))
+        if joints_fresh:
+            self._measured(q, now)
         if mode == WAIT:
-            if not joints_fresh:
-                return self.last, 0.0, WAIT
-            problems = self.start_problems(q, R_WP)
-            if problems and not self.approach:
-                return self._stop("refusing to start: the arm is not at the graph's home pose: " + "; ".join(problems)
-                                  + f" (tolerances {self.start_tolerance:g} rad per joint, plate "
-                                    f"{math.degrees(self.start_tilt):.1f} deg). Move the arm to home, or start with "
-                                    f"--approach to move it there at {self.approach_speed:g} rad/s")
-            self.last = np.clip(q, -self._lim, self._lim)  # the first command is the measured pose
-            if problems:
-                log.warning("%s: approaching home first (%s), at most %g rad/s", self.name, "; ".join(problems),
-                            self.approach_speed)
-                self.start, self.t_path, self.mode_ = self.last.copy(), 0.0, APPROACH
-                return self.last, 1.0, APPROACH
-            self.mode_ = HOLD
-            return self.last, 1.0, HOLD
-        if joints_fresh and np.abs(q - self.last).max() > self.max_deviation:
-            j = int(np.argmax(np.abs(q - self.last)))
-            return self._stop(f"fault: {JOINT[j]} measured {q[j] - self.last[j]:+.3f} rad from the last command "
-                              f"(max_deviation {self.max_deviation:g} rad): a protective stop, a collision or a wrong "
-                              "driver; commands stopped")
+            return self._wait(q, joints_fresh, link, robot_mode, safety_mode, program_running, now)
+        arm = arm_state_problem(robot_mode, safety_mode, program_running)
+        if arm is not None or self._arm is not None:
+            return self._arm_state(arm, q, joints_fresh, now)
+        if joints_fresh:
+            why = self._fault(q, now)
+            if why is not None:
+                return self._stop(why + "; commands stopped")
         if mode == EXIT:
-            return self._exit_tick(joints_fresh)
+            return self._exit_tick(joints_fresh, now)
         if mode == APPROACH:
             if not joints_fresh:
-                return self.last, 1.0, APPROACH  # paused: the path resumes from where it stopped
-            self.t_path += self.dt
-            goal, done = self._path(self.t_path)
-            self._toward(goal, self._bound)
-            if done and not self.start_problems(q, R_WP):
+                return self._resend(now), 1.0, APPROACH  # paused: the path resumes from where it stopped
+            self.t_path += self._dt(now)
+            goal, done = self._min_jerk(self.start, self._home, self._approach_time(), self.t_path)
+            self._toward(goal, self.max_speed, now, balancing=False)
+            if done and np.abs(self.last - self._home).max() <= 1e-9 and not self.start_problems(q):
                 log.warning("%s: at home", self.name)
                 self.mode_ = HOLD
                 return self.last, 1.0, HOLD
@@ -190,36 +395,127 @@ class SafetyGate(Block):
             self._why = why
             self.mode_ = HOLD
             if self.hold == "level" and joints_fresh:
-                self._toward(self._home, self._slow)
-            return self.last, 1.0, HOLD
+                return self._toward(self._home, self.approach_speed, now, balancing=True), 1.0, HOLD
+            return self._resend(now), 1.0, HOLD
         if mode == HOLD:
             first = self._why in ("no joint states yet", "no ball data")
             log.warning("%s: %s (fresh data: ramping to the controller's target in %g s)", self.name,
                         "running" if first else "resume", self.ramp)
             self.start, self.t_ramp, self.mode_ = self.last.copy(), 0.0, RUN
             self._why = None
-        self.t_ramp += self.dt
+        self.t_ramp += self._dt(now)
         target = np.clip(q_target, self._env_lo, self._env_hi)
         f = 1.0 if self.ramp == 0.0 else min(1.0, self.t_ramp / self.ramp)
-        return self._toward(self.start + f * (target - self.start), self._bound), 1.0, RUN
+        return self._toward(self.start + f * (target - self.start), self.max_speed, now, balancing=True), 1.0, RUN
 
-    def _exit_tick(self, joints_fresh):
-        if self.on_exit == "hold" or not joints_fresh:
+    def _wait(self, q, joints_fresh, link, robot_mode, safety_mode, program_running, now):
+        if not joints_fresh:
+            return self.last, 0.0, WAIT
+        if not link >= 1.0:
+            if self._t_link is None:
+                self._t_link = now
+            waited = now - self._t_link
+            if waited > self.link_timeout:
+                return self._stop(f"refusing to start: no reader of the command topic matched in {self.link_timeout:g} s "
+                                  "(is the driver's trajectory controller running, on this ROS_DOMAIN_ID?)")
+            if waited >= self._link_lines:
+                log.warning("%s: joint states are in; waiting for the driver to match the command topic before "
+                            "sending (%.0f s)", self.name, waited)
+                self._link_lines += 1.0
+            return self.last, 0.0, WAIT
+        problems = self.start_problems(q)
+        arm = arm_state_problem(robot_mode, safety_mode, program_running)
+        if arm is not None:
+            return self._stop(f"refusing to start: {arm}")
+        if problems and (not self.approach or "outside its limits" in problems[0]):
+            return self._stop("refusing to start: the arm is not at the graph's home pose: " + "; ".join(problems)
+                              + f" (tolerances {self.start_tolerance:g} rad per joint, plate "
+                                f"{math.degrees(self.start_tilt):.1f} deg). Move the arm to home, or start with "
+                                f"--approach to move it there at {self.approach_speed:g} rad/s")
+        if all(math.isnan(x) for x in (robot_mode, safety_mode, program_running)):
+            log.warning("%s: the driver publishes no robot mode, safety mode or program state (an older driver?): "
+                        "a protective stop is seen only by the stall and path checks", self.name)
+        self._clear_history()
+        self._sent(np.array(q, float), self.dt, now)  # the first command is the measured pose, exactly
+        self.v, self.a = np.zeros(6), np.zeros(6)
+        if problems:
+            log.warning("%s: approaching home first (%s), at most %g rad/s", self.name, "; ".join(problems),
+                        self.approach_speed)
+            self.start, self.t_path, self.mode_ = self.last.copy(), 0.0, APPROACH
+            return self.last, 1.0, APPROACH
+        self.mode_ = HOLD
+        return self.last, 1.0, HOLD
+
+    def _arm_state(self, arm, q, joints_fresh, now):
+        """While the arm reports a state other than normal and running: nothing is sent. When it
+        is normal again: resume from the measured pose (this tick's command) if the arm is within
+        start_tolerance of the last command, else refuse."""
+        if arm is not None:
+            if arm != self._arm:
+                log.warning("%s: hold: %s: sending nothing until it is normal again", self.name, arm)
+                self._arm = arm
+            self._t_send = None  # the next command starts at rest
+            self._t_tilted = None
+            self._finishing = False  # a run that ends now leaves the arm where its controller stopped it
+            return self.last, 0.0, self.mode_ if self.mode_ != RUN else HOLD
+        if not joints_fresh:
+            return self.last, 0.0, HOLD
+        off = np.abs(q - self.last)
+        j = int(np.argmax(off))
+        if off[j] > self.start_tolerance:
+            return self._stop(f"refusing to resume: the arm reports normal again, but {JOINT[j]} is "
+                              f"{q[j] - self.last[j]:+.3f} rad from the last command (start_tolerance "
+                              f"{self.start_tolerance:g} rad)")
+        log.warning("%s: the arm reports normal and running again: resuming from the measured pose", self.name)
+        self._arm = None
+        self._clear_history()
+        self._sent(np.array(q, float), self.dt, now)  # this tick's command is the measured pose, exactly
+        self.v, self.a = np.zeros(6), np.zeros(6)
+        if self.mode_ in (RUN, HOLD):
+            self.mode_, self._why = HOLD, "the arm's state"
+        return self.last, 1.0, self.mode_
+
+    def _exit_tick(self, joints_fresh, now):
+        if self.on_exit == "hold" or not joints_fresh or self._exit_path is None:
             self._finishing = False  # one last command: the one sent before (the arm holds there)
-            return self.last, 1.0, EXIT
-        self._toward(self._home, self._slow)
-        if np.abs(self.last - self._home).max() <= 1e-12:
+            return self._resend(now), 1.0, EXIT
+        start, T = self._exit_path
+        goal, done = self._min_jerk(start, self._home, T, now - self._exit_t0)
+        self._toward(goal, self.exit_speed, now, balancing=False)
+        if done and np.abs(self.last - self._home).max() <= 1e-9:
             log.warning("%s: plate level at home", self.name)
+            self._finishing = False
+        elif now - self._exit_t0 > self.exit_limit:
+            log.warning("%s: the levelling did not end within exit_limit %g s: holding where it is", self.name,
+                        self.exit_limit)
             self._finishing = False
         return self.last, 1.0, EXIT
 
-    # --- the run's end --------------------------------------------------------------------
+    # --- the run's end ----------------------------------------------------------------------
     def finish(self) -> None:
         """The run is ending: leave the arm safe over the next ticks (see on_exit)."""
-        if self.mode_ in (RUN, HOLD, APPROACH):
-            log.warning("%s: run ended: %s", self.name,
-                        "moving the plate level at home" if self.on_exit == "level" else "holding the last command")
-            self.mode_, self._finishing = EXIT, True
+        if self.mode_ not in (RUN, HOLD, APPROACH) or self._arm is not None:
+            return
+        self.mode_, self._finishing, self._exit_path = EXIT, True, None
+        self._exit_t0 = self._now()
+        if self.on_exit == "hold":
+            log.warning("%s: run ended: holding the last command", self.name)
+            return
+        d = float(np.abs(self._home - self.last).max())
+        T = 1.875 * d / self.approach_speed
+        if T > self.exit_limit:
+            T = 1.875 * d / self.exit_speed
+            if T > self.exit_limit:
+                log.warning("%s: run ended: levelling would take %.1f s at exit_speed %g rad/s, more than exit_limit "
+                            "%g s: holding where it is", self.name, T, self.exit_speed, self.exit_limit)
+                return
+            T = self.exit_limit
+        log.warning("%s: run ended: moving the plate level at home (%.1f s)", self.name, T)
+        self._exit_path = (self.last.copy(), T)
+
+    def traffic(self):
+        """How many commands each bound cut (for the run report)."""
+        return {f"cut by {k}": v for k, v in self.bounded.items() if v}
 
     @property
     def finishing(self) -> bool:

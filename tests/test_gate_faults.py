@@ -1,0 +1,300 @@
+"""The safety gate under the faults a real rig has: a joint bias or drift, a frozen arm, a
+protective stop, the plate's tilt, the command link, the exit's bound, and the sources' checks
+of stamps and ball outliers. Every expected value is worked out by hand here or comes from a
+second implementation (the kinematics block's pinocchio R_WP for the gate's own DH tilt).
+
+Ticks of dt = 0.01 s on the gate's nominal clock unless a test drives the monotonic one.
+"""
+
+import logging
+import math
+import time
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from conftest import Q_HOME, make_block
+from test_safety_gate import DT, NORMAL, follow, gate, tick, tilt_of
+
+from plateflow.blocks.ros2 import safety_gate
+from plateflow.blocks.ros2.gate_kinematics import mount_normal, plate_normal
+
+NAN = float("nan")
+
+
+@pytest.mark.parametrize("rpy", [[0.0, 0.0, math.pi / 2], [0.3, -0.2, 1.0]])
+def test_the_gates_own_kinematics_agree_with_pinocchio(rpy):
+    kin = make_block("kinematics", "kin", DT, plate_rpy=rpy)
+    n6 = mount_normal(rpy)
+    rng = np.random.default_rng(1)
+    for q in rng.uniform(-3.0, 3.0, (50, 6)):
+        np.testing.assert_allclose(plate_normal(q, n6), kin.output(q)[0][:, 2], atol=1e-12)
+
+
+def running(**params):
+    g = gate(**params)
+    q = np.array(Q_HOME)
+    tick(g, q, q)
+    tick(g, q, q)
+    assert g.mode_ == 1.0
+    return g, q
+
+
+def test_a_controller_asking_for_too_much_tilt_is_braked_below_max_tilt_then_faults():
+    """wrist_1 0.3 rad off home tilts the plate 0.3 rad; the envelope allows it, max_tilt (0.2)
+    does not. The arm follows; the commands approach 0.2 rad, braking, and never pass it (by
+    pinocchio's R_WP); held there for tilt_fault_s = 0.5 s, the gate faults."""
+    g, q = running(ramp=0.0)
+    want = q + np.array([0, 0, 0, 0.3, 0, 0])
+    sent = []
+    for k in range(200):
+        cmd, send, mode = tick(g, want, q)
+        if not send:
+            break
+        sent.append(cmd)
+        q = cmd
+    tilts = [tilt_of(c) for c in sent]
+    assert max(tilts) <= 0.20 + 1e-9 and max(tilts) > 0.19
+    assert g.stopped and "held at max_tilt 11.5 deg" in g.message
+    first_at_bound = next(i for i, t in enumerate(tilts) if t > 0.19)
+    assert (len(sent) - first_at_bound) * DT == pytest.approx(0.5, abs=0.1)
+
+
+@pytest.mark.parametrize("bias", [0.05, 0.1, 0.2])
+@pytest.mark.parametrize("joint", [3, 4])
+def test_a_joint_bias_is_a_path_fault_on_the_first_sample_it_shows_in(joint, bias):
+    """The arm reaches each command a tick later; the reading carries the bias. The arm is then
+    where no command put it: bias - 0 outside the span of the recent commands > path_tolerance."""
+    g, q = running()
+    target = q.copy()
+    off = np.zeros(6)
+    for k in range(40):
+        if k == 20:
+            off[joint] = bias
+        cmd, send, mode = tick(g, target, q + off)
+        if g.stopped:
+            break
+        q = cmd
+    assert k == 20 and send == 0.0
+    assert f"{safety_gate.JOINT[joint]} measured {bias:.3f} rad outside the commands" in g.message
+
+
+def test_a_reading_within_the_path_tolerance_is_no_fault():
+    g, q = running()
+    off = np.array([0, 0, 0, 0.02, 0, 0])  # 0.02 < path_tolerance 0.03
+    for _ in range(100):
+        cmd, send, mode = tick(g, Q_HOME, q + off)
+        q = cmd
+    assert not g.stopped and mode == 1.0
+
+
+def test_a_drift_makes_the_command_run_away_and_is_caught_at_the_path_tolerance():
+    """A reading drifting at 0.05 rad/s: the controller (target = measured + a correction) runs
+    the command after it. The fault comes when the drift has reached path_tolerance (0.03 rad,
+    0.6 s) and not before; the tilt never passed max_tilt."""
+    g, q = running()
+    sent = []
+    for k in range(200):
+        drift = np.array([0, 0, 0, 0.05 * k * DT, 0, 0])
+        measured = q + drift
+        cmd, send, mode = tick(g, measured, measured)  # the controller: measured + 0
+        if not send:
+            break
+        sent.append(cmd)
+        q = cmd
+    assert g.stopped and "outside the commands" in g.message
+    assert k * DT == pytest.approx(0.03 / 0.05, abs=0.05)
+    assert max(tilt_of(c) for c in sent) < 0.2
+
+
+def test_a_frozen_arm_is_a_stall_fault_after_stall_s():
+    """Commands moving 0.02 rad over 0.4 s while the measured arm stays still: the stall check
+    (span > stall_motion 0.01, moved < a fifth of it) trips once the window holds stall_s."""
+    g, q = running(ramp=0.0, path_tolerance=1.0)
+    frozen = q.copy()
+    for k in range(100):
+        target = Q_HOME + np.array([0, 0, 0, 0.02 * math.sin(2 * math.pi * k * DT), 0, 0])
+        tick(g, target, frozen)
+        if g.stopped:
+            break
+    assert g.stopped and "wrist_1 commanded over" in g.message and "moved 0.0000 rad" in g.message
+    assert 0.5 - 3 * DT <= k * DT <= 0.5 + 2 * DT  # the window's history began 2 ticks before k = 0
+
+
+def test_a_protective_stop_sends_nothing_then_resumes_from_the_measured_pose(caplog):
+    caplog.set_level(logging.WARNING, logger="plateflow.safety")
+    g, q = running()
+    stop = (7.0, 3.0, 0.0)
+    for _ in range(20):
+        cmd, send, mode = tick(g, q + 0.01, q, status=stop)
+        assert send == 0.0 and mode == 2.0
+    assert "hold: the arm reports safety mode PROTECTIVE_STOP, the robot program is not running" in caplog.text
+    moved = q + np.array([0, 0, 0, 0, 0, 0.1])  # pushed while stopped, within start_tolerance 0.25
+    cmd, send, mode = tick(g, q, moved)
+    assert send == 1.0 and mode == 2.0
+    np.testing.assert_array_equal(cmd, moved)  # from where the arm is, not where it was told
+    assert "resuming from the measured pose" in caplog.text
+
+
+def test_after_a_stop_an_arm_moved_past_the_start_tolerance_refuses():
+    g, q = running()
+    tick(g, q, q, status=(7.0, 5.0, 1.0))  # safeguard stop
+    cmd, send, mode = tick(g, q, q + np.array([0.3, 0, 0, 0, 0, 0]))
+    assert (send, mode) == (0.0, 5.0) and g.stopped
+    assert "refusing to resume" in g.message and "shoulder_pan is +0.300 rad" in g.message
+
+
+def test_an_arm_not_running_normally_refuses_to_start():
+    g = gate()
+    cmd, send, mode = tick(g, Q_HOME, Q_HOME, status=(5.0, 1.0, 1.0))  # robot mode IDLE
+    assert (send, mode) == (0.0, 5.0) and "robot mode IDLE" in g.message
+
+
+def test_nothing_is_sent_before_the_link_and_a_link_that_never_comes_refuses(caplog):
+    caplog.set_level(logging.WARNING, logger="plateflow.safety")
+    g = gate(link_timeout=0.5)
+    q = np.array(Q_HOME)
+    sends = [tick(g, q, q, link=0.0)[1] for _ in range(60)]
+    assert set(sends) == {0.0} and g.stopped and "no reader of the command topic matched in 0.5 s" in g.message
+    assert caplog.text.count("waiting for the driver to match the command topic") == 1  # one a second
+    g = gate()
+    assert tick(g, q, q, link=0.0)[1] == 0.0
+    cmd, send, _ = tick(g, q + 0.1, q)
+    assert send == 1.0 and np.array_equal(cmd, q)  # the first command, once linked: the measured pose
+
+
+def test_a_pose_outside_the_joint_limits_refuses_even_with_approach():
+    q = np.array(Q_HOME)
+    q[2] = 3.2  # the elbow past pi
+    g = gate(approach=True)
+    cmd, send, mode = tick(g, q, q)
+    assert (send, mode) == (0.0, 5.0) and "elbow is at +3.200 rad, outside its limits +-3.142" in g.message
+
+
+def upside_down_approach(**params):
+    g = gate(approach=True, **params)
+    q = Q_HOME * np.array([1, 1, 1, 1, -1, 1])
+    tick(g, q, q)
+    assert g.mode_ == 3.0
+    return g, q
+
+
+def test_ctrl_c_while_approaching_levels_at_home():
+    """approach_speed 1.5 rad/s: the approach takes 1.875 pi / 1.5 = 3.9 s; stopped at 2 s,
+    wrist_2 is about half way, and the exit levels it home (T = 1.875 d / 0.25 > 8 s, so at up
+    to exit_speed: 8 s if 1.875 d / 8 <= 1.5)."""
+    g, q = upside_down_approach(approach_speed=1.5, exit_speed=1.5)
+    for c, _, _ in follow(g, Q_HOME, q, 200):
+        q = c
+    g.finish()
+    assert g.finishing
+    n = 0
+    while g.finishing and n < 2000:
+        q = tick(g, Q_HOME, q)[0]
+        n += 1
+    np.testing.assert_allclose(q, Q_HOME, atol=1e-9)
+    assert n * DT <= 8.0 + 2 * DT
+
+
+def test_an_exit_that_cannot_level_within_exit_limit_holds_where_it_is(caplog):
+    caplog.set_level(logging.WARNING, logger="plateflow.safety")
+    g, q = upside_down_approach()  # wrist_2 pi from home: 1.875 pi / 0.5 = 11.8 s at exit_speed > 8 s
+    q = tick(g, Q_HOME, q)[0]
+    g.finish()
+    assert "levelling would take 11.8 s at exit_speed 0.5 rad/s, more than exit_limit 8 s: holding" in caplog.text
+    cmd, send, mode = tick(g, Q_HOME, q)
+    assert (send, mode) == (1.0, 4.0) and not g.finishing
+    np.testing.assert_array_equal(cmd, q)
+
+
+def test_finish_then_stale_joints_holds_the_last_command_and_ends():
+    g, q = running()
+    q = follow(g, q + 0.02, q, 50)[-1][0]
+    g.finish()
+    moved = tick(g, q, q)[0]
+    cmd, send, mode = tick(g, q, moved, joint_age=1.0)
+    assert (send, mode) == (1.0, 4.0) and not g.finishing
+    np.testing.assert_array_equal(cmd, moved)
+
+
+def test_speed_is_bounded_on_the_actual_send_times(monkeypatch):
+    """At 30 Hz (period 33.3 ms) commands sent every 28 ms: the step bound is max_speed times
+    the time since the last send (1.5 * 0.028 = 0.042 rad), not times the period (0.05)."""
+    clock = [100.0]
+    monkeypatch.setattr(safety_gate.time, "monotonic", lambda: clock[0])
+    g = make_block("safety_gate", "gate", 1 / 30, ramp=0.0, max_tilt=math.pi, max_accel=1e6, max_jerk=1e9,
+                   path_tolerance=10.0, stall_motion=10.0)
+    q = np.array(Q_HOME)
+    cmds = []
+    for k in range(12):
+        cmd, send, mode = g.output(Q_HOME + 0.4, q, 0.0, 0.0, *NORMAL, 1.0)
+        cmds.append(cmd.copy())
+        q = cmd
+        clock[0] += 0.028
+    steps = np.abs(np.diff(cmds, axis=0)).max(axis=1)
+    np.testing.assert_allclose(steps[2:8], 1.5 * 0.028, rtol=1e-9)
+
+
+def test_jerk_bounds_how_fast_the_acceleration_builds():
+    """max_jerk 100 rad/s^3 at dt 0.01: the acceleration rises by at most J dt = 1 rad/s^2 a
+    tick, so from rest it is 1, 2, 3, ... rad/s^2 until max_accel, and the command's third
+    difference over dt^3 stays within J."""
+    g, q = running(ramp=0.0, max_jerk=100.0, max_tilt=math.pi)
+    cmds = [q, q]  # at rest
+    for c, _, _ in follow(g, Q_HOME + 0.3, q, 60):
+        cmds.append(c)
+    c = np.array(cmds)[:, 1]
+    jerk = np.diff(c, 3) / DT ** 3
+    accel = np.diff(c, 2) / DT ** 2
+    assert np.abs(jerk).max() <= 100.0 * (1 + 1e-9) and np.abs(accel).max() <= 16.0 * (1 + 1e-9)
+    np.testing.assert_allclose(accel[:5], [1, 2, 3, 4, 5], rtol=1e-9)  # J dt per tick, from rest
+
+
+# --- the sources: stamps and ball outliers --------------------------------------------------
+def joint_msg(q, stamp):
+    from plateflow.blocks.control.kinematics import UR_JOINTS
+
+    sec = int(stamp)
+    return SimpleNamespace(name=list(UR_JOINTS), position=list(q), velocity=[0.0] * 6,
+                           header=SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=int((stamp - sec) * 1e9))))
+
+
+def test_a_joint_state_stamped_in_the_future_is_rejected_and_poisons_nothing():
+    src = make_block("ros2_joint_states", "joints", 0.002)
+    now = time.time()
+    q = np.array(Q_HOME)
+    assert not isinstance(src._parse(joint_msg(q, now - 0.004), 1.0), str)
+    ahead = q + np.array([0, 0, 0, 0.2, 0, 0])
+    why = src._parse(joint_msg(ahead, now + 1000.0), 1.002)
+    assert isinstance(why, str) and "s ahead of this machine's clock (stamp_tolerance 0.1 s)" in why
+    got = src._parse(joint_msg(q, now - 0.002), 1.004)  # the next good one: judged against the last good one
+    assert not isinstance(got, str)
+    np.testing.assert_array_equal(got[0], q)
+    back = src._parse(joint_msg(q, now - 0.003), 1.006)
+    assert isinstance(back, str) and "not increasing" in back
+
+
+def ball_msg(x, y, stamp, frame="plate"):
+    sec = int(stamp)
+    return SimpleNamespace(point=SimpleNamespace(x=x, y=y, z=0.0), header=SimpleNamespace(
+        frame_id=frame, stamp=SimpleNamespace(sec=sec, nanosec=int((stamp - sec) * 1e9))))
+
+
+def test_ball_samples_off_the_plate_or_too_fast_are_rejected(monkeypatch):
+    from plateflow.blocks.ros2 import ball, dds
+
+    src = make_block("ros2_ball", "ball", 1 / 30)
+    now = time.time()
+    feed = []
+    monkeypatch.setattr(dds, "take", lambda block, reader: feed)
+    src._arrivals.last = time.monotonic()
+    samples = [ball_msg(0.01, 0.02, now - 0.1), ball_msg(5.0, 0.0, now - 0.066),  # off the plate
+               ball_msg(1e300, 0.0, now - 0.05), ball_msg(0.10, 0.02, now - 0.033),  # 90 mm in 67 ms: 1.35 m/s
+               ball_msg(0.10, 0.16, now - 0.02)]  # 140 mm in 13 ms: 10.8 m/s
+    seen = []
+    for m in samples:
+        feed[:] = [m]
+        seen.append(src.output()[0].copy())
+    assert src.count == 2 and src.rejected == 3
+    np.testing.assert_array_equal(seen[-1], [0.10, 0.02])
+    assert ball.BallSource.param("plate_size").default == 0.30

@@ -1,0 +1,229 @@
+"""The robot runner against the emulator under the faults that look plausible, asserted from what
+the driver side receives: every command on the trajectory topic and every joint state, with the
+time it arrived, read by a DDS reader of this test's own (loopback, see conftest).
+
+Bounds checked on every command received, on the arrival times (the gate keeps them on its send
+times; the slack covers the loopback's jitter): step <= 0.05 rad and speed <= 1.5 rad/s, a speed
+change <= 16 rad/s^2 x the interval, the plate's tilt (pinocchio's R_WP, not the gate's DH) <= 0.20 rad.
+"""
+
+import math
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+from conftest import Q_HOME
+from test_robot_e2e import ROBOT, Proc, column, emulator, procs, rows, runner  # noqa: F401 (procs: a fixture)
+
+from plateflow.blocks.control.kinematics import UR_JOINTS
+
+KIN = None
+
+
+def plate_tilt(q) -> float:
+    global KIN
+    if KIN is None:
+        from conftest import make_block
+
+        KIN = make_block("kinematics", "kin", 0.01)
+    return math.acos(min(1.0, KIN.output(np.asarray(q, float))[0][2, 2]))
+
+
+class DriverSide:
+    """Every JointTrajectory on the UR command topic and every JointState on /joint_states, with
+    its arrival (time.monotonic() in the reader's listener)."""
+
+    def __init__(self):
+        from cyclonedds.core import Listener
+        from cyclonedds.sub import DataReader, InvalidSample
+
+        from plateflow.blocks.ros2 import dds
+
+        self.commands: list[tuple[float, np.ndarray]] = []
+        self.states: list[float] = []
+        self._lock = threading.Lock()
+
+        def on_command(reader):
+            t = time.monotonic()
+            for m in reader.take(64):
+                if not isinstance(m, InvalidSample) and m.points:
+                    index = {n: i for i, n in enumerate(m.joint_names)}
+                    q = np.array([m.points[-1].positions[index[n]] for n in UR_JOINTS])
+                    with self._lock:
+                        self.commands.append((t, q))
+
+        def on_state(reader):
+            t = time.monotonic()
+            n = sum(1 for m in reader.take(64) if not isinstance(m, InvalidSample))
+            if n:
+                with self._lock:
+                    self.states.append(t)
+
+        qos = dds.Qos(dds.RELIABLE, dds.Policy.Durability.Volatile, dds.Policy.History.KeepLast(64), dds.XCDR1)
+        self._readers = [
+            DataReader(dds.participant(), dds.topic("/scaled_joint_trajectory_controller/joint_trajectory",
+                                                    "trajectory_msgs/msg/JointTrajectory"), qos=qos,
+                       listener=Listener(on_data_available=on_command)),
+            DataReader(dds.participant(), dds.topic("/joint_states", "sensor_msgs/msg/JointState"), qos=qos,
+                       listener=Listener(on_data_available=on_state)),
+        ]
+
+    def close(self):
+        from plateflow.blocks.ros2 import dds
+
+        for r in self._readers:
+            r.set_listener(None)
+            dds.Entity.__del__(r)
+
+    def received(self) -> tuple[np.ndarray, np.ndarray]:
+        with self._lock:
+            return np.array([t for t, _ in self.commands]), np.array([q for _, q in self.commands])
+
+    def assert_bounded(self, max_tilt=0.20):
+        """The bounds on what arrived, each command against the one before it."""
+        t, q = self.received()
+        assert len(q) >= 2
+        dt = np.maximum(np.diff(t), 1e-3)
+        step = np.abs(np.diff(q, axis=0)).max(axis=1)
+        assert step.max() <= 0.05 + 1e-9
+        v = np.diff(q, axis=0) / dt[:, None]
+        assert np.abs(v).max() <= 1.5 * 1.25 + 0.05  # the arrival jitter against the send times
+        dv = np.abs(np.diff(v, axis=0)).max(axis=1)
+        moving = step[1:] > 0  # a hold stops the command at once (the one place stopping beats the bound)
+        assert np.all(dv[moving] <= 16.0 * dt[1:][moving] * 1.25 + 0.1)
+        tilts = [plate_tilt(x) for x in q]
+        assert max(tilts) <= max_tilt + 1e-6
+        return t, q, tilts
+
+
+@pytest.fixture
+def driver():
+    d = DriverSide()
+    yield d
+    d.close()
+
+
+def test_the_first_command_the_driver_gets_is_the_pose_it_reported(tmp_path, procs, driver):
+    procs.append(emu := emulator(tmp_path))
+    procs.append(run := runner(tmp_path, "--duration", "3"))
+    assert run.end(sig=None) == 0, run.out
+    emu.end()
+    t, q, _ = driver.assert_bounded()
+    np.testing.assert_allclose(q[0], Q_HOME, atol=1e-12)  # the emulator's arm at rest at home, as reported
+    assert len(q) == int(run.out.split("command out ")[1].split(";")[0].split()[0])  # none lost at the start
+
+
+@pytest.mark.parametrize("joint, bias", [(3, 0.05), (4, 0.2)])
+def test_a_joint_bias_is_a_fault_before_the_plate_tilts(tmp_path, procs, driver, joint, bias):
+    procs.append(emu := emulator(tmp_path, "--fault", "joint-bias", "--set", f"states.fault_joint={joint}",
+                                 "--set", f"states.fault_value={bias}"))
+    procs.append(run := runner(tmp_path))
+    assert run.end(sig=None, timeout=60) == 3, run.out
+    emu.end()
+    assert "outside the commands of the last 0.15 s" in run.out and "commands stopped" in run.out
+    t, q, tilts = driver.assert_bounded()
+    assert max(tilts) < 0.05  # the fault came before any runaway
+
+
+def test_a_drift_is_a_fault_and_no_command_tilts_past_max_tilt(tmp_path, procs, driver):
+    procs.append(emu := emulator(tmp_path, "--fault", "joint-drift"))
+    procs.append(run := runner(tmp_path))
+    assert run.end(sig=None, timeout=60) == 3, run.out
+    emu.end()
+    assert "a joint bias or a drift" in run.out
+    driver.assert_bounded()
+
+
+def test_with_the_path_check_opened_a_bias_runs_the_command_into_max_tilt_and_faults(tmp_path, procs, driver):
+    """The runaway the path check prevents, let happen: the tilt bound alone holds it."""
+    procs.append(emu := emulator(tmp_path, "--fault", "joint-bias"))
+    procs.append(run := runner(tmp_path, "--set", "gate.path_tolerance=10", "--set", "gate.max_deviation=10",
+                               "--set", "gate.stall_motion=10"))
+    assert run.end(sig=None, timeout=60) == 3, run.out
+    emu.end()
+    assert "held at max_tilt 11.5 deg" in run.out
+    t, q, tilts = driver.assert_bounded()
+    assert max(tilts) > 0.15  # it did run into the bound
+
+
+def test_a_frozen_arm_is_a_stall_fault_within_stall_s(tmp_path, procs, driver):
+    procs.append(emu := emulator(tmp_path, "--fault", "freeze"))
+    procs.append(run := runner(tmp_path))
+    assert run.end(sig=None, timeout=60) == 3, run.out
+    emu.end()
+    assert "the arm is not following" in run.out or "outside the commands" in run.out
+    driver.assert_bounded()
+
+
+def test_a_protective_stop_holds_with_the_state_named_and_resumes(tmp_path, procs, driver):
+    procs.append(emu := emulator(tmp_path, "--fault", "protective-stop"))
+    procs.append(run := runner(tmp_path))
+    run.wait_for("hold: the arm reports safety mode PROTECTIVE_STOP")
+    t_stop = time.monotonic()
+    run.wait_for("the arm reports normal and running again")
+    t_resume = time.monotonic()
+    run.wait_for("gate: resume")
+    end = time.monotonic() + 30
+    while (driver.received()[0] > t_resume).sum() <= 10 and time.monotonic() < end:  # commands flow again
+        time.sleep(0.05)
+    assert run.end() == 0, run.out
+    emu.end()
+    t, q, _ = driver.assert_bounded()
+    during = (t > t_stop + 0.1) & (t < t_resume - 0.1)  # the lines reach this process after the events
+    assert not during.any()  # nothing went to a stopped arm
+    assert (t > t_resume).sum() > 10
+
+
+def test_a_driver_without_status_topics_is_reported(tmp_path, procs, driver):
+    procs.append(emu := emulator(tmp_path, "--fault", "no-status"))
+    procs.append(run := runner(tmp_path, "--duration", "2"))
+    assert run.end(sig=None) == 0, run.out
+    emu.end()
+    assert "the driver publishes no robot mode, safety mode or program state (an older driver?)" in run.out
+
+
+def test_future_stamps_and_ball_outliers_are_rejected(tmp_path, procs, driver):
+    for fault, line in (("future-stamp", "s ahead of this machine's clock"), ("ball-outlier", "is off the plate")):
+        procs.append(emu := emulator(tmp_path, "--fault", fault))
+        procs.append(run := runner(tmp_path))
+        run.wait_for(RUNNING_LINE)
+        run.wait_for(line)
+        run.wait_for("good samples again")
+        assert run.end() == 0, run.out
+        emu.end()
+    t, q, _ = driver.assert_bounded()
+    assert np.abs(np.diff(q, axis=0)).max() < 0.01  # nothing followed the 0.2 rad or the 5 m
+
+
+RUNNING_LINE = "gate: running"
+
+
+def test_the_hold_reaches_the_driver_within_joint_timeout_and_a_tick(tmp_path, procs, driver):
+    """Joint states stop (the emulator killed); at the driver side, the first command that
+    repeats the one before (the hold) arrives within joint_timeout + one tick (0.1 + 1/30 s)
+    of the last joint state's arrival."""
+    procs.append(emu := emulator(tmp_path))
+    procs.append(run := runner(tmp_path))
+    run.wait_for(RUNNING_LINE)
+    time.sleep(1.5)
+    emu.end(signal.SIGKILL)
+    run.wait_for("gate: hold (joint states")
+    assert run.end() == 0
+    t, q = driver.received()
+    last_state = max(driver.states)
+    after = np.nonzero(t > last_state)[0]
+    held = next(i for i in after if np.array_equal(q[i], q[i - 1]))
+    assert t[held] - last_state <= 0.1 + 1 / 30, (t[held] - last_state)
+
+
+def test_realtime_priority_and_pinning_together_exit_cleanly(tmp_path, procs):
+    import os
+
+    procs.append(emu := emulator(tmp_path))
+    procs.append(run := runner(tmp_path, "--duration", "2", "--cpu", str(min(os.sched_getaffinity(0))),
+                               "--priority", "50"))
+    rc = run.end(sig=None)
+    emu.end()
+    assert rc == 0, run.out
