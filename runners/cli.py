@@ -670,8 +670,9 @@ def cmd_tune(args) -> int:
     d, t = figures["defaults"]["objective"], figures["tuned"]["objective"]
     if math.isfinite(d) and math.isfinite(t):
         show = lambda v: shown(v, tuning.metric)  # noqa: E731
-        print(f"tuned {'beats' if t < d else 'does not beat'} the defaults: worst {tuning.metric} {show(t)} against "
-              f"{show(d)} ({100 * (d - t) / d:+.1f} %)")
+        change = f" ({100 * (t - d) / abs(d):+.1f} %)" if d != 0 else ""  # the tuned figure's change: -x % is x % lower
+        verdict = "beats" if t < d else "matches" if t == d else "does not beat"
+        print(f"tuned {verdict} the defaults: worst {tuning.metric} {show(t)} against {show(d)}{change}")
     with open(args.out, "w") as f:
         f.write(f"# plateflow tune {args.study}: trial {best.number}; use with plateflow run GRAPH --set-file {args.out}\n")
         yaml.safe_dump(values, f, sort_keys=False)

@@ -56,3 +56,67 @@ def test_main_job_runs_from_the_wheel_in_another_folder(wheel_site, tmp_path):
     assert r.returncode == 0, r.stderr
     assert "sim_closed_loop: 4500 ticks, 3.000 s simulated" in r.stdout
     assert (tmp_path / "step.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_package_list_is_every_package_folder_of_the_tree():
+    """pyproject's explicit list against the tree: each mapped folder and every folder under it
+    with an __init__.py (a new sub-package missing from the list would be missing from the wheel)."""
+    import tomllib
+
+    tool = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    listed = set(tool["packages"])
+    found = set()
+    for name, folder in tool["package-dir"].items():
+        for init in (ROOT / folder).rglob("__init__.py"):
+            rel = init.parent.relative_to(ROOT / folder)
+            found.add(".".join([name, *rel.parts]))
+    data_only = {p for p in listed if not (ROOT / tool["package-dir"].get(p, "")).joinpath("__init__.py").exists()
+                 and p not in found}
+    assert found <= listed, f"missing from pyproject.toml's packages: {sorted(found - listed)}"
+    assert listed - found == data_only == {"plateflow.graphs.examples"}  # a folder of data files, no code
+
+
+def test_every_command_runs_from_the_wheel_in_another_folder(wheel_site, tmp_path):
+    """check, run with an MCAP log, analyze, sweep, a two-run study and a two-trial tune, with
+    only the wheel's plateflow importable (PYTHONPATH, which the study's worker processes
+    inherit too), from a folder that is not the repository, with a study file of the user's own."""
+    import json
+
+    site, _ = wheel_site
+    (tmp_path / "my.study.yaml").write_text("""
+graph: graphs/sim_closed_loop.yaml
+scenarios: {step: {reference.kind: step, reference.amplitude: 0.05, duration: 1}}
+vary: {ctl.kp: {values: [1.2, 1.5]}}
+metrics: [overshoot_pct]
+""")
+    (tmp_path / "my.tune.yaml").write_text("""
+graph: graphs/sim_closed_loop.yaml
+scenarios: {step: {reference.kind: step, reference.amplitude: 0.05, duration: 1}}
+metrics: [overshoot_pct]
+tune:
+  params: {ctl.kp: [1.0, 1.6]}
+  objective: {metric: overshoot_pct, scenario: step}
+  constraints: {on_plate: always}
+  trials: 2
+""")
+    env = {**{k: v for k, v in os.environ.items() if k != "PYTHONPATH"}, "PYTHONPATH": str(site)}
+
+    def plateflow(*args):
+        r = subprocess.run([sys.executable, "-m", "plateflow", *args], cwd=tmp_path, env=env,
+                           capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, f"plateflow {' '.join(args)}:\n{r.stdout}\n{r.stderr}"
+        return r.stdout
+
+    where = subprocess.run(
+        [sys.executable, "-c", "import plateflow; print(plateflow.__file__)"], cwd=tmp_path, env=env,
+        capture_output=True, text=True).stdout
+    assert where.startswith(str(site))
+    assert "sim_closed_loop" in plateflow("check", "graphs/sim_closed_loop.yaml")
+    plateflow("run", "graphs/sim_closed_loop.yaml", "--duration", "1", "--log", "run.mcap")
+    assert (tmp_path / "run.mcap").stat().st_size > 0
+    assert "phase margin" in plateflow("analyze", "graphs/sim_closed_loop.yaml", "--open-at", "ctl.pid_x.u").lower()
+    plateflow("sweep", "graphs/sim_closed_loop.yaml", "--inject", "ctl.pid_x.u", "--freqs", "1", "--periods", "2")
+    study = plateflow("study", "my.study.yaml", "--workers", "1", "--no-dashboard")
+    assert "2 runs" in study
+    plateflow("tune", "my.tune.yaml", "--workers", "1", "--no-dashboard", "--out", "tuned.yaml")
+    assert set(json.loads(json.dumps(__import__("yaml").safe_load((tmp_path / "tuned.yaml").read_text())))) == {"ctl.kp"}

@@ -157,7 +157,8 @@ def test_emulator_killed_the_runner_holds_one_pose(tmp_path, procs):
     log = rows(tmp_path / "run.csv")
     mode, age = column(log, "mode"), column(log, "joint_age")
     first_hold = int(np.argmax((mode == 2.0) & (np.arange(len(mode)) > np.argmax(mode == 1.0))))
-    assert age[first_hold] > 0.1 and age[first_hold - 1] <= 0.1  # the timeout, from the arrival, to the tick
+    # the timeout less the hold margin (0.1 - 0.015 s), from the arrival, to the tick
+    assert age[first_hold] > 0.085 and age[first_hold - 1] <= 0.085
     held = column(log, "q_cmd", 6)[first_hold:]
     assert np.all(held == held[0])  # no new corrections; the run's end cannot level without joint states
     assert_bounded(log)

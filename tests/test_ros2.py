@@ -58,6 +58,9 @@ MESSAGES = {
         "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""}, "joint_names": list(UR_JOINTS),
         "points": [{"positions": list(Q_HOME), "velocities": [0.0] * 6, "accelerations": [], "effort": [],
                     "time_from_start": {"sec": 0, "nanosec": 33333333}}]},
+    "ur_dashboard_msgs/msg/SafetyMode": {"mode": 3},
+    "ur_dashboard_msgs/msg/RobotMode": {"mode": -1},
+    "std_msgs/msg/Bool": {"data": True},
     "std_msgs/msg/Float64MultiArray": {"layout": {"dim": [{"label": "joints", "size": 6, "stride": 6}],
                                                   "data_offset": 0}, "data": list(Q_HOME)},
 }
@@ -109,11 +112,11 @@ def test_ball_source_counts_valid_points_only():
     pub = make("ros2_ball_pub", topic="/t2/ball")
     src = make("ros2_ball", topic="/t2/ball")
     pub.activate(), src.activate()
-    assert wait_for(lambda: (pub.output(np.array([0.01, -0.02]), float(pub.seen + 1)), src.output()[1] > 0)[1])
+    assert wait_for(lambda: (pub.output(np.array([0.01, -0.02]), float(pub.seen + 1), 0.0), src.output()[1] > 0)[1])
     meas, seq, age = src.output()
     np.testing.assert_array_equal(meas, [0.01, -0.02])
     assert age < 1.0
-    pub.output(np.array([np.nan, 0.0]), pub.seen + 1)  # garbage from the tracker
+    pub.output(np.array([np.nan, 0.0]), pub.seen + 1, 0.0)  # garbage from the tracker
     assert wait_for(lambda: (src.output(), src.rejected >= 1)[1])
     np.testing.assert_array_equal(src.output()[0], [0.01, -0.02])
 
@@ -141,10 +144,11 @@ def test_command_sink_messages_read_back_by_the_emulator_side(kind):
                      else "std_msgs/msg/Float64MultiArray", dds.COMMAND_QOS)
     q = np.array(Q_HOME) + 0.01
     assert wait_for(lambda: dds.publishers(raw) >= 1 and dds.publishers(back._reader) >= 1)  # discovery, not a sleep
-    sink.output(np.array(Q_HOME), 1.0)
-    sink.output(q, 1.0)
-    sink.output(q + np.nan, 1.0)  # never published
-    sink.output(q + 1.0, 0.0)  # send = 0: not published
+    assert wait_for(lambda: sink.output() == 1.0)  # ready: its writer matched the readers
+    sink.update(np.array(Q_HOME), 1.0)
+    sink.update(q, 1.0)
+    sink.update(q + np.nan, 1.0)  # never published
+    sink.update(q + 1.0, 0.0)  # send = 0: not published
     assert wait_for(lambda: np.allclose(back.output()[0], q))
     msgs = raw.take(10)
     assert msgs and sink.sent == 2
@@ -159,20 +163,31 @@ def test_command_sink_messages_read_back_by_the_emulator_side(kind):
         np.testing.assert_array_equal(msgs[-1].data, q)
     sink.deactivate()  # the end of a run is the gate's to handle (on_exit): the sink sends nothing more
     assert sink.sent == 2 and back.output()[1] >= 1
+    assert sink.output() == 0.0  # closed: not ready
+
+
+def test_a_command_sink_with_no_reader_is_not_ready():
+    sink = make("ros2_joint_command", dt=1 / 30, topic="/t3/nobody_listens")
+    assert sink.output() == 0.0  # before activate
+    sink.activate()
+    assert sink.output() == 0.0
+    sink.update(np.array(Q_HOME), 1.0)  # the gate would not send; the sink writes into the void if told
+    sink.deactivate()
 
 
 
 
 def test_joint_state_timeout_counts_from_the_arrival_and_fires_within_one_tick():
     """A driver publishes at 500 Hz, then stops at t_stop; the source and the gate tick at 30 Hz.
-    The first tick that holds must come after t_stop + joint_timeout and within one tick of it
-    (measured from the tick that took the last sample instead, it came up to two ticks late)."""
+    The first tick that holds must come after t_stop + joint_timeout - hold_margin (the gate
+    decides that much early, for its compute and the send) and within one tick of it (measured
+    from the tick that took the last sample instead, it came up to two ticks late)."""
     import threading
 
     period, timeout = 1 / 30, 0.1
     src = make("ros2_joint_states", dt=period, topic="/t4/joint_states")
     gate = make("safety_gate", dt=period, joint_timeout=timeout)
-    kin = make("kinematics", dt=period)
+    margin = gate.hold_margin
     src.activate()
     w = dds.writer("/t4/joint_states", "sensor_msgs/msg/JointState", dds.STATE_QOS)
     JS, H, T = message("sensor_msgs/msg/JointState"), message("std_msgs/msg/Header"), message("builtin_interfaces/msg/Time")
@@ -200,8 +215,8 @@ def test_joint_state_timeout_counts_from_the_arrival_and_fires_within_one_tick()
     try:
         while time.monotonic() < next_tick + 5.0 and t_hold is None:
             got_q, _, age = src.output()
-            _, _, mode = gate.output(got_q, got_q, age, 0.0, kin.output(got_q)[0])
-            if t_stop and mode == 2.0 and age > timeout:
+            _, _, mode = gate.output(got_q, got_q, age, 0.0, 7.0, 1.0, 1.0, 1.0)
+            if t_stop and mode == 2.0 and age > timeout - margin:
                 t_hold = time.monotonic()
             next_tick += period
             time.sleep(max(0.0, next_tick - time.monotonic()))
@@ -209,4 +224,4 @@ def test_joint_state_timeout_counts_from_the_arrival_and_fires_within_one_tick()
         stopped.set()
         thread.join()
     assert t_hold is not None
-    assert timeout <= t_hold - t_stop[0] <= timeout + period + 0.01
+    assert timeout - margin <= t_hold - t_stop[0] <= timeout - margin + period + 0.01
