@@ -460,7 +460,7 @@ class _Loader:
         if not isinstance(inc, str):
             P.add(w, name, f"include: expected a graph file path, got {inc!r}")
             return None
-        child = Path(os.path.normpath(path.parent / inc))
+        child = _include_path(path, inc)
         rate = spec.get("rate")
         child_io = self.flatten(child, name + ".", into, None, stack + (path,),
                                 Where(f, spec.line_of("rate")) if rate is not None else w, rate)
@@ -537,20 +537,36 @@ def apply_override(g: FlatGraph, name: str, value: Any, where: Where, problems: 
     problems.add(where, name, f"unknown parameter{hint}")
 
 
+def _include_path(including: Path, inc: str) -> Path:
+    """Where an `include:` points: relative to the including file (or absolute); failing that, a
+    shipped graph (`graphs/NAME.yaml` or `NAME.yaml` in the installed plateflow.graphs), so that a
+    user's own graph in any folder can include the package's controller."""
+    local = Path(os.path.normpath(including.parent / inc))
+    if local.exists() or Path(inc).is_absolute():
+        return local
+    return _package_copy(Path(inc)) or local
+
+
+def _package_copy(p: Path) -> Path | None:
+    """The installed package's own copy of `graphs/NAME.yaml` (or `NAME.yaml`) or
+    `studies/NAME.yaml`, if it has one."""
+    from importlib import resources
+
+    package, parts = ("plateflow.studies", p.parts[1:]) if p.parts[:1] == ("studies",) else \
+        ("plateflow.graphs", p.parts[1:] if p.parts[:1] == ("graphs",) else p.parts)
+    if not parts or ".." in parts:
+        return None
+    candidate = Path(str(resources.files(package).joinpath(*parts)))
+    return candidate if candidate.is_file() else None
+
+
 def shipped(path: str | Path) -> Path:
     """`path`, or the shipped file it names when it does not exist here: `graphs/NAME.yaml`
     (or `NAME.yaml`) and `studies/NAME.yaml` find the package's own copy from any working directory."""
     p = Path(path)
     if p.exists() or p.is_absolute():
         return p
-    from importlib import resources
-
-    package, parts = ("plateflow.studies", p.parts[1:]) if p.parts[:1] == ("studies",) else \
-        ("plateflow.graphs", p.parts[1:] if p.parts[:1] == ("graphs",) else p.parts)
-    if not parts:
-        return p
-    candidate = Path(str(resources.files(package).joinpath(*parts)))
-    return candidate if candidate.is_file() else p
+    return _package_copy(p) or p
 
 
 def flatten(path: str | Path, overrides: dict[str, Any] | None, problems: Problems,

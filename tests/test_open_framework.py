@@ -5,6 +5,7 @@ The entry-point route runs in a subprocess with a fake distribution on PYTHONPAT
 a dist-info folder with entry_points.txt), which importlib.metadata reads as an installed package.
 """
 
+import json
 import math
 import os
 import shutil
@@ -198,14 +199,32 @@ def test_entry_point_clashing_with_a_builtin_is_an_error_naming_both(tmp_path, w
             "package plateflow-notch (pid = plateflow_notch:Notch)") in r.stderr
 
 
-def test_entry_point_that_registers_nothing(tmp_path):
+def test_entry_point_that_registers_nothing(tmp_path, write_graph):
+    """Whatever other plugins are installed (the notch package too): a graph of type ghost only."""
     env = fake_distribution(tmp_path / "site", "empty-blocks", "X = 1\n", "empty_blocks", {"ghost": "empty_blocks"})
-    r = cli("check", EXAMPLE / "notch_filtered.yaml", env=env)
-    assert r.returncode == 2
+    r = cli("check", write_graph("rate: 10\nblocks:\n  g: {type: ghost}\n"), env=env)
+    assert r.returncode == 2 and "registers no block type 'ghost'" in r.stderr
     r = cli("blocks", "ghost", env=env)
     assert r.returncode == 2
     assert ("blocks ghost: package empty-blocks (ghost = empty_blocks) loaded, but it registers no block type 'ghost'"
             in r.stderr)
+
+
+def test_a_users_graph_in_any_folder_includes_a_shipped_one(tmp_path, write_graph):
+    """include: graphs/ball_on_plate_pid.yaml from a folder that has no graphs/: the package's copy."""
+    g = write_graph("""
+rate: 30
+inputs: {X: {shape: [4], unit: [m, m, m/s, m/s]}, r: {shape: [4], unit: [m, m, m/s, m/s]}, q: {shape: [6], unit: rad}}
+outputs: {q_target: {shape: [6], unit: rad}}
+blocks:
+  ctl: {include: graphs/ball_on_plate_pid.yaml, set: {kp: 1.2}}
+connections: [X -> ctl.X, r -> ctl.r, q -> ctl.q, ctl.q_target -> q_target]
+""")
+    r = subprocess.run([sys.executable, "-m", "plateflow", "check", g.name, "--json"], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    blocks = {b["name"]: b for b in json.loads(r.stdout)["blocks"]}
+    assert blocks["ctl.pid_x"]["params"]["kp"] == 1.2 and blocks["ctl.pid_y"]["params"]["kp"] == 1.2
 
 
 @pytest.mark.parametrize("name", ["load_graph", "Graph", "GraphError", "Block", "Port", "Param", "State", "register"])
