@@ -1,7 +1,7 @@
 """The closed-loop figures of the README: every shipped scenario on both loops, over camera seeds.
 
 Prints median / worst over the seeds of the scenario metrics (plateflow.runners.ballplate.scenario), as a
-Markdown table. About 15 s. Run: python bench/scenarios.py [--seeds 5]
+Markdown table. About 70 s on one core here (67 s measured), the runs one after another. Run: python bench/scenarios.py [--seeds 5]
 """
 
 import argparse

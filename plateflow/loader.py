@@ -224,7 +224,7 @@ class _Loader:
                 P.add(where, name, f"{fname + ': ' if stack else ''}not a regular file (a graph file is a file of YAML text)")
                 return None
             if st.st_size > MAX_FILE_BYTES:
-                P.add(Where(fname), "", f"{fname}: larger than the {MAX_FILE_BYTES >> 20} MiB a graph file may be "
+                P.add(Where(fname), "", f"larger than the {MAX_FILE_BYTES >> 20} MiB a graph file may be "
                                         f"({st.st_size} bytes)")
                 return None
             with open(path, "rb") as fh:

@@ -118,6 +118,10 @@ def graph_schema() -> dict[str, Any]:
                         "description": "block.port -> block.port; block.port[i] selects element i"},
     }
     assert set(properties) == GRAPH_KEYS
+    # a type of the user's own needs its `imports:`; without them, a type is one of the known ones
+    known_only = {"properties": {"blocks": {"additionalProperties": {
+        "if": {"required": ["include"]}, "else": {"properties": {"type": {"enum": sorted(types)}}}}}}}
     return {"$schema": "https://json-schema.org/draft/2020-12/schema",
             "title": "plateflow graph file", "type": "object", "required": ["rate"],
-            "additionalProperties": False, "properties": properties, "$defs": defs}
+            "additionalProperties": False, "properties": properties, "$defs": defs,
+            "if": {"required": ["imports"]}, "else": known_only}

@@ -2,8 +2,10 @@
 
 Mappings load as MarkedDict (dict + `line` of the mapping and `key_lines` per key), sequences
 as MarkedList (list + `line` and `item_lines`). Scalars stay plain Python values. Limits: nesting
-at most MAX_DEPTH levels, at most MAX_ALIASES aliases (`*name`) in a file, so neither a deep
-document nor an alias bomb ("billion laughs") can take the loader's stack, time or memory.
+at most MAX_DEPTH levels, at most MAX_ALIASES aliases (`*name`) in a file, and at most
+MAX_EXPANDED nodes once every alias is expanded (ten nested levels of ten aliases stay within
+the alias count and would expand to 10^10), so neither a deep document nor an alias bomb
+("billion laughs") can take the loader's stack, time or memory.
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ class DuplicateKey(yaml.MarkedYAMLError):
 
 MAX_DEPTH = 64
 MAX_ALIASES = 100
+MAX_EXPANDED = 1_000_000  # scalars, sequences and mappings, counted as if every alias were copied
 
 
 class TooLarge(yaml.MarkedYAMLError):
@@ -64,6 +67,13 @@ class MarkedLoader(yaml.SafeLoader):
         finally:
             self._depth -= 1
 
+    def construct_document(self, node):
+        size = _expanded_size(node, {})
+        if size > MAX_EXPANDED:
+            raise TooLarge(None, None, f"more than {MAX_EXPANDED} YAML nodes once its aliases are expanded (this "
+                           "looks like an alias bomb)", node.start_mark)
+        return super().construct_document(node)
+
     def construct_mapping(self, node, deep=False):
         self.flatten_mapping(node)
         out = MarkedDict()
@@ -82,6 +92,23 @@ class MarkedLoader(yaml.SafeLoader):
         out.line = node.start_mark.line + 1
         out.item_lines = [child.start_mark.line + 1 for child in node.value]
         return out
+
+
+def _expanded_size(node, memo: dict) -> int:
+    """Nodes under `node` with every alias copied out: a shared node counts each time it is
+    used, but is measured once (memo); the count stops growing past MAX_EXPANDED + 1."""
+    known = memo.get(id(node))
+    if known is not None:
+        return known
+    size = 1
+    if isinstance(node, yaml.SequenceNode):
+        for child in node.value:
+            size = min(size + _expanded_size(child, memo), MAX_EXPANDED + 1)
+    elif isinstance(node, yaml.MappingNode):
+        for k, v in node.value:
+            size = min(size + _expanded_size(k, memo) + _expanded_size(v, memo), MAX_EXPANDED + 1)
+    memo[id(node)] = size
+    return size
 
 
 MarkedLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, MarkedLoader.construct_mapping)

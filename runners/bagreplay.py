@@ -10,16 +10,19 @@ vector's or quaternion's elements (a quaternion fills a 3 x 3 input as its rotat
 a Float64MultiArray's data; a 4-element input from a PointStamped topic with a Vector3Stamped
 TOPIC/velocity beside it (a ball state as `--log run.mcap` writes it) takes (x, y, xdot, ydot).
 
-Time: the time stamp of a sample is its header stamp where the message has one, else the time
-it was recorded. Tick k of the graph is at t0 + k dt (t0 the first sample of any mapped topic);
-a sample arrives at the tick nearest its stamp and is held until the next one; before a topic's
-first sample its input keeps the graph's default, its age is NEVER s and its count 0. The run
-ends at the tick of the last sample.
+Time: the time stamp of a sample is its header stamp where the message has one (and it is not
+0, ROS's "unset"), else the time it was recorded. Tick k of the graph is at t0 + k dt (t0 the
+first sample of any mapped topic). Causal (the default): tick k gets the latest sample stamped
+at or before it (within STAMP_SLACK_NS, the rounding of stamps written on the tick grid), as a
+live graph would have had it; `nearest` (`--replay nearest`) takes the sample nearest the tick
+instead, up to half a tick from the future. A sample is held until the next one; before a
+topic's first sample its input keeps the graph's default, its age is NEVER s and its count 0.
+The run ends at the tick of the last sample. The stamps may span at most MAX_TICKS ticks: more
+is a recording on two clocks (a topic on sim time beside one on wall time), said so.
 """
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +34,8 @@ from .mcaplog import UR_JOINT_NAMES, VECTOR, typestore
 
 NEVER = 1e9  # s: the age of a topic that has not sent yet
 MAX_SAMPLES = 10_000_000  # samples read from a recording, all topics together
+MAX_TICKS = 10_000_000  # ticks a replay may span (a day at 100 Hz); the per-tick arrays are bounded by it
+STAMP_SLACK_NS = 1_000  # a stamp this little after a tick counts as at it (stamps are whole ns)
 ITEM = re.compile(r"^(?P<topic>/[A-Za-z0-9_/~{}]+)(?P<field>(?:\.[A-Za-z_]\w*)*)(?::(?P<meta>age|seq))?=(?P<input>[A-Za-z_]\w*)$")
 
 
@@ -72,7 +77,10 @@ def _value(msg, msgtype: str, src: Source, shape: tuple, where: str) -> np.ndarr
             if not hasattr(v, f):
                 raise ValueError(f"{where}: {msgtype} has no field {'.'.join(src.field)}")
             v = getattr(v, f)
-        arr = np.asarray(v, float).ravel()
+        try:
+            arr = np.asarray(v, float).ravel()
+        except (TypeError, ValueError):
+            raise ValueError(f"{where}: {msgtype} field {'.'.join(src.field)} is not numbers ({v!r:.40})") from None
     elif msgtype == "sensor_msgs/msg/JointState":
         index = {n: i for i, n in enumerate(msg.name)}
         names = UR_JOINT_NAMES if size == 6 else None
@@ -92,7 +100,11 @@ def _value(msg, msgtype: str, src: Source, shape: tuple, where: str) -> np.ndarr
         arr = (pin.Quaternion(q.w, q.x, q.y, q.z).toRotationMatrix().ravel() if size == 9
                else np.array([q.x, q.y, q.z, q.w])[:size])
     elif hasattr(msg, "data"):
-        arr = np.asarray(msg.data, float).ravel()
+        try:
+            arr = np.asarray(msg.data, float).ravel()
+        except (TypeError, ValueError):
+            raise ValueError(f"{where}: {msgtype}'s data is not numbers ({msg.data!r:.40}); map a numeric "
+                             "TOPIC.FIELD=INPUT") from None
     else:
         raise ValueError(f"{where}: which field of {msgtype} is the input? (map TOPIC.FIELD=INPUT)")
     if arr.size != size:
@@ -102,13 +114,26 @@ def _value(msg, msgtype: str, src: Source, shape: tuple, where: str) -> np.ndarr
 
 def _stamp(msg, recorded: int) -> int:
     h = getattr(msg, "header", None)
-    return h.stamp.sec * 1_000_000_000 + h.stamp.nanosec if h is not None else recorded
+    stamp = h.stamp.sec * 1_000_000_000 + h.stamp.nanosec if h is not None else 0
+    return stamp if stamp > 0 else recorded
+
+
+def _ticks(stamps_ns: np.ndarray, t0: int, dt: float, rule: str) -> np.ndarray:
+    """The tick each sample arrives at: the first tick at or after its stamp (causal), or the
+    nearest one."""
+    k = (stamps_ns - t0) / 1e9 / dt
+    if rule == "nearest":
+        return np.floor(k + 0.5).astype(np.int64)
+    return np.ceil(k - STAMP_SLACK_NS / 1e9 / dt).astype(np.int64)
 
 
 def read_recording(path, spec: str | None, inputs: dict[str, tuple], defaults: dict[str, np.ndarray],
-                   dt: float) -> Replay:
+                   dt: float, rule: str = "causal") -> Replay:
     """Per-tick values of the graph inputs from a recording; ValueError names the file, the
-    topic and what is wrong. inputs: name -> shape; defaults: name -> the graph's default."""
+    topic and what is wrong. inputs: name -> shape; defaults: name -> the graph's default;
+    rule: causal or nearest (the module docstring)."""
+    if not Path(path).exists():
+        raise ValueError(f"--inputs {path}: no such file or folder")
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import get_types_from_msg
 
@@ -168,16 +193,23 @@ def read_recording(path, spec: str | None, inputs: dict[str, tuple], defaults: d
     empty = [t for t, s in samples.items() if not s]
     if empty:
         raise ValueError(f"{path}: no messages on {', '.join(empty)}")
-    t0 = min(s[0][0] for s in samples.values())
-    last = max(s[-1][0] for s in samples.values())
-    n = int(math.floor((last - t0) / 1e9 / dt + 0.5)) + 1
+    first = {t: s[0][0] for t, s in samples.items()}
+    final = {t: s[-1][0] for t, s in samples.items()}
+    t0 = min(first.values())
+    last = max(final.values())
+    span = (last - t0) / 1e9
+    if span / dt > MAX_TICKS:
+        a, b = min(first, key=first.get), max(final, key=final.get)
+        raise ValueError(f"{path}: the mapped topics' stamps span {span:.6g} s ({a} from {first[a] / 1e9:.6f} s, "
+                         f"{b} to {final[b] / 1e9:.6f} s), more than {MAX_TICKS} ticks of {dt:g} s: two clocks in one "
+                         "recording (a topic on sim time or unstamped beside one on wall time)?")
+    n = int(_ticks(np.array([last]), t0, dt, rule)[0]) + 1
     values = {}
     for src in sources:
         shape = inputs[src.input]
         rows = samples[src.topic]
-        ticks = np.array([math.floor((s - t0) / 1e9 / dt + 0.5) for s, _ in rows])
+        ticks = _ticks(np.array([s for s, _ in rows], dtype=np.int64), t0, dt, rule)
         col = np.empty((n,) + shape)
-        first = ticks[0]
         if src.meta == "seq":
             col[:] = np.searchsorted(ticks, np.arange(n), side="right")
         elif src.meta == "age":
@@ -195,7 +227,7 @@ def read_recording(path, spec: str | None, inputs: dict[str, tuple], defaults: d
             else:
                 vals = [_value(m, conn_type, src, shape, f"{path}: {src.topic} sample {i + 1}")
                         for i, (_, m) in enumerate(rows)]
-            col[:first] = defaults[src.input]
+            col[:ticks[0]] = defaults[src.input]
             for i, v in enumerate(vals):
                 end = ticks[i + 1] if i + 1 < len(vals) else n
                 col[ticks[i]:end] = v

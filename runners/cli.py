@@ -28,6 +28,16 @@ class UsageError(Exception):
     """Bad input from the user: printed as one line, exit status 2."""
 
 
+def speed_text(sim_s: float, wall_s: float) -> str:
+    """How much faster than real time, to two significant figures: 212x, 3.4x, 0.4x."""
+    return f"{sim_s / wall_s:.2g}x" if sim_s / wall_s < 100 else f"{sim_s / wall_s:.0f}x"
+
+
+def change_text(before: float, after: float) -> str:
+    """' (-27.5 %)': after's change relative to before (negative: lower); '' when before is 0."""
+    return f" ({100 * (after - before) / abs(before):+.1f} %)" if before != 0 else ""
+
+
 def _overrides(sets: list[str]) -> dict:
     from ..loader import parse_override
 
@@ -114,6 +124,8 @@ def _load_for_run(args):
     _number(args.duration, "--duration", "number of seconds")
     _number(args.log_rate, "--log-rate", "rate in Hz")
     for path in args.log or []:
+        if not path.endswith((".csv", ".mcap")):
+            raise UsageError(f"--log {path}: expected a file name ending in .csv or .mcap (the log's format)")
         _writable(path, "--log")
     if len(set(args.log or [])) < len(args.log or []):
         raise UsageError("--log: the same file twice")
@@ -225,14 +237,19 @@ def cmd_run(args) -> int:
     if getattr(args, "map", None) and not args.inputs:
         raise UsageError("--map goes with --inputs RECORDING (a rosbag2 folder, .mcap or .db3)")
     if args.inputs:
+        from pathlib import Path
+
         from .bagreplay import is_recording, read_recording
+
+        if not Path(args.inputs).exists():
+            raise UsageError(f"--inputs {args.inputs}: no such file or folder")
 
         shapes = {n: io.shape for n, io in graph.input_specs.items()}
         try:
             if is_recording(args.inputs):
                 defaults = {n: np.zeros(io.shape) if io.default is None else np.array(io.default, float)
                             for n, io in graph.input_specs.items()}
-                replay = read_recording(args.inputs, args.map, shapes, defaults, graph.dt)
+                replay = read_recording(args.inputs, args.map, shapes, defaults, graph.dt, args.replay)
             elif args.map:
                 raise UsageError(f"--map: {args.inputs} is a CSV file, whose columns name the inputs")
             else:
@@ -334,7 +351,7 @@ def cmd_run(args) -> int:
     if progress is not None and res.wall_time >= 2.0:
         print(file=sys.stderr)
     print(f"{graph.name}: {res.ticks} ticks, {res.sim_time:.3f} s simulated in {res.wall_time:.3f} s wall"
-          + (f" ({res.sim_time / res.wall_time:.0f}x real time: the run loop alone; loading and compiling the graph "
+          + (f" ({speed_text(res.sim_time, res.wall_time)} real time: the run loop alone; loading and compiling the graph "
              f"took {t_load:.2f} s before it)" if not args.realtime and res.wall_time > 0 else "")
           + (" (interrupted)" if res.interrupted else ""))
     if res.stopped_by:
@@ -566,6 +583,7 @@ def cmd_emulate(args) -> int:
     """`plateflow run EMULATOR --realtime`, for as long as it is let run."""
     sets = [f"{k}={v}" for k, v in FAULTS[args.fault]] + list(args.set or [])  # the user's --set win
     ns = argparse.Namespace(graph=args.graph, set=sets, duration=args.duration, realtime=True, inputs=None, spin=False,
+                            replay="causal",
                             log=args.log, signals=None, log_rate=args.log_rate, map=None, live=False, seed=None, plot=None, rate=None,
                             cpu=None, priority=None)
     return cmd_run(ns)
@@ -670,9 +688,8 @@ def cmd_tune(args) -> int:
     d, t = figures["defaults"]["objective"], figures["tuned"]["objective"]
     if math.isfinite(d) and math.isfinite(t):
         show = lambda v: shown(v, tuning.metric)  # noqa: E731
-        change = f" ({100 * (t - d) / abs(d):+.1f} %)" if d != 0 else ""  # the tuned figure's change: -x % is x % lower
         verdict = "beats" if t < d else "matches" if t == d else "does not beat"
-        print(f"tuned {verdict} the defaults: worst {tuning.metric} {show(t)} against {show(d)}{change}")
+        print(f"tuned {verdict} the defaults: worst {tuning.metric} {show(t)} against {show(d)}{change_text(d, t)}")
     with open(args.out, "w") as f:
         f.write(f"# plateflow tune {args.study}: trial {best.number}; use with plateflow run GRAPH --set-file {args.out}\n")
         yaml.safe_dump(values, f, sort_keys=False)
@@ -836,6 +853,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--map", metavar="TOPIC=INPUT,...",
                    help="with --inputs RECORDING: the topic (TOPIC.FIELD, TOPIC:age, TOPIC:seq) each graph input comes "
                         "from (default: /NAME for input NAME)")
+    p.add_argument("--replay", choices=("causal", "nearest"), default="causal",
+                   help="with --inputs RECORDING: each tick takes the latest sample stamped at or before it "
+                        "(causal, default), or the one nearest it (up to half a tick ahead)")
     p.add_argument("--log", metavar="OUT.csv|OUT.mcap", action="append",
                    help="write t and the logged signals, one row per logged tick (CSV), or as ROS 2 messages in an MCAP "
                         "file (.mcap: Foxglove, PlotJuggler, ros2 bag); repeatable (both formats from one run)")
@@ -951,17 +971,23 @@ def main(argv=None) -> int:
     if not argv:
         print(_overview(), end="")
         return 2
-    args = parser().parse_args(argv)
+    args, extra = parser().parse_known_args(argv)
+    if extra:
+        loose = [a for a in (getattr(args, "set", None) or []) if "=" not in a]
+        hint = f" (--set takes NAME=VALUE in one word: --set {loose[0]}={extra[0]})" if loose else ""
+        print(f"plateflow {args.cmd or ''}: unexpected argument{'s' if len(extra) > 1 else ''} "
+              f"{' '.join(extra)}{hint}", file=sys.stderr)
+        return 2
     if args.cmd is None:
         print(_overview(), end="")
         return 2
-    if getattr(args, "set_file", None):
-        args.set = _set_file(args.set_file) + list(args.set or [])
-    if getattr(args, "graph", None):
-        from ..loader import shipped
-
-        args.graph = str(shipped(args.graph))
     try:
+        if getattr(args, "set_file", None):
+            args.set = _set_file(args.set_file) + list(args.set or [])
+        if getattr(args, "graph", None):
+            from ..loader import shipped
+
+            args.graph = str(shipped(args.graph))
         return args.fn(args)
     except GraphError as e:
         print(str(e), file=sys.stderr)

@@ -13,7 +13,7 @@ of the same definitions. A logged signal becomes a topic by its shape and unit:
 
 The topic is the column name with dots as slashes (`ctl.pid_x.u` -> /ctl/pid_x/u). Every
 message's log time, publish time and header stamp is the run's clock: simulated seconds from 0
-in simulation, wall time on the robot. The file's metadata record `plateflow` keeps the graph,
+in simulation, on the robot the wall time of the run's tick grid (McapLog). The file's metadata record `plateflow` keeps the graph,
 the overrides, the seed and the base rate; `plateflow.columns` maps each topic back to its CSV
 columns, so that `read_log` gives the same table from either file.
 """
@@ -80,9 +80,12 @@ def channel(column: str, shape: tuple, unit: tuple | None) -> Channel:
 class McapLog:
     """Write the named signals, one set of messages per call, as ROS 2 messages in an MCAP file.
 
-    `write(t, values)` has CsvLog's signature; t is in s. With `wall_clock` the stamps are the
-    wall time of each call instead (a run on the robot). Messages are written as they come, in
-    chunks of about 1 MiB: a run that dies keeps what was written up to its last chunk.
+    `write(t, values)` has CsvLog's signature; t is in s. With `wall_clock` (a run on the robot)
+    the stamps are the wall time of the first write plus t: the tick grid on the wall clock, so
+    that a replay puts every row back on the tick that wrote it (a deadline the run missed
+    shifts the later stamps by its period; the run's report counts them). Messages are written
+    as they come, in chunks of about 1 MiB: a run that dies keeps what was written up to its
+    last chunk.
     """
 
     def __init__(self, path, names: list[str], shapes: list[tuple], units: list, metadata: dict,
@@ -110,6 +113,7 @@ class McapLog:
             topic: json.dumps({"column": ch.column, "shape": list(ch.shape), "kind": ch.kind})
             for ch in self.channels for topic, _ in ch.topics[:1]})
         self._wall = wall_clock
+        self._t0_ns = None  # wall time (ns) of t = 0, from the first write
         T = self._types
         self._Time, self._Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
         self._empty = np.zeros(0)
@@ -124,7 +128,9 @@ class McapLog:
         return self._Header(stamp=self._Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), frame_id=frame)
 
     def write(self, t: float, values) -> None:
-        ns = time.time_ns() if self._wall else round(t * 1e9)
+        if self._wall and self._t0_ns is None:
+            self._t0_ns = time.time_ns() - round(t * 1e9)
+        ns = round(t * 1e9) + (self._t0_ns if self._wall else 0)
         T, ser, empty = self._types, self._ts.serialize_cdr, self._empty
         for ch, ids, v in zip(self.channels, self._ids, values):
             v = np.asarray(v, float)

@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -46,6 +47,7 @@ class Case:
     words: list  # what the output (stderr and stdout) must contain
     files: dict = field(default_factory=dict)  # name -> text or bytes
     status: int = 2
+    absent: list = field(default_factory=list)  # what the output must not contain
 
 
 def top(include_line: str) -> str:
@@ -113,6 +115,16 @@ CASES = [
     Case("blocks nosuch", "accepted", ["blocks", "nosuch"], ["blocks nosuch: no such block type"]),
     Case("sweep above Nyquist", "accepted", ["sweep", SIM, "--inject", "ctl.pid_x.u", "--freqs", "0.5,18"],
          ["--freqs 18: above the Nyquist frequency 15 Hz of ctl.pid_x.u (sampled at 30 Hz)"]),
+    Case("--set-file that does not exist", "traceback", ["run", CTL, "--set-file", "{d}/nope.yaml"],
+         ["plateflow: --set-file {d}/nope.yaml: cannot read"]),
+    Case("--set NAME VALUE in two words", "options", ["run", CTL, "--set", "kp", "1.5"],
+         ["plateflow run: unexpected argument 1.5 (--set takes NAME=VALUE in one word: --set kp=1.5)"],
+         absent=["usage:"]),
+    Case("--log of neither .csv nor .mcap", "options", ["run", CTL, "--log", "{d}/run.txt"],
+         ["--log {d}/run.txt: expected a file name ending in .csv or .mcap"]),
+    Case("a circle too short to score", "accepted", ["run", SIM, "--set", "reference.kind=circle", "--duration", "3"],
+         ["tracking error", "not scored: the run ends at 3.00 s, scoring starts at 10 s (after the first lap); "
+          "run longer (--duration 20)"], status=0, absent=["nan"]),
     Case("--priority without --realtime", "accepted", ["run", CTL, "--priority", "50"], ["--priority goes with --realtime"]),
     Case("--log-rate that does not divide", "accepted", ["run", CTL, "--log-rate", "7", "--log", "{d}/o.csv"],
          ["--log-rate 7 Hz: expected a rate that divides the base rate 30 Hz"]),
@@ -121,7 +133,12 @@ CASES = [
          {"g.yaml": top("{include: /dev/zero}")}),
     Case("graph file over the size limit", "unbounded", ["check", "{d}/g.yaml"],
          ["{d}/g.yaml: larger than the 1 MiB a graph file may be"],
-         {"g.yaml": SMALL + "#" * (1 << 20) + "\n"}),
+         {"g.yaml": SMALL + "#" * (1 << 20) + "\n"}, absent=["{d}/g.yaml: {d}/g.yaml"]),
+    Case("YAML alias bomb within the alias count: ten levels of ten", "unbounded", ["check", "{d}/g.yaml"],
+         ["{d}/g.yaml:1: more than 1000000 YAML nodes once its aliases are expanded"],
+         {"g.yaml": "rate: 10\na0: &a0 [x, x, x, x, x, x, x, x, x, x]\n"
+                    + "".join(f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]\n" for i in range(1, 10))
+                    + "blocks: {}\n"}),
     Case("YAML alias bomb", "unbounded", ["check", "{d}/g.yaml"],
          ["more than 100 YAML aliases"],
          {"g.yaml": "rate: 10\na0: &a0 [x, x, x, x, x, x, x, x, x]\n"
@@ -224,9 +241,44 @@ def test_case(results, case):
     assert status == case.status, out
     for w in case.words:
         assert w.replace("{d}", str(d)) in out, out
+    for w in case.absent:
+        assert w.replace("{d}", str(d)) not in out, out
     assert seconds < TIME_LIMIT and peak_mb < MEMORY_LIMIT_MB, (seconds, peak_mb)
 
 
 def test_every_class_is_covered():
     kinds = {c.kind for c in CASES}
     assert kinds == {"traceback", "accepted", "unbounded", "imprecise", "replay", "options"}
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_a_non_finite_ik_input_is_a_zero_step_and_lapack_prints_nothing(compiled):
+    """NaN, inf and 1e308 entries in J_r or the residual: the wrist IK returns a zero step, and
+    nothing reaches the terminal (LAPACK's xerbla prints `** On entry to DLASCL ...` when it is
+    handed a non-finite matrix). In a subprocess, so that the C library's own output is seen."""
+    import subprocess
+    import sys
+
+    code = f"""
+import numpy as np, sys
+sys.path.insert(0, {str(Path(__file__).parent)!r})
+from conftest import make_block
+from plateflow.registry import block_class
+cls = block_class("wrist_ik")
+b = cls("ik", 1 / 30, **({{}}))
+b.compiled = {compiled}
+b.configure()
+J = np.random.default_rng(0).normal(size=(3, 6))
+for bad in (np.nan, np.inf, -np.inf, 1e308):
+    for which in ("J", "d"):
+        Jb, d = J.copy(), np.array([0.01, -0.02, 0.0])
+        (Jb if which == "J" else d)[1] = bad
+        dq = b.output(d, Jb)
+        assert np.all(np.isfinite(dq)), (bad, which, dq)
+        if not np.isfinite(bad):
+            assert np.all(dq == 0.0), (bad, which, dq)
+print("ok")
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout == "ok\n" and r.stderr == ""

@@ -81,3 +81,11 @@ def test_every_documented_example_names_a_graph_and_overrides_that_load(graph, s
 
     argv = ["check", str(ROOT / graph)] + [x for s in sets for x in ("--set", s)]
     assert main(argv) == 0, capsys.readouterr().err
+
+
+def test_speed_and_change_texts():
+    from plateflow.runners.cli import change_text, speed_text
+
+    assert speed_text(0.4, 1.0) == "0.4x" and speed_text(3.42, 1.0) == "3.4x" and speed_text(212.3, 1.0) == "212x"
+    assert change_text(5.02, 3.64) == " (-27.5 %)" and change_text(2.0, 3.0) == " (+50.0 %)"
+    assert change_text(0.0, 0.0) == ""

@@ -70,10 +70,9 @@ def test_the_package_list_is_every_package_folder_of_the_tree():
         for init in (ROOT / folder).rglob("__init__.py"):
             rel = init.parent.relative_to(ROOT / folder)
             found.add(".".join([name, *rel.parts]))
-    data_only = {p for p in listed if not (ROOT / tool["package-dir"].get(p, "")).joinpath("__init__.py").exists()
-                 and p not in found}
     assert found <= listed, f"missing from pyproject.toml's packages: {sorted(found - listed)}"
-    assert listed - found == data_only == {"plateflow.graphs.examples"}  # a folder of data files, no code
+    assert listed - found == {"plateflow.graphs.examples"}  # a folder of data files, no code
+    assert not (ROOT / "graphs" / "examples" / "__init__.py").exists() and any((ROOT / "graphs" / "examples").glob("*.csv"))
 
 
 def test_every_command_runs_from_the_wheel_in_another_folder(wheel_site, tmp_path):
@@ -120,3 +119,15 @@ tune:
     assert "2 runs" in study
     plateflow("tune", "my.tune.yaml", "--workers", "1", "--no-dashboard", "--out", "tuned.yaml")
     assert set(json.loads(json.dumps(__import__("yaml").safe_load((tmp_path / "tuned.yaml").read_text())))) == {"ctl.kp"}
+
+
+def test_a_clone_named_plateflow_imported_from_its_parent_folder_says_why(tmp_path):
+    """The repository as a folder named plateflow (here: a link to this checkout), `import
+    plateflow` from the folder above: one ImportError that says what happened."""
+    (tmp_path / "plateflow").symlink_to(ROOT, target_is_directory=True)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    r = subprocess.run([sys.executable, "-c", "import plateflow"], cwd=tmp_path, env=env, capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 1
+    assert r.stderr.strip().splitlines()[-1].startswith(
+        f"ImportError: 'import plateflow' found the repository folder {tmp_path / 'plateflow'} (a clone named plateflow")

@@ -77,7 +77,8 @@ def mcap_read(path):
 
 def assert_mcap_equals_csv(mcap_path, csv_path, wall_clock=False):
     """Every signal of the CSV, read from the MCAP by both readers by the topic conventions, is equal;
-    the stamps are the CSV's t (simulated) or increase by about a tick (wall clock)."""
+    the stamps are the CSV's t (simulated), or on the wall clock the run's first tick's wall time
+    plus the CSV's t (the tick grid), to the nanosecond's rounding."""
     t, cols = csv_table(csv_path)
     for read in (rosbags_read, mcap_read):
         msgs = read(mcap_path)[0]
@@ -86,7 +87,9 @@ def assert_mcap_equals_csv(mcap_path, csv_path, wall_clock=False):
             assert len(rows) == t.size, name
             stamps = np.array([s for s, _ in rows]) / 1e9
             if wall_clock:
-                assert np.all(np.diff(stamps) > 0) and abs(np.median(np.diff(stamps)) - np.median(np.diff(t))) < 2e-3
+                ns = np.array([s for s, _ in rows], dtype=np.int64)
+                np.testing.assert_array_equal(ns - ns[0], np.round((t - t[0]) * 1e9).astype(np.int64))
+                assert abs(stamps[0] - time.time()) < 3600  # wall time, of this session
             else:
                 np.testing.assert_allclose(stamps, t, atol=1e-9, rtol=0)
             m = rows[0][1]
@@ -249,6 +252,42 @@ def test_a_rosbag2_folder_replays_on_its_stamps_joints_matched_by_name(tmp_path,
     assert NEVER > 1e6
 
 
+def test_causal_replay_never_feeds_a_tick_a_later_sample_and_nearest_does(tmp_path):
+    """Joint states stamped 10 ms after their 30 Hz tick (less than half a tick): causal, each
+    arrives at the next tick (and tick 0, the first sample's, keeps it); nearest, at its own."""
+    from plateflow.runners.bagreplay import read_recording
+
+    t0, dt = 1_700_000_000 * 10**9, 1 / 30
+    stamps = [t0] + [t0 + round(i * dt * 1e9) + 10_000_000 for i in range(1, 8)]
+    write_bag(tmp_path / "rec", "mcap", UR, stamps)
+    args = ("/joint_states=q", {"q": (6,)}, {"q": np.zeros(6)}, dt)
+    causal = read_recording(tmp_path / "rec", *args)
+    nearest = read_recording(tmp_path / "rec", *args, rule="nearest")
+    sample = np.array([[0.01 * i + k for k in range(6)] for i in range(8)])
+    np.testing.assert_allclose(nearest.values["q"], sample, atol=1e-15)
+    assert causal.t.size == 9  # the last sample lands on tick 8
+    np.testing.assert_allclose(causal.values["q"], np.vstack([sample[:1], sample]), atol=1e-15)
+    for k in range(causal.t.size):  # whatever tick k holds was stamped at or before it
+        i = int(round(causal.values["q"][k][0] / 0.01))
+        assert stamps[i] <= t0 + k * dt * 1e9 + 1_000
+
+
+def test_replayed_stamps_on_two_clocks_are_one_line_in_bounded_memory(tmp_path, capsys):
+    """Joint states on wall time, the ball on sim time (stamps from 0): a span of 1.7e9 s."""
+    from plateflow.runners.cli import main
+
+    write_bag(tmp_path / "mixed", "mcap", UR, [1_700_000_000 * 10**9 + i * 10**7 for i in range(4)],
+              ball_delay=-1_700_000_000 * 10**9 + 10**9)
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    assert main(["run", CONTROLLER, "--inputs", str(tmp_path / "mixed"), "--map", "/joint_states=q,/ball=X"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1 and "stamps span 1.7e+09 s" in err and "two clocks in one recording" in err
+    assert "/ball from 1.000000 s" in err and "/joint_states to 1700000000.030000 s" in err
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before < 200_000  # kB: no 2 TiB array
+
+
 def test_before_a_topic_sends_its_input_keeps_the_default(tmp_path):
     from plateflow.runners.bagreplay import NEVER, read_recording
 
@@ -277,6 +316,17 @@ def test_bad_recordings_get_clear_errors(tmp_path, capsys):
         w.add_message(cid, log_time=1, data=b"\x00\x01\x00\x00" + b"\x00" * 16, publish_time=1)
         w.finish()
     (tmp_path / "empty.mcap").write_bytes(b"")
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.rosbag2 import Writer as BagWriter
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    with BagWriter(tmp_path / "words_bag", version=8, storage_plugin=StoragePlugin.MCAP) as w:
+        c = w.add_connection("/words", "std_msgs/msg/String", typestore=ts)
+        for i in range(3):
+            w.write(c, 10**18 + i * 10**7, ts.serialize_cdr(ts.types["std_msgs/msg/String"](data=f"hello {i}"),
+                                                             "std_msgs/msg/String"))
+    (tmp_path / "words.mcap").symlink_to(next((tmp_path / "words_bag").glob("*.mcap")))
     cases = [
         (["--inputs", str(tmp_path / "ok"), "--map", "/nothere=q"], "no topic /nothere in the recording (topics: /ball, /joint_states)"),
         (["--inputs", str(tmp_path / "ok"), "--map", "/joint_states=nope"], "nope is not an input of the graph"),
@@ -288,6 +338,9 @@ def test_bad_recordings_get_clear_errors(tmp_path, capsys):
         (["--inputs", str(tmp_path / "odd.mcap"), "--map", "/thing=q"], "/thing has the unknown type my_msgs/msg/Thing"),
         (["--inputs", str(tmp_path / "empty.mcap"), "--map", "/x=q"], "not a readable ROS 2 recording"),
         (["--inputs", str(ROOT / "graphs" / "examples" / "step_replay.csv"), "--map", "/x=q"], "is a CSV file"),
+        (["--inputs", str(tmp_path / "does_not_exist") + "/"], "does_not_exist/: no such file or folder"),
+        (["--inputs", str(tmp_path / "words.mcap"), "--map", "/words=q"],
+         "words.mcap: /words sample 1: std_msgs/msg/String's data is not numbers ('hello 0')"),
         (["--map", "/x=q"], "--map goes with --inputs"),
     ]
     for args, message in cases:

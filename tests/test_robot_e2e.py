@@ -260,7 +260,8 @@ def test_silence_is_reported_every_second_and_nothing_is_sent(tmp_path, procs):
 def test_a_session_logged_as_mcap_reads_back_and_replays_through_the_controller(tmp_path, procs):
     """Both sides of an emulated session log CSV and MCAP from one run; the MCAPs hold the CSVs'
     values through two readers; the runner's recording replayed through the controller graph on its
-    own (wall-clock) stamps gives the joint targets the controller streamed live."""
+    own stamps (the wall clock's tick grid; each tick takes the latest sample at or before it)
+    gives the same tick count and the joint targets the controller computed live, bit for bit."""
     from test_recordings import assert_mcap_equals_csv
 
     from plateflow.runners.logs import read_log

@@ -13,18 +13,34 @@ from conftest import ROOT
 SHIPPED = sorted(ROOT.glob("graphs/*.yaml")) + sorted(ROOT.glob("examples/**/*.yaml"))
 
 
-@pytest.fixture(scope="module")
-def validator():
-    r = subprocess.run([sys.executable, "-m", "plateflow", "schema"], capture_output=True, text=True, timeout=60)
+def _validator(env=None):
+    r = subprocess.run([sys.executable, "-m", "plateflow", "schema"], capture_output=True, text=True, timeout=60, env=env)
     assert r.returncode == 0, r.stderr
     schema = json.loads(r.stdout)
     jsonschema.Draft202012Validator.check_schema(schema)
     return jsonschema.Draft202012Validator(schema)
 
 
+@pytest.fixture(scope="module")
+def validator():
+    return _validator()
+
+
+@pytest.fixture(scope="module")
+def validator_with_notch(tmp_path_factory):
+    """The schema where the example's notch package is installed (a distribution of the test's own)."""
+    from test_open_framework import EXAMPLE, fake_distribution
+
+    env = fake_distribution(tmp_path_factory.mktemp("site"), "plateflow-notch", EXAMPLE / "notch_package" /
+                            "plateflow_notch.py", "plateflow_notch", {"notch": "plateflow_notch:Notch"})
+    return _validator(env)
+
+
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: str(p.relative_to(ROOT)))
-def test_every_shipped_graph_validates(validator, path):
-    errors = [e.message for e in validator.iter_errors(yaml.safe_load(path.read_text()))]
+def test_every_shipped_graph_validates(validator, validator_with_notch, path):
+    """Where its block types are installed: the notch example's come from a package."""
+    v = validator_with_notch if "notch" in path.name else validator
+    errors = [e.message for e in v.iter_errors(yaml.safe_load(path.read_text()))]
     assert errors == []
 
 
@@ -46,6 +62,8 @@ BASE = {"rate": 30, "blocks": {"pid_x": {"type": "pid", "kp": 1.3}, "ctl": {"inc
     ({"connections": ["X error.X"]}, "does not match"),
     ({"connections": ["X -> error.X[0]"]}, "does not match"),
     ({"imports": "my_lab"}, "is not of type 'array'"),
+    ({"blocks": {"kin": {"type": "kinematics", "q_home": [0, 0, 0, 0, 0]}}}, "is too short"),
+    ({"blocks": {"lp": {"type": "lowpas"}}}, "'lowpas' is not one of"),
 ])
 def test_wrong_graphs_fail(validator, change, words):
     doc = {**BASE, **change}
@@ -54,8 +72,19 @@ def test_wrong_graphs_fail(validator, change, words):
     assert any(words in m for m in messages), messages
 
 
-def test_shared_parameter_references_and_unknown_types_pass(validator):
-    """$kp is a reference the loader resolves; a type of the user's own is not known to the
-    schema of the shipped library, so it is not rejected there (the loader checks it)."""
-    doc = {**BASE, "params": {"kp": 1.0}, "blocks": {"pid_x": {"type": "pid", "kp": "$kp"}, "mine": {"type": "my_notch"}}}
+def test_shared_parameter_references_and_types_of_ones_own_with_imports_pass(validator):
+    """$kp is a reference the loader resolves; a type of the user's own, from the file's
+    `imports:`, is not known to the schema of the shipped library, so it passes there (the
+    loader checks it)."""
+    doc = {**BASE, "imports": ["my_blocks.py"], "params": {"kp": 1.0},
+           "blocks": {"pid_x": {"type": "pid", "kp": "$kp"}, "mine": {"type": "my_notch"}}}
     assert [e.message for e in validator.iter_errors(doc)] == []
+
+
+
+def test_a_vector_parameter_of_the_wrong_length_is_an_error_naming_it(tmp_path):
+    """The loader (the schema cannot know a size set by another parameter): q_home of 5."""
+    g = tmp_path / "g.yaml"
+    g.write_text("rate: 30\nblocks:\n  kin: {type: kinematics, q_home: [0, 0, 0, 0, 0]}\n")
+    r = subprocess.run([sys.executable, "-m", "plateflow", "check", str(g)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and f"{g}:3: kin.q_home: bad parameter: expected 6 numbers, got [0, 0, 0, 0, 0]" in r.stderr, r.stderr

@@ -1,6 +1,5 @@
 """docs/pipeline.md stage 5: wrist inverse kinematics, minimum-norm least squares by SVD."""
 
-import math
 
 import numpy as np
 
@@ -64,11 +63,13 @@ class WristIK(Block):
         return dq
 
     def output(self, delta_theta, J_r):
+        if not (np.isfinite(J_r).all() and np.isfinite(delta_theta).all()):
+            return np.zeros(6)  # a zero step; a non-finite matrix would also make LAPACK print to the terminal
         rhs = self._rhs
         rhs[:3] = delta_theta
         x, _, _, info = self._dgelsd(J_r[:, self._free], rhs, self._lwork, self._iwork, self.rcond)
         dq = np.zeros(6)
         x = x[: self._n]
-        if info == 0 and math.isfinite(x @ x):
+        if info == 0 and np.isfinite(x).all():
             dq[self._free] = x
         return dq

@@ -137,8 +137,13 @@ def table(scores: dict) -> str:
         mm("steady_state_error_m", "steady-state error (last 1 s)")
     if "rms_error_m" in scores:
         after = f" (from {scores['scored_from_s']:g} s)"
-        mm("rms_error_m", "RMS tracking error" + after)
-        mm("max_error_m", "max tracking error" + after)
+        if math.isnan(scores["rms_error_m"]):  # nothing to score: the run ended before the first lap did
+            rows.append(("tracking error", f"not scored: the run ends at {scores['duration_s']:.2f} s, scoring starts "
+                                           f"at {scores['scored_from_s']:g} s (after the first lap); run longer "
+                                           f"(--duration {2 * scores['scored_from_s']:g})"))
+        else:
+            mm("rms_error_m", "RMS tracking error" + after)
+            mm("max_error_m", "max tracking error" + after)
     rows.append(("max tilt", f"{math.degrees(scores['max_tilt_rad']):.2f} deg"))
     if "max_joint_speed_rad_s" in scores:
         rows.append(("max joint speed", f"{scores['max_joint_speed_rad_s']:.3f} rad/s"))
