@@ -56,3 +56,14 @@ def make_block(type_name: str, name: str = "b", dt: float = 0.1, **params):
     b = block_class(type_name)(name, dt, **params)
     b.configure()
     return b
+
+
+@pytest.fixture
+def procs():
+    """The processes a test starts (objects with a Popen `p`): whatever happened, none outlives it."""
+    started = []
+    yield started
+    for p in started:
+        if p.p.poll() is None:
+            p.p.kill()
+            p.p.wait(timeout=10)

@@ -15,7 +15,6 @@ import threading
 import time
 
 import numpy as np
-import pytest
 from conftest import Q_HOME, ROOT
 
 ROBOT = str(ROOT / "graphs" / "robot_ros2.yaml")
@@ -99,16 +98,6 @@ def assert_bounded(log):
     assert np.all(np.isfinite(sent))
     assert np.abs(np.diff(sent, axis=0)).max() <= BOUND + 1e-9
     return sent
-
-
-@pytest.fixture
-def procs():
-    started = []
-    yield started
-    for p in started:  # whatever happened, no process outlives its test
-        if p.p.poll() is None:
-            p.p.kill()
-            p.p.wait(timeout=10)
 
 
 def test_runner_balances_the_emulated_ball_then_levels_the_plate(tmp_path, procs):

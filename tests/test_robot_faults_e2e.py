@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 from conftest import Q_HOME
-from test_robot_e2e import ROBOT, Proc, column, emulator, procs, rows, runner  # noqa: F401 (procs: a fixture)
+from test_robot_e2e import emulator, runner
 
 from plateflow.blocks.control.kinematics import UR_JOINTS
 

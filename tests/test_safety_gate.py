@@ -172,7 +172,7 @@ def test_run_end_levels_the_plate_at_home_slowly():
     steps = np.abs(np.diff(cmds, axis=0))
     assert steps.max() <= 0.25 * DT + 1e-12 and steps.max() == pytest.approx(0.25 * DT, rel=0.06)  # 15 samples of the peak
     assert len(cmds) - 1 == pytest.approx(0.15 / DT, abs=2)
-    T, tau = 0.15, np.clip((np.arange(len(cmds)) - 1) * DT / 0.15, 0.0, 1.0)  # the path starts at the first exit tick
+    tau = np.clip((np.arange(len(cmds)) - 1) * DT / 0.15, 0.0, 1.0)  # the path starts at the first exit tick
     path = last + np.outer(tau ** 3 * (10 - 15 * tau + 6 * tau ** 2), Q_HOME - last)
     np.testing.assert_allclose(cmds, path, atol=1e-3)  # the closed form, within the limiter's lag (under half a tick)
 

@@ -163,8 +163,8 @@ class JointStatePublisher(Block):
     `bias` reports it `fault_value` rad off (a miscalibrated joint); `drift` adds `fault_value`
     rad/s of bias; `freeze` reports the pose of that moment from then on (an arm that stopped,
     its states still flowing); `future_stamp` sends samples stamped 1000 s ahead with the
-    joint 0.2 rad off for 50 ms (a 30 Hz reader, which keeps only the newest, meets one); `duplicate` names it twice, the second one 1 rad off; `silent`
-    publishes nothing.
+    joint 0.2 rad off for 50 ms (a 30 Hz reader, which keeps only the newest, meets one);
+    `duplicate` names it twice, the second one 1 rad off; `silent` publishes nothing.
     """
 
     inputs = (Port("q", (6,), "rad"), Port("qdot", (6,), "rad/s"), Port("commanded", (), "1", "commands received so far"))
