@@ -61,7 +61,7 @@ def test_a_controller_asking_for_too_much_tilt_is_braked_below_max_tilt_then_fau
 
 
 @pytest.mark.parametrize("bias", [0.05, 0.1, 0.2])
-@pytest.mark.parametrize("joint", [3, 4])
+@pytest.mark.parametrize("joint", [3, 4, 5])
 def test_a_joint_bias_is_a_path_fault_on_the_first_sample_it_shows_in(joint, bias):
     """The arm reaches each command a tick later; the reading carries the bias. The arm is then
     where no command put it: bias - 0 outside the span of the recent commands > path_tolerance."""

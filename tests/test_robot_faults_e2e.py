@@ -4,7 +4,8 @@ time it arrived, read by a DDS reader of this test's own (loopback, see conftest
 
 Bounds checked on every command received, on the arrival times (the gate keeps them on its send
 times; the slack covers the loopback's jitter): step <= 0.05 rad and speed <= 1.5 rad/s, a speed
-change <= 16 rad/s^2 x the interval, the plate's tilt (pinocchio's R_WP, not the gate's DH) <= 0.20 rad.
+change <= 16 rad/s^2 and an acceleration change <= 10000 rad/s^3 x the interval, the plate's
+tilt (pinocchio's R_WP, not the gate's DH) <= 0.20 rad.
 """
 
 import math
@@ -93,6 +94,10 @@ class DriverSide:
         dv = np.abs(np.diff(v, axis=0)).max(axis=1)
         moving = step[1:] > 0  # a hold stops the command at once (the one place stopping beats the bound)
         assert np.all(dv[moving] <= 16.0 * dt[1:][moving] * 1.25 + 0.1)
+        a = np.diff(v, axis=0) / dt[1:, None]
+        da = np.abs(np.diff(a, axis=0)).max(axis=1)
+        moving3 = moving[1:] & moving[:-1]
+        assert np.all(da[moving3] <= 10000.0 * dt[2:][moving3] * 1.25 + 1.0)
         tilts = [plate_tilt(x) for x in q]
         assert max(tilts) <= max_tilt + 1e-6
         return t, q, tilts
