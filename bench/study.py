@@ -50,7 +50,7 @@ study = load_study(sys.argv[1])
 with tempfile.TemporaryDirectory() as d:
     units = units_to_do(study, Store(d))
     compiled = compiled_for(units, 1)
-    for _, _, _, over, duration, seeds in units:
+    for _, _, _, over, duration, seeds, _ in units:
         run_unit(study.graph, over, duration, seeds, study.metrics, None, compiled)
 """
 

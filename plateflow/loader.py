@@ -121,6 +121,7 @@ class FlatGraph:
     outputs: dict[str, IOSpec] = field(default_factory=dict)
     # inputs and outputs wired to a subsystem that failed to load: not reported again as unconnected
     orphaned: set = field(default_factory=set)
+    files: list[str] = field(default_factory=list)  # every graph file read and local .py file imported, absolute
 
     def resolve(self, v: Any) -> Any:
         """Follow shared-parameter references to a value (ValueError on a cycle)."""
@@ -203,6 +204,7 @@ def _shape(raw, where, name, problems) -> tuple | None:
 class _Loader:
     def __init__(self, problems: Problems):
         self.problems = problems
+        self.files: list[str] = []  # what it read, in order, absolute
 
     def read(self, path: Path, stack: tuple[Path, ...], where: Where, who: str = ""):
         """The parsed top mapping of a file, or None (problem recorded). Only a regular file of
@@ -259,6 +261,8 @@ class _Loader:
         if not isinstance(doc, dict):
             P.add(Where(fname, 1), "", "a graph file is a mapping (name, rate, blocks, connections, ...)")
             return None
+        if str(path.resolve()) not in self.files:
+            self.files.append(str(path.resolve()))
         return doc
 
     def flatten(self, path: Path, prefix: str, into: FlatGraph, every_scale: Fraction | None,
@@ -418,6 +422,9 @@ class _Loader:
         for i, item in enumerate(items):
             try:
                 registry.import_module(item.strip(), path.parent)
+                local = registry.local_file(item.strip(), path.parent)
+                if local is not None and str(local) not in self.files:
+                    self.files.append(str(local))
             except registry.ImportFailed as e:
                 self.problems.add(Where(str(path), items.line_of(i)), "imports", f"cannot import {item}: {e}")
 
@@ -577,7 +584,9 @@ def flatten(path: str | Path, overrides: dict[str, Any] | None, problems: Proble
     its `every`, so all rates scale by the same factor (a 30 Hz controller file run at 500 Hz)."""
     p = shipped(path)
     g = FlatGraph(file=str(p), name=p.stem, rate=1.0)
-    io = _Loader(problems).flatten(p, "", g, None, (), Where(str(p), 0))
+    loader = _Loader(problems)
+    io = loader.flatten(p, "", g, None, (), Where(str(p), 0))
+    g.files = loader.files
     if io is None:
         return None
     if rate is not None:

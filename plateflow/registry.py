@@ -41,11 +41,18 @@ def _under(origin: str, load):
         _origins.pop()
 
 
+def local_file(item: str, base: Path) -> Path | None:
+    """The .py file an `imports:` entry names (relative to `base`), or None for a module name."""
+    if item.endswith(".py") or "/" in item or "\\" in item:
+        return (base / item).resolve()
+    return None
+
+
 def import_module(item: str, base: Path) -> str:
     """Import one `imports:` entry: a dotted module on sys.path, or a .py file relative to `base`
     (the graph file's folder). Returns the module's name; raises ImportFailed."""
-    if item.endswith(".py") or "/" in item or "\\" in item:
-        path = (base / item).resolve()
+    path = local_file(item, base)
+    if path is not None:
         if not path.is_file():
             raise ImportFailed(f"no such file: {path}")
         if path in _files:

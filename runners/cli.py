@@ -612,7 +612,8 @@ def _study_client(args, study):
     try:
         client = client_for(scheduler, args.workers, dashboard=not args.no_dashboard)
     except (OSError, TimeoutError, ValueError) as e:
-        raise UsageError(f"--scheduler {scheduler}: cannot connect ({e})") from None
+        raise UsageError(f"--scheduler {scheduler}: cannot connect ({type(e).__name__}: "
+                         + "; ".join(str(e).splitlines())[:200] + ")") from None
     if client.dashboard_link and not args.no_dashboard:
         print(f"dashboard: {client.dashboard_link}", file=sys.stderr)
     return client
@@ -639,6 +640,8 @@ def cmd_study(args) -> int:
             close(client)
         print(f"{res.runs} runs in {res.wall_s:.1f} s ({res.runs / max(res.wall_s, 1e-9):.1f} runs/s)"
               + (f", {res.skipped} already in {out}" if res.skipped else "") + (f", {res.analysed} analyses" if res.analysed else ""))
+        for reason, n in res.why.items():
+            print(f"  {n} runs again: {reason}")
         if res.interrupted:
             print(f"interrupted: rerun the same command to do the rest ({out} keeps every finished batch)")
             return 130
@@ -646,6 +649,10 @@ def cmd_study(args) -> int:
         for path in report.plot(study, out, args.plot):
             print(f"plot: {path}")
     print(report.summary(study, out))
+    failed = report.failed_rows(study, out)
+    if failed:
+        print(f"plateflow study: {failed} runs failed (the reasons above); a rerun tries them again", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -186,7 +186,7 @@ CASES = [
     Case("replay: unknown column", "replay", ["run", CTL, "--inputs", "{d}/in.csv"],
          ["{d}/in.csv:1: column Y[0] is not an input of ball_on_plate_pid (inputs: X, r, q;"],
          {"in.csv": "t,Y[0]\n0,0\n"}),
-    Case("replay: a missing file", "replay", ["run", CTL, "--inputs", "{d}/nope.csv"], ["{d}/nope.csv: cannot read: No such file or directory"]),
+    Case("replay: a missing file", "replay", ["run", CTL, "--inputs", "{d}/nope.csv"], ["--inputs {d}/nope.csv: no such file or folder"]),
     # --- other options -----------------------------------------------------------------------
     Case("--signals of an unknown signal", "options", ["run", CTL, "--signals", "nope.x", "--log", "{d}/o.csv"],
          ["--signals nope.x: no signal 'nope.x' in ball_on_plate_pid"]),

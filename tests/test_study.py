@@ -72,13 +72,18 @@ def test_a_study_gives_exactly_the_metrics_of_the_runs_one_by_one(tmp_path, clie
 
 
 def test_a_failing_run_is_a_row_with_its_status(tmp_path, client):
+    """A run that fails on the worker is a row with its reason (check=False: the client's check
+    would have refused the -1 before any run, as the next test shows)."""
     study = load_study(study_file(tmp_path, """
 scenarios: {step: {reference.kind: step, duration: 3}}
 vary:
   ball.x0: {values: [[0, 0, 0, 0], [0.12, 0, 0.5, 0]]}   # 3 cm from the edge at 0.5 m/s outward: it leaves
   camera.noise: {values: [0.001, -1.0]}                  # -1: the graph refuses it
 seeds: 1
-"""))
+"""), check=False)
+    from plateflow.runners.study.provenance import graph_files
+
+    study.files = graph_files(study.graph)
     run_study(study, tmp_path / "out", client, progress=False)
     by = {(r["ball.x0"][0], r["camera.noise"]): r for r in rows_of(tmp_path / "out")}
     assert by[(0, 0.001)]["status"] == "ok"
@@ -152,7 +157,7 @@ vary:
   a.x: {range: [0, 1], count: 3}
   b.y: {values: [1, 2]}
   c.z: {choice: [p, q]}
-"""))
+"""), check=False)
     assert len(grid.cells) == 12 and sorted({c["a.x"] for c in grid.cells}) == [0.0, 0.5, 1.0]
     lhs = load_study(study_file(tmp_path, """
 vary:
@@ -162,14 +167,27 @@ vary:
 sampling: lhs
 samples: 50
 seed: 7
-""", "lhs.yaml"))
+""", "lhs.yaml"), check=False)
     p = np.array([c["k.p"] for c in lhs.cells])
     assert len(lhs.cells) == 50 and sorted(np.floor((p - 1.0) * 50).astype(int)) == list(range(50))  # one per stratum
     d = np.array([c["k.d"] for c in lhs.cells])
     assert sorted(np.floor((np.log10(d) + 2) / 2 * 50).astype(int)) == list(range(50))
     n = np.array([c["k.n"] for c in lhs.cells])
     assert abs(n.mean() - 5.0) < 0.1 and 0.4 < n.std() < 0.6
-    assert load_study(tmp_path / "lhs.yaml").cells == lhs.cells  # the same file, the same cells
+    assert load_study(tmp_path / "lhs.yaml", check=False).cells == lhs.cells  # the same file, the same cells
+    # lists drawn from: random sampling draws every entry; LHS each equally often (50 strata over 5 entries)
+    for sampling, equal in (("random", False), ("lhs", True)):
+        drawn = load_study(study_file(tmp_path, f"""
+vary:
+  k.v: {{values: [1, 2, 3, 4, 5]}}
+  k.c: {{choice: [a, b, c, d, e]}}
+sampling: {sampling}
+samples: 50
+""", f"{sampling}.yaml"), check=False).cells
+        for label, entries in (("k.v", [1.0, 2.0, 3.0, 4.0, 5.0]), ("k.c", list("abcde"))):
+            counts = [sum(c[label] == e for c in drawn) for e in entries]
+            assert min(counts) >= 1 and sum(counts) == 50
+            assert counts == [10] * 5 if equal else max(counts) < 25
 
 @pytest.mark.parametrize("body, message", [
     ("vary: {a.b: {values: []}}", "vary.a.b.values: expected a non-empty list"),
@@ -178,7 +196,7 @@ seed: 7
     ("vary: {a.b: {range: [0, 1]}}", "vary.a.b.count: a range needs a count"),
     ("vary: {a.b: {gauss: [0, 1]}}", "vary.a.b: expected one of values, range"),
     ("seeds: 0", "seeds: expected a whole number 1 to 10000"),
-    ("metrics: [speed]", "metrics: expected a list of"),
+    ("metrics: [speed]", "metrics: ['speed']: expected a list of"),
     ("margins: {}", "margins: expected {open_at: SIGNAL}"),
     ("scenarios: {s: {duration: -1}}", "scenarios.s.duration: expected 0 < s <= 3600"),
     ("colour: red", "colour: unknown key"),
@@ -312,3 +330,207 @@ def test_the_embedded_clusters_workers_wake_rarely(client):
         "distributed.admin.system-monitor.interval", "distributed.admin.system-monitor.disk",
         "distributed.worker.profile.enabled")] + [os.environ.get("MALLOC_TRIM_THRESHOLD_")]).values())
     assert got == [["1s", "1s", "5s", False, False, None]] * 2
+
+
+# --- integrity: provenance, validation up front, failures, workers elsewhere, Monte Carlo ----------
+def run_cli(*args, cwd=None, timeout=300):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "plateflow", *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout, cwd=cwd)
+
+
+def test_an_edited_study_reruns_exactly_the_changed_rows_and_says_why(tmp_path, client):
+    """Step amplitude 0.10 -> 0.05 and 2 -> 3 s: the rows are the fresh run's (1.89 %, 4.82 deg
+    as plateflow run gives them), not the stored ones; then a graph edit, a new metric and a
+    failed row, each redone with its reason."""
+    import shutil
+
+    from plateflow.runners.study import report
+
+    shutil.copy(ROOT / "graphs" / "ball_on_plate_pid.yaml", tmp_path / "ctl.yaml")
+    (tmp_path / "loop.yaml").write_text(SIM.read_text().replace("include: ball_on_plate_pid.yaml", "include: ctl.yaml"))
+    body = """graph: loop.yaml
+scenarios: {step: {reference.kind: step, reference.amplitude: 0.10, duration: 2}}
+vary: {camera.dropout: {values: [0, 0.2]}}
+metrics: [overshoot_pct, max_tilt_rad]
+"""
+    f = tmp_path / "s.yaml"
+    f.write_text(body)
+    out = tmp_path / "out"
+    first = run_study(load_study(f), out, client, progress=False)
+    assert first.runs == 2 and first.why == {}
+    f.write_text(body.replace("amplitude: 0.10, duration: 2", "amplitude: 0.05, duration: 3"))
+    study = load_study(f)
+    again = run_study(study, out, client, progress=False)
+    assert again.runs == 2 and again.why == {"the scenario or the parameter values changed": 2}
+    g, rec, _ = simulate(tmp_path / "loop.yaml", 3.0, {"reference.kind": "step", "reference.amplitude": 0.05,
+                                                         "camera.dropout": 0.0})
+    text = report.summary(study, out)
+    assert f"{rec.scores()['overshoot_pct']:.3g}" in text and "2 stored rows of earlier inputs left out" in text
+    assert run_study(study, out, client, progress=False).runs == 0  # nothing changed: nothing to do
+    (tmp_path / "ctl.yaml").write_text((tmp_path / "ctl.yaml").read_text().replace("kd: 0.7", "kd: 0.71"))
+    assert run_study(load_study(f), out, client, progress=False).why == {"the graph changed": 2}
+    f.write_text(body.replace("amplitude: 0.10, duration: 2", "amplitude: 0.05, duration: 3")
+                 .replace("[overshoot_pct, max_tilt_rad]", "[overshoot_pct, max_tilt_rad, steady_state_error_m]"))
+    study = load_study(f)
+    assert run_study(study, out, client, progress=False).why == {"the metric set changed": 2}
+    assert "steady_state_error" in report.summary(study, out)  # the new metric, computed, no KeyError
+
+
+def test_failed_rows_are_retried_and_a_failing_study_exits_non_zero(tmp_path):
+    f = study_file(tmp_path, """
+scenarios: {step: {reference.kind: step, duration: 1}}
+vary: {ball.x0: {values: [[0.12, 0, 0.5, 0]]}}   # it leaves the plate
+""")
+    r = run_cli("study", f, "--workers", "1", "--no-dashboard", "--out", tmp_path / "out")
+    assert r.returncode == 1 and "1 runs failed" in r.stderr and "1 x left the plate" in r.stdout
+    assert "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("body, message", [
+    ("vary: {ctl.kq: {values: [1.0, 2.0]}}\n", ":3: vary.ctl.kq: ctl.kq: unknown parameter"),
+    ("scenarios: {step: {reference.knd: step}}\n", ":2: scenarios.step: reference.knd: unknown parameter"),
+    ("vary: {camera.noise: {values: [0.001, -1.0]}}\n", ":3: vary.camera.noise: camera.noise: bad parameter"),
+    ("vary: {camera.noise: {range: [0.002, 0.001], count: 3}}\n", ":3: vary.camera.noise.range: expected [low, high]"),
+    ("vary: {camera.dropout: {values: [1.0, abc, -5]}}\n", ":3: vary.camera.dropout.values: mixed value types"),
+    ("seeds: 2\nseeds: 3\n", ":4: seeds: duplicate key (first on line 3)"),
+    ("metrics: [overshoot_pct, rms_eror_m]\n", ":3: metrics: ['rms_eror_m']"),
+])
+def test_a_bad_study_file_is_one_file_line_error_before_any_cluster(tmp_path, body, message):
+    f = tmp_path / "s.yaml"
+    f.write_text(f"graph: {SIM}\nscenarios: {{step: {{reference.kind: step, duration: 1}}}}\n" + body
+                 if not body.startswith("scenarios") else f"graph: {SIM}\n" + body)
+    import time
+
+    t0 = time.monotonic()
+    r = run_cli("study", f, "--workers", "1")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert f"{f}{message}" in r.stderr, r.stderr
+    assert "dashboard" not in r.stderr and time.monotonic() - t0 < 20
+
+
+@pytest.mark.parametrize("graph, message", [("nothere.yaml", "graph: nothere.yaml: cannot read"),
+                                            (str(ROOT / "graphs" / "ball_on_plate_pid.yaml"), "not a ball-on-plate")])
+def test_a_missing_graph_or_not_a_closed_loop_is_refused_up_front(tmp_path, graph, message):
+    f = tmp_path / "s.yaml"
+    f.write_text(f"graph: {graph}\nscenarios: {{step: {{duration: 1}}}}\n")
+    with pytest.raises(StudyError, match=message):
+        load_study(f)
+
+
+def test_ints_and_floats_together_are_floats_in_the_store(tmp_path, client):
+    """values: [0, 0.2] across batch files (one int cell, one float cell): one float column."""
+    study = load_study(study_file(tmp_path, """
+scenarios: {step: {reference.kind: step, duration: 0.5}}
+vary: {camera.dropout: {values: [0, 0.2]}}
+batch: 1
+metrics: [max_tilt_rad]
+"""))
+    assert [c["camera.dropout"] for c in study.cells] == [0.0, 0.2] and all(isinstance(c["camera.dropout"], float)
+                                                                           for c in study.cells)
+    run_study(study, tmp_path / "out", client, progress=False)
+    assert str(Store(tmp_path / "out").runs().schema.field("camera.dropout").type) == "double"
+
+
+def test_a_task_that_kills_its_workers_every_time_is_an_error_row(tmp_path):
+    """A block of the user's own that ends its process (os._exit) in the worker: Dask gives up
+    after its allowed failures (KilledWorker); the study records the rows as errors and exits 1."""
+    (tmp_path / "killer.py").write_text(
+        "import os\nimport plateflow\n\n\n@plateflow.register('killer')\nclass Killer(plateflow.Block):\n"
+        "    inputs = (plateflow.Port('u', (), '*'),)\n    outputs = (plateflow.Port('y', (), '*'),)\n\n"
+        "    def output(self, u):\n        os._exit(7)\n")
+    loop = SIM.read_text().replace("blocks:\n", "imports: [killer.py]\nblocks:\n  k: {type: killer}\n", 1)
+    loop = loop.replace("connections:\n", "connections:\n  - ball.on_plate -> k.u\n", 1)
+    (tmp_path / "loop.yaml").write_text(loop.replace("include: ball_on_plate_pid.yaml",
+                                                     f"include: {ROOT / 'graphs' / 'ball_on_plate_pid.yaml'}"))
+    (tmp_path / "s.yaml").write_text("graph: loop.yaml\nscenarios: {step: {reference.kind: step, duration: 0.2}}\n")
+    r = run_cli("study", tmp_path / "s.yaml", "--workers", "1", "--no-dashboard", "--out", tmp_path / "out",
+                timeout=600)
+    assert r.returncode == 1, r.stderr
+    assert "KilledWorker" in r.stdout and "Traceback" not in r.stderr
+
+
+def test_workers_started_in_another_folder_run_a_study_of_a_local_graph(tmp_path):
+    """`dask scheduler` and a `dask worker` started in an empty folder of their own; the study's
+    graph is a file beside the study (including another), which the worker never sees on disk."""
+    import shutil
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    mine, elsewhere = tmp_path / "mine", tmp_path / "elsewhere"
+    mine.mkdir(), elsewhere.mkdir()
+    shutil.copy(ROOT / "graphs" / "ball_on_plate_pid.yaml", mine / "ctl.yaml")
+    (mine / "loop.yaml").write_text(SIM.read_text().replace("include: ball_on_plate_pid.yaml", "include: ctl.yaml"))
+    (mine / "s.yaml").write_text("graph: loop.yaml\nscenarios: {step: {reference.kind: step, duration: 0.5}}\n"
+                                 "vary: {ctl.kp: {values: [1.2, 1.5]}}\nmetrics: [max_tilt_rad]\n")
+    with socket.socket() as so:
+        so.bind(("127.0.0.1", 0))
+        port = so.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    sched = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port",
+                              str(port), "--no-dashboard"], cwd=elsewhere, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL, env=env)
+    worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nworkers", "1",
+                               "--nthreads", "1", "--no-dashboard"], cwd=elsewhere, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL, env=env)
+    try:
+        r = None
+        for _ in range(30):  # the scheduler up, and a worker with it
+            r = run_cli("study", mine / "s.yaml", "--scheduler", address, "--out", tmp_path / "out", cwd=tmp_path)
+            if r.returncode == 0 or "cannot connect" not in r.stderr:
+                break
+            time.sleep(1)
+        assert r.returncode == 0, r.stdout + r.stderr
+        rows = rows_of(tmp_path / "out")
+        assert len(rows) == 2 and {x["status"] for x in rows} == {"ok"}
+    finally:
+        for p in (worker, sched):
+            p.terminate()
+            p.wait(timeout=30)
+
+
+def test_a_scheduler_on_a_closed_port_fails_within_5_s(tmp_path):
+    import socket
+    import time
+
+    with socket.socket() as so:
+        so.bind(("127.0.0.1", 0))
+        port = so.getsockname()[1]
+    f = study_file(tmp_path, "scenarios: {step: {reference.kind: step, duration: 0.5}}\n")
+    t0 = time.monotonic()
+    r = run_cli("study", f, "--scheduler", f"tcp://127.0.0.1:{port}")
+    assert r.returncode == 2 and f"--scheduler tcp://127.0.0.1:{port}: cannot connect" in r.stderr
+    assert time.monotonic() - t0 < 5 + 4  # the timeout, and the process's own start
+
+
+def test_wilson_interval_by_hand():
+    """k = 3 of n = 20 at z = 1.96: centre (0.15 + 0.09604) / 1.19208, half-width
+    1.96 sqrt(0.15 * 0.85 / 20 + 0.96040 / 1600) / 1.19208: (0.0524, 0.3604)."""
+    from plateflow.runners.study.report import wilson
+
+    lo, hi = wilson(3, 20)
+    assert lo == pytest.approx(0.05236, abs=1e-4) and hi == pytest.approx(0.36040, abs=1e-4)
+    assert wilson(0, 10)[0] == 0.0 and wilson(0, 10)[1] == pytest.approx(0.2775, abs=1e-4)
+
+
+def test_a_monte_carlo_study_prints_pooled_percentiles_and_a_failure_rate(tmp_path, client):
+    from plateflow.runners.study import report
+
+    study = load_study(study_file(tmp_path, """
+scenarios: {step: {reference.kind: step, duration: 1}}
+vary: {camera.noise: {uniform: [0.0005, 0.002]}}
+sampling: random
+samples: 6
+metrics: [max_tilt_rad]
+"""))
+    run_study(study, tmp_path / "out", client, progress=False)
+    text = report.summary(study, tmp_path / "out")
+    tilts = np.degrees([r["max_tilt_rad"] for r in rows_of(tmp_path / "out")])
+    p5, p50, p95 = np.percentile(tilts, [5, 50, 95])
+    assert f"max_tilt (deg): p5 {p5:.3g}, p50 {p50:.3g}, p95 {p95:.3g}" in text
+    assert "failure rate 0/6 = 0.0 % (Wilson 95 %: 0.0 - 39.0 %)" in text

@@ -3,10 +3,14 @@
 By default an embedded LocalCluster on loopback, one single-threaded worker process per core;
 `scheduler` (an address, `tcp://host:8786`) uses a cluster that is already there, for example
 one started by dask-jobqueue on SLURM or by dask-kubernetes (the README shows the commands).
-Units (a cell, a scenario and the seeds not yet in the store) are packed whole into tasks of
-at least `study.batch` runs; each task returns its rows, which the client writes as one Parquet file.
-A worker that dies takes its running tasks with it and Dask runs them again elsewhere; Ctrl-C
-stops the study with every finished batch on disk.
+Units (a cell, a scenario and the seeds not done yet) are packed whole into tasks of at least
+`study.batch` runs; each task returns its rows, which the client writes as one Parquet file. A
+row is done when its provenance (study.provenance) matches the study as it is now and it did not
+fail: a rerun after an edit redoes exactly the rows the edit changed, and failed rows again. The
+graph's files travel with every task (study.provenance.materialize): a worker in another folder,
+or on another machine, needs none of them. A worker that dies takes its running tasks with it
+and Dask runs them again elsewhere; a task that kills its workers every time becomes error
+rows. Ctrl-C stops the study with every finished batch on disk.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from pathlib import Path
 
 from ..run import worth_compiling
 from .runs import margins, run_batch
+from .provenance import stale
 from .spec import Study
 from .store import Store
 
@@ -32,17 +37,29 @@ class Outcome:
     analysed: int
     interrupted: bool
     wall_s: float
+    why: dict  # reason -> runs redone for it (a changed input, a failure before)
+    failed: int = 0  # rows of this invocation whose status is not ok
 
 
-def units_to_do(study: Study, store: Store) -> list[tuple]:
+def units_to_do(study: Study, store: Store, why: dict | None = None) -> list[tuple]:
+    """(cell key, cell, scenario, overrides, duration, seeds, provenance) of what is not done;
+    `why` counts the stored rows redone, by reason."""
     done = store.done()
     units = []
     for cell in study.cells:
         key = Study.key(cell)
         for sc in study.scenarios:
-            missing = [s for s in range(study.seeds) if (key, sc.name, s) not in done]
+            now = study.provenance(cell, sc)
+            missing = []
+            for s in range(study.seeds):
+                row = done.get((key, sc.name, s))
+                reason = "new" if row is None else stale(row, now)
+                if reason is not None:
+                    missing.append(s)
+                    if why is not None and reason != "new":
+                        why[reason] = why.get(reason, 0) + 1
             if missing:
-                units.append((key, cell, sc.name, study.overrides(cell, sc), sc.duration, missing))
+                units.append((key, cell, sc.name, study.overrides(cell, sc), sc.duration, missing, now))
     return units
 
 
@@ -67,12 +84,15 @@ def batches(units: list[tuple], size: int) -> list[list[tuple]]:
     return out
 
 
+CONNECT_TIMEOUT_S = 5  # an address nothing answers on fails within this
+
+
 def client_for(scheduler: str | None, workers: int | None, dashboard: bool = True):
     """A Dask client: on the cluster at `scheduler`, or on a new LocalCluster (loopback)."""
     from distributed import Client, LocalCluster
 
     if scheduler:
-        return Client(scheduler)
+        return Client(scheduler, timeout=CONNECT_TIMEOUT_S)
     import dask
 
     n = workers or os.cpu_count() or 1
@@ -115,33 +135,41 @@ def run_study(study: Study, out, client, progress: bool = True, after_batch=None
     from distributed import as_completed
 
     store = Store(out)
-    units = units_to_do(study, store)
+    why: dict[str, int] = {}
+    units = units_to_do(study, store, why)
     todo = sum(len(u[5]) for u in units)
     cells = {Study.key(c): c for c in study.cells}
-    to_analyse = [k for k in cells if k not in store.analysed()] if study.margins else []
+    analysed_now = store.analysed()
+    to_analyse = [k for k in cells if analysed_now.get(k) != study.margins_provenance(cells[k])] if study.margins else []
     t0 = time.perf_counter()
     log = None if study.log is None else {**study.log, "folder": str(Path(out).resolve() / "logs")}
     compiled = compiled_for(units, len(client.nthreads()))
-    futures = [client.submit(run_batch, study.graph, b, study.metrics, log, compiled, pure=False)
-               for b in batches(units, study.batch)]
-    futures += [client.submit(margins, study.graph, k, study.overrides(cells[k]), study.margins["open_at"],
-                              pure=False) for k in to_analyse]
+    tasks = {}
+    for b in batches(units, study.batch):
+        tasks[client.submit(run_batch, study.graph, b, study.metrics, log, compiled, study.files, pure=False)] = b
+    for k in to_analyse:
+        fut = client.submit(margins, study.graph, k, study.overrides(cells[k]), study.margins["open_at"], study.files,
+                            pure=False)
+        tasks[fut] = (k, study.margins_provenance(cells[k]))
     bar = None
-    if progress and futures:
+    if progress and tasks:
         from tqdm import tqdm
 
         bar = tqdm(total=todo + len(to_analyse), unit="run", file=sys.stderr, smoothing=0.1)
-    done_runs = analysed = 0
+    done_runs = analysed = failed = 0
     interrupted = False
     try:
-        for fut, result in as_completed(futures, with_results=True):
+        for fut in as_completed(list(tasks)):
+            what = tasks[fut]
+            result = fut.result() if fut.status == "finished" else lost(what, fut.exception())
             if isinstance(result, dict):
-                store.add_margins(result)
+                store.add_margins({**result, "prov_margins": what[1]})
                 analysed += 1
                 step = 1
             else:
                 store.add_runs(result)
                 done_runs += len(result)
+                failed += sum(r["status"] != "ok" for r in result)
                 step = len(result)
                 if after_batch is not None:
                     after_batch(result)
@@ -149,8 +177,19 @@ def run_study(study: Study, out, client, progress: bool = True, after_batch=None
                 bar.update(step)
     except KeyboardInterrupt:
         interrupted = True
-        client.cancel(futures)
+        client.cancel(list(tasks))
     finally:
         if bar is not None:
             bar.close()
-    return Outcome(done_runs, study.runs - todo, analysed, interrupted, time.perf_counter() - t0)
+    return Outcome(done_runs, study.runs - todo, analysed, interrupted, time.perf_counter() - t0, why, failed)
+
+
+def lost(what, exc) -> list[dict] | dict:
+    """The rows (or the margins row) of a task that did not finish: its workers died running it
+    (distributed's KilledWorker after its allowed failures) or it raised; each says why."""
+    reason = f"error: {type(exc).__name__}: " + "; ".join(str(exc).splitlines())[:300]
+    if isinstance(what, tuple) and len(what) == 2 and isinstance(what[0], str):  # a cell's margins
+        return {"cell": what[0], "phase_margin_deg": float("nan"), "gain_margin_db": float("nan"),
+                "peak_sensitivity": float("nan"), "analysis": reason}
+    return [{"cell": key, "scenario": sc, **values, **prov, "seed": s, "status": reason, "wall_s": 0.0}
+            for key, values, sc, _, _, seeds, prov in what for s in seeds]

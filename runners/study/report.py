@@ -1,12 +1,15 @@
 """A study's results summarised and drawn.
 
-summary(): per scenario and parameter set (cell), the runs, the failure rate (status not ok)
-and, for each metric, the mean, the 95th percentile and the worst (the largest: every metric is
-a cost; a step that never settled has an infinite settling time, shown as never) over the
-seeds, with the cell's margins when the study has them. Lengths in mm, tilts in degrees.
-plot(): each metric against each varied parameter (the runs as dots, the cell means
-as a line); a heatmap of each metric's mean for a grid over two parameters; histograms for a
-Monte Carlo study (random or lhs sampling).
+summary(): the provenance and the failures' reasons (counted); per scenario and parameter set
+(cell), the runs, the failure rate (status not ok) and, for each metric, the mean, the 95th
+percentile and the worst (the largest: every metric is a cost; a step that never settled has
+an infinite settling time, shown as never) over the seeds, with the cell's margins when the
+study has them; for a Monte Carlo study (random or lhs) also each metric's p5 / p50 / p95 over
+every run and the failure rate with its Wilson 95 % interval. Lengths in mm, tilts in degrees.
+Only the rows of the study as it is now count (study.provenance).
+plot(): each metric against each varied parameter (the runs as dots; for a grid the cell means
+as a line, for samples a binned-median trend); a heatmap of each metric's mean for a grid over
+two parameters; histograms for a Monte Carlo study.
 """
 
 from __future__ import annotations
@@ -30,17 +33,82 @@ def _scaled(metric: str) -> tuple[float, str, str]:
 
 
 def _columns(study: Study, store: Store) -> dict[str, np.ndarray] | None:
+    """The stored rows of the study as it is now: per (cell, scenario, seed) the newest row whose
+    provenance matches (older and stale rows are left out; `stale` counts them), every metric
+    of the study as a column (NaN where a row lacks it), and the cells' current margins."""
+    from .provenance import PARTS
+
     t = store.runs()
     if t is None:
         return None
-    cols = {name: np.array(t.column(name).to_pylist(), dtype=object) for name in t.column_names}
+    raw = {name: t.column(name).to_pylist() for name in t.column_names}
+    n = t.num_rows
+    now = {(Study.key(c), sc.name): study.provenance(c, sc) for c in study.cells for sc in study.scenarios}
+    keep: dict[tuple, int] = {}
+    for i in range(n):
+        key = (raw["cell"][i], raw["scenario"][i])
+        want = now.get(key)
+        if want is not None and all(raw.get(p, [None] * n)[i] == want[p] for p in PARTS):
+            keep[key + (raw["seed"][i],)] = i
+    rows = sorted(keep.values())
+    cols = {name: np.array([v[i] for i in rows], dtype=object) for name, v in raw.items()}
+    for m in study.metrics:
+        cols.setdefault(m, np.full(len(rows), math.nan, dtype=object))
+    cols["_stale"] = n - len(rows)
     m = store.margins()
     if m is not None:
-        by = {c: i for i, c in enumerate(m.column("cell").to_pylist())}
+        cells = {Study.key(c): c for c in study.cells}
+        prov = m.column("prov_margins").to_pylist() if "prov_margins" in m.column_names else [None] * m.num_rows
+        by = {c: i for i, (c, p) in enumerate(zip(m.column("cell").to_pylist(), prov))
+              if c in cells and p == study.margins_provenance(cells[c])}
         for name in ("phase_margin_deg", "gain_margin_db", "peak_sensitivity"):
             vals = m.column(name).to_pylist()
             cols[name] = np.array([vals[by[c]] if c in by else math.nan for c in cols["cell"]], dtype=object)
     return cols
+
+
+def failed_rows(study: Study, out) -> int:
+    """How many of the study's current rows did not end ok."""
+    cols = _columns(study, Store(out))
+    return 0 if cols is None else int((cols["status"] != "ok").sum())
+
+
+def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """The Wilson score interval of a proportion k / n (95 % by default): (low, high)."""
+    if n == 0:
+        return 0.0, 1.0
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def _pooled(study: Study, cols: dict, sel, metrics) -> list[str]:
+    """Monte Carlo lines of one scenario: each metric's p5 / p50 / p95 over every run, and the
+    failure rate with its Wilson 95 % interval."""
+    n = int(sel.sum())
+    k = int((cols["status"][sel] != "ok").sum())
+    lo, hi = wilson(k, n)
+    out = [f"  pooled over {n} runs ({len(study.cells)} samples x {study.seeds} seeds): failure rate {k}/{n} = "
+           f"{100 * k / max(n, 1):.1f} % (Wilson 95 %: {100 * lo:.1f} - {100 * hi:.1f} %)"]
+    for m in metrics:
+        scale, unit, short = _scaled(m)
+        v = np.array(cols[m][sel], float) * scale
+        v = v[np.isfinite(v)]
+        if v.size:
+            p5, p50, p95 = np.percentile(v, [5, 50, 95])
+            out.append(f"  {short}{' (' + unit + ')' if unit else ''}: p5 {p5:.3g}, p50 {p50:.3g}, p95 {p95:.3g}")
+    return out
+
+
+def _failures(cols: dict) -> list[str]:
+    """The reasons of the failed rows, counted, most common first."""
+    reasons: dict[str, int] = {}
+    for st in cols["status"]:
+        if st != "ok":
+            reason = "left the plate" if str(st).startswith("left the plate") else str(st)
+            reasons[reason] = reasons.get(reason, 0) + 1
+    return [f"  {n} x {r}" for r, n in sorted(reasons.items(), key=lambda x: -x[1])]
 
 
 def _fmt(v) -> str:
@@ -55,7 +123,16 @@ def summary(study: Study, out) -> str:
     lines = []
     n_rows = len(cols["cell"])
     ok = cols["status"] == "ok"
+    from ... import __version__
+    from .provenance import digest
+
     lines.append(f"{study.path}: {n_rows} runs of {study.runs} in {out} ({int(ok.sum())} ok)")
+    lines.append(f"provenance: graph {digest(sorted(study.files.items()))} ({', '.join(Path(f).name for f in study.files)}), "
+                 f"plateflow {__version__}" + (f"; {cols['_stale']} stored rows of earlier inputs left out"
+                                               if cols["_stale"] else ""))
+    if not ok.all():
+        lines.append(f"failed: {int((~ok).sum())} runs")
+        lines += _failures(cols)
     for sc in study.scenarios:
         sel_sc = cols["scenario"] == sc.name
         head = labels + ["runs", "failed"]
@@ -91,6 +168,8 @@ def summary(study: Study, out) -> str:
         lines.append(f"\nscenario {sc.name} ({sc.duration:g} s; {', '.join(f'{k}={v}' for k, v in sc.overrides.items()) or 'as the graph'})")
         lines.append("  ".join(h.ljust(w) for h, w in zip(head, widths)))
         lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]
+        if study.sampling != "grid":
+            lines += _pooled(study, cols, sel_sc, metrics)
     return "\n".join(lines)
 
 
@@ -129,8 +208,20 @@ def plot(study: Study, out, folder) -> list[Path]:
                 levels = sorted(set(xs.tolist()))
                 pos = {lv: i for i, lv in enumerate(levels)}
                 xp = xs if numeric else np.array([pos[e] for e in xs], float)
-                a.plot(xp, y, ".", alpha=0.4, color="C0")
-                if len(levels) <= 50:
+                a.plot(xp, y, ".", alpha=0.4, color="C0", label="runs")
+                if study.sampling != "grid" and numeric:  # samples: a trend, the median of ten quantile bins
+                    ok_ = np.isfinite(y)
+                    edges = np.unique(np.quantile(xp[ok_], np.linspace(0, 1, 11))) if ok_.sum() >= 10 else []
+                    mids, meds = [], []
+                    for lo_, hi_ in zip(edges[:-1], edges[1:]):
+                        b = ok_ & (xp >= lo_) & (xp <= hi_)
+                        if b.any():
+                            mids.append(float(np.median(xp[b])))
+                            meds.append(float(np.median(y[b])))
+                    if mids:
+                        a.plot(mids, meds, "-", color="C1", label="trend (binned median)")
+                    a.legend(fontsize=7)
+                elif len(levels) <= 50:
                     means = [_mean(y[xs == lv]) for lv in levels]
                     a.plot(levels if numeric else range(len(levels)), means, "-o", color="C1", ms=3, label="mean")
                     a.legend(fontsize=7)

@@ -90,30 +90,39 @@ def _row(seed: int, status: str, wall: float, scores: dict, metrics: list[str]) 
     return row
 
 
-def run_batch(graph_path: str, units: list[tuple[str, dict, str, dict, float, list[int]]], metrics: list[str],
-              log: dict | None = None, compiled: bool = False) -> list[dict]:
-    """units: (cell key, cell values, scenario, overrides, duration, seeds); the rows of all. With
-    `log` ({signals, rate, folder}) every run's MCAP goes to folder/SCENARIO/CELLHASH-seedS.mcap."""
+def run_batch(graph_path: str, units: list[tuple[str, dict, str, dict, float, list[int], dict]], metrics: list[str],
+              log: dict | None = None, compiled: bool = False, files: dict | None = None) -> list[dict]:
+    """units: (cell key, cell values, scenario, overrides, duration, seeds, provenance); the rows
+    of all, each with its provenance. `files` ({path: text}, the graph's): run from this worker's
+    own copy of them. With `log` ({signals, rate, folder}) every run's MCAP goes to
+    folder/SCENARIO/CELLHASH-seedS.mcap."""
     import hashlib
     import os
 
+    from .provenance import materialize
+
+    if files:
+        graph_path = materialize(files, graph_path)
     out = []
-    for key, values, scenario, overrides, duration, seeds in units:
+    for key, values, scenario, overrides, duration, seeds, prov in units:
         unit_log = None
         if log is not None:
             os.makedirs(f"{log['folder']}/{scenario}", exist_ok=True)
             unit_log = {**log, "folder": f"{log['folder']}/{scenario}", "name": hashlib.sha1(key.encode()).hexdigest()[:12]}
         for row in run_unit(graph_path, overrides, duration, seeds, metrics, unit_log, compiled):
-            out.append({"cell": key, "scenario": scenario, **values, **row})
+            out.append({"cell": key, "scenario": scenario, **values, **prov, **row})
     return out
 
 
-def margins(graph_path: str, key: str, overrides: dict, open_at: str) -> dict:
+def margins(graph_path: str, key: str, overrides: dict, open_at: str, files: dict | None = None) -> dict:
     """The cell's phase and gain margins and peak sensitivity at the home operating point (NaN,
-    with the reason, if the analysis fails)."""
+    with the reason, if the analysis fails); `files` as for run_batch."""
     from ..analysis.linearize import operating_point
     from ..analysis.loop import loop_at
+    from .provenance import materialize
 
+    if files:
+        graph_path = materialize(files, graph_path)
     try:
         rep = loop_at(operating_point(graph_path, "home", overrides), open_at)
         return {"cell": key, "phase_margin_deg": float(rep.pm_deg), "gain_margin_db": float(rep.gm_db),

@@ -33,6 +33,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from ... import yaml_marks
+
 MAX_CELLS = 100_000
 MAX_RUNS = 1_000_000
 MAX_SEEDS = 10_000
@@ -105,6 +107,23 @@ class Study:
     tune: dict | None = None  # the `tune:` section, read by plateflow tune
     log: dict | None = None  # {signals: [...], rate: Hz}: every run's MCAP log
     cells: list[dict] = field(default_factory=list)  # label -> value, one per parameter set
+    lines: dict = field(default_factory=dict)  # "graph", "set", "scenarios.NAME", "vary.LABEL" -> line in the file
+    files: dict = field(default_factory=dict)  # the graph's files, {absolute path: text} (check_against_graph)
+
+    def provenance(self, cell: dict, scenario: Scenario) -> dict:
+        """The digests of what makes a run of this cell and scenario (study.provenance)."""
+        from ... import __version__
+        from .provenance import digest, run_digest
+
+        return {"prov_graph": digest(sorted(self.files.items())), "prov_run": run_digest(self.overrides(cell, scenario),
+                scenario.duration), "prov_metrics": digest(sorted(self.metrics)), "prov_version": __version__}
+
+    def margins_provenance(self, cell: dict) -> str:
+        from ... import __version__
+        from .provenance import digest, run_digest
+
+        return digest([digest(sorted(self.files.items())), run_digest(self.overrides(cell), 0.0), self.margins,
+                       __version__])
 
     def overrides(self, cell: dict, scenario: Scenario | None = None, extra: dict | None = None) -> dict:
         """The graph overrides of a run: the file's `set`, then the scenario's, the cell's values, `extra`."""
@@ -123,122 +142,155 @@ class Study:
         return len(self.cells) * len(self.scenarios) * self.seeds
 
 
-def _fail(path, where: str, message: str):
-    raise StudyError(f"{path}: {where}: {message}")
+def _fail(path, where: str, message: str, line: int | None = None):
+    raise StudyError(f"{path}:{line}: {where}: {message}" if line else f"{path}: {where}: {message}")
 
 
-def _number_list(path, where, x, n=None) -> list:
+def _line(doc, key) -> int | None:
+    """The line of `key` in a mapping read by plateflow's YAML loader (None for another mapping)."""
+    return doc.line_of(key) if hasattr(doc, "line_of") else None
+
+
+def _uniform_values(path, where: str, values: list, line) -> list:
+    """A values:/choice: list with one type: numbers all as floats (1 and 0.5 alike), or all
+    strings, or all booleans; a string among numbers is an error at its line."""
+    numeric = [isinstance(v, (int, float)) and not isinstance(v, bool) for v in values]
+    if all(numeric):
+        return [float(v) for v in values]
+    kinds = {type(v).__name__ for v in values}
+    if len(kinds) > 1:
+        odd = next(v for v, n in zip(values, numeric) if not n) if any(numeric) else values[0]
+        _fail(path, where, f"mixed value types ({', '.join(sorted(kinds))}): {odd!r} among them; a parameter's "
+                           "values are all numbers, all strings or all booleans", line)
+    return list(values)
+
+
+def _number_list(path, where, x, n=None, line=None) -> list:
     if not isinstance(x, list) or (n is not None and len(x) != n) or not all(
             isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in x):
-        _fail(path, where, f"expected a list of {n or 'some'} finite numbers, got {x!r}")
+        _fail(path, where, f"expected a list of {n or 'some'} finite numbers, got {x!r}", line)
     return [float(v) for v in x]
 
 
-def _vary(path, label: str, spec) -> Vary:
+def _vary(path, label: str, spec, line) -> Vary:
     where = f"vary.{label}"
     if not isinstance(spec, dict):
-        _fail(path, where, f"expected a mapping such as {{values: [1, 2]}}, got {spec!r}")
+        _fail(path, where, f"expected a mapping such as {{values: [1, 2]}}, got {spec!r}", line)
     names = spec.get("names", [label])
     if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
-        _fail(path, f"{where}.names", f"expected a list of dotted parameter names, got {names!r}")
+        _fail(path, f"{where}.names", f"expected a list of dotted parameter names, got {names!r}", _line(spec, "names"))
     kinds = [k for k in spec if k in DISTRIBUTIONS]
     unknown = [k for k in spec if k not in DISTRIBUTIONS and k not in ("names", "count")]
     if unknown or len(kinds) != 1:
         _fail(path, where, f"expected one of {', '.join(DISTRIBUTIONS)} (and names:, count: for a range), got "
-                           f"{', '.join(map(str, spec))}")
+                           f"{', '.join(map(str, spec))}", line)
     kind = kinds[0]
     arg = spec[kind]
+    at = _line(spec, kind) or line
     if kind in ("values", "choice"):
         if not isinstance(arg, list) or not arg or len(arg) > MAX_CELLS:
-            _fail(path, f"{where}.{kind}", f"expected a non-empty list, got {arg!r}")
-        args = arg
+            _fail(path, f"{where}.{kind}", f"expected a non-empty list, got {arg!r}", at)
+        args = _uniform_values(path, f"{where}.{kind}", arg, at)
     elif kind == "range":
         count = spec.get("count")
         if not isinstance(count, int) or isinstance(count, bool) or not 2 <= count <= MAX_CELLS:
-            _fail(path, f"{where}.count", f"a range needs a count of 2 to {MAX_CELLS}, got {count!r}")
-        args = [_number_list(path, f"{where}.range", arg, 2), count]
+            _fail(path, f"{where}.count", f"a range needs a count of 2 to {MAX_CELLS}, got {count!r}",
+                  _line(spec, "count") or line)
+        lo, hi = _number_list(path, f"{where}.range", arg, 2, at)
+        if not lo < hi:
+            _fail(path, f"{where}.range", f"expected [low, high] with low < high, got {arg!r}", at)
+        args = [[lo, hi], count]
     else:
-        a, b = _number_list(path, f"{where}.{kind}", arg, 2)
+        a, b = _number_list(path, f"{where}.{kind}", arg, 2, at)
         if kind == "normal" and b <= 0:
-            _fail(path, f"{where}.normal", f"the standard deviation must be positive, got {b:g}")
+            _fail(path, f"{where}.normal", f"the standard deviation must be positive, got {b:g}", at)
         if kind in ("uniform", "loguniform") and not a < b:
-            _fail(path, f"{where}.{kind}", f"expected [low, high] with low < high, got {arg!r}")
+            _fail(path, f"{where}.{kind}", f"expected [low, high] with low < high, got {arg!r}", at)
         if kind == "loguniform" and a <= 0:
-            _fail(path, f"{where}.loguniform", f"the bounds must be positive, got {arg!r}")
+            _fail(path, f"{where}.loguniform", f"the bounds must be positive, got {arg!r}", at)
         args = [a, b]
     return Vary(label, names, kind, args)
 
 
-def load_study(path) -> Study:
-    """Parse and check a study file, and draw its cells; StudyError on anything wrong."""
+def load_study(path, check: bool = True) -> Study:
+    """Parse and check a study file, draw its cells and (`check`) load the graph with every
+    cell's overrides (check_against_graph); StudyError on anything wrong."""
     from ...loader import shipped
 
     path = shipped(path)
     try:
-        doc = yaml.safe_load(path.read_text())
+        doc = yaml_marks.load(path.read_text())
     except OSError as e:
         raise StudyError(f"{path}: cannot read: {e.strerror or e}") from None
+    except yaml_marks.DuplicateKey as e:
+        raise StudyError(f"{path}:{e.problem_mark.line + 1}: {e.key}: duplicate key (first on line {e.first_line})") from None
     except yaml.YAMLError as e:
-        raise StudyError(f"{path}: not YAML: {e}") from None
+        mark = getattr(e, "problem_mark", None)
+        raise StudyError(f"{path}:{mark.line + 1 if mark else 0}: not YAML: {getattr(e, 'problem', None) or e}") from None
     if not isinstance(doc, dict):
-        _fail(path, "top level", "expected a mapping with graph:, scenarios:, vary:")
+        _fail(path, "top level", "expected a mapping with graph:, scenarios:, vary:", 1)
     unknown = sorted(set(doc) - KEYS)
     if unknown:
-        _fail(path, unknown[0], f"unknown key (known: {', '.join(sorted(KEYS))})")
+        _fail(path, unknown[0], f"unknown key (known: {', '.join(sorted(KEYS))})", _line(doc, unknown[0]))
     graph = doc.get("graph")
     if not isinstance(graph, str):
-        _fail(path, "graph", "expected the graph file to study")
+        _fail(path, "graph", "expected the graph file to study", _line(doc, "graph"))
     g = Path(graph)
     graph_path = g if g.is_absolute() else (path.parent / g if (path.parent / g).exists() else shipped(graph))
     base = doc.get("set") or {}
     if not isinstance(base, dict):
-        _fail(path, "set", "expected a mapping of dotted names to values")
+        _fail(path, "set", "expected a mapping of dotted names to values", _line(doc, "set"))
     raw = doc.get("scenarios") or {"default": {}}
     if not isinstance(raw, dict):
-        _fail(path, "scenarios", "expected a mapping: name -> overrides (and duration:)")
+        _fail(path, "scenarios", "expected a mapping: name -> overrides (and duration:)", _line(doc, "scenarios"))
     scenarios = []
     for name, over in raw.items():
         over = dict(over or {})
         duration = over.pop("duration", 10.0)
         if not isinstance(duration, (int, float)) or not 0 < duration <= 3600:
-            _fail(path, f"scenarios.{name}.duration", f"expected 0 < s <= 3600, got {duration!r}")
+            _fail(path, f"scenarios.{name}.duration", f"expected 0 < s <= 3600, got {duration!r}", _line(raw, name))
         scenarios.append(Scenario(str(name), over, float(duration)))
     vary_doc = doc.get("vary") or {}
     if not isinstance(vary_doc, dict):
-        _fail(path, "vary", "expected a mapping: parameter -> distribution")
-    vary = [_vary(path, str(k), v) for k, v in vary_doc.items()]
+        _fail(path, "vary", "expected a mapping: parameter -> distribution", _line(doc, "vary"))
+    vary = [_vary(path, str(k), v, _line(vary_doc, k)) for k, v in vary_doc.items()]
     sampling = doc.get("sampling", "grid")
     if sampling not in ("grid", "random", "lhs"):
-        _fail(path, "sampling", f"expected grid, random or lhs, got {sampling!r}")
+        _fail(path, "sampling", f"expected grid, random or lhs, got {sampling!r}", _line(doc, "sampling"))
     if sampling == "grid" and any(v.discrete is None for v in vary):
         cont = next(v.label for v in vary if v.discrete is None)
-        _fail(path, f"vary.{cont}", "a continuous distribution needs sampling: random or lhs")
+        _fail(path, f"vary.{cont}", "a continuous distribution needs sampling: random or lhs", _line(vary_doc, cont))
     samples = doc.get("samples", 20)
     seeds = doc.get("seeds", 1)
     for key, val, hi in (("samples", samples, MAX_CELLS), ("seeds", seeds, MAX_SEEDS)):
         if not isinstance(val, int) or isinstance(val, bool) or not 1 <= val <= hi:
-            _fail(path, key, f"expected a whole number 1 to {hi}, got {val!r}")
+            _fail(path, key, f"expected a whole number 1 to {hi}, got {val!r}", _line(doc, key))
     metrics = doc.get("metrics", list(METRICS))
     if not isinstance(metrics, list) or not set(metrics) <= set(METRICS):
-        _fail(path, "metrics", f"expected a list of {', '.join(METRICS)}")
+        odd = [m for m in metrics if m not in METRICS] if isinstance(metrics, list) else metrics
+        _fail(path, "metrics", f"{odd!r}: expected a list of {', '.join(METRICS)}", _line(doc, "metrics"))
     margins = doc.get("margins")
     if margins is not None and (not isinstance(margins, dict) or not isinstance(margins.get("open_at"), str)):
-        _fail(path, "margins", "expected {open_at: SIGNAL} (the signal the loop is opened at)")
+        _fail(path, "margins", "expected {open_at: SIGNAL} (the signal the loop is opened at)", _line(doc, "margins"))
     batch = doc.get("batch", 8)
     if not isinstance(batch, int) or isinstance(batch, bool) or not 1 <= batch <= 10_000:
-        _fail(path, "batch", f"expected runs per task, 1 to 10000, got {batch!r}")
+        _fail(path, "batch", f"expected runs per task, 1 to 10000, got {batch!r}", _line(doc, "batch"))
     log = doc.get("log")
     if log is not None and (not isinstance(log, dict) or not isinstance(log.get("signals"), list) or not log["signals"]
                             or not all(isinstance(x, str) for x in log["signals"]) or set(log) - {"signals", "rate"}
                             or not isinstance(log.get("rate", 1.0), (int, float)) or log.get("rate", 1.0) <= 0):
-        _fail(path, "log", "expected {signals: [NAME or COLUMN=signal, ...], rate: Hz}")
+        _fail(path, "log", "expected {signals: [NAME or COLUMN=signal, ...], rate: Hz}", _line(doc, "log"))
     seed = doc.get("seed", 0)
     study = Study(path, str(graph_path), base, scenarios, vary, sampling, samples, seeds, list(metrics), margins,
                   doc.get("scheduler"), seed, batch, doc.get("tune"), log)
+    study.lines = {"graph": _line(doc, "graph"), "set": _line(doc, "set"),
+                   **{f"scenarios.{k}": _line(raw, k) for k in raw}, **{f"vary.{k}": _line(vary_doc, k) for k in vary_doc}}
     study.cells = draw_cells(study)
     if len(study.cells) > MAX_CELLS or study.runs > MAX_RUNS:
         _fail(path, "vary", f"{len(study.cells)} parameter sets, {study.runs} runs: more than the {MAX_CELLS} sets "
                             f"and {MAX_RUNS} runs a study may have")
+    if check:
+        check_against_graph(study)
     return study
 
 
@@ -261,3 +313,59 @@ def draw_cells(study: Study) -> list[dict]:
         u = np.random.default_rng(study.seed).random((study.samples, d))
     cols = [v.draw(u[:, i]) for i, v in enumerate(study.vary)]
     return [{v.label: cols[i][j] for i, v in enumerate(study.vary)} for j in range(study.samples)]
+
+
+def _probe_cells(study: Study) -> list[dict]:
+    """The first cell, and for each varied label each of its values (a continuous one's least and
+    greatest drawn) in the first cell's place: every value the study sets is loaded once."""
+    if not study.cells:
+        return []
+    first = study.cells[0]
+    probes = [first]
+    for v in study.vary:
+        seen = [c[v.label] for c in study.cells]
+        values = v.discrete if v.discrete is not None else [min(seen), max(seen)]
+        probes += [{**first, v.label: x} for x in values if x != first[v.label]]
+    return probes
+
+
+def check_against_graph(study: Study) -> None:
+    """Before any run: the graph loads (and is a ball-on-plate closed loop) with the overrides of
+    every scenario and every value the cells set (_probe_cells), and `study.files` holds the
+    graph's files for the workers; StudyError naming the study file's line."""
+    from ...compile import load_scheduled
+    from ...problems import GraphError
+    from .provenance import graph_files
+
+    try:
+        study.files = graph_files(study.graph)
+    except GraphError as e:
+        raise StudyError(f"{study.path}:{study.lines.get('graph') or 0}: graph: {str(e).splitlines()[0]}") from None
+    except OSError as e:
+        raise StudyError(f"{study.path}:{study.lines.get('graph') or 0}: graph: cannot read {e.filename}") from None
+    for sc in study.scenarios:
+        for cell in _probe_cells(study):
+            try:
+                sched = load_scheduled(study.graph, study.overrides(cell, sc))
+            except GraphError as e:
+                p = e.problems[0]
+                key = _study_key(study, sc, p.name)
+                raise StudyError(f"{study.path}:{study.lines.get(key) or 0}: {key}: {p.name}: {p.message}"
+                                 + (f" (cell {Study.key(cell)})" if cell else "")) from None
+        if not ({"ball_on_plate", "reference"} <= {b.type_name for b in sched.blocks}):
+            raise StudyError(f"{study.path}:{study.lines.get('graph') or 0}: graph: {study.graph} is not a ball-on-plate "
+                             "closed loop (no ball_on_plate and reference blocks)")
+
+
+def _study_key(study: Study, sc: Scenario, name: str) -> str:
+    """Which entry of the study file set the parameter a problem names (dotted), best guess."""
+    tail = name.rsplit(".", 1)[-1]
+    for exact in (True, False):
+        for v in study.vary:
+            if any(n == name if exact else n.rsplit(".", 1)[-1] == tail for n in v.names):
+                return f"vary.{v.label}"
+        if any(k == name if exact else k.rsplit(".", 1)[-1] == tail for k in sc.overrides):
+            return f"scenarios.{sc.name}"
+        if any(k == name if exact else k.rsplit(".", 1)[-1] == tail for k in study.base):
+            return "set"
+    return f"scenarios.{sc.name}"

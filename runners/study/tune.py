@@ -92,10 +92,11 @@ def _tasks(client, study: Study, tuning: Tuning, values: dict):
     for cell in study.cells:
         for sc in study.scenarios:
             units.append((Study.key(cell), cell, sc.name, study.overrides(cell, sc, values), sc.duration,
-                          list(range(study.seeds))))
-    runs = [client.submit(run_batch, study.graph, [u], metrics, pure=False) for u in units]
+                          list(range(study.seeds)), {}))
+    runs = [client.submit(run_batch, study.graph, [u], metrics, None, False, study.files, pure=False) for u in units]
     analyses = ([client.submit(margins, study.graph, Study.key(c), study.overrides(c, extra=values),
-                               study.margins["open_at"], pure=False) for c in study.cells] if study.margins else [])
+                               study.margins["open_at"], study.files, pure=False) for c in study.cells]
+                if study.margins else [])
     return runs, analyses
 
 
