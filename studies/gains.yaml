@@ -12,4 +12,4 @@ vary:
 sampling: grid
 seeds: 3
 metrics: [settling_s, overshoot_pct, rms_error_m, max_tilt_rad]
-margins: {open_at: ctl.pid_x.u}
+margins: {open_at: [ctl.pid_x.u, ctl.pid_y.u]}

@@ -13,7 +13,7 @@ vary:                                           # the robustness set: every tria
 sampling: grid
 seeds: 1
 metrics: [settling_s, overshoot_pct, rms_error_m]
-margins: {open_at: ctl.pid_x.u}
+margins: {open_at: [ctl.pid_x.u, ctl.pid_y.u]}
 seed: 0
 tune:
   params: {ctl.kp: [0.6, 2.5], ctl.kd: [0.3, 1.2]}

@@ -534,3 +534,63 @@ metrics: [max_tilt_rad]
     p5, p50, p95 = np.percentile(tilts, [5, 50, 95])
     assert f"max_tilt (deg): p5 {p5:.3g}, p50 {p50:.3g}, p95 {p95:.3g}" in text
     assert "failure rate 0/6 = 0.0 % (Wilson 95 %: 0.0 - 39.0 %)" in text
+
+
+def test_a_metric_of_ones_own_is_computed_on_the_worker_and_stored(tmp_path, client):
+    """custom_metrics: my_metrics.py:score, a function of the run's Recording; its number is
+    a column like the built-in ones, equal to the same function on the run made here."""
+    (tmp_path / "my_metrics.py").write_text(
+        "import numpy as np\n\n\ndef score(run):\n"
+        "    late = run.t >= 0.5\n"
+        "    return {'mean_abs_x_m': float(np.mean(np.abs(run.X[late, 0]))), 'samples': float(run.t.size)}\n")
+    f = study_file(tmp_path, """
+scenarios: {step: {reference.kind: step, reference.amplitude: 0.05, duration: 1}}
+vary: {ctl.kp: {values: [1.2, 1.5]}}
+custom_metrics: my_metrics.py:score
+metrics: [overshoot_pct, mean_abs_x_m]
+""")
+    study = load_study(f)
+    run_study(study, tmp_path / "out", client, progress=False)
+    from plateflow.runners.study.report import summary
+    from plateflow.runners.study.runs import Recording
+
+    rows = {r["ctl.kp"]: r for r in rows_of(tmp_path / "out")}
+    for kp in (1.2, 1.5):
+        g, rec, _ = simulate(SIM, 1.0, {"reference.kind": "step", "reference.amplitude": 0.05, "ctl.kp": kp})
+        run = Recording.of(rec, "step")
+        want = float(np.mean(np.abs(run.X[run.t >= 0.5, 0])))
+        assert rows[kp]["mean_abs_x_m"] == want and rows[kp]["status"] == "ok"
+    assert "mean_abs_x (mm) mean/p95/worst" in summary(study, tmp_path / "out")
+    with pytest.raises(StudyError, match="has no function scor"):
+        f.write_text(f.read_text().replace(":score", ":scor"))
+        load_study(f)
+
+
+def test_tune_gives_the_same_trials_on_one_and_two_workers_and_runs_each_trials_values(tmp_path):
+    """The ask batch is fixed (4), so the TPE sees the same history whatever the cluster; and a
+    trial's figure is that of the runs made with the trial's values (simulated here, one by one)."""
+    from plateflow.runners.study.tune import load_tuning, tune
+
+    f = study_file(tmp_path, """
+scenarios: {step: {reference.kind: step, reference.amplitude: 0.05, duration: 1}}
+metrics: [overshoot_pct, max_tilt_rad]
+margins: {open_at: [ctl.pid_x.u, ctl.pid_y.u]}
+tune:
+  params: {ctl.kp: [1.0, 1.8]}
+  objective: {metric: max_tilt_rad, scenario: step}
+  constraints: {phase_margin_deg: ">= 30", on_plate: always}
+  trials: 5
+""")
+    study = load_study(f)
+    results = []
+    for workers in (1, 2):
+        c = client_for(None, workers, dashboard=False)
+        try:
+            ost, _ = tune(study, load_tuning(study, study.tune), c, seed=3, log=lambda line: None)
+        finally:
+            close(c)
+        results.append([(t.params["ctl.kp"], t.user_attrs["figures"]["objective"]) for t in ost.trials])
+    assert results[0] == results[1] and len(results[0]) == 5
+    for kp, objective in results[0][:2]:
+        _, rec, _ = simulate(SIM, 1.0, {"reference.kind": "step", "reference.amplitude": 0.05, "ctl.kp": kp})
+        assert objective == rec.scores()["max_tilt_rad"]

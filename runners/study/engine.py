@@ -24,8 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..run import worth_compiling
-from .runs import margins, run_batch
 from .provenance import stale
+from .runs import margins, run_batch
 from .spec import Study
 from .store import Store
 
@@ -146,7 +146,8 @@ def run_study(study: Study, out, client, progress: bool = True, after_batch=None
     compiled = compiled_for(units, len(client.nthreads()))
     tasks = {}
     for b in batches(units, study.batch):
-        tasks[client.submit(run_batch, study.graph, b, study.metrics, log, compiled, study.files, pure=False)] = b
+        tasks[client.submit(run_batch, study.graph, b, study.metrics, log, compiled, study.files, study.custom,
+                            pure=False)] = b
     for k in to_analyse:
         fut = client.submit(margins, study.graph, k, study.overrides(cells[k]), study.margins["open_at"], study.files,
                             pure=False)

@@ -13,10 +13,64 @@ from __future__ import annotations
 import math
 import time
 import traceback
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 ROW_FIXED = ("cell", "scenario", "seed", "status", "wall_s")
+
+
+@dataclass(frozen=True)
+class Recording:
+    """One run as a custom metric function sees it (study file `custom_metrics: FILE.py:NAME`):
+    the ball recorder's samples (at the plant's ticks, at most 100 Hz), in SI units, {P} frame.
+
+        def NAME(run: Recording) -> dict[str, float]: ...   # one number per name in `metrics:`
+
+    t (n,) s; X (n, 4) ball (x, y, xdot, ydot) m, m/s; r (n, 4) the reference; tilt (n,) rad the
+    plate's tilt from level; on_plate (n,) 1 or 0; q, qdot (n, 6) rad, rad/s the firmware's joints
+    (None in a graph without one); scenario the scenario's name.
+    """
+
+    scenario: str
+    t: np.ndarray
+    X: np.ndarray
+    r: np.ndarray
+    tilt: np.ndarray
+    on_plate: np.ndarray
+    q: np.ndarray | None
+    qdot: np.ndarray | None
+
+    @classmethod
+    def of(cls, rec, scenario: str) -> Recording:
+        n = rec.n
+        return cls(scenario, rec.t[:n].copy(), rec.X[:n].copy(), rec.r[:n].copy(), rec.tilt_rad()[:n].copy(),
+                   rec.on[:n].copy(), None if rec.q is None else rec.q[:n].copy(),
+                   None if rec.qdot is None else rec.qdot[:n].copy())
+
+
+_custom: dict[str, object] = {}  # digest of the source -> the function, imported once per process
+
+
+def custom_function(custom: dict):
+    """The custom metric function of `custom` ({file, function, text}), from this worker's own
+    copy of its source."""
+    import importlib.util
+    import tempfile
+
+    from .provenance import digest
+
+    key = digest([custom["text"], custom["function"]])
+    if key not in _custom:
+        folder = tempfile.mkdtemp(prefix="plateflow-metrics-")
+        path = f"{folder}/{Path(custom['file']).name}"
+        Path(path).write_text(custom["text"])
+        spec = importlib.util.spec_from_file_location(f"plateflow_metrics_{key}", path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        _custom[key] = getattr(module, custom["function"])
+    return _custom[key]
 
 
 def _log(g, spec: dict, path: str, meta: dict):
@@ -32,10 +86,12 @@ def _log(g, spec: dict, path: str, meta: dict):
 
 
 def run_unit(graph_path: str, overrides: dict, duration: float, seeds: list[int], metrics: list[str],
-             log: dict | None = None, compiled: bool = False) -> list[dict]:
+             log: dict | None = None, compiled: bool = False, custom: dict | None = None,
+             scenario: str = "") -> list[dict]:
     """Rows of the given seeds of one (cell, scenario): status, wall_s and the metrics. With `log`
     ({signals, rate, folder, name}) each run also writes folder/name-seedS.mcap; `compiled`: the
-    graph runs its numba kernels (the same results)."""
+    graph runs its numba kernels (the same results); `custom` ({file, function, text}): the
+    study's own metric function adds its numbers (Recording)."""
     from ...graph import load_graph
     from ..ballplate.scenario import BallRun
     from ..clock import SimClock
@@ -70,6 +126,13 @@ def run_unit(graph_path: str, overrides: dict, duration: float, seeds: list[int]
                     writer.close()
             rec.finish(res.ticks)
             scores = rec.scores()
+            if custom is not None:
+                got = custom_function(custom)(Recording.of(rec, scenario))
+                missing = [m for m in metrics if m not in scores and m not in got]
+                if missing:
+                    raise ValueError(f"{custom['file']}:{custom['function']} returned no {', '.join(missing)} "
+                                     f"(it returned {', '.join(map(str, got)) or 'nothing'})")
+                scores.update({k: float(v) for k, v in got.items() if k in metrics})
             status = "ok" if scores["on_plate"] else f"left the plate at {res.sim_time:.3f} s"
         except Exception as e:  # a run that fails is a row, not a lost study
             scores, status = {}, f"error: {_one_line(e)}"
@@ -91,7 +154,8 @@ def _row(seed: int, status: str, wall: float, scores: dict, metrics: list[str]) 
 
 
 def run_batch(graph_path: str, units: list[tuple[str, dict, str, dict, float, list[int], dict]], metrics: list[str],
-              log: dict | None = None, compiled: bool = False, files: dict | None = None) -> list[dict]:
+              log: dict | None = None, compiled: bool = False, files: dict | None = None,
+              custom: dict | None = None) -> list[dict]:
     """units: (cell key, cell values, scenario, overrides, duration, seeds, provenance); the rows
     of all, each with its provenance. `files` ({path: text}, the graph's): run from this worker's
     own copy of them. With `log` ({signals, rate, folder}) every run's MCAP goes to
@@ -109,13 +173,14 @@ def run_batch(graph_path: str, units: list[tuple[str, dict, str, dict, float, li
         if log is not None:
             os.makedirs(f"{log['folder']}/{scenario}", exist_ok=True)
             unit_log = {**log, "folder": f"{log['folder']}/{scenario}", "name": hashlib.sha1(key.encode()).hexdigest()[:12]}
-        for row in run_unit(graph_path, overrides, duration, seeds, metrics, unit_log, compiled):
+        for row in run_unit(graph_path, overrides, duration, seeds, metrics, unit_log, compiled, custom, scenario):
             out.append({"cell": key, "scenario": scenario, **values, **prov, **row})
     return out
 
 
-def margins(graph_path: str, key: str, overrides: dict, open_at: str, files: dict | None = None) -> dict:
-    """The cell's phase and gain margins and peak sensitivity at the home operating point (NaN,
+def margins(graph_path: str, key: str, overrides: dict, open_at: str | list[str], files: dict | None = None) -> dict:
+    """The cell's phase and gain margins and peak sensitivity at the home operating point, the
+    worst over the loops opened at each of `open_at` (the least PM and GM, the greatest Ms; NaN,
     with the reason, if the analysis fails); `files` as for run_batch."""
     from ..analysis.linearize import operating_point
     from ..analysis.loop import loop_at
@@ -124,9 +189,11 @@ def margins(graph_path: str, key: str, overrides: dict, open_at: str, files: dic
     if files:
         graph_path = materialize(files, graph_path)
     try:
-        rep = loop_at(operating_point(graph_path, "home", overrides), open_at)
-        return {"cell": key, "phase_margin_deg": float(rep.pm_deg), "gain_margin_db": float(rep.gm_db),
-                "peak_sensitivity": float(rep.ms), "analysis": "ok"}
+        op = operating_point(graph_path, "home", overrides)
+        reps = [loop_at(op, at) for at in ([open_at] if isinstance(open_at, str) else open_at)]
+        return {"cell": key, "phase_margin_deg": min(float(r.pm_deg) for r in reps),
+                "gain_margin_db": min(float(r.gm_db) for r in reps),
+                "peak_sensitivity": max(float(r.ms) for r in reps), "analysis": "ok"}
     except Exception as e:  # an unstable or unanalysable cell is a result too
         return {"cell": key, "phase_margin_deg": np.nan, "gain_margin_db": np.nan, "peak_sensitivity": np.nan,
                 "analysis": f"error: {_one_line(e)}"}

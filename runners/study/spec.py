@@ -13,7 +13,8 @@
     samples: 20
     seeds: 3                                  # every block with a `seed` parameter gets 0 .. seeds-1
     metrics: [settling_s, overshoot_pct, rms_error_m]     # default: every metric of the run table
-    margins: {open_at: ctl.pid_x.u}           # the linear analysis once per parameter set (PM, GM, Ms)
+    margins: {open_at: [ctl.pid_x.u, ctl.pid_y.u]}   # the linear analysis once per parameter set: the worst
+                                              # PM, GM and Ms over the loops opened at each signal
     log: {signals: [X_true, r, q], rate: 100} # each run's MCAP log in OUT/logs/SCENARIO/ (as plateflow run --log)
     scheduler: tcp://host:8786                # an existing Dask cluster (default: a LocalCluster)
 
@@ -27,6 +28,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -43,7 +45,7 @@ METRICS = ("settling_s", "overshoot_pct", "steady_state_error_m", "rms_error_m",
 MARGINS = ("phase_margin_deg", "gain_margin_db", "peak_sensitivity")
 DISTRIBUTIONS = ("values", "range", "choice", "uniform", "normal", "loguniform")
 KEYS = {"graph", "set", "scenarios", "vary", "sampling", "samples", "seeds", "metrics", "margins", "scheduler", "seed",
-        "batch", "doc", "tune", "log"}
+        "batch", "doc", "tune", "log", "custom_metrics"}
 
 
 class StudyError(ValueError):
@@ -109,14 +111,16 @@ class Study:
     cells: list[dict] = field(default_factory=list)  # label -> value, one per parameter set
     lines: dict = field(default_factory=dict)  # "graph", "set", "scenarios.NAME", "vary.LABEL" -> line in the file
     files: dict = field(default_factory=dict)  # the graph's files, {absolute path: text} (check_against_graph)
+    custom: dict | None = None  # custom_metrics: {file, function, text} (runs.Recording gives the signature)
 
     def provenance(self, cell: dict, scenario: Scenario) -> dict:
         """The digests of what makes a run of this cell and scenario (study.provenance)."""
         from ... import __version__
         from .provenance import digest, run_digest
 
+        custom = None if self.custom is None else [self.custom["function"], self.custom["text"]]
         return {"prov_graph": digest(sorted(self.files.items())), "prov_run": run_digest(self.overrides(cell, scenario),
-                scenario.duration), "prov_metrics": digest(sorted(self.metrics)), "prov_version": __version__}
+                scenario.duration), "prov_metrics": digest([sorted(self.metrics), custom]), "prov_version": __version__}
 
     def margins_provenance(self, cell: dict) -> str:
         from ... import __version__
@@ -212,6 +216,35 @@ def _vary(path, label: str, spec, line) -> Vary:
     return Vary(label, names, kind, args)
 
 
+IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+def _custom_metrics(path: Path, spec, line) -> dict | None:
+    """`custom_metrics: FILE.py:FUNCTION` (the file relative to the study file): its source and
+    function, checked to import and to be a function here before any run."""
+    if spec is None:
+        return None
+    if not isinstance(spec, str) or ":" not in spec or not spec.rsplit(":", 1)[0].endswith(".py"):
+        _fail(path, "custom_metrics", f"expected FILE.py:FUNCTION, got {spec!r}", line)
+    file, function = spec.rsplit(":", 1)
+    source = (path.parent / file).resolve()
+    try:
+        text = source.read_text()
+    except OSError as e:
+        _fail(path, "custom_metrics", f"cannot read {source}: {e.strerror or e}", line)
+    import importlib.util
+
+    mod_spec = importlib.util.spec_from_file_location("plateflow_metrics_check", source)
+    module = importlib.util.module_from_spec(mod_spec)
+    try:
+        mod_spec.loader.exec_module(module)
+    except Exception as e:  # the user's module fails to import: say so, where
+        _fail(path, "custom_metrics", f"{source} does not import: {type(e).__name__}: {e}", line)
+    if not callable(getattr(module, function, None)):
+        _fail(path, "custom_metrics", f"{source} has no function {function}", line)
+    return {"file": str(source), "function": function, "text": text}
+
+
 def load_study(path, check: bool = True) -> Study:
     """Parse and check a study file, draw its cells and (`check`) load the graph with every
     cell's overrides (check_against_graph); StudyError on anything wrong."""
@@ -265,13 +298,18 @@ def load_study(path, check: bool = True) -> Study:
     for key, val, hi in (("samples", samples, MAX_CELLS), ("seeds", seeds, MAX_SEEDS)):
         if not isinstance(val, int) or isinstance(val, bool) or not 1 <= val <= hi:
             _fail(path, key, f"expected a whole number 1 to {hi}, got {val!r}", _line(doc, key))
+    custom = _custom_metrics(path, doc.get("custom_metrics"), _line(doc, "custom_metrics"))
     metrics = doc.get("metrics", list(METRICS))
-    if not isinstance(metrics, list) or not set(metrics) <= set(METRICS):
+    own = custom is not None and isinstance(metrics, list) and all(isinstance(m, str) and IDENT.match(m) for m in metrics)
+    if not isinstance(metrics, list) or not (own or set(metrics) <= set(METRICS)):
         odd = [m for m in metrics if m not in METRICS] if isinstance(metrics, list) else metrics
         _fail(path, "metrics", f"{odd!r}: expected a list of {', '.join(METRICS)}", _line(doc, "metrics"))
     margins = doc.get("margins")
-    if margins is not None and (not isinstance(margins, dict) or not isinstance(margins.get("open_at"), str)):
-        _fail(path, "margins", "expected {open_at: SIGNAL} (the signal the loop is opened at)", _line(doc, "margins"))
+    at = margins.get("open_at") if isinstance(margins, dict) else None
+    if margins is not None and not (isinstance(at, str) or (isinstance(at, list) and at and all(isinstance(a, str)
+                                                                                               for a in at))):
+        _fail(path, "margins", "expected {open_at: SIGNAL} or {open_at: [SIGNAL, ...]} (the signals each loop is "
+                               "opened at; the worst margins count)", _line(doc, "margins"))
     batch = doc.get("batch", 8)
     if not isinstance(batch, int) or isinstance(batch, bool) or not 1 <= batch <= 10_000:
         _fail(path, "batch", f"expected runs per task, 1 to 10000, got {batch!r}", _line(doc, "batch"))
@@ -283,6 +321,7 @@ def load_study(path, check: bool = True) -> Study:
     seed = doc.get("seed", 0)
     study = Study(path, str(graph_path), base, scenarios, vary, sampling, samples, seeds, list(metrics), margins,
                   doc.get("scheduler"), seed, batch, doc.get("tune"), log)
+    study.custom = custom
     study.lines = {"graph": _line(doc, "graph"), "set": _line(doc, "set"),
                    **{f"scenarios.{k}": _line(raw, k) for k in raw}, **{f"vary.{k}": _line(vary_doc, k) for k in vary_doc}}
     study.cells = draw_cells(study)

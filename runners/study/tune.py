@@ -13,11 +13,13 @@ with a `tune:` section:
         overshoot_pct: "<= 10"                              # the runs: worst over the set and the seeds
         on_plate: always                                    # no run may lose the ball
       trials: 40
-      parallel: 4                                           # trials asked at once (default: the workers)
+      parallel: 4                                           # trials asked at once (default 4)
 
-A trial is every run of the robustness set with the trial's values, and every cell's analysis,
-submitted together to the cluster; `parallel` trials are asked of Optuna at once and told when
-their tasks are back (ask-and-tell). A constraint's violation is its excess (positive), which
+A trial is every run of the robustness set with the trial's values (every cell, scenario and
+seed), and every cell's analysis (both loops where margins: opens both), submitted together to
+the cluster; `parallel` trials are asked of Optuna at once and told when their tasks are back
+(ask-and-tell). The batch is fixed, not the worker count, so a tune gives the same trials on
+one worker or many. A constraint's violation is its excess (positive), which
 Optuna's TPE takes as infeasible. The end: the best feasible trial's whole set is run again from
 scratch beside the defaults', and its values written as an overrides file (`plateflow run
 --set-file`).
@@ -93,7 +95,8 @@ def _tasks(client, study: Study, tuning: Tuning, values: dict):
         for sc in study.scenarios:
             units.append((Study.key(cell), cell, sc.name, study.overrides(cell, sc, values), sc.duration,
                           list(range(study.seeds)), {}))
-    runs = [client.submit(run_batch, study.graph, [u], metrics, None, False, study.files, pure=False) for u in units]
+    runs = [client.submit(run_batch, study.graph, [u], metrics, None, False, study.files, study.custom, pure=False)
+            for u in units]
     analyses = ([client.submit(margins, study.graph, Study.key(c), study.overrides(c, extra=values),
                                study.margins["open_at"], study.files, pure=False) for c in study.cells]
                 if study.margins else [])
@@ -125,6 +128,9 @@ def _suggest(trial, tuning: Tuning) -> dict:
     return {name: trial.suggest_float(name, lo, hi, log=kind == "loguniform") for name, (kind, lo, hi) in tuning.params.items()}
 
 
+PARALLEL = 4  # trials asked of Optuna at once by default: a constant, so the result does not depend on the cluster
+
+
 def tune(study: Study, tuning: Tuning, client, seed: int = 0, log=print):
     """Run the search; returns (optuna study, best feasible trial or None)."""
     import optuna
@@ -133,7 +139,7 @@ def tune(study: Study, tuning: Tuning, client, seed: int = 0, log=print):
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=min(10, tuning.trials))
     ost = optuna.create_study(direction="minimize", sampler=sampler)
-    parallel = tuning.parallel or max(1, len(client.scheduler_info()["workers"]))
+    parallel = tuning.parallel or PARALLEL
     done = 0
     while done < tuning.trials:
         asked = [ost.ask() for _ in range(min(parallel, tuning.trials - done))]
