@@ -163,3 +163,20 @@ def test_analyze_cli_json_and_bad_input(capsys, tmp_path):
     assert "expected home or sim:T" in capsys.readouterr().err
     assert main(["analyze", str(SIM), "--open-at", "ctl.kin.R_WP"]) == 2
     assert "scalar" in capsys.readouterr().err
+
+
+def test_peak_sensitivity_against_the_hand_derived_loop(write_graph):
+    """Ms = max over the unit circle of |1 / (1 + L)|, with L by hand (hand_loop), on a dense
+    grid refined by a bounded search: a second computation, not the analysis's own."""
+    from scipy.optimize import minimize_scalar
+
+    op = operating_point(write_graph(CLOSED_FORM), "home", settle=0.0)
+    loop = analysis.loop_at(op, "pid.u")
+    L = lambda w: hand_loop(np.exp(1j * w * 0.02))  # noqa: E731
+    w = np.logspace(-2, math.log10(math.pi / 0.02), 50000)
+    s = np.abs(1 / (1 + L(w)))
+    i = int(np.argmax(s))
+    lo, hi = w[max(i - 1, 0)], w[min(i + 1, w.size - 1)]
+    best = minimize_scalar(lambda x: -abs(1 / (1 + L(x))), bounds=(lo, hi), method="bounded",
+                           options={"xatol": 1e-12})
+    assert loop.ms == pytest.approx(-best.fun, rel=1e-6)

@@ -88,3 +88,29 @@ def test_resolved_parameters_and_overrides():
     assert g.params["kp"] == 2.5 and g.params["pid_x.kp"] == 2.5 and g.params["pid_y.kp"] == 2.5
     assert g.params["pid_y.kd"] == 0.9 and g.params["pid_x.kd"] == g.params["kd"]
     assert g.blocks["pid_y"].kd == 0.9
+
+
+def test_every_inside_a_subsystem_run_at_another_rate_sets_its_blocks_period(write_graph):
+    """sub.yaml at 100 Hz holds a low-pass with every: 2 (50 Hz in its own file); included with
+    rate: 50 into a 200 Hz graph, the subsystem runs at 50 Hz and the low-pass at 25 Hz: every
+    8 base ticks, dt = 0.04 s, a = 1 - exp(-0.04 / 0.1); its step response at its ticks is
+    1 - (1 - a)^k, held between them."""
+    import math
+
+    from plateflow.graph import load_graph
+
+    write_graph("name: sub\nrate: 100\ninputs: {u: {unit: m}}\noutputs: {y: {unit: m}}\nblocks:\n"
+                "  lp: {type: lowpass, n: 0, tau: 0.1, every: 2}\nconnections: [u -> lp.u, lp.y -> y]\n", "sub.yaml")
+    top = write_graph("name: top\nrate: 200\ninputs: {u: {unit: m}}\noutputs: {y: {unit: m}}\nblocks:\n"
+                      "  s: {include: sub.yaml, rate: 50}\nconnections: [u -> s.u, s.y -> y]\n", "top.yaml")
+    g = load_graph(top)
+    assert g.sched.every["s.lp"] == 8 and g.blocks["s.lp"].dt == pytest.approx(0.04)
+    set_u, read_y = g.input_setter("u"), g.reader("y")
+    a = 1 - math.exp(-0.04 / 0.1)
+    ys = []
+    for k in range(40):
+        set_u(1.0)
+        g.step()
+        ys.append(read_y())
+    want = [1 - (1 - a) ** (k // 8 + 1) for k in range(40)]
+    assert ys == pytest.approx(want, rel=1e-12)

@@ -230,3 +230,29 @@ connections: [X -> ctl.X, r -> ctl.r, q -> ctl.q, ctl.q_target -> q_target]
 @pytest.mark.parametrize("name", ["load_graph", "Graph", "GraphError", "Block", "Port", "Param", "State", "register"])
 def test_public_face(name):
     assert name in plateflow.__all__ and getattr(plateflow, name) is not None
+
+
+def _block_file(path: Path, type_name: str, factor: float):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(f"import plateflow\n\n\n@plateflow.register({type_name!r})\nclass Scale(plateflow.Block):\n"
+                    "    inputs = (plateflow.Port('u', (), '*'),)\n    outputs = (plateflow.Port('y', (), '*'),)\n\n"
+                    f"    def output(self, u):\n        return {factor} * u\n")
+
+
+def test_two_local_block_files_of_one_name_in_two_folders_both_load(tmp_path, write_graph):
+    """imports: [a/blocks.py, b/blocks.py]: two modules, not one imported twice; the types of
+    both run (2 * 3 = 6); one type name in both is an error naming both files."""
+    _block_file(tmp_path / "a" / "blocks.py", "scale_a", 2.0)
+    _block_file(tmp_path / "b" / "blocks.py", "scale_b", 3.0)
+    g = write_graph("rate: 10\nimports: [a/blocks.py, b/blocks.py]\ninputs: {u: {unit: m}}\noutputs: {y: {unit: m}}\n"
+                    "blocks:\n  x: {type: scale_a}\n  z: {type: scale_b}\nconnections: [u -> x.u, x.y -> z.u, z.y -> y]\n")
+    csv = tmp_path / "in.csv"
+    csv.write_text("t,u\n0,1.0\n0.1,2.0\n")
+    out = tmp_path / "out.csv"
+    r = cli("run", g, "--inputs", csv, "--log", out)
+    assert r.returncode == 0, r.stderr
+    assert np.loadtxt(out, delimiter=",", skiprows=1)[:, 1].tolist() == [6.0, 12.0]
+    _block_file(tmp_path / "b" / "blocks.py", "scale_a", 3.0)
+    r = cli("check", g)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "block type 'scale_a' registered twice: by file a/blocks.py and by file b/blocks.py" in r.stderr

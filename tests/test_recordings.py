@@ -387,3 +387,53 @@ def test_live_view_serves_the_signals_and_the_scene():
     finally:
         p.terminate()
         p.wait(timeout=30)
+
+
+def test_a_quaternion_topic_replays_into_a_rotation_input_in_the_right_component_order(tmp_path):
+    """geometry_msgs/QuaternionStamped (x, y, z, w) into a 3 x 3 input: the matrix of a turn of
+    0.4 rad about (1, 2, 3)/|.|, by Rodrigues' formula (a component order swapped, x y z w read
+    as w x y z, gives another matrix)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from plateflow.runners.bagreplay import read_recording
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    n = np.array([1.0, 2.0, 3.0]) / np.sqrt(14.0)
+    angle = 0.4
+    x, y, z = np.sin(angle / 2) * n
+    w = np.cos(angle / 2)
+    t0 = 10**18
+    with Writer(tmp_path / "rot", version=8, storage_plugin=StoragePlugin.MCAP) as wr:
+        c = wr.add_connection("/plate", "geometry_msgs/msg/QuaternionStamped", typestore=ts)
+        for i in range(3):
+            ns = t0 + i * 10**7
+            msg = T["geometry_msgs/msg/QuaternionStamped"](
+                header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9),
+                                                frame_id="world"),
+                quaternion=T["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w))
+            wr.write(c, ns, ts.serialize_cdr(msg, "geometry_msgs/msg/QuaternionStamped"))
+    rep = read_recording(tmp_path / "rot", "/plate=R", {"R": (3, 3)}, {"R": np.eye(3)}, 0.01)
+    K = np.array([[0, -n[2], n[1]], [n[2], 0, -n[0]], [-n[1], n[0], 0]])
+    R = np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+    np.testing.assert_allclose(rep.values["R"], [R] * 3, atol=1e-12)
+
+
+def test_a_matrix_signal_is_logged_as_a_float64_multiarray_with_its_dims_and_strides(tmp_path):
+    """J_r (3 x 6) of a run: the layout read back by the independent decoder (mcap-ros2-support)
+    has dims [3, 6], strides [18, 6] (row-major, ROS's convention), and data equal to the CSV's."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    out = tmp_path / "j.mcap"
+    csv = tmp_path / "j.csv"
+    assert main(["run", SIM, "--duration", "0.2", "--log", str(out), "--log", str(csv),
+                 "--signals", "J=ctl.kin.J_r"]) == 0
+    with open(out, "rb") as f:
+        msgs = [m for _, _, _, m in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=["/J"])]
+    assert msgs
+    dims = msgs[0].layout.dim
+    assert [(d.size, d.stride) for d in dims] == [(3, 18), (6, 6)] and msgs[0].layout.data_offset == 0
+    t, cols = csv_table(csv)
+    np.testing.assert_array_equal(np.array([m.data for m in msgs]).reshape(-1, 3, 6), cols["J"].reshape(-1, 3, 6))

@@ -250,3 +250,27 @@ def test_servo_holds_a_joint_at_rest_on_its_set_point_and_tracks_a_moving_one():
     assert (q[0], qd[0], qdd[0]) == (0.3, 0.0, 0.0) and np.all(qd[2:] == 0.0)
     acc = w * w * (0.2 + f * 0.1 - 0.3) + 2 * w * (0.1 * ramp - 0.0)
     assert qdd[1] == pytest.approx(acc) and qd[1] == pytest.approx(acc * dt) and q[1] == pytest.approx(0.3 + acc * dt * dt)
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_the_tilt_rate_row_is_the_derivative_of_the_model_acceleration_about_any_axis(compiled):
+    """A plate turning about (0.3, -0.5, 0.2) rad/s (x, y and z at once) from a tilted pose: the
+    acceleration rates the estimator appends (acc[-1, 2:]) equal the central finite difference
+    of a(t) = -g / (1 + c) R(t)[2, :2] along R(t) = expm([w]x t) R0 (a second computation)."""
+    from scipy.linalg import expm
+
+    w = np.array([0.3, -0.5, 0.2])
+    W = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+    R0 = expm(np.array([[0, -0.1, 0.2], [0.1, 0, -0.15], [-0.2, 0.15, 0]]))
+    J, qdot = np.hstack([np.eye(3), np.zeros((3, 3))]), np.concatenate([w, np.zeros(3)])
+    k = 9.81 / 1.4
+    est = make("ball_estimator", 1 / 30, tilt_rate=True)
+    est.compiled = compiled
+    est.configure()
+    for t in (0.0, 0.4, 1.1):
+        R = expm(W * t) @ R0
+        est.output(np.zeros(2), 0.0, R, J, qdot)
+        h = 1e-6
+        fd = (-k * (expm(W * (t + h)) @ R0)[2, :2] + k * (expm(W * (t - h)) @ R0)[2, :2]) / (2 * h)
+        np.testing.assert_allclose(est.acc[-1, :2], -k * R[2, :2], atol=1e-12)
+        np.testing.assert_allclose(est.acc[-1, 2:], fd, atol=1e-7)

@@ -594,3 +594,25 @@ tune:
     for kp, objective in results[0][:2]:
         _, rec, _ = simulate(SIM, 1.0, {"reference.kind": "step", "reference.amplitude": 0.05, "ctl.kp": kp})
         assert objective == rec.scores()["max_tilt_rad"]
+
+
+def test_margins_added_to_a_finished_study_are_computed_without_rerunning_the_runs(tmp_path, client):
+    from plateflow.runners.analysis.linearize import operating_point
+    from plateflow.runners.analysis.loop import loop_at
+    from plateflow.runners.study import report
+
+    body = """
+scenarios: {step: {reference.kind: step, duration: 0.5}}
+vary: {ctl.kd: {values: [0.6, 0.8]}}
+metrics: [max_tilt_rad]
+"""
+    f = study_file(tmp_path, body)
+    assert run_study(load_study(f), tmp_path / "out", client, progress=False).runs == 2
+    f.write_text(f.read_text() + "margins: {open_at: ctl.pid_x.u}\n")
+    study = load_study(f)
+    res = run_study(study, tmp_path / "out", client, progress=False)
+    assert (res.runs, res.analysed, res.skipped) == (0, 2, 2)
+    text = report.summary(study, tmp_path / "out")
+    for kd in (0.6, 0.8):
+        pm = loop_at(operating_point(SIM, "home", {"ctl.kd": kd}), "ctl.pid_x.u").pm_deg
+        assert f"{pm:.3g}" in text

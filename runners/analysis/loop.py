@@ -96,11 +96,24 @@ def loop_at(op: OperatingPoint, signal: str) -> LoopReport:
     low = abs(T[0])
     below = np.nonzero(np.abs(T) < low / math.sqrt(2))[0]
     bw = omega[below[0]] / (2 * math.pi) if below.size else float("nan")
-    report.ms = float(np.max(np.abs(1 / (1 + resp))))
+    report.ms = _peak(lambda w: abs(1 / (1 + report.at(w))), omega, np.abs(1 / (1 + resp)))
     report.bandwidth_hz = bw
     if np.isfinite(report.w_gc):
         report.delay_margin_s = math.radians(report.pm_deg) / report.w_gc
     return report
+
+
+def _peak(f, omega: np.ndarray, values: np.ndarray) -> float:
+    """The maximum of f over frequency: the grid's largest value, refined on the model between
+    its neighbours (a bounded scalar search), never below the grid's."""
+    from scipy.optimize import minimize_scalar
+
+    i = int(np.argmax(values))
+    lo, hi = omega[max(i - 1, 0)], omega[min(i + 1, len(omega) - 1)]
+    if hi <= lo:
+        return float(values[i])
+    best = minimize_scalar(lambda w: -f(w), bounds=(lo, hi), method="bounded", options={"xatol": 1e-12 * hi})
+    return float(max(values[i], -best.fun))
 
 
 def _refine(f, omega: np.ndarray, w0: float) -> float:
