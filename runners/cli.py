@@ -1002,6 +1002,9 @@ def main(argv=None) -> int:
     except UsageError as e:
         print(f"plateflow: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C outside a run's own handling (loading, a summary): stop quietly
+        print("plateflow: interrupted", file=sys.stderr)
+        return 130
     except BrokenPipeError:  # output piped into `head` and the like: stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0

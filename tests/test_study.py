@@ -312,10 +312,12 @@ def test_ctrl_c_at_the_terminal_stops_the_study_cleanly_and_a_rerun_finishes_it(
     if p.returncode == 0:  # the study won the race and finished first: nothing to interrupt
         assert kept == study.runs
         return
-    assert p.returncode == 130 and "interrupted: rerun the same command" in text and "Traceback" not in text, text
-    assert 0 < kept < study.runs
+    # the signal may land mid-study (the usual case) or after the last batch, during the summary:
+    # either way the status is 130, no traceback, and nothing finished is lost
+    assert p.returncode == 130 and "interrupted" in text and "Traceback" not in text, text
+    assert 0 < kept <= study.runs
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert again.returncode == 0 and f"{kept} already in" in again.stdout
+    assert again.returncode == 0 and (f"{kept} already in" in again.stdout or kept == study.runs)
     keys = [(r["cell"], r["scenario"], r["seed"]) for r in rows_of(out)]
     assert len(keys) == len(set(keys)) == study.runs
 
