@@ -63,6 +63,45 @@ def parse_map(spec: str) -> list[Source]:
     return out
 
 
+class StreamedRecording:
+    """rosbags' Reader's few calls used here (connections, messages, close) over an MCAP file
+    read record by record (runners.mcapstream): a recording whose writer died replays up to its
+    last complete chunk, and `note` says how far."""
+
+    @dataclass
+    class Connection:
+        topic: str
+        msgtype: str
+        msgdef: object
+
+    def __init__(self, path):
+        from types import SimpleNamespace
+
+        from . import mcapstream
+
+        try:
+            got = mcapstream.read(path)
+        except OSError as e:
+            raise ValueError(f"{path}: not a readable ROS 2 recording ({e.strerror or e})") from None
+        except ValueError as e:
+            raise ValueError(f"{path}: not a readable ROS 2 recording ({e})") from None
+        self.note = "" if got.recovery.complete else got.recovery.line(path)
+        self._by_id = {cid: self.Connection(topic, got.schemas[sid][0], SimpleNamespace(data=got.schemas[sid][2].decode()))
+                       for cid, (topic, sid, _) in got.channels.items() if sid in got.schemas}
+        self.connections = list(self._by_id.values())
+        self._messages = got.messages
+
+    def messages(self, connections):
+        wanted = {id(c) for c in connections}
+        for cid, recorded, raw in self._messages:
+            conn = self._by_id.get(cid)
+            if conn is not None and id(conn) in wanted:
+                yield conn, recorded, raw
+
+    def close(self) -> None:
+        pass
+
+
 def is_recording(path) -> bool:
     p = Path(path)
     return p.is_dir() or p.suffix in (".mcap", ".db3")
@@ -137,6 +176,7 @@ def read_recording(path, spec: str | None, inputs: dict[str, tuple], defaults: d
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import get_types_from_msg
 
+    recovered = ""
     sources = parse_map(spec) if spec else [Source(f"/{n}", [], None, n) for n in inputs]
     for s in sources:
         if s.input not in inputs:
@@ -150,7 +190,11 @@ def read_recording(path, spec: str | None, inputs: dict[str, tuple], defaults: d
         reader = Reader(path)
         reader.open()
     except Exception as e:  # rosbags raises its own errors, and OSError / ValueError on a damaged file
-        raise ValueError(f"{path}: not a readable ROS 2 recording ({e})") from None
+        if Path(path).suffix != ".mcap":
+            raise ValueError(f"{path}: not a readable ROS 2 recording ({e})") from None
+        reader = StreamedRecording(path)  # an MCAP file without its summary: read as far as it goes
+        if reader.note:
+            recovered = reader.note
     try:
         conns = {c.topic: c for c in reader.connections}
         topics = sorted({s.topic for s in sources})
@@ -232,5 +276,6 @@ def read_recording(path, spec: str | None, inputs: dict[str, tuple], defaults: d
                 end = ticks[i + 1] if i + 1 < len(vals) else n
                 col[ticks[i]:end] = v
         values[src.input] = col
-    notes = [f"{path}: {len(samples[t])} samples on {t}" for t in topics if t not in paired]
+    notes = [f"{path}: {len(samples[t])} samples on {t}" for t in topics if t not in paired] + (
+        [recovered] if recovered else [])
     return Replay(np.arange(n) * dt, values, [i for i in inputs if i not in values], 0, notes)

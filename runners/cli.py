@@ -596,6 +596,8 @@ def cmd_plot(args) -> int:
     names = [n.strip() for n in args.signals.split(",")] if args.signals else None
     try:
         log = read_log(args.log)
+        if "recovered" in log.meta:
+            print(f"note: {log.meta['recovered']}", file=sys.stderr)
         drawn = plot_log(log, args.output, names, f"{args.log}" + (f" ({log.meta['graph']})" if "graph" in log.meta else ""))
     except (OSError, ValueError) as e:
         raise UsageError(str(e)) from None

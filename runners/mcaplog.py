@@ -37,6 +37,7 @@ POINT = "geometry_msgs/msg/PointStamped"
 VECTOR = "geometry_msgs/msg/Vector3Stamped"
 QUATERNION = "geometry_msgs/msg/QuaternionStamped"
 ARRAY = "std_msgs/msg/Float64MultiArray"
+CHUNK_BYTES = 256 * 1024  # a chunk is written when this much is buffered: what a killed run can lose at most
 
 
 def typestore():
@@ -84,8 +85,8 @@ class McapLog:
     the stamps are the wall time of the first write plus t: the tick grid on the wall clock, so
     that a replay puts every row back on the tick that wrote it (a deadline the run missed
     shifts the later stamps by its period; the run's report counts them). Messages are written
-    as they come, in chunks of about 1 MiB: a run that dies keeps what was written up to its
-    last chunk.
+    as they come, in chunks of CHUNK_BYTES (before compression): a run that dies keeps every
+    complete chunk, which runners.mcapstream reads back without the summary.
     """
 
     def __init__(self, path, names: list[str], shapes: list[tuple], units: list, metadata: dict,
@@ -95,7 +96,7 @@ class McapLog:
         self._ts = typestore()
         self._types = self._ts.types
         self._f = open(path, "wb")
-        self._w = Writer(self._f, compression=CompressionType.ZSTD)
+        self._w = Writer(self._f, compression=CompressionType.ZSTD, chunk_size=CHUNK_BYTES)
         self._w.start(profile="ros2", library="plateflow (mcap, rosbags CDR)")
         self.channels = [channel(n, tuple(s), u) for n, s, u in zip(names, shapes, units)]
         schema_ids: dict[str, int] = {}
@@ -167,40 +168,50 @@ class McapLog:
 
 
 def read_mcap(path) -> tuple[np.ndarray, dict[str, np.ndarray], dict]:
-    """(t, {column: values (n, *shape)}, metadata) of a plateflow MCAP log, read with rosbags'
-    reader; t in s from the stamps. ValueError on a file that is not one."""
-    from rosbags.rosbag2 import Reader
+    """(t, {column: values (n, *shape)}, metadata) of a plateflow MCAP log, read record by record
+    (runners.mcapstream), so that the log of a run that died reads up to its last complete
+    chunk: metadata["recovered"] then says how far. t in s from the stamps. ValueError on a
+    file that is not one."""
+    from . import mcapstream
 
-    columns, meta = _metadata(path)
+    got = mcapstream.read(path)
+    if "plateflow.columns" not in got.metadata:
+        raise ValueError(f"{path}: not a plateflow log (no plateflow.columns metadata); replay a recording with --inputs")
+    columns = {topic: json.loads(v) for topic, v in got.metadata["plateflow.columns"].items()}
+    meta = {k: json.loads(v) for k, v in got.metadata.get("plateflow", {}).items()}
+    if not got.recovery.complete:
+        meta["recovered"] = got.recovery.line(path)
     ts = typestore()
+    channels = {cid: (topic, got.schemas[sid][0]) for cid, (topic, sid, _) in got.channels.items()}
     series: dict[str, dict[int, np.ndarray]] = {}
-    with Reader(path) as reader:
-        for conn, stamp, raw in reader.messages():
-            col = columns.get(conn.topic)
-            spec = col or next((c for c in columns.values() if conn.topic == topic_name(c["column"]) + "/velocity"), None)
-            if spec is None:
-                continue
-            msg = ts.deserialize_cdr(raw, conn.msgtype)
-            slot = series.setdefault(spec["column"], {})
-            slot.setdefault(stamp, np.full(int(np.prod(spec["shape"])), np.nan))
-            value = slot[stamp]
-            kind = spec["kind"]
-            if kind == "joints":
-                value[:] = msg.position
-            elif kind == "joint_speeds":
-                value[:] = msg.velocity
-            elif kind == "ball" and col is None:
-                value[2:] = msg.vector.x, msg.vector.y
-            elif kind in ("ball", "point"):
-                value[:2] = msg.point.x, msg.point.y
-                if value.size == 3:
-                    value[2] = msg.point.z
-            elif kind == "rotation":
-                q = msg.quaternion
-                value[:] = pin.Quaternion(q.w, q.x, q.y, q.z).toRotationMatrix().ravel()
-            else:
-                value[:] = msg.data
-    stamps = sorted({s for slot in series.values() for s in slot})
+    for cid, stamp, raw in got.messages:
+        topic, msgtype = channels[cid]
+        col = columns.get(topic)
+        spec = col or next((c for c in columns.values() if topic == topic_name(c["column"]) + "/velocity"), None)
+        if spec is None:
+            continue
+        msg = ts.deserialize_cdr(raw, msgtype)
+        slot = series.setdefault(spec["column"], {})
+        slot.setdefault(stamp, np.full(int(np.prod(spec["shape"])), np.nan))
+        value = slot[stamp]
+        kind = spec["kind"]
+        if kind == "joints":
+            value[:] = msg.position
+        elif kind == "joint_speeds":
+            value[:] = msg.velocity
+        elif kind == "ball" and col is None:
+            value[2:] = msg.vector.x, msg.vector.y
+        elif kind in ("ball", "point"):
+            value[:2] = msg.point.x, msg.point.y
+            if value.size == 3:
+                value[2] = msg.point.z
+        elif kind == "rotation":
+            q = msg.quaternion
+            value[:] = pin.Quaternion(q.w, q.x, q.y, q.z).toRotationMatrix().ravel()
+        else:
+            value[:] = msg.data
+    # a stamp only some topics reached before the writer died is not a whole row: left out
+    stamps = sorted(set.intersection(*(set(slot) for slot in series.values()))) if series else []
     t = np.array(stamps, float) / 1e9
     out = {}
     for spec in columns.values():
@@ -209,20 +220,3 @@ def read_mcap(path) -> tuple[np.ndarray, dict[str, np.ndarray], dict]:
         out[spec["column"]] = np.array([slot.get(s, np.full(int(np.prod(shape)), np.nan)) for s in stamps]).reshape(
             (len(stamps),) + shape)
     return t, out, meta
-
-
-def _metadata(path) -> tuple[dict, dict]:
-    """The `plateflow.columns` and `plateflow` metadata records of an MCAP file."""
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
-
-    try:
-        with open(path, "rb") as f:
-            records = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
-    except (McapError, OSError, ValueError) as e:
-        raise ValueError(f"{path}: not a readable MCAP file ({e})") from None
-    if "plateflow.columns" not in records:
-        raise ValueError(f"{path}: not a plateflow log (no plateflow.columns metadata); replay a recording with --inputs")
-    columns = {topic: json.loads(v) for topic, v in records["plateflow.columns"].items()}
-    meta = {k: json.loads(v) for k, v in records.get("plateflow", {}).items()}
-    return columns, meta

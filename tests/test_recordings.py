@@ -437,3 +437,40 @@ def test_a_matrix_signal_is_logged_as_a_float64_multiarray_with_its_dims_and_str
     assert [(d.size, d.stride) for d in dims] == [(3, 18), (6, 6)] and msgs[0].layout.data_offset == 0
     t, cols = csv_table(csv)
     np.testing.assert_array_equal(np.array([m.data for m in msgs]).reshape(-1, 3, 6), cols["J"].reshape(-1, 3, 6))
+
+
+def test_a_killed_runs_mcap_plots_and_replays_up_to_its_last_complete_chunk(tmp_path):
+    """SIGKILL mid-run (no summary, no footer, a chunk cut off): the log reads back through the
+    record-by-record reader, its rows equal the CSV the same run wrote (row for row, as far as
+    both go), `plot` draws it and says how much it recovered, and it replays."""
+    import signal as sig
+
+    from plateflow.runners.logs import read_log
+    from plateflow.runners.mcaplog import CHUNK_BYTES
+
+    k, c = tmp_path / "k.mcap", tmp_path / "k.csv"
+    p = subprocess.Popen([sys.executable, "-m", "plateflow", "run", SIM, "--realtime", "--duration", "120",
+                          "--log", str(k), "--log", str(c)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        end = time.monotonic() + 120
+        while (not k.exists() or k.stat().st_size < 2 * CHUNK_BYTES // 3) and time.monotonic() < end:
+            time.sleep(0.1)
+    finally:
+        p.send_signal(sig.SIGKILL)
+        p.wait(timeout=30)
+    log = read_log(k)
+    assert "the file ends without its summary" in log.meta["recovered"] and log.t.size > 100
+    assert np.all(np.diff(log.t) > 0)
+    csv = read_log(c)
+    n = min(log.t.size, csv.t.size)
+    np.testing.assert_allclose(log.t[:n] - log.t[0], csv.t[:n] - csv.t[0], atol=1e-6)  # wall ns as float s
+    for name in csv.signals:
+        np.testing.assert_array_equal(log.signals[name][:n], csv.signals[name][:n], err_msg=name)
+    r = subprocess.run([sys.executable, "-m", "plateflow", "plot", str(k), "-o", str(tmp_path / "k.png")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and f"note: {k}: read " in r.stderr and "the writer did not finish" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "plateflow", "run", CONTROLLER, "--inputs", str(k), "--map",
+                        "/X_est=X,/r=r,/q=q", "--log", str(tmp_path / "rep.csv")], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0 and "the file ends without its summary" in r.stderr, r.stderr
+    assert read_log(tmp_path / "rep.csv").t.size == pytest.approx(log.t.size * 30 / 1500, abs=2)
