@@ -298,3 +298,42 @@ def test_ball_samples_off_the_plate_or_too_fast_are_rejected(monkeypatch):
     assert src.count == 2 and src.rejected == 3
     np.testing.assert_array_equal(seen[-1], [0.10, 0.02])
     assert ball.BallSource.param("plate_size").default == 0.30
+
+
+def test_an_exit_longer_than_the_run_before_it_follows_the_closed_form_path():
+    """Finished 0.5 s into the run, 0.3 rad from home on shoulder_pan (no tilt): the levelling
+    takes T = 1.875 * 0.3 / 0.25 = 2.25 s, longer than the run so far, on s(tau) throughout."""
+    g, q = running(ramp=0.0)
+    for c, _, _ in follow(g, Q_HOME + np.array([0.3, 0, 0, 0, 0, 0]), q, 48):
+        q = c
+    np.testing.assert_allclose(q[0], Q_HOME[0] + 0.3, atol=1e-9)
+    start = q.copy()
+    g.finish()
+    cmds = []
+    while g.finishing and len(cmds) < 1000:
+        q = tick(g, Q_HOME, q)[0]
+        cmds.append(q[0])
+    T = 1.875 * 0.3 / 0.25
+    tau = np.clip(np.arange(len(cmds)) * DT / T, 0, 1)
+    path = start[0] + (tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)) * (Q_HOME[0] - start[0])
+    np.testing.assert_allclose(cmds, path, atol=1e-3)
+    assert len(cmds) * DT == pytest.approx(T, abs=3 * DT) and cmds[-1] == pytest.approx(Q_HOME[0], abs=1e-9)
+
+
+def test_finishing_at_home_ends_on_the_next_tick_and_nothing_was_cut():
+    g, q = running()
+    assert g.traffic() == {}  # a fresh run: no bound has cut a command
+    g.finish()
+    assert g.finishing
+    cmd, send, mode = tick(g, q, q)
+    assert (send, mode) == (1.0, 4.0) and not g.finishing  # T = 0: at home already
+    np.testing.assert_array_equal(cmd, Q_HOME)
+
+
+def test_a_protective_stop_while_approaching_keeps_the_approach_mode_and_sends_nothing():
+    g, q = upside_down_approach()
+    q = tick(g, Q_HOME, q)[0]
+    cmd, send, mode = tick(g, Q_HOME, q, status=(7.0, 3.0, 0.0))
+    assert (send, mode) == (0.0, 3.0)
+    cmd, send, mode = tick(g, Q_HOME, q)  # normal again, the arm where it was: the approach goes on
+    assert send == 1.0 and mode == 3.0
