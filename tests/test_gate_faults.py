@@ -337,3 +337,32 @@ def test_a_protective_stop_while_approaching_keeps_the_approach_mode_and_sends_n
     assert (send, mode) == (0.0, 3.0)
     cmd, send, mode = tick(g, Q_HOME, q)  # normal again, the arm where it was: the approach goes on
     assert send == 1.0 and mode == 3.0
+
+
+def test_a_stall_window_as_long_as_the_history_allows_still_faults():
+    """stall_s at its upper bound (HISTORY_S, 2 s): the command history holds a whole window, so a
+    frozen arm is still a fault, after 2 s and not before."""
+    g, q = running(ramp=0.0, path_tolerance=1.0, stall_s=safety_gate.HISTORY_S)
+    frozen = q.copy()
+    for k in range(400):
+        target = Q_HOME + np.array([0, 0, 0, 0.02 * math.sin(2 * math.pi * k * DT), 0, 0])
+        tick(g, target, frozen)
+        if g.stopped:
+            break
+    assert g.stopped and "commanded over" in g.message
+    assert safety_gate.HISTORY_S - 3 * DT <= k * DT <= safety_gate.HISTORY_S + 2 * DT
+
+
+def test_an_exit_the_limiter_lags_behind_ends_only_at_home():
+    """max_accel 0.5 rad/s^2 against a 0.56 s path home that asks for 5.5 rad/s^2: the command
+    trails the path, and the levelling goes on until the command is home, past the path's end."""
+    g, q = running(ramp=0.0, max_accel=0.5, approach_speed=1.0)
+    for c, _, _ in follow(g, Q_HOME + np.array([0.3, 0, 0, 0, 0, 0]), q, 300):
+        q = c
+    g.finish()
+    n = 0
+    while g.finishing and n < 2000:
+        q = tick(g, Q_HOME, q)[0]
+        n += 1
+    assert n * DT > 1.875 * 0.3 / 1.0 + 0.2  # well past the path's own end
+    np.testing.assert_allclose(q, Q_HOME, atol=1e-9)
