@@ -45,7 +45,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=7)
     args = ap.parse_args()
     t0 = time.perf_counter()
-    import plateflow.blocks.rig.kernels  # noqa: F401  (numba and the cached kernels)
+    import plateflow.blocks.jit  # noqa: F401  (numba)
 
     load = time.perf_counter() - t0
     for p in GRAPHS:  # warm: the first run of each builds its caches
@@ -63,7 +63,7 @@ def main() -> None:
     for p in GRAPHS:
         ratios = [a / b for a, b in zip(speed[(p, True)], speed[(p, False)])]
         print(f"  {p:<36} compiled / python  {statistics.median(ratios):.2f}")
-    print(f"loading the compiled kernels: {load:.2f} s, once a process")
+    print(f"importing numba: {load:.2f} s, once a process (each kernel then loads from its cache on first use)")
 
 
 if __name__ == "__main__":

@@ -14,11 +14,11 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from .. import __version__
-from ..problems import GraphError
+from plateflow import __version__
+from plateflow.problems import GraphError
 
 if TYPE_CHECKING:
-    from ..graph import Graph
+    from plateflow.graph import Graph
 
 UNTIL_STOPPED = 10**12  # ticks: a wall-clock run without --duration goes on until Ctrl-C or SIGTERM
 DEFAULT_SIM_S = 10.0  # s: a simulated run without --duration (or a replay) runs this long
@@ -39,7 +39,7 @@ def change_text(before: float, after: float) -> str:
 
 
 def _overrides(sets: list[str]) -> dict:
-    from ..loader import parse_override
+    from plateflow.loader import parse_override
 
     out = {}
     for text in sets or ():
@@ -96,7 +96,7 @@ def _resolved(sched) -> dict:
 def cmd_check(args) -> int:
     import json
 
-    from ..compile import load_scheduled
+    from plateflow.compile import load_scheduled
 
     sched = load_scheduled(args.graph, _overrides(args.set))
     if args.json:
@@ -116,8 +116,8 @@ def cmd_check(args) -> int:
 
 
 def _load_for_run(args):
-    from ..compile import load_scheduled
-    from ..graph import Graph
+    from plateflow.compile import load_scheduled
+    from plateflow.graph import Graph
 
     overrides = _overrides(args.set)
     _number(args.rate, "--rate", "rate in Hz")
@@ -280,7 +280,8 @@ def cmd_run(args) -> int:
     for path in args.log or []:
         try:
             if path.endswith(".mcap"):
-                from .. import __version__
+                from plateflow import __version__
+
                 from .mcaplog import McapLog
 
                 meta = {"graph": args.graph, "overrides": list(args.set or []), "seed": args.seed, "rate_hz": graph.rate,
@@ -707,7 +708,8 @@ def cmd_tune(args) -> int:
 
 
 def cmd_draw(args) -> int:
-    from ..compile import load_scheduled
+    from plateflow.compile import load_scheduled
+
     from . import draw
 
     sched = load_scheduled(args.graph, _overrides(args.set))
@@ -741,7 +743,7 @@ def _first_paragraph(doc: str | None) -> str:
 def cmd_blocks(args) -> int:
     from pathlib import Path
 
-    from .. import registry
+    from plateflow import registry
 
     for item in args.imports or ():
         try:
@@ -780,7 +782,7 @@ def cmd_blocks(args) -> int:
 def cmd_schema(args) -> int:
     import json
 
-    from ..schema import graph_schema
+    from plateflow.schema import graph_schema
 
     text = json.dumps(graph_schema(), indent=1)
     if args.output:
@@ -994,7 +996,7 @@ def main(argv=None) -> int:
         if getattr(args, "set_file", None):
             args.set = _set_file(args.set_file) + list(args.set or [])
         if getattr(args, "graph", None):
-            from ..loader import shipped
+            from plateflow.loader import shipped
 
             args.graph = str(shipped(args.graph))
         return args.fn(args)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..compile import Scheduled
+from plateflow.compile import Scheduled
 
 
 def _node_id(name: str) -> str:

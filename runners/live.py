@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..graph import Graph
+from plateflow.graph import Graph
+
 from .mcaplog import topic_name
 
 PLATE_SIZE, PLATE_THICKNESS, BALL_RADIUS = 0.30, 0.005, 0.02
@@ -41,7 +42,7 @@ class LiveView:
         import pinocchio as pin
         from foxglove.channels import SceneUpdateChannel
 
-        from ..blocks.control.kinematics import load_arm
+        from plateflow.blocks.control.kinematics import load_arm
 
         self._pin, self._m = pin, foxglove.messages  # imported here, not at the first publish inside a tick's slack
         self.server = foxglove.start_server(name=f"plateflow {graph.name}", host=host, port=port)

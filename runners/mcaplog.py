@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ..blocks.models.urdf_from_dh import JOINTS
+from plateflow.blocks.models.urdf_from_dh import JOINTS
 
 UR_JOINT_NAMES = [f"{j}_joint" for j in JOINTS]
 BALL_UNITS = ("m", "m", "m/s", "m/s")

@@ -21,7 +21,8 @@ from typing import Callable
 
 import numpy as np
 
-from ..graph import Graph
+from plateflow.graph import Graph
+
 from .clock import SimClock, WallClock
 from .csvio import Replay
 from .realtime import STOP

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from ..core import MAX_ELEMENTS, Block, Param, Port, register
+from plateflow.blocks.core import MAX_ELEMENTS, Block, Param, Port, register
 
 
 @register("clip")

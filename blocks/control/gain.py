@@ -1,6 +1,6 @@
 """Constant gain."""
 
-from ..core import MAX_ELEMENTS, Block, Param, Port, register
+from plateflow.blocks.core import MAX_ELEMENTS, Block, Param, Port, register
 
 
 @register("gain")

@@ -1,6 +1,6 @@
 """docs/pipeline.md stage 8: joint target from the measured joints and the filtered step."""
 
-from ..core import Block, Port, register
+from plateflow.blocks.core import Block, Port, register
 
 
 @register("integrator")

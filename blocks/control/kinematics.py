@@ -5,8 +5,8 @@ from importlib import resources
 import numpy as np
 import pinocchio as pin
 
-from ..core import Block, Param, Port, register
-from ..models import urdf_from_dh
+from plateflow.blocks.core import Block, Param, Port, register
+from plateflow.blocks.models import urdf_from_dh
 
 UR7E_URDF = str(resources.files("plateflow.blocks.models") / "ur7e.urdf")
 UR_JOINTS = tuple(f"{name}_joint" for name in urdf_from_dh.JOINTS)

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from ..core import MAX_ELEMENTS, Block, Param, Port, State, register
+from plateflow.blocks.core import MAX_ELEMENTS, Block, Param, Port, State, register
 
 
 @register("lowpass")

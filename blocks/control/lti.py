@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from ..core import Block, Param, Port, State, register
+from plateflow.blocks.core import Block, Param, Port, State, register
 
 
 @register("lti")

@@ -1,6 +1,6 @@
 """docs/pipeline.md stage 2: scalar PID for one plate axis, anti-windup clamp, output clip."""
 
-from ..core import Block, Param, Port, State, register
+from plateflow.blocks.core import Block, Param, Port, State, register
 
 
 @register("pid")

@@ -2,7 +2,7 @@
 
 import pinocchio as pin
 
-from ..core import Block, Param, Port, register
+from plateflow.blocks.core import Block, Param, Port, register
 
 
 @register("rotation_residual")

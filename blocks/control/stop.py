@@ -1,6 +1,6 @@
 """Stop the run when a condition holds, like Simulink's Stop Simulation block."""
 
-from ..core import Block, Param, Port, State, register
+from plateflow.blocks.core import Block, Param, Port, State, register
 
 
 @register("stop")

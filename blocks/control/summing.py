@@ -1,6 +1,6 @@
 """Weighted sum of two signals of one shape (a summing junction)."""
 
-from ..core import MAX_ELEMENTS, Block, Param, Port, register
+from plateflow.blocks.core import MAX_ELEMENTS, Block, Param, Port, register
 
 
 @register("sum")

@@ -1,6 +1,6 @@
 """docs/pipeline.md stage 1: tracking error in {P}."""
 
-from ..core import Block, Port, register
+from plateflow.blocks.core import Block, Port, register
 
 BALL_STATE_UNIT = ("m", "m", "m/s", "m/s")
 

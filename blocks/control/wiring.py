@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from ..core import Block, Port, register
+from plateflow.blocks.core import Block, Port, register
 
 
 @register("wiring")

@@ -3,7 +3,23 @@
 
 import numpy as np
 
-from ..core import Block, Param, Port, register
+from plateflow.blocks.core import Block, Param, Port, register
+
+
+def _lstsq_kernel(J, d, rcond, free, dq):
+    """WristIK.output, compiled (numba): dq[free] = the minimum-norm least-squares solution of J[:, free] x = d
+    (numpy.linalg.lstsq, LAPACK dgelsd, singular values below rcond sigma_max as zero); dq stays
+    zero when an input or the solution is not finite."""
+    n = free.shape[0]
+    if not (np.isfinite(J).all() and np.isfinite(d).all()):
+        return
+    A = np.empty((3, n))
+    for c in range(n):
+        A[:, c] = J[:, free[c]]
+    x = np.linalg.lstsq(A, d, rcond)[0]
+    if np.isfinite(x @ x):
+        for c in range(n):
+            dq[free[c]] = x[c]
 
 
 @register("wrist_ik")
@@ -48,9 +64,10 @@ class WristIK(Block):
         self._iwork = int(iwork)
         self._dgelsd = lapack.dgelsd
         if self.compiled:  # numba's numpy.linalg.lstsq: the same LAPACK dgelsd without f2py's call overhead
-            from ..rig.kernels import f64c, wrist_ik
+            from plateflow.blocks import jit
 
-            self._kernel, self._f64c = wrist_ik, f64c
+            self._kernel = jit.entry(_lstsq_kernel, jit.void(jit.F2, jit.F1, jit.f, jit.I1, jit.F1))
+            self._f64c = jit.f64c
             self.output = self._output_compiled
 
     def _output_compiled(self, delta_theta, J_r):

@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from ..control.kinematics import Q_HOME
-from ..core import Block, Param, Port, State, register
+from plateflow.blocks.control.kinematics import Q_HOME
+from plateflow.blocks.core import Block, Param, Port, State, register
 
 
 def servo(q, qd, start, goal, f, ramp, w2, w1, dt, a, v, qn, qdn, qddn):
@@ -11,7 +11,7 @@ def servo(q, qd, start, goal, f, ramp, w2, w1, dt, a, v, qn, qdn, qddn):
     new positions, speeds and accelerations from q, qd and the set-point at progress f on the
     segment start -> goal, moving at (goal - start) ramp. w2 = wn^2, w1 = 2 wn; a, v the limits.
     The sequences are lists here (Python floats: cheaper than numpy calls on 6-vectors) and
-    float64 arrays in kernels.py, which compiles this same function."""
+    float64 arrays in the compiled path: plateflow.blocks.jit compiles this same function."""
     for j in range(6):
         qj, vj, s0, s1 = q[j], qd[j], start[j], goal[j]
         if vj == 0.0 and s0 == s1 and s1 == qj:  # at rest on its set-point (a held joint): nothing moves
@@ -69,7 +69,9 @@ class ArmFirmware(Block):
     def configure(self):
         self._servo = servo
         if self.compiled:  # numba's compilation of servo(), the same arithmetic
-            from .kernels import arm_servo
+            from plateflow.blocks import jit
+
+            arm_servo = jit.entry(servo, jit.void(jit.F1, jit.F1, jit.F1, jit.F1, *[jit.f] * 7, jit.F1, jit.F1, jit.F1))
 
             self._servo = arm_servo
         self._gains = (self.bandwidth**2, 2.0 * self.bandwidth, self.dt, self.a_max, self.v_max)

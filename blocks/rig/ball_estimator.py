@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from ..core import Block, Param, Port, State, register
+from plateflow.blocks.core import Block, Param, Port, State, register
 
 
 def propagate(p0, v0, p1, v1, t0, t1, acc, t_now, dt):
@@ -44,7 +44,8 @@ def estimate(x, P, acc, row, m0, m1, new, t, t_meas, dt, latency, q, R, X):
     h], [0, 1]], Q = q [[h^3/3, h^2/2], [h^2/2, h]]), then the update with H = [1, 0] and noise
     variance R, 2x2 per axis; X (4) gets the estimate (p_x, p_y, v_x, v_y) predicted to t, zeros
     before the first frame. x (axis, (p, v)), P (axis, 2, 2), acc and X are written in place
-    (nested lists here, float64 arrays in kernels.py, which compiles this same function);
+    (nested lists here, float64 arrays in the compiled path: plateflow.blocks.jit compiles this same
+    function);
     returns the time of the last frame."""
     n, w = len(acc), len(row)
     for i in range(n - 1):
@@ -141,7 +142,10 @@ class BallEstimator(Block):
     def configure(self):
         self._consts = (self.dt, self.latency, self.q_acc, self.noise**2)
         if self.compiled:  # numba's compilation of estimate(), the same arithmetic
-            from .kernels import ball_estimate
+            from plateflow.blocks import jit
+
+            ball_estimate = jit.entry(estimate, jit.f(jit.F2, jit.F3, jit.F2, jit.F1, jit.f, jit.f, jit.boolean, jit.f,
+                                                      jit.f, jit.f, jit.f, jit.f, jit.f, jit.F1), (propagate,))
 
             self._estimate = ball_estimate
 

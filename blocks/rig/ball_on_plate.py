@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from ..core import Block, Param, Port, State, register
+from plateflow.blocks.core import Block, Param, Port, State, register
 
 INERTIA = {"solid": 2.0 / 5.0, "shell": 2.0 / 3.0}
 
@@ -49,7 +49,7 @@ def advance(x, y, xd, yd, sg, r00, r01, r02, r10, r11, r12, r20, r21, r22, w0, w
         R(t) = Exp(omega0 t + alpha0 t^2 / 2 + j t^3 / 6) R0,
     the coefficients of the affine right-hand side (module docstring) are taken there, which
     makes the held-input error second order in the period instead of a half-period lag; then n
-    classical RK4 steps. Float arithmetic only: kernels.py compiles this same function.
+    classical RK4 steps. Float arithmetic only: plateflow.blocks.jit compiles this same function.
     """
     if started:
         j0, j1, j2 = (a0 - b0) / dt, (a1 - b1) / dt, (a2 - b2) / dt
@@ -118,6 +118,18 @@ def advance(x, y, xd, yd, sg, r00, r01, r02, r10, r11, r12, r20, r21, r22, w0, w
     return x, y, xd, yd, sg, on
 
 
+def _ball_update(s, alpha_prev, R, w, a, on, started, dt, n, grav, rho, c, b, half):
+    """BallOnPlate.update on arrays (what the compiled path calls): advance() on s, in place, while the ball is on; alpha kept
+    in alpha_prev; returns on."""
+    if on:
+        x, y, xd, yd, sg, on = advance(s[0], s[1], s[2], s[3], s[4], R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2],
+                                       R[2, 0], R[2, 1], R[2, 2], w[0], w[1], w[2], a[0], a[1], a[2],
+                                       alpha_prev[0], alpha_prev[1], alpha_prev[2], started, dt, n, grav, rho, c, b, half)
+        s[0], s[1], s[2], s[3], s[4] = x, y, xd, yd, sg
+    alpha_prev[0], alpha_prev[1], alpha_prev[2] = a[0], a[1], a[2]
+    return on
+
+
 @register("ball_on_plate")
 class BallOnPlate(Block):
     """Ball state X = (x, y, xdot, ydot) in {P} (m, m/s) from the plate's motion.
@@ -157,10 +169,12 @@ class BallOnPlate(Block):
 
     def configure(self):
         self._p = (self.dt, self._n, self.g, self.radius, self._c, self.damping, self._half)
-        if self.compiled:
-            from .kernels import ball_update, f64c
+        if self.compiled:  # advance() compiled by numba (plateflow.blocks.jit), through the glue below
+            from plateflow.blocks import jit
 
-            self._update, self._f64c = ball_update, f64c
+            sig = jit.f(jit.F1, jit.F1, jit.F2, jit.F1, jit.F1, jit.f, jit.f, jit.f, jit.i, jit.f, jit.f, jit.f, jit.f,
+                        jit.f)
+            self._update, self._f64c = jit.entry(_ball_update, sig, (advance,)), jit.f64c
 
     def reset(self):
         self.s = np.array(list(np.asarray(self.x0, float)) + [self.spin0])

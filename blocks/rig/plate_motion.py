@@ -2,9 +2,9 @@
 
 import pinocchio as pin
 
-from ..control.kinematics import UR7E_URDF, load_arm
-from ..core import Block, Param, Port, register
-from ..models.urdf_from_dh import PLATE_RPY
+from plateflow.blocks.control.kinematics import UR7E_URDF, load_arm
+from plateflow.blocks.core import Block, Param, Port, register
+from plateflow.blocks.models.urdf_from_dh import PLATE_RPY
 
 
 @register("plate_motion")

@@ -7,7 +7,8 @@ import time
 
 import numpy as np
 
-from ..core import Block, Param, Port, State, register
+from plateflow.blocks.core import Block, Param, Port, State, register
+
 from . import dds
 from .joint_states import stamp_problem
 from .messages import message

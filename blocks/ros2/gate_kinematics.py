@@ -13,7 +13,7 @@ the kinematics block's R_WP[:, 2].
 
 import math
 
-from ..models.urdf_from_dh import ALPHA
+from plateflow.blocks.models.urdf_from_dh import ALPHA
 
 _CA = tuple(math.cos(a) for a in ALPHA)
 _SA = tuple(math.sin(a) for a in ALPHA)

@@ -7,8 +7,9 @@ import time
 
 import numpy as np
 
-from ..control.kinematics import Q_HOME, UR_JOINTS
-from ..core import Block, Param, Port, State, register
+from plateflow.blocks.control.kinematics import Q_HOME, UR_JOINTS
+from plateflow.blocks.core import Block, Param, Port, State, register
+
 from . import dds
 from .messages import message
 

@@ -10,7 +10,8 @@ with <ns> = /io_and_status_controller. The safety gate balances only while all t
 import logging
 import math
 
-from ..core import Block, Param, Port, State, register
+from plateflow.blocks.core import Block, Param, Port, State, register
+
 from . import dds
 from .messages import message
 from .ur_modes import NORMAL, ROBOT_MODES, RUNNING, SAFETY_MODES

@@ -6,9 +6,10 @@ import time
 
 import numpy as np
 
-from ..control.kinematics import Q_HOME, UR_JOINTS
-from ..core import Block, Param, Port, State, register
-from ..models.urdf_from_dh import PLATE_RPY
+from plateflow.blocks.control.kinematics import Q_HOME, UR_JOINTS
+from plateflow.blocks.core import Block, Param, Port, State, register
+from plateflow.blocks.models.urdf_from_dh import PLATE_RPY
+
 from .gate_kinematics import mount_normal, plate_normal, tilt
 from .ur_modes import arm_state_problem
 

@@ -42,9 +42,9 @@ from typing import Any
 import control
 import numpy as np
 
-from ...blocks.core import Block
-from ...compile import load_scheduled
-from ...graph import Graph
+from plateflow.blocks.core import Block
+from plateflow.compile import load_scheduled
+from plateflow.graph import Graph
 
 FD_STEP = 1e-6
 

@@ -21,9 +21,10 @@ import math
 
 import numpy as np
 
-from ...graph import Graph, load_graph
-from ..clock import SimClock
-from ..run import run
+from plateflow.graph import Graph, load_graph
+from plateflow.runners.clock import SimClock
+from plateflow.runners.run import run
+
 from . import metrics
 
 PERIODIC = ("circle", "figure8", "square")

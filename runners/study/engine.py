@@ -23,7 +23,8 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..run import worth_compiling
+from plateflow.runners.run import worth_compiling
+
 from .provenance import stale
 from .runs import margins, run_batch
 from .spec import Study

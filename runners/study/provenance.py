@@ -29,8 +29,8 @@ def digest(obj) -> str:
 def graph_files(graph_path: str) -> dict[str, str]:
     """{absolute path: text} of the graph and every file it reads (includes, imported .py files);
     GraphError if the graph does not load."""
-    from ...loader import flatten
-    from ...problems import Problems
+    from plateflow.loader import flatten
+    from plateflow.problems import Problems
 
     P = Problems()
     flat = flatten(graph_path, None, P)

@@ -123,7 +123,8 @@ def summary(study: Study, out) -> str:
     lines = []
     n_rows = len(cols["cell"])
     ok = cols["status"] == "ok"
-    from ... import __version__
+    from plateflow import __version__
+
     from .provenance import digest
 
     lines.append(f"{study.path}: {n_rows} runs of {study.runs} in {out} ({int(ok.sum())} ok)")

@@ -75,7 +75,7 @@ def custom_function(custom: dict):
 
 def _log(g, spec: dict, path: str, meta: dict):
     """An MCAP log of one run and its observer, as `plateflow run --log run.mcap --signals ...` writes it."""
-    from ..mcaplog import McapLog
+    from plateflow.runners.mcaplog import McapLog
 
     pairs = [(c or s, s) for c, _, s in (item.rpartition("=") for item in spec["signals"])]
     log = McapLog.of_graph(path, g, pairs, meta)
@@ -92,10 +92,10 @@ def run_unit(graph_path: str, overrides: dict, duration: float, seeds: list[int]
     ({signals, rate, folder, name}) each run also writes folder/name-seedS.mcap; `compiled`: the
     graph runs its numba kernels (the same results); `custom` ({file, function, text}): the
     study's own metric function adds its numbers (Recording)."""
-    from ...graph import load_graph
-    from ..ballplate.scenario import BallRun
-    from ..clock import SimClock
-    from ..run import run
+    from plateflow.graph import load_graph
+    from plateflow.runners.ballplate.scenario import BallRun
+    from plateflow.runners.clock import SimClock
+    from plateflow.runners.run import run
 
     try:
         g = load_graph(graph_path, overrides, compiled=compiled)
@@ -182,8 +182,9 @@ def margins(graph_path: str, key: str, overrides: dict, open_at: str | list[str]
     """The cell's phase and gain margins and peak sensitivity at the home operating point, the
     worst over the loops opened at each of `open_at` (the least PM and GM, the greatest Ms; NaN,
     with the reason, if the analysis fails); `files` as for run_batch."""
-    from ..analysis.linearize import operating_point
-    from ..analysis.loop import loop_at
+    from plateflow.runners.analysis.linearize import operating_point
+    from plateflow.runners.analysis.loop import loop_at
+
     from .provenance import materialize
 
     if files:

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ... import yaml_marks
+from plateflow import yaml_marks
 
 MAX_CELLS = 100_000
 MAX_RUNS = 1_000_000
@@ -115,7 +115,8 @@ class Study:
 
     def provenance(self, cell: dict, scenario: Scenario) -> dict:
         """The digests of what makes a run of this cell and scenario (study.provenance)."""
-        from ... import __version__
+        from plateflow import __version__
+
         from .provenance import digest, run_digest
 
         custom = None if self.custom is None else [self.custom["function"], self.custom["text"]]
@@ -123,7 +124,8 @@ class Study:
                 scenario.duration), "prov_metrics": digest([sorted(self.metrics), custom]), "prov_version": __version__}
 
     def margins_provenance(self, cell: dict) -> str:
-        from ... import __version__
+        from plateflow import __version__
+
         from .provenance import digest, run_digest
 
         return digest([digest(sorted(self.files.items())), run_digest(self.overrides(cell), 0.0), self.margins,
@@ -248,7 +250,7 @@ def _custom_metrics(path: Path, spec, line) -> dict | None:
 def load_study(path, check: bool = True) -> Study:
     """Parse and check a study file, draw its cells and (`check`) load the graph with every
     cell's overrides (check_against_graph); StudyError on anything wrong."""
-    from ...loader import shipped
+    from plateflow.loader import shipped
 
     path = shipped(path)
     try:
@@ -372,8 +374,9 @@ def check_against_graph(study: Study) -> None:
     """Before any run: the graph loads (and is a ball-on-plate closed loop) with the overrides of
     every scenario and every value the cells set (_probe_cells), and `study.files` holds the
     graph's files for the workers; StudyError naming the study file's line."""
-    from ...compile import load_scheduled
-    from ...problems import GraphError
+    from plateflow.compile import load_scheduled
+    from plateflow.problems import GraphError
+
     from .provenance import graph_files
 
     try:

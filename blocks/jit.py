@@ -1,0 +1,48 @@
+"""numba for the blocks that have per-tick arithmetic worth compiling: a helper that compiles a
+function it is given, and imports nothing of the blocks (they import it, in configure(), when a
+graph is built with `compiled=True`: plateflow.load_graph, `plateflow run --jit`).
+
+The functions compiled are the blocks' own (the ball's advance(), the firmware's servo(), the
+estimator's estimate(), the wrist IK's least-squares solve), not copies. numba is imported here
+only; each function is compiled for one signature and cached on disk, so a process pays about
+0.2 s to import numba and 0.3 s to load them (1-2 s to compile them the first time after an
+install).
+
+A block calls a kernel's compiled entry point, not numba's dispatcher: the dispatcher works out
+the argument types on every call (1.6 us for seven arguments on the development machine, ten
+times the ball's own work), the entry point of the one signature does not. It takes what the
+signature says: floats, and float64 arrays in C order, which the blocks pass from their own state
+and inputs pass through f64c.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numba
+import numpy as np
+
+f, i, boolean, void = numba.float64, numba.int64, numba.boolean, numba.void
+I1 = i[::1]  # int64 vector, C order
+F1, F2, F3 = f[::1], f[:, ::1], f[:, :, ::1]  # float64 arrays of 1, 2 and 3 dimensions, C order
+_F64 = np.dtype(np.float64)
+
+
+def f64c(x) -> np.ndarray:
+    """x as a float64 array in C order, as an entry point takes it: x itself when it is one (the
+    usual case), else a copy."""
+    if type(x) is np.ndarray and x.dtype is _F64 and x.flags.c_contiguous:
+        return x
+    return np.ascontiguousarray(x, dtype=np.float64)
+
+
+@cache
+def entry(fn, signature, calls: tuple = ()):
+    """The compiled entry point of fn for `signature` (compiled, or loaded from the cache), once
+    a process. `calls`: the functions fn calls; fn is compiled over its globals with those
+    compiled too."""
+    if calls:
+        glob = {**fn.__globals__, **{g.__name__: numba.njit(cache=True)(g) for g in calls}}
+        fn = type(fn)(fn.__code__, glob, fn.__name__, fn.__defaults__, fn.__closure__)
+    kernel = numba.njit(signature, cache=True)(fn)
+    return kernel.overloads[kernel.signatures[0]].entry_point
