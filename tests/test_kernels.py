@@ -137,7 +137,7 @@ def test_a_simulated_run_steps_over_idle_ticks_with_the_same_results():
 
 
 def test_jit_auto_compiles_long_simulated_runs_only():
-    from plateflow.runners.cli import _compiled
+    from plateflow.runners.cli.run import _compiled
 
     def args(**kw):
         return argparse.Namespace(**{"jit": "auto", "realtime": False, "duration": None, **kw})

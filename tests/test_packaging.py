@@ -37,7 +37,7 @@ def test_only_plateflow_at_the_top(wheel_site):
     assert {t for t in top if not t.endswith(".dist-info")} == {"plateflow"}
     for data in ("plateflow/graphs/sim_closed_loop.yaml", "plateflow/graphs/ball_on_plate_pid.yaml",
                  "plateflow/graphs/examples/step_replay.csv", "plateflow/blocks/models/ur7e.urdf",
-                 "plateflow/blocks/control/pid.py", "plateflow/runners/cli.py"):
+                 "plateflow/blocks/control/pid.py", "plateflow/runners/cli/__init__.py", "plateflow/runners/cli/run.py"):
         assert data in names
     assert not any(n.startswith(("plateflow/tests/", "plateflow/bench/")) for n in names)
 

@@ -1,0 +1,58 @@
+"""`plateflow check`: validate a graph file and print its execution order (or the resolved graph as JSON)."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    pass
+
+from .options import _jsonable, _overrides
+
+
+def _resolved(sched) -> dict:
+    flat = sched.flat
+    return {
+        "file": flat.file, "name": flat.name, "rate_hz": flat.rate, "schedule_period_ticks": sched.period,
+        "inputs": {n: {"shape": list(io.shape), "unit": io.unit, "default": io.default} for n, io in flat.inputs.items()},
+        "outputs": {n: {"shape": list(io.shape), "unit": io.unit, "source": str(sched.outputs[n].signal.name)
+                        + ("" if sched.outputs[n].index is None else f"[{sched.outputs[n].index}]")}
+                    for n, io in flat.outputs.items()},
+        "shared_params": {n: _jsonable(sched.params[n]) for n in flat.shared},
+        "blocks": [{"name": b.name, "type": b.type_name, "every": sched.every[b.name],
+                    "rate_hz": flat.rate / sched.every[b.name],
+                    "params": {p.name: _jsonable(sched.params[f"{b.name}.{p.name}"]) for p in b.params}}
+                   for b in sched.blocks],
+        "connections": [{"src": str(w.signal.name) + ("" if w.index is None else f"[{w.index}]"), "dst": w.dst}
+                        for w in sched.wires.values()],
+        "order": [b.name for b in sched.blocks],
+    }
+
+def cmd_check(args) -> int:
+    import json
+
+    from plateflow.compile import load_scheduled
+
+    sched = load_scheduled(args.graph, _overrides(args.set))
+    if args.json:
+        print(json.dumps(_resolved(sched), indent=2))
+        return 0
+    flat = sched.flat
+    print(f"{flat.file}: graph {flat.name} OK: {len(sched.blocks)} blocks, base rate {flat.rate:g} Hz "
+          f"({1e3 / flat.rate:.3f} ms), schedule repeats every {sched.period} tick{'s' * (sched.period > 1)}")
+    print("execution order:")
+    width = max(len(b.name) for b in sched.blocks)
+    for i, b in enumerate(sched.blocks, 1):
+        e = sched.every[b.name]
+        print(f"  {i:3d}  {b.name:<{width}}  {b.type_name:<18} every {e:<4d} {flat.rate / e:g} Hz")
+    for kind, ios in (("inputs", flat.inputs), ("outputs", flat.outputs)):
+        print(f"{kind}: " + (", ".join(f"{n} {list(io.shape)}" for n, io in ios.items()) or "none"))
+    return 0
+
+
+def add(command, graph_cmd) -> None:
+    """This module's subcommands and their options on the `plateflow` parser."""
+    p = graph_cmd("check", ["plateflow check graphs/ball_on_plate_pid.yaml",
+                            "plateflow check graphs/sim_closed_loop.yaml --set ctl.kp=1.0 --json"])
+    p.add_argument("--json", action="store_true", help="print the resolved graph (blocks, parameters, wires) as JSON")
+    p.set_defaults(fn=cmd_check)

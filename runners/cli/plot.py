@@ -1,0 +1,36 @@
+"""`plateflow plot`: a run's figure again, from its log (CSV or MCAP)."""
+
+from __future__ import annotations
+
+import sys
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    pass
+
+from .options import UsageError, _writable
+
+
+def cmd_plot(args) -> int:
+    from plateflow.runners.logs import plot_log, read_log
+
+    _writable(args.output, "--output")
+    names = [n.strip() for n in args.signals.split(",")] if args.signals else None
+    try:
+        log = read_log(args.log)
+        if "recovered" in log.meta:
+            print(f"note: {log.meta['recovered']}", file=sys.stderr)
+        drawn = plot_log(log, args.output, names, f"{args.log}" + (f" ({log.meta['graph']})" if "graph" in log.meta else ""))
+    except (OSError, ValueError) as e:
+        raise UsageError(str(e)) from None
+    print(f"plot: {args.output} ({', '.join(drawn)}; {log.t.size} samples, t {log.t[0]:g} to {log.t[-1]:g} s)")
+    return 0
+
+
+def add(command, graph_cmd) -> None:
+    """This module's subcommands and their options on the `plateflow` parser."""
+    p = command("plot", ["plateflow plot run.mcap", "plateflow plot out.csv --signals q_target,X_est -o targets.png"])
+    p.add_argument("log", help="a run log written by plateflow run --log (OUT.csv or OUT.mcap)")
+    p.add_argument("--signals", metavar="A,B", help="the signals to draw (default: all; a ball run's path first)")
+    p.add_argument("--output", "-o", metavar="FILE.png", default="run.png", help="the PNG to write (default: run.png)")
+    p.set_defaults(fn=cmd_plot)

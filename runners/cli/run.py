@@ -1,0 +1,303 @@
+"""`plateflow run`: a graph on the simulated clock or in real time, fed by defaults, a CSV or a
+recording, logged, plotted, served live; the run's report."""
+
+from __future__ import annotations
+
+import sys
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from plateflow.graph import Graph
+
+from .options import DEFAULT_SIM_S, UNTIL_STOPPED, UsageError, _every, _number, _overrides, _writable, speed_text
+
+
+def _load_for_run(args):
+    from plateflow.compile import load_scheduled
+    from plateflow.graph import Graph
+
+    overrides = _overrides(args.set)
+    _number(args.rate, "--rate", "rate in Hz")
+    _number(args.duration, "--duration", "number of seconds")
+    _number(args.log_rate, "--log-rate", "rate in Hz")
+    for path in args.log or []:
+        if not path.endswith((".csv", ".mcap")):
+            raise UsageError(f"--log {path}: expected a file name ending in .csv or .mcap (the log's format)")
+        _writable(path, "--log")
+    if len(set(args.log or [])) < len(args.log or []):
+        raise UsageError("--log: the same file twice")
+    if args.plot:
+        _writable(args.plot, "--plot")
+    for flag in ("cpu", "priority"):
+        if getattr(args, flag) is not None and not args.realtime:
+            raise UsageError(f"--{flag} goes with --realtime (a simulated run has no wall-clock deadlines)")
+    sched = load_scheduled(args.graph, overrides, args.rate)
+    implied = {}
+    if args.seed is not None:
+        seeded = [b.name for b in sched.blocks if b.param("seed") is not None]
+        if not seeded:
+            raise UsageError(f"--seed: no block of {args.graph} has a seed parameter")
+        implied.update({f"{n}.seed": args.seed for n in seeded})
+    if getattr(args, "approach", False):
+        gates = [b.name for b in sched.blocks if b.type_name == "safety_gate"]
+        if not gates:
+            raise UsageError(f"--approach: {args.graph} has no safety_gate block")
+        implied.update({f"{n}.approach": True for n in gates})
+    if implied:
+        sched = load_scheduled(args.graph, {**implied, **overrides}, args.rate)
+    return Graph(sched, _compiled(args))
+
+def _compiled(args) -> bool:
+    """--jit: on, off, or auto (on for a simulated run of --duration COMPILE_FROM_S or more)."""
+    from plateflow.runners.run import worth_compiling
+
+    mode = getattr(args, "jit", "off")
+    if mode == "auto":
+        return not args.realtime and worth_compiling(args.duration if args.duration is not None else DEFAULT_SIM_S)
+    return mode == "on"
+
+def _log_columns(graph: Graph, spec: str | None) -> list[tuple[str, str]]:
+    """(column name, signal) pairs from `A,B` or `NAME=signal,...`; default the graph outputs."""
+    if not spec:
+        return [(n, n) for n in graph.output_specs]
+    pairs = []
+    for item in spec.split(","):
+        col, _, sig = item.strip().rpartition("=")
+        pairs.append((col or sig, sig))
+    for _, sig in pairs:
+        try:
+            graph.reader(sig)
+        except KeyError as e:
+            raise UsageError(f"--signals {sig}: {e.args[0]}") from None
+    return pairs
+
+def _progress_bar(k: int, ticks: int, wall: float) -> None:
+    if wall < 2.0:
+        return
+    frac = k / max(ticks, 1)
+    bar = "#" * int(30 * frac)
+    eta = wall * (1 - frac) / max(frac, 1e-9)
+    print(f"\r  [{bar:<30}] {100 * frac:5.1f} %  {wall:5.1f} s, {eta:5.1f} s to go", end="", file=sys.stderr, flush=True)
+
+LIVE_HZ = 30.0  # the --live view's publishing rate (the nearest divisor of the base rate)
+
+def cmd_run(args) -> int:
+    import logging
+    import time
+
+    import numpy as np
+
+    from plateflow.runners import realtime
+    from plateflow.runners.ballplate.scenario import BallRun, table
+    from plateflow.runners.clock import SimClock, WallClock
+    from plateflow.runners.csvio import CsvLog, read_inputs
+
+    from plateflow.runners.run import run
+
+    t_load = time.perf_counter()
+    graph = _load_for_run(args)
+    t_load = time.perf_counter() - t_load
+    replay = None
+    if getattr(args, "map", None) and not args.inputs:
+        raise UsageError("--map goes with --inputs RECORDING (a rosbag2 folder, .mcap or .db3)")
+    if args.inputs:
+        from pathlib import Path
+
+        from plateflow.runners.bagreplay import is_recording, read_recording
+
+        if not Path(args.inputs).exists():
+            raise UsageError(f"--inputs {args.inputs}: no such file or folder")
+
+        shapes = {n: io.shape for n, io in graph.input_specs.items()}
+        try:
+            if is_recording(args.inputs):
+                defaults = {n: np.zeros(io.shape) if io.default is None else np.array(io.default, float)
+                            for n, io in graph.input_specs.items()}
+                replay = read_recording(args.inputs, args.map, shapes, defaults, graph.dt, args.replay)
+            elif args.map:
+                raise UsageError(f"--map: {args.inputs} is a CSV file, whose columns name the inputs")
+            else:
+                replay = read_inputs(args.inputs, shapes, graph.name)
+        except (OSError, ValueError) as e:
+            raise UsageError(str(e)) from None
+        if replay.missing:
+            print(f"note: {args.inputs} has no columns for {', '.join(replay.missing)}: held at their defaults",
+                  file=sys.stderr)
+        if replay.t.size > 1 and not np.allclose(np.diff(replay.t), graph.dt, rtol=1e-3, atol=0):
+            print(f"note: {args.inputs}: t is not spaced by the graph period {graph.dt:g} s; "
+                  "rows are fed one per tick", file=sys.stderr)
+        for line in replay.notes:
+            print(f"note: {line}", file=sys.stderr)
+    if args.duration is not None:
+        ticks = max(1, round(args.duration * graph.rate))
+        if replay is not None and ticks > replay.t.size:
+            print(f"note: --duration {args.duration:g} s is longer than the replay ({replay.t.size} rows, "
+                  f"{replay.t.size / graph.rate:g} s): it ends there", file=sys.stderr)
+            ticks = replay.t.size
+    elif replay is not None:
+        ticks = replay.t.size
+    else:  # on the wall clock: until stopped; simulated: 10 s
+        ticks = UNTIL_STOPPED if args.realtime else round(DEFAULT_SIM_S * graph.rate)
+    columns = _log_columns(graph, args.signals)
+    observers = []
+    logs = []
+    for path in args.log or []:
+        try:
+            if path.endswith(".mcap"):
+                from plateflow import __version__
+                from plateflow.runners.mcaplog import McapLog
+
+                meta = {"graph": args.graph, "overrides": list(args.set or []), "seed": args.seed, "rate_hz": graph.rate,
+                        "signals": dict(columns), "clock": "wall" if args.realtime else "simulated",
+                        "plateflow": __version__}
+                logs.append(McapLog.of_graph(path, graph, columns, meta, wall_clock=args.realtime))
+            else:
+                logs.append(CsvLog(path, [c for c, _ in columns], [graph.shape(s) for _, s in columns]))
+        except OSError as e:
+            for log in logs:
+                log.close()
+            raise UsageError(f"cannot write {path}: {e.strerror}") from None
+    if logs:
+        readers = [graph.reader(s) for _, s in columns]
+        dt = graph.dt
+
+        def write_logs(k):
+            values = [read() for read in readers]
+            for log in logs:
+                log.write(k * dt, values)
+
+        observers.append((_every(graph, args.log_rate, "--log-rate"), write_logs))
+    live = None
+    if getattr(args, "live", False):
+        from plateflow.runners.live import LiveView
+
+        try:
+            live = LiveView(graph, columns, port=args.live_port)
+        except Exception as e:  # the server's bind error (port taken), raised by the Rust extension
+            raise UsageError(f"--live: cannot serve on 127.0.0.1:{args.live_port}: {e}") from None
+        observers.append(live.observer(max(1, round(graph.rate / LIVE_HZ))))
+        print(f"live: ws://127.0.0.1:{live.port} (Foxglove: open connection, Foxglove WebSocket)"
+              + ("" if args.realtime else "; the simulation is paced to real time"), file=sys.stderr, flush=True)
+    rec = BallRun.find(graph, ticks)
+    if rec is not None:
+        observers.append(rec.observer())
+    elif args.plot:
+        raise UsageError(f"--plot: {args.graph} is not a ball-on-plate closed loop (no ball_on_plate and reference blocks)")
+    spin = getattr(args, "spin", False)
+    if spin and not args.realtime:
+        raise UsageError("--spin goes with --realtime")
+    paced = args.realtime or live is not None
+    clock = WallClock(graph.dt, spin=graph.dt if spin else 5e-4) if paced else SimClock(graph.dt)
+    if not args.realtime and any(b.type_name.startswith("ros2_") for b in graph.sched.blocks):
+        print(f"note: {args.graph} talks to ROS 2 over DDS; without --realtime it runs on the simulated clock, "
+              "as fast as it can", file=sys.stderr)
+    progress = _progress_bar if sys.stderr.isatty() and not paced else None
+    logging.basicConfig(format="%(asctime)s %(name)s: %(message)s", level=logging.INFO if args.realtime else logging.WARNING)
+    granted = []
+    try:
+        if args.realtime:
+            granted, warnings = realtime.tune_process(args.cpu, args.priority)
+            for warning in warnings:
+                print(f"warning: {warning}", file=sys.stderr)
+            until = "until Ctrl-C or SIGTERM" if ticks >= UNTIL_STOPPED else f"for {ticks / graph.rate:g} s"
+            print(f"plateflow: running {graph.name} at {graph.rate:g} Hz on the wall clock {until}",
+                  file=sys.stderr, flush=True)
+            with realtime.hot_path():
+                res = run(graph, ticks, clock, replay, observers, progress)
+        else:
+            with realtime.stop_on_signals():
+                res = run(graph, ticks, clock, replay, observers, progress)
+    finally:
+        for log in logs:
+            log.close()
+        if live is not None:
+            live.close()
+    if progress is not None and res.wall_time >= 2.0:
+        print(file=sys.stderr)
+    print(f"{graph.name}: {res.ticks} ticks, {res.sim_time:.3f} s simulated in {res.wall_time:.3f} s wall"
+          + (f" ({speed_text(res.sim_time, res.wall_time)} real time: the run loop alone; loading and compiling the graph "
+             f"took {t_load:.2f} s before it)" if not args.realtime and res.wall_time > 0 else "")
+          + (" (interrupted)" if res.interrupted else ""))
+    if res.stopped_by:
+        print(f"stopped at t = {res.sim_time:.3f} s by {res.stopped_by}: {res.stop_message}")
+    rejected = {k: v for k, v in res.rejected.items() if v}
+    if rejected or (replay is not None and replay.bad_cells):  # the cells were located in the notes above
+        print("rejected non-finite inputs (held at the last finite value): "
+              + ", ".join(f"{k} {v}" for k, v in rejected.items())
+              + (f"; {replay.bad_cells} unreadable cells" if replay is not None and replay.bad_cells else ""))
+    if clock.realtime:
+        t = res.timing
+        print(f"timing at {t['rate_hz']:g} Hz: lateness p50 {t['lateness_p50_us']:.1f} us, "
+              f"p99 {t['lateness_p99_us']:.1f} us, max {t['lateness_max_us']:.1f} us; "
+              f"late ticks {t['late']}, missed {t['missed']}")
+        if "compute_p50_us" in t:
+            print(f"compute per tick: p50 {t['compute_p50_us']:.1f} us, p99 {t['compute_p99_us']:.1f} us, "
+                  f"max {t['compute_max_us']:.1f} us ("
+                  + ("busy-waiting between ticks: a warm core" if spin else
+                     "each tick starts after a sleep, with the caches and the core gone cold; --spin busy-waits "
+                     "the whole period to keep them warm, on a core of its own") + ")")
+        print("; ".join(granted))
+    if res.traffic:
+        print("messages: " + "; ".join(f"{b} " + ", ".join(f"{k} {v}" for k, v in tr.items())
+                                     for b, tr in res.traffic.items()))
+    if rec is not None:
+        rec.finish(res.ticks)
+    if rec is not None and rec.n:
+        print(table(rec.scores()))
+        if args.plot:
+            from plateflow.runners.ballplate.plot import (
+                plot_run,  # matplotlib only when a plot is asked for
+            )
+
+            size = graph.params.get(f"{rec.ball}.size")
+            plot_run(rec, args.plot, f"{graph.name}: {rec.kind} ({args.graph})", size)
+            print(f"plot: {args.plot}")
+    for path in args.log or []:
+        print(f"log: {path} ({', '.join(c for c, _ in columns)})")
+    return graph.blocks[res.stopped_by].exit_status if res.stopped_by else 0
+
+
+def add(command, graph_cmd) -> None:
+    """This module's subcommands and their options on the `plateflow` parser."""
+    p = graph_cmd("run", ["plateflow run graphs/sim_closed_loop.yaml --plot step.png",
+                          "plateflow run graphs/sim_closed_loop.yaml --set reference.kind=circle --duration 20",
+                          "plateflow run graphs/ball_on_plate_pid.yaml --inputs graphs/examples/step_replay.csv --log out.csv",
+                          "plateflow run graphs/robot_ros2.yaml --realtime --priority 50 --cpu 1"])
+    p.add_argument("--duration", type=float, default=None,
+                   help="seconds to run (default: 10 s simulated, the replay file's length, or with --realtime "
+                        "until Ctrl-C or SIGTERM)")
+    p.add_argument("--realtime", action="store_true", help="tick on the wall clock at the base rate (default: simulated, as fast as it goes)")
+    p.add_argument("--inputs", metavar="IN.csv|REC",
+                   help="replay a CSV file (one row per tick into the graph inputs) or a ROS 2 recording (a rosbag2 "
+                        "folder, .mcap or .db3; on its own time stamps, see --map)")
+    p.add_argument("--map", metavar="TOPIC=INPUT,...",
+                   help="with --inputs RECORDING: the topic (TOPIC.FIELD, TOPIC:age, TOPIC:seq) each graph input comes "
+                        "from (default: /NAME for input NAME)")
+    p.add_argument("--replay", choices=("causal", "nearest"), default="causal",
+                   help="with --inputs RECORDING: each tick takes the latest sample stamped at or before it "
+                        "(causal, default), or the one nearest it (up to half a tick ahead)")
+    p.add_argument("--log", metavar="OUT.csv|OUT.mcap", action="append",
+                   help="write t and the logged signals, one row per logged tick (CSV), or as ROS 2 messages in an MCAP "
+                        "file (.mcap: Foxglove, PlotJuggler, ros2 bag); repeatable (both formats from one run)")
+    p.add_argument("--signals", metavar="A,B",
+                   help="signals to log by dotted name, or COLUMN=signal (default: the graph outputs)")
+    p.add_argument("--log-rate", type=float, metavar="HZ", help="log at this rate, a divisor of the base rate (default: every tick)")
+    p.add_argument("--seed", type=int, help="seed of every block with a `seed` parameter (camera noise, dropouts)")
+    p.add_argument("--plot", metavar="FILE.png", help="plot a ball-on-plate run: path, x and y, tilts, wrist joints")
+    p.add_argument("--live", action="store_true",
+                   help=f"serve the run to Foxglove while it runs (WebSocket on 127.0.0.1, the logged signals and a 3D "
+                        f"scene at {LIVE_HZ:g} Hz); a simulation is then paced to real time")
+    p.add_argument("--live-port", type=int, default=8765, metavar="PORT", help="the --live server's port (default 8765; 0: any free one)")
+    p.add_argument("--rate", type=float, metavar="HZ",
+                   help="run the schedule at this base rate (every block's rate scales with it)")
+    p.add_argument("--cpu", type=int, help="with --realtime: pin the process to this CPU (Linux)")
+    p.add_argument("--priority", type=int, help="with --realtime: SCHED_FIFO priority 1-99, where the OS allows (Linux)")
+    p.add_argument("--spin", action="store_true",
+                   help="with --realtime: busy-wait the whole period instead of sleeping (a warm core; give it a CPU of its own)")
+    p.add_argument("--approach", action="store_true",
+                   help="on the robot: if the arm is away from home, move it there slowly first instead of refusing "
+                        "(sets approach: true on the safety gate)")
+    p.add_argument("--jit", choices=("auto", "on", "off"), default="auto",
+                   help="run the rig blocks' and the wrist IK's numba kernels (same results, about 2x the simulated speed; "
+                        "0.55 s to load, more the first time); auto: on for simulated runs of 100 s or more")
+    p.set_defaults(fn=cmd_run)
