@@ -91,7 +91,6 @@ def cmd_run(args) -> int:
     from plateflow.runners.ballplate.scenario import BallRun, table
     from plateflow.runners.clock import SimClock, WallClock
     from plateflow.runners.csvio import CsvLog, read_inputs
-
     from plateflow.runners.run import run
 
     t_load = time.perf_counter()
