@@ -227,7 +227,7 @@ def test_speed_is_bounded_on_the_actual_send_times(monkeypatch):
     q = np.array(Q_HOME)
     cmds = []
     for k in range(12):
-        cmd, send, mode = g.output(Q_HOME + 0.4, q, 0.0, 0.0, *NORMAL, 1.0)
+        cmd, send, mode, _ = g.output(Q_HOME + 0.4, q, 0.0, 0.0, *NORMAL, 1.0)
         cmds.append(cmd.copy())
         q = cmd
         clock[0] += 0.028

@@ -74,7 +74,7 @@ def emulator(tmp_path, *args):
 
 def runner(tmp_path, *args):
     return Proc("run", ROBOT, "--realtime", "--log", tmp_path / "run.csv", "--signals",
-                "q=joints.q,q_cmd=gate.q_cmd,send=gate.send,mode=gate.mode,joint_age=joints.age", *args)
+                "q=joints.q,q_cmd=gate.q_cmd,send=gate.send,mode=gate.mode,joint_age=joints.age,t_send=gate.t_send", *args)
 
 
 def rows(path):

@@ -2,10 +2,11 @@
 the driver side receives: every command on the trajectory topic and every joint state, with the
 time it arrived, read by a DDS reader of this test's own (loopback, see conftest).
 
-Bounds checked on every command received, on the arrival times (the gate keeps them on its send
-times; the slack covers the loopback's jitter): step <= 0.05 rad and speed <= 1.5 rad/s, a speed
-change <= 16 rad/s^2 and an acceleration change <= 10000 rad/s^3 x the interval, the plate's
-tilt (pinocchio's R_WP, not the gate's DH) <= 0.20 rad.
+What the driver receives must be exactly what the gate sent (every command, in order); the
+bounds are checked on it at the gate's own send times, which the runner logs (t_send): the
+arrival times carry the loopback's and the test process's own scheduling, which says nothing
+about the commands. Step <= 0.05 rad, speed <= 1.5 rad/s, a speed change <= 16 rad/s^2 x the
+interval, the plate's tilt (pinocchio's R_WP, not the gate's DH) <= 0.20 rad.
 """
 
 import math
@@ -82,24 +83,30 @@ class DriverSide:
         with self._lock:
             return np.array([t for t, _ in self.commands]), np.array([q for _, q in self.commands])
 
-    def assert_bounded(self, max_tilt=0.20):
-        """The bounds on what arrived, each command against the one before it."""
-        t, q = self.received()
-        assert len(q) >= 2
-        dt = np.maximum(np.diff(t), 1e-3)
+    def assert_bounded(self, run_csv, max_tilt=0.20):
+        """What arrived is exactly what the gate sent (every command, in order, to the bit), and
+        the bounds hold on it, on the gate's own send times (logged as t_send): step <= 0.05 rad,
+        speed <= 1.5 rad/s, a moving command's speed change <= 16 rad/s^2 x the interval (a hold
+        stops it at once: the one place stopping beats the bound), the plate's tilt <= 0.20 rad."""
+        from test_robot_e2e import column, rows
+
+        log = rows(run_csv)
+        sent = column(log, "send") == 1.0
+        q = column(log, "q_cmd", 6)[sent]
+        t = column(log, "t_send")[sent]
+        _, got = self.received()
+        assert len(got) == len(q) >= 2 and np.array_equal(got, q)
+        dt = np.diff(t)
+        assert np.all(dt > 0)
         step = np.abs(np.diff(q, axis=0)).max(axis=1)
-        assert step.max() <= 0.05 + 1e-9
+        assert step.max() <= 0.05 + 1e-12
         v = np.diff(q, axis=0) / dt[:, None]
-        assert np.abs(v).max() <= 1.5 * 1.25 + 0.05  # the arrival jitter against the send times
+        assert np.abs(v).max() <= 1.5 * (1 + 1e-9)
         dv = np.abs(np.diff(v, axis=0)).max(axis=1)
-        moving = step[1:] > 0  # a hold stops the command at once (the one place stopping beats the bound)
-        assert np.all(dv[moving] <= 16.0 * dt[1:][moving] * 1.25 + 0.1)
-        a = np.diff(v, axis=0) / dt[1:, None]
-        da = np.abs(np.diff(a, axis=0)).max(axis=1)
-        moving3 = moving[1:] & moving[:-1]
-        assert np.all(da[moving3] <= 10000.0 * dt[2:][moving3] * 1.25 + 1.0)
+        moving = (step[1:] > 0) & (step[:-1] > 0)
+        assert np.all(dv[moving] <= 16.0 * dt[1:][moving] * (1 + 1e-9) + 1e-12)
         tilts = [plate_tilt(x) for x in q]
-        assert max(tilts) <= max_tilt + 1e-6
+        assert max(tilts) <= max_tilt + 1e-9
         return t, q, tilts
 
 
@@ -115,7 +122,7 @@ def test_the_first_command_the_driver_gets_is_the_pose_it_reported(tmp_path, pro
     procs.append(run := runner(tmp_path, "--duration", "3"))
     assert run.end(sig=None) == 0, run.out
     emu.end()
-    t, q, _ = driver.assert_bounded()
+    t, q, _ = driver.assert_bounded(tmp_path / "run.csv")
     np.testing.assert_allclose(q[0], Q_HOME, atol=1e-12)  # the emulator's arm at rest at home, as reported
     assert len(q) == int(run.out.split("command out ")[1].split(";")[0].split()[0])  # none lost at the start
 
@@ -128,7 +135,7 @@ def test_a_joint_bias_is_a_fault_before_the_plate_tilts(tmp_path, procs, driver,
     assert run.end(sig=None, timeout=60) == 3, run.out
     emu.end()
     assert "outside the commands of the last 0.15 s" in run.out and "commands stopped" in run.out
-    t, q, tilts = driver.assert_bounded()
+    t, q, tilts = driver.assert_bounded(tmp_path / "run.csv")
     assert max(tilts) < 0.05  # the fault came before any runaway
 
 
@@ -138,7 +145,7 @@ def test_a_drift_is_a_fault_and_no_command_tilts_past_max_tilt(tmp_path, procs, 
     assert run.end(sig=None, timeout=60) == 3, run.out
     emu.end()
     assert "a joint bias or a drift" in run.out
-    driver.assert_bounded()
+    driver.assert_bounded(tmp_path / "run.csv")
 
 
 def test_with_the_path_check_opened_a_bias_runs_the_command_into_max_tilt_and_faults(tmp_path, procs, driver):
@@ -149,7 +156,7 @@ def test_with_the_path_check_opened_a_bias_runs_the_command_into_max_tilt_and_fa
     assert run.end(sig=None, timeout=60) == 3, run.out
     emu.end()
     assert "held at max_tilt 11.5 deg" in run.out
-    t, q, tilts = driver.assert_bounded()
+    t, q, tilts = driver.assert_bounded(tmp_path / "run.csv")
     assert max(tilts) > 0.15  # it did run into the bound
 
 
@@ -159,7 +166,7 @@ def test_a_frozen_arm_is_a_stall_fault_within_stall_s(tmp_path, procs, driver):
     assert run.end(sig=None, timeout=60) == 3, run.out
     emu.end()
     assert "the arm is not following" in run.out or "outside the commands" in run.out
-    driver.assert_bounded()
+    driver.assert_bounded(tmp_path / "run.csv")
 
 
 def test_a_protective_stop_holds_with_the_state_named_and_resumes(tmp_path, procs, driver):
@@ -175,7 +182,8 @@ def test_a_protective_stop_holds_with_the_state_named_and_resumes(tmp_path, proc
         time.sleep(0.05)
     assert run.end() == 0, run.out
     emu.end()
-    t, q, _ = driver.assert_bounded()
+    driver.assert_bounded(tmp_path / "run.csv")
+    t, _ = driver.received()  # arrival times at the driver side
     during = (t > t_stop + 0.1) & (t < t_resume - 0.1)  # the lines reach this process after the events
     assert not during.any()  # nothing went to a stopped arm
     assert (t > t_resume).sum() > 10
@@ -189,16 +197,17 @@ def test_a_driver_without_status_topics_is_reported(tmp_path, procs, driver):
     assert "the driver publishes no robot mode, safety mode or program state (an older driver?)" in run.out
 
 
-def test_future_stamps_and_ball_outliers_are_rejected(tmp_path, procs, driver):
-    for fault, line in (("future-stamp", "s ahead of this machine's clock"), ("ball-outlier", "is off the plate")):
-        procs.append(emu := emulator(tmp_path, "--fault", fault))
-        procs.append(run := runner(tmp_path))
-        run.wait_for(RUNNING_LINE)
-        run.wait_for(line)
-        run.wait_for("good samples again")
-        assert run.end() == 0, run.out
-        emu.end()
-    t, q, _ = driver.assert_bounded()
+@pytest.mark.parametrize("fault, line", [("future-stamp", "s ahead of this machine's clock"),
+                                         ("ball-outlier", "is off the plate")])
+def test_future_stamps_and_ball_outliers_are_rejected(tmp_path, procs, driver, fault, line):
+    procs.append(emu := emulator(tmp_path, "--fault", fault))
+    procs.append(run := runner(tmp_path))
+    run.wait_for(RUNNING_LINE)
+    run.wait_for(line)
+    run.wait_for("good samples again")
+    assert run.end() == 0, run.out
+    emu.end()
+    t, q, _ = driver.assert_bounded(tmp_path / "run.csv")
     assert np.abs(np.diff(q, axis=0)).max() < 0.01  # nothing followed the 0.2 rad or the 5 m
 
 

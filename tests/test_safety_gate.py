@@ -36,7 +36,7 @@ def gate(**params):
 
 
 def tick(g, target, q, joint_age=0.0, ball_age=0.0, status=NORMAL, link=1.0):
-    cmd, send, mode = g.output(np.asarray(target, float), np.asarray(q, float), joint_age, ball_age, *status, link)
+    cmd, send, mode, _ = g.output(np.asarray(target, float), np.asarray(q, float), joint_age, ball_age, *status, link)
     return cmd.copy(), send, mode
 
 

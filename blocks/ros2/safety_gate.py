@@ -89,6 +89,7 @@ class SafetyGate(Block):
         Port("q_cmd", (6,), "rad", "target for the arm"),
         Port("send", (), "1", "1: publish q_cmd"),
         Port("mode", (), "1", "0 waiting, 1 running, 2 holding, 3 approaching, 4 leaving safe, 5 stopped"),
+        Port("t_send", (), "s", "the clock the bounds were evaluated on, at this command (NaN: nothing sent)"),
     )
     params = (
         Param("joint_timeout", "float", 0.1, "joint states older than this hold the arm, at the arm (s)", lo=0.0,
@@ -356,6 +357,10 @@ class SafetyGate(Block):
 
     # --- one tick ---------------------------------------------------------------------------
     def output(self, q_target, q, joint_age, ball_age, robot_mode, safety_mode, program_running, link):
+        cmd, send, mode = self._decide(q_target, q, joint_age, ball_age, robot_mode, safety_mode, program_running, link)
+        return cmd, send, mode, self._t_send if send and self._t_send is not None else math.nan
+
+    def _decide(self, q_target, q, joint_age, ball_age, robot_mode, safety_mode, program_running, link):
         now = self._now()
         self._clock += self.dt
         mode = self.mode_
