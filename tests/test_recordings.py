@@ -474,3 +474,85 @@ def test_a_killed_runs_mcap_plots_and_replays_up_to_its_last_complete_chunk(tmp_
                        timeout=120)
     assert r.returncode == 0 and "the file ends without its summary" in r.stderr, r.stderr
     assert read_log(tmp_path / "rep.csv").t.size == pytest.approx(log.t.size * 30 / 1500, abs=2)
+
+
+# --- the recordings' mutation survivors --------------------------------------------------------
+def test_unset_zero_stamps_and_headerless_topics_replay_on_their_recording_times(tmp_path):
+    """A header stamp of 0 is ROS's "unset": such a sample, like one of a message without a
+    header (Float64MultiArray), is timed by when it was recorded."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from plateflow.runners.bagreplay import read_recording
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    t0 = 1_700_000_000 * 10**9
+    with Writer(tmp_path / "rec", version=8, storage_plugin=StoragePlugin.MCAP) as w:
+        p = w.add_connection("/p", "geometry_msgs/msg/PointStamped", typestore=ts)
+        a = w.add_connection("/a", "std_msgs/msg/Float64MultiArray", typestore=ts)
+        zero = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=0, nanosec=0), frame_id="plate")
+        for i in range(4):
+            rec = t0 + i * 100_000_000
+            w.write(p, rec, ts.serialize_cdr(T["geometry_msgs/msg/PointStamped"](
+                header=zero, point=T["geometry_msgs/msg/Point"](x=float(i), y=0.0, z=0.0)), "geometry_msgs/msg/PointStamped"))
+            w.write(a, rec + 50_000_000, ts.serialize_cdr(T["std_msgs/msg/Float64MultiArray"](
+                layout=T["std_msgs/msg/MultiArrayLayout"](dim=[], data_offset=0), data=np.array([10.0 * i])),
+                "std_msgs/msg/Float64MultiArray"))
+    rep = read_recording(tmp_path / "rec", "/p=meas,/a=u", {"meas": (2,), "u": ()}, {"meas": np.zeros(2), "u": np.zeros(())}, 0.05)
+    assert rep.t.size == 8  # 0.35 s of recording at 20 Hz
+    np.testing.assert_array_equal(rep.values["meas"][:, 0], [0, 0, 1, 1, 2, 2, 3, 3])
+    # /a recorded 50 ms after each /p: at ticks 1, 3, 5, 7 (the default 0 before the first)
+    np.testing.assert_array_equal(rep.values["u"], [0, 0, 0, 10, 10, 20, 20, 30])
+
+
+def test_a_span_just_over_the_tick_limit_is_refused_with_its_stamps(tmp_path):
+    """400 000 s at 30 Hz is 1.2e7 ticks, over MAX_TICKS (1e7); the stamps in the line are exact."""
+    from plateflow.runners.bagreplay import read_recording
+
+    write_bag(tmp_path / "long", "mcap", UR, [1_500_000_000 + i * 200_000 * 10**9 for i in range(3)])
+    with pytest.raises(ValueError, match=r"stamps span 400000 s \(/ball from 1\.500000 s, /joint_states to 400001\.500000 s\)"):
+        read_recording(tmp_path / "long", "/joint_states=q,/ball=meas", {"q": (6,), "meas": (2,)},
+                       {"q": np.zeros(6), "meas": np.zeros(2)}, 1 / 30)
+
+
+def test_a_joint_state_into_an_input_that_is_not_six_joints_says_so(tmp_path):
+    from plateflow.runners.bagreplay import read_recording
+
+    write_bag(tmp_path / "ok", "mcap", UR, [10**18 + i * 10**7 for i in range(2)])
+    with pytest.raises(ValueError, match=r"/joint_states sample 1: the joint state lacks joints for a 2-input"):
+        read_recording(tmp_path / "ok", "/joint_states=meas", {"meas": (2,)}, {"meas": np.zeros(2)}, 0.01)
+
+
+def test_a_truncated_payload_is_one_line_naming_the_sample(tmp_path):
+    from mcap.writer import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from plateflow.runners.bagreplay import read_recording
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    with open(tmp_path / "cut.mcap", "wb") as f:
+        w = Writer(f)
+        w.start(profile="ros2")
+        sid = w.register_schema("geometry_msgs/msg/PointStamped", "ros2msg",
+                                ts.generate_msgdef("geometry_msgs/msg/PointStamped", ros_version=2)[0].encode())
+        cid = w.register_channel("/p", "cdr", sid)
+        w.add_message(cid, log_time=10**18, data=b"\x00\x01\x00\x00\x01", publish_time=10**18)
+        w.finish()
+    with pytest.raises(ValueError, match=r"cut\.mcap: /p sample 1: not a geometry_msgs/msg/PointStamped"):
+        read_recording(tmp_path / "cut.mcap", "/p=meas", {"meas": (2,)}, {"meas": np.zeros(2)}, 0.01)
+
+
+def test_a_signal_logs_as_the_message_its_shape_and_units_say():
+    from plateflow.runners.mcaplog import channel
+
+    assert channel("qd", (6,), ["rad/s"] * 6).kind == "joint_speeds"
+    assert channel("mix", (6,), ["rad/s"] * 3 + ["m"] * 3).kind == "array"  # not joint speeds
+    assert channel("meas", (2,), ["m", "m"]).kind == "point"
+
+
+def test_a_two_element_position_logs_as_a_point_at_z_zero(tmp_path):
+    out = tmp_path / "m.mcap"
+    assert main(["run", SIM, "--duration", "0.3", "--log", str(out), "--signals", "meas=camera.meas"]) == 0
+    msgs = rosbags_read(out)[0]["/meas"]
+    assert msgs and all(m.point.z == 0.0 for _, m in msgs)

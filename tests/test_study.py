@@ -618,3 +618,44 @@ metrics: [max_tilt_rad]
     for kd in (0.6, 0.8):
         pm = loop_at(operating_point(SIM, "home", {"ctl.kd": kd}), "ctl.pid_x.u").pm_deg
         assert f"{pm:.3g}" in text
+
+
+# --- the studies' mutation survivors ---------------------------------------------------------
+def test_runs_count_cells_scenarios_and_seeds_and_a_range_may_have_max_cells_values(tmp_path):
+    from plateflow.runners.study.spec import MAX_CELLS
+
+    s = load_study(study_file(tmp_path, """
+scenarios: {a: {duration: 1}, b: {duration: 1}}
+vary: {x.y: {values: [1, 2, 3]}}
+seeds: 4
+"""), check=False)
+    assert s.runs == 3 * 2 * 4
+    big = load_study(study_file(tmp_path, f"vary: {{x.y: {{range: [0, 1], count: {MAX_CELLS}}}}}\n", "big.yaml"),
+                     check=False)
+    assert len(big.cells) == MAX_CELLS
+
+
+def test_malformed_yaml_in_a_study_file_names_its_line(tmp_path):
+    f = study_file(tmp_path, "scenarios: {step: {duration: 1}}\nvary: [a, b\n")
+    with pytest.raises(StudyError, match=r"s\.yaml:4: not YAML"):
+        load_study(f)
+
+
+def test_rows_of_an_older_store_without_provenance_are_redone_and_say_so(tmp_path, client):
+    import pyarrow.parquet as pq
+
+    from plateflow.runners.study.engine import units_to_do
+    from plateflow.runners.study.provenance import PARTS
+
+    study = load_study(study_file(tmp_path, """
+scenarios: {step: {reference.kind: step, duration: 0.5}}
+vary: {ctl.kp: {values: [1.2, 1.5]}}
+metrics: [max_tilt_rad]
+"""))
+    run_study(study, tmp_path / "out", client, progress=False)
+    for f in (tmp_path / "out" / "runs").glob("*.parquet"):  # as an older plateflow wrote them
+        t = pq.read_table(f)
+        pq.write_table(t.drop_columns([c for c in PARTS if c in t.column_names]), f)
+    why = {}
+    units = units_to_do(study, Store(tmp_path / "out"), why)
+    assert sum(len(u[5]) for u in units) == 2 and why == {"it has no provenance (an older store)": 2}
