@@ -507,11 +507,12 @@ def test_unset_zero_stamps_and_headerless_topics_replay_on_their_recording_times
 
 
 def test_a_span_just_over_the_tick_limit_is_refused_with_its_stamps(tmp_path):
-    """400 000 s at 30 Hz is 1.2e7 ticks, over MAX_TICKS (1e7); the stamps in the line are exact."""
+    """600 000 s at 30 Hz is 1.8e7 ticks, over MAX_TICKS (1e7); the stamps in the line are exact
+    (the ball every other joint state: the joint states run last)."""
     from plateflow.runners.bagreplay import read_recording
 
-    write_bag(tmp_path / "long", "mcap", UR, [1_500_000_000 + i * 200_000 * 10**9 for i in range(3)])
-    with pytest.raises(ValueError, match=r"stamps span 400000 s \(/ball from 1\.500000 s, /joint_states to 400001\.500000 s\)"):
+    write_bag(tmp_path / "long", "mcap", UR, [1_500_000_000 + i * 200_000 * 10**9 for i in range(4)])
+    with pytest.raises(ValueError, match=r"stamps span 600000 s \(/ball from 1\.500000 s, /joint_states to 600001\.500000 s\)"):
         read_recording(tmp_path / "long", "/joint_states=q,/ball=meas", {"q": (6,), "meas": (2,)},
                        {"q": np.zeros(6), "meas": np.zeros(2)}, 1 / 30)
 

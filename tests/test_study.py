@@ -503,11 +503,18 @@ def test_a_scheduler_on_a_closed_port_fails_within_5_s(tmp_path):
     with socket.socket() as so:
         so.bind(("127.0.0.1", 0))
         port = so.getsockname()[1]
+    import subprocess
+    import sys
+
     f = study_file(tmp_path, "scenarios: {step: {reference.kind: step, duration: 0.5}}\n")
+    t0 = time.monotonic()  # the process's own start on this machine now: its imports and the study's check
+    subprocess.run([sys.executable, "-c", "import distributed; from plateflow.runners.study.spec import load_study; "
+                    f"load_study({str(f)!r})"], check=True, timeout=300)
+    start = time.monotonic() - t0
     t0 = time.monotonic()
     r = run_cli("study", f, "--scheduler", f"tcp://127.0.0.1:{port}")
     assert r.returncode == 2 and f"--scheduler tcp://127.0.0.1:{port}: cannot connect" in r.stderr
-    assert time.monotonic() - t0 < 5 + 4  # the timeout, and the process's own start
+    assert time.monotonic() - t0 < 5 + 1.5 * start + 1  # the timeout, beside the start-up as loaded as it is
 
 
 def test_wilson_interval_by_hand():
