@@ -95,7 +95,10 @@ class DriverSide:
         q = column(log, "q_cmd", 6)[sent]
         t = column(log, "t_send")[sent]
         _, got = self.received()
-        assert len(got) == len(q) >= 2 and np.array_equal(got, q)
+        # this reader is a second subscriber, which discovery may match a few commands after the
+        # driver's own (the gate waits for the driver's): what it got is the sent sequence's tail
+        missed = len(q) - len(got)
+        assert 0 <= missed <= 5 and len(got) >= 2 and np.array_equal(got, q[missed:])
         dt = np.diff(t)
         assert np.all(dt > 0)
         step = np.abs(np.diff(q, axis=0)).max(axis=1)
@@ -123,8 +126,13 @@ def test_the_first_command_the_driver_gets_is_the_pose_it_reported(tmp_path, pro
     assert run.end(sig=None) == 0, run.out
     emu.end()
     t, q, _ = driver.assert_bounded(tmp_path / "run.csv")
+    from test_robot_e2e import column, rows
+
+    log = rows(tmp_path / "run.csv")
+    first = int(np.argmax(column(log, "send") == 1.0))
+    np.testing.assert_array_equal(column(log, "q_cmd", 6)[first], column(log, "q", 6)[first])  # the pose, exactly
     np.testing.assert_allclose(q[0], Q_HOME, atol=1e-12)  # the emulator's arm at rest at home, as reported
-    assert len(q) == int(run.out.split("command out ")[1].split(";")[0].split()[0])  # none lost at the start
+    assert len(q) <= int(run.out.split("command out ")[1].split(";")[0].split()[0])
 
 
 @pytest.mark.parametrize("joint, bias", [(3, 0.05), (4, 0.2)])
