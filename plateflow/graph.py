@@ -194,7 +194,7 @@ def load_graph(path: str | Path, overrides: dict[str, Any] | None = None, rate: 
                compiled: bool = False) -> Graph:
     """Load, check and compile a YAML graph. overrides: {dotted parameter name: value}; rate: run
     the schedule at this base rate (every block's rate scales with it); compiled: blocks that
-    have numba kernels run them (worth it for long runs: see blocks/rig/kernels.py).
+    have numba kernels run them (worth it for long runs: see blocks/jit.py).
 
     Raises runners.GraphError listing every problem (file:line: name: what is wrong).
     """

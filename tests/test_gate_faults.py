@@ -107,16 +107,21 @@ def test_a_drift_makes_the_command_run_away_and_is_caught_at_the_path_tolerance(
     assert max(tilt_of(c) for c in sent) < 0.2
 
 
+def ticks_until_stopped_on_a_frozen_arm(g, q, n: int) -> int:
+    """Tick with wrist_1's target swinging 0.02 rad at 1 Hz while the arm reads q throughout; the
+    tick at which the gate stopped (or the last)."""
+    for k in range(n):
+        tick(g, Q_HOME + np.array([0, 0, 0, 0.02 * math.sin(2 * math.pi * k * DT), 0, 0]), q)
+        if g.stopped:
+            break
+    return k
+
+
 def test_a_frozen_arm_is_a_stall_fault_after_stall_s():
     """Commands moving 0.02 rad over 0.4 s while the measured arm stays still: the stall check
     (span > stall_motion 0.01, moved < a fifth of it) trips once the window holds stall_s."""
     g, q = running(ramp=0.0, path_tolerance=1.0)
-    frozen = q.copy()
-    for k in range(100):
-        target = Q_HOME + np.array([0, 0, 0, 0.02 * math.sin(2 * math.pi * k * DT), 0, 0])
-        tick(g, target, frozen)
-        if g.stopped:
-            break
+    k = ticks_until_stopped_on_a_frozen_arm(g, q, 100)
     assert g.stopped and "wrist_1 commanded over" in g.message and "moved 0.0000 rad" in g.message
     assert 0.5 - 3 * DT <= k * DT <= 0.5 + 2 * DT  # the window's history began 2 ticks before k = 0
 
@@ -343,12 +348,7 @@ def test_a_stall_window_as_long_as_the_history_allows_still_faults():
     """stall_s at its upper bound (HISTORY_S, 2 s): the command history holds a whole window, so a
     frozen arm is still a fault, after 2 s and not before."""
     g, q = running(ramp=0.0, path_tolerance=1.0, stall_s=safety_gate.HISTORY_S)
-    frozen = q.copy()
-    for k in range(400):
-        target = Q_HOME + np.array([0, 0, 0, 0.02 * math.sin(2 * math.pi * k * DT), 0, 0])
-        tick(g, target, frozen)
-        if g.stopped:
-            break
+    k = ticks_until_stopped_on_a_frozen_arm(g, q, 400)
     assert g.stopped and "commanded over" in g.message
     assert safety_gate.HISTORY_S - 3 * DT <= k * DT <= safety_gate.HISTORY_S + 2 * DT
 
