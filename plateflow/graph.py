@@ -38,7 +38,6 @@ class Graph:
         self._S: list = [None] * len(sched.signals)
         self.phases, self.source = generate(sched, self._S)  # phases[k % period]() is base tick k
         self._tick0 = self.phases[0] if sched.period == 1 else None
-        self.strides = _strides(sched)
         self._outs = [(name, w.signal.slot, w.index) for name, w in sched.outputs.items()]
         self.rejected = {name: 0 for name in self.input_specs}
         self._setters = {name: self._setter(name) for name in self.input_specs}
@@ -129,6 +128,17 @@ class Graph:
         j = sig.slot
         return lambda: S[j]
 
+    def slot(self, name: str) -> tuple[list, int, int | None]:
+        """(the signal store, the slot, the element or None) where a signal's value lives:
+        store[slot] (its element `index`) is the current value, for code that reads it every tick."""
+        w = self.sched.outputs.get(name) or self.sched.ports.get(name)
+        if w is not None:
+            return self._S, w.signal.slot, w.index
+        sig = self.sched.signals.get(name)
+        if sig is None:
+            raise KeyError(f"no signal {name!r} in {self.name} (signals: {', '.join(self.sched.signals)})")
+        return self._S, sig.slot, None
+
     def shape(self, name: str) -> tuple:
         """Shape of a signal or graph output."""
         w = self.sched.outputs.get(name) or self.sched.ports.get(name)
@@ -179,15 +189,6 @@ class Graph:
     def set_state(self, snapshot: dict[str, dict]) -> None:
         for name, values in snapshot.items():
             self.blocks[name].set_state(values)
-
-
-def _strides(sched: Scheduled) -> list[int]:
-    """strides[j]: base ticks from phase j to the next phase in which a block runs (1 to the
-    period): a simulated run steps over the phases in between, where nothing happens. Every
-    block runs in phase 0, so the last busy phase is followed by phase 0 of the next period."""
-    P, every = sched.period, {sched.every[b.name] for b in sched.blocks}
-    busy = [j for j in range(P) if any(j % e == 0 for e in every)] or [0]  # [0]: a graph without blocks
-    return [nxt - j for b, nxt in zip(busy, busy[1:] + [P]) for j in range(b, nxt)]
 
 
 def load_graph(path: str | Path, overrides: dict[str, Any] | None = None, rate: float | None = None,

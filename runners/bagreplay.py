@@ -1,7 +1,8 @@
 """Replay a ROS 2 recording (rosbag2 folder with sqlite3 or MCAP storage, or a bare .mcap file)
 into a graph's inputs, on the recording's own time stamps.
 
-A mapping names, per graph input, the topic it comes from: `TOPIC=INPUT`, `TOPIC.FIELD=INPUT`
+A mapping names, per graph input, the topic it comes from (without one, input NAME reads /NAME,
+and a 6-joint input q the arm's /joint_states when there is no /q): `TOPIC=INPUT`, `TOPIC.FIELD=INPUT`
 (a numeric field or array, dotted: `/wrench.wrench.force.x`), and the sample's age and count:
 `TOPIC:age=INPUT` (s since that topic's latest sample, as the DDS sources' `age`) and
 `TOPIC:seq=INPUT` (samples so far, as their `seq`). Without a field, the message type says what
@@ -30,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from .csvio import Replay
-from .mcaplog import UR_JOINT_NAMES, VECTOR, typestore
+from .rostopics import JOINTS_TOPIC, UR_JOINT_NAMES, VECTOR, typestore
 
 NEVER = 1e9  # s: the age of a topic that has not sent yet
 MAX_SAMPLES = 10_000_000  # samples read from a recording, all topics together
@@ -197,6 +198,10 @@ def read_recording(path, spec: str | None, inputs: dict[str, tuple], defaults: d
             recovered = reader.note
     try:
         conns = {c.topic: c for c in reader.connections}
+        if not spec:  # a 6-joint input named q reads the arm's /joint_states, where a log or a robot has them
+            for s in sources:
+                if s.topic == "/q" and inputs[s.input] == (6,) and "/q" not in conns and JOINTS_TOPIC in conns:
+                    s.topic = JOINTS_TOPIC
         topics = sorted({s.topic for s in sources})
         # a ball state (x, y, xdot, ydot) as plateflow logs it: a point, and its velocity on TOPIC/velocity
         paired = {s.topic + "/velocity" for s in sources if inputs[s.input] == (4,) and not s.field and not s.meta

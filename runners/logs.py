@@ -34,6 +34,10 @@ def read_log(path) -> Log:
     if len(rows) < 2 or not rows[0] or rows[0][0] != "t":
         raise ValueError(f"{path}: not a run log (a header `t,...` and at least one row)")
     header = rows[0]
+    meta = {}
+    if len(rows) > 2 and len(rows[-1]) < len(header):  # the writer died inside the last row
+        rows = rows[:-1]
+        meta["recovered"] = f"{path}: the last row is cut short (the writer did not finish): read {len(rows) - 1} rows"
     try:
         table = np.array([[float(c) for c in row] for row in rows[1:]])
     except ValueError:
@@ -48,7 +52,7 @@ def read_log(path) -> Log:
             raise ValueError(f"{path}:1: column {h!r} is not NAME or NAME[i]")
         groups.setdefault(m.group("name"), []).append(c)
     signals = {n: table[:, cs[0]] if len(cs) == 1 and "[" not in header[cs[0]] else table[:, cs] for n, cs in groups.items()}
-    return Log(table[:, 0], signals)
+    return Log(table[:, 0], signals, meta)
 
 
 def _numbers(row) -> bool:

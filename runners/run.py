@@ -8,7 +8,7 @@ the same clock, while a block is `finishing` (the safety gate levelling the plat
 `finish_limit` s; a second Ctrl-C cuts that short. Blocks are activated before the first tick
 and deactivated after the last, however the run ends. On the wall clock each tick's compute
 time is kept (a ring) for the report. On the simulated clock, without replayed inputs, the ticks
-in which no block runs and nothing is observed are stepped over (Graph.strides): a 500 Hz plant
+in which no block runs and nothing is observed are stepped over: a 500 Hz plant
 in a 1500 Hz schedule costs 500 calls a simulated second, not 1500.
 """
 
@@ -66,15 +66,24 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
     phases, period, k0 = graph.phases, len(graph.phases), graph.k
     wait = clock.wait
     perf = time.perf_counter
-    # observers and stop blocks only need looking at on multiples of their periods' gcd
-    check = math.gcd(*[e for e, _ in observers], *[graph.sched.every[b.name] for b in stops]) or period
-    # tick k runs at[k % L] and is followed by tick k + step[k % L]: a simulated run without
-    # replayed inputs steps over the ticks where no block runs and nothing is looked at
-    L = math.lcm(period, check)
-    skip = not (realtime or setters) and L <= MAX_STEP_TABLE
-    L = L if skip else period
+    # One table over L ticks (the schedule and every observer's and stop block's period): tick
+    # k runs at[k % L], then the observers fire[k % L] (one call per function, however many of
+    # its periods fall on k), looks at the stop blocks if look[k % L], and goes on to tick
+    # k + step[k % L]: a simulated run without replayed inputs steps over the ticks where no
+    # block runs and nothing is looked at.
+    periods = [e for e, _ in observers] + [graph.sched.every[b.name] for b in stops]
+    L = math.lcm(period, *periods)
+    by_modulo = L > MAX_STEP_TABLE  # observers with huge periods: every base tick, the observers by modulo
+    L = period if by_modulo else L
     at = [phases[(k0 + i) % period] for i in range(L)]
-    step = [min(graph.strides[(k0 + i) % period], check - i % check) for i in range(L)] if skip else [1] * L
+    fire = [() if by_modulo else _fired(observers, i) for i in range(L)]
+    look = [by_modulo or any(i % graph.sched.every[b.name] == 0 for b in stops) for i in range(L)]
+    step = [1] * L
+    if not (realtime or setters or by_modulo):
+        runs = {graph.sched.every[b.name] for b in graph.sched.blocks}
+        wanted = [i for i in range(L) if i == 0 or fire[i] or look[i] or any((k0 + i) % period % e == 0 for e in runs)]
+        for a, b in zip(wanted, wanted[1:] + [L]):
+            step[a:b] = range(b - a, 0, -1)
     k = n = 0
     interrupted = False
     stopped = None
@@ -94,10 +103,9 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
             if realtime:
                 compute[n_compute & 0xFFFF] = perf() - t_tick if k else 0.0
                 n_compute += 1
-            if k % check == 0:
-                for every, fn in observers:
-                    if k % every == 0:
-                        fn(k)
+            for fn in (_fired(observers, k) if by_modulo else fire[i]):
+                fn(k)
+            if look[i]:
                 for b in stops:
                     if b.stopped:
                         stopped = b
@@ -147,9 +155,14 @@ def _finish(graph: Graph, k: int, k0: int, clock, observers, limit: int) -> int:
         if k and clock.realtime:
             clock.wait()
         phases[(k0 + k) % period]()
-        for every, fn in observers:
-            if k % every == 0:
-                fn(k)
+        for fn in _fired(observers, k):
+            fn(k)
         k += 1
         finishing = [b for b in finishing if b.finishing]
     return k
+
+
+def _fired(observers, k: int) -> tuple:
+    """The observer functions due after tick k, each once (a log registers one function at each
+    of its signals' periods)."""
+    return tuple(dict.fromkeys(fn for every, fn in observers if k % every == 0))

@@ -114,25 +114,24 @@ def test_a_compiled_closed_loop_gives_the_python_loops_run(path, kind):
 
 
 def test_a_simulated_run_steps_over_idle_ticks_with_the_same_results():
-    """Graph.strides skips the phases where nothing runs; observers still see every multiple of
-    their period. Against the same graph ticked one tick at a time."""
+    """The run loop steps over the ticks where no block runs and nothing is looked at; observers
+    still see every multiple of their periods, a function registered at two periods is called
+    once on a tick both fall on. Against the same graph ticked one tick at a time by hand."""
     g = plateflow.load_graph("graphs/sim_closed_loop.yaml")
-    every = g.sched.every
-    assert g.sched.period == 150 and every["ball"] == 3 and every["ctl.pid_x"] == 50
-    # phase 48 -> 50 (the controller), 50 -> 51 (the plant), 1 -> 3, 149 -> 150 = 0
-    assert (g.strides[48], g.strides[50], g.strides[1], g.strides[149], g.strides[0]) == (2, 1, 2, 1, 3)
-    seen = {}
-    for stride_one in (False, True):
-        g = plateflow.load_graph("graphs/sim_closed_loop.yaml", {"reference.kind": "figure8"})
-        if stride_one:
-            g.strides = [1] * g.sched.period
-        calls = []
-        X = g.reader("ball.X")
-        res = run(g, 1000, SimClock(g.dt), observers=[(7, lambda k: calls.append((k, *X())))])  # 7: not a divisor
-        seen[stride_one] = (res.ticks, g.k, np.array(calls))
-    (t1, k1, a), (t2, k2, b) = seen[False], seen[True]
-    assert t1 == t2 == k1 == k2 == 1000
-    np.testing.assert_array_equal(a[:, 0], np.arange(0, 1000, 7))
+    assert g.sched.period == 150 and g.sched.every["ball"] == 3 and g.sched.every["ctl.pid_x"] == 50
+    calls = []
+    X = g.reader("ball.X")
+    both = lambda k: calls.append((k, *X()))  # noqa: E731
+    res = run(g, 1000, SimClock(g.dt), observers=[(7, both), (50, both)])  # 7: not a divisor of the period
+    by_hand = plateflow.load_graph("graphs/sim_closed_loop.yaml")
+    X2, want = by_hand.reader("ball.X"), []
+    for k in range(1000):
+        by_hand.tick()
+        if k % 7 == 0 or k % 50 == 0:
+            want.append((k, *X2()))
+    assert res.ticks == g.k == 1000
+    a, b = np.array(calls), np.array(want)
+    np.testing.assert_array_equal(a[:, 0], sorted(set(range(0, 1000, 7)) | set(range(0, 1000, 50))))
     np.testing.assert_array_equal(a, b)
 
 

@@ -7,6 +7,7 @@ values of the CSV log written by the same run, and the schemas must be the ROS 2
 """
 
 import json
+import os
 import re
 import struct
 import subprocess
@@ -75,33 +76,48 @@ def mcap_read(path):
     return out, schemas, meta
 
 
+def column_topics(mcap_path) -> dict[str, str]:
+    """{column: its first topic}, from the file's plateflow.columns metadata."""
+    meta = mcap_read(mcap_path)[2]["plateflow.columns"]
+    return {json.loads(v)["column"]: topic for topic, v in meta.items()}
+
+
+def message_values(rows, msgs, topic, want_shape):
+    m = rows[0][1]
+    if hasattr(m, "position"):
+        got = [r.position if len(r.position) else r.velocity for _, r in rows]
+    elif hasattr(m, "point"):
+        got = [[r.point.x, r.point.y] for _, r in rows]
+        if want_shape[1:] == (4,):
+            got = np.hstack([got, [[r.vector.x, r.vector.y] for _, r in msgs[topic + "/velocity"]]])
+    else:
+        got = np.array([r.data for _, r in rows])
+    return np.asarray(got, float).reshape((len(rows),) + want_shape[1:])
+
+
 def assert_mcap_equals_csv(mcap_path, csv_path, wall_clock=False):
-    """Every signal of the CSV, read from the MCAP by both readers by the topic conventions, is equal;
-    the stamps are the CSV's t (simulated), or on the wall clock the run's first tick's wall time
-    plus the CSV's t (the tick grid), to the nanosecond's rounding."""
+    """Through both independent readers, every column's messages are stamped on rows of the CSV
+    with the CSV's values there, and between two of its messages the CSV holds the column's
+    value (a signal is logged on the ticks its block ran; the CSV has a row on every tick any
+    logged block ran). Stamps: the CSV's t (simulated), or on the wall clock the first tick's
+    wall time plus the CSV's t (the tick grid), to the nanosecond's rounding."""
     t, cols = csv_table(csv_path)
+    topics = column_topics(mcap_path)
+    t_ns = np.round(t * 1e9).astype(np.int64)
     for read in (rosbags_read, mcap_read):
         msgs = read(mcap_path)[0]
+        t0 = min(s for rows in msgs.values() for s, _ in rows) if wall_clock else 0
+        if wall_clock:
+            assert abs(t0 / 1e9 - time.time()) < 3600  # wall time, of this session
         for name, want in cols.items():
-            rows = msgs["/" + name.replace(".", "/")]
-            assert len(rows) == t.size, name
-            stamps = np.array([s for s, _ in rows]) / 1e9
-            if wall_clock:
-                ns = np.array([s for s, _ in rows], dtype=np.int64)
-                np.testing.assert_array_equal(ns - ns[0], np.round((t - t[0]) * 1e9).astype(np.int64))
-                assert abs(stamps[0] - time.time()) < 3600  # wall time, of this session
-            else:
-                np.testing.assert_allclose(stamps, t, atol=1e-9, rtol=0)
-            m = rows[0][1]
-            if hasattr(m, "position"):
-                got = [r.position if len(r.position) else r.velocity for _, r in rows]
-            elif hasattr(m, "point"):
-                got = [[r.point.x, r.point.y] for _, r in rows]
-                if want.shape[1:] == (4,):
-                    got = np.hstack([got, [[r.vector.x, r.vector.y] for _, r in msgs["/" + name + "/velocity"]]])
-            else:
-                got = np.array([r.data for _, r in rows]).reshape(want.shape)
-            np.testing.assert_array_equal(np.asarray(got, float), want, err_msg=name)
+            rows = msgs[topics[name]]
+            ns = np.array([s for s, _ in rows], dtype=np.int64) - t0
+            at = np.searchsorted(t_ns, ns)
+            assert at[0] == 0 and np.all(np.abs(t_ns[np.minimum(at, t.size - 1)] - ns) <= 1), name  # on the CSV's rows
+            got = message_values(rows, msgs, topics[name], want.shape)
+            np.testing.assert_array_equal(got, want[at], err_msg=name)
+            held = np.searchsorted(at, np.arange(t.size), side="right") - 1
+            np.testing.assert_array_equal(want, got[held], err_msg=f"{name}: the CSV holds it between messages")
 
 
 def test_mcap_values_equal_the_csv_through_both_readers(sim_logs):
@@ -110,16 +126,16 @@ def test_mcap_values_equal_the_csv_through_both_readers(sim_logs):
     assert t.size == 200
     for read in (rosbags_read, mcap_read):
         msgs = read(mcap_path)[0]
-        assert set(msgs) == {"/X_true", "/X_true/velocity", "/r", "/r/velocity", "/q", "/q_target", "/on_plate",
-                             "/plate", "/ctl/pid_x/u", "/qdot"}
+        assert set(msgs) == {"/X_true", "/X_true/velocity", "/r", "/r/velocity", "/joint_states", "/q_target", "/on_plate",
+                             "/plate", "/ctl/pid_x/u", "/qdot", "/tf", "/plate/tilt", "/scene"}
         for topic, rows in msgs.items():
-            assert len(rows) == t.size, topic
+            on = t if topic not in ("/tf", "/plate/tilt", "/scene") else t[::3]  # the scene: every third row
             stamps = np.array([s for s, _ in rows]) / 1e9
-            np.testing.assert_allclose(stamps, t, atol=1e-9, rtol=0)
+            np.testing.assert_allclose(stamps, on, atol=1e-9, rtol=0, err_msg=topic)
             headers = [m.header.stamp.sec + m.header.stamp.nanosec / 1e9 for _, m in rows if hasattr(m, "header")]
             if headers:
-                np.testing.assert_allclose(headers, t, atol=1e-9, rtol=0)
-        q = [m for _, m in msgs["/q"]]
+                np.testing.assert_allclose(headers, on, atol=1e-9, rtol=0)
+        q = [m for _, m in msgs["/joint_states"]]
         assert all(list(m.name) == UR for m in q)
         np.testing.assert_array_equal([m.position for m in q], cols["q"])
         np.testing.assert_array_equal([m.velocity for _, m in msgs["/qdot"]], cols["qdot"])
@@ -130,8 +146,8 @@ def test_mcap_values_equal_the_csv_through_both_readers(sim_logs):
         np.testing.assert_array_equal(speed[:, :2], cols["X_true"][:, 2:])
         assert not ball[:, 2].any() and all(m.header.frame_id == "plate" for _, m in msgs["/X_true"])
         np.testing.assert_array_equal([[m.point.x, m.point.y] for _, m in msgs["/r"]], cols["r"][:, :2])
-        np.testing.assert_array_equal([m.data for _, m in msgs["/ctl/pid_x/u"]], cols["ctl.pid_x.u"][:, None])
-        np.testing.assert_array_equal([m.data for _, m in msgs["/on_plate"]], cols["on_plate"][:, None])
+        np.testing.assert_array_equal([m.data for _, m in msgs["/ctl/pid_x/u"]], cols["ctl.pid_x.u"])
+        np.testing.assert_array_equal([m.data for _, m in msgs["/on_plate"]], cols["on_plate"])
         # the quaternion, turned back into a matrix by hand (Hamilton, x y z w), is the logged R_WP
         for (_, m), R in zip(msgs["/plate"], cols["plate"].reshape(-1, 3, 3)):
             x, y, z, w = m.quaternion.x, m.quaternion.y, m.quaternion.z, m.quaternion.w
@@ -143,16 +159,47 @@ def test_mcap_values_equal_the_csv_through_both_readers(sim_logs):
     assert abs(cols["plate"][:, 2]).max() > 0.05  # the plate did tilt: the quaternion check has something to check
 
 
+def test_the_mcap_scene_is_the_plant_s_plate_and_ball(sim_logs):
+    """/tf's world -> plate rotation is the plant's R_WP (plate_motion's own, logged as `plate`),
+    plate -> ball is the true ball position, /plate/tilt is acos(R_WP[2, 2]), and /scene's
+    markers put the plate and the ball where /tf does; at the scene's 1/3 of the log's rows
+    (100 Hz log, the scene at 33 Hz: every third row)."""
+    from scipy.spatial.transform import Rotation
+
+    csv_path, mcap_path = sim_logs
+    t, cols = csv_table(csv_path)
+    msgs = rosbags_read(mcap_path)[0]
+    rows = np.arange(0, t.size, 3)
+    tf = [m for _, m in msgs["/tf"]]
+    assert [(x.header.frame_id, x.child_frame_id) for x in tf[0].transforms] == [("world", "plate"), ("plate", "ball")]
+    plate = np.array([[getattr(x.transforms[0].transform.rotation, c) for c in "xyzw"] for x in tf])
+    np.testing.assert_allclose(Rotation.from_quat(plate).as_matrix(), cols["plate"][rows].reshape(-1, 3, 3), atol=1e-9)
+    ball = np.array([[x.transforms[1].transform.translation.x, x.transforms[1].transform.translation.y] for x in tf])
+    np.testing.assert_array_equal(ball, cols["X_true"][rows, :2])
+    tilt = np.array([m.data for _, m in msgs["/plate/tilt"]])
+    np.testing.assert_allclose(tilt, np.arccos(cols["plate"][rows, 8]), atol=1e-9)
+    for (_, scene), x in zip(msgs["/scene"], tf):
+        arm, cube, sphere, target = scene.markers
+        assert (arm.type, cube.type, sphere.type, target.type) == (4, 1, 2, 2) and len(arm.points) == 7
+        p = x.transforms[0].transform.translation
+        assert (cube.pose.position.x, cube.pose.position.y, cube.pose.position.z) == (p.x, p.y, p.z)
+        R = Rotation.from_quat([getattr(cube.pose.orientation, c) for c in "xyzw"]).as_matrix()
+        b = x.transforms[1].transform.translation
+        np.testing.assert_allclose([sphere.pose.position.x, sphere.pose.position.y, sphere.pose.position.z],
+                                   np.array([p.x, p.y, p.z]) + R @ [b.x, b.y, b.z], atol=1e-12)
+
+
 def test_mcap_schemas_are_the_ros2_definitions_and_the_run_is_described(sim_logs):
     _, mcap_path = sim_logs
     _, schemas, meta = mcap_read(mcap_path)
-    assert schemas["/q"] == ("sensor_msgs/msg/JointState", "ros2msg", "cdr")
+    assert schemas["/joint_states"] == ("sensor_msgs/msg/JointState", "ros2msg", "cdr")
     assert schemas["/X_true"][0] == "geometry_msgs/msg/PointStamped"
     assert schemas["/X_true/velocity"][0] == "geometry_msgs/msg/Vector3Stamped"
     assert schemas["/plate"][0] == "geometry_msgs/msg/QuaternionStamped"
-    assert schemas["/ctl/pid_x/u"][0] == "std_msgs/msg/Float64MultiArray"
+    assert schemas["/ctl/pid_x/u"][0] == "std_msgs/msg/Float64"
+    assert schemas["/tf"][0] == "tf2_msgs/msg/TFMessage" and schemas["/scene"][0] == "visualization_msgs/msg/MarkerArray"
     types = rosbags_read(mcap_path)[1]
-    for topic, expected in (("/q", JOINT_STATE_MSG), ("/X_true", POINT_STAMPED_MSG)):
+    for topic, expected in (("/joint_states", JOINT_STATE_MSG), ("/X_true", POINT_STAMPED_MSG)):
         text = types[topic][1]
         own = text.split("=" * 80)[0].strip().splitlines()
         assert own == expected
@@ -189,7 +236,7 @@ def test_a_recorded_run_replays_through_the_controller_with_identical_targets(tm
     assert main(["run", SIM, "--duration", "3", "--log-rate", "30", "--log", str(rec),
                  "--signals", "q=firmware.q,X=estimator.X,r=reference.r,q_target=ctl.q_target"]) == 0
     out = tmp_path / "replay.csv"
-    assert main(["run", CONTROLLER, "--inputs", str(rec), "--map", "/q=q,/X=X,/r=r", "--log", str(out)]) == 0
+    assert main(["run", CONTROLLER, "--inputs", str(rec), "--map", "/joint_states=q,/X=X,/r=r", "--log", str(out)]) == 0
     live, replay = read_log(rec), read_log(out)
     assert replay.t.size == live.t.size == 90
     np.testing.assert_array_equal(replay.signals["q_target"], live.signals["q_target"])
@@ -367,8 +414,12 @@ def test_live_view_serves_the_signals_and_the_scene():
                 m = json.loads(ws.recv(timeout=30))
                 if m["op"] == "advertise":
                     channels = {c["topic"]: c for c in m["channels"]}
-            assert {"/X_true", "/X_est", "/r", "/q", "/q_target", "/on_plate", "/scene"} <= set(channels)
-            assert channels["/scene"]["schemaName"] == "foxglove.SceneUpdate"
+            # the topics and the types of an MCAP log of the same run
+            assert {"/X_true", "/X_true/velocity", "/X_est", "/r", "/joint_states", "/q_target", "/on_plate", "/tf",
+                    "/plate/tilt", "/scene"} <= set(channels)
+            assert channels["/scene"]["schemaName"] == "visualization_msgs/msg/MarkerArray"
+            assert channels["/joint_states"]["schemaName"] == "sensor_msgs/msg/JointState"
+            assert all(c["encoding"] == "cdr" and c["schemaEncoding"] == "ros2msg" for c in channels.values())
             want = {1: "/X_true", 2: "/scene"}
             ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": i, "channelId": channels[t]["id"]}
                                                                       for i, t in want.items()]}))
@@ -379,11 +430,15 @@ def test_live_view_serves_the_signals_and_the_scene():
                 if isinstance(m, bytes) and m[0] == 1:  # message data: opcode, subscription id, log time, payload
                     sub, _ = struct.unpack_from("<IQ", m, 1)
                     got[want[sub]].append(m[13:])
-        ball = [json.loads(b) for b in got["/X_true"]]
-        assert len(ball) >= 5 and all(len(b["value"]) == 4 for b in ball)
-        ts = [b["t"] for b in ball]
-        assert ts == sorted(ts) and 0.02 < np.median(np.diff(ts)) < 0.05  # 30 Hz
-        assert all(b"plate" in s and b"ball" in s and b"arm" in s and b"target" in s for s in got["/scene"])
+        from rosbags.typesys import Stores, get_typestore
+
+        ts = get_typestore(Stores.ROS2_HUMBLE)
+        ball = [ts.deserialize_cdr(b, "geometry_msgs/msg/PointStamped") for b in got["/X_true"]]
+        assert len(ball) >= 5 and all(b.header.frame_id == "plate" for b in ball)
+        stamps = [b.header.stamp.sec + b.header.stamp.nanosec / 1e9 for b in ball]
+        assert stamps == sorted(stamps) and 0.02 < np.median(np.diff(stamps)) < 0.05  # 30 Hz
+        scenes = [ts.deserialize_cdr(b, "visualization_msgs/msg/MarkerArray") for b in got["/scene"]]
+        assert all([m.type for m in s.markers] == [4, 1, 2, 2] for s in scenes)  # arm, plate, ball, target
     finally:
         p.terminate()
         p.wait(timeout=30)
@@ -439,14 +494,12 @@ def test_a_matrix_signal_is_logged_as_a_float64_multiarray_with_its_dims_and_str
     np.testing.assert_array_equal(np.array([m.data for m in msgs]).reshape(-1, 3, 6), cols["J"].reshape(-1, 3, 6))
 
 
-def test_a_killed_runs_mcap_plots_and_replays_up_to_its_last_complete_chunk(tmp_path):
-    """SIGKILL mid-run (no summary, no footer, a chunk cut off): the log reads back through the
-    record-by-record reader, its rows equal the CSV the same run wrote (row for row, as far as
-    both go), `plot` draws it and says how much it recovered, and it replays."""
+def _killed_run(tmp_path, writers_too: bool):
+    """A real-time run logging k.mcap and k.csv, SIGKILLed once the MCAP holds a few chunks;
+    with writers_too its log writers are SIGKILLed first (a power cut), else they live on."""
     import signal as sig
 
-    from plateflow.runners.logs import read_log
-    from plateflow.runners.mcaplog import CHUNK_BYTES
+    from plateflow.runners.logwriter import CHUNK_BYTES
 
     k, c = tmp_path / "k.mcap", tmp_path / "k.csv"
     p = subprocess.Popen([sys.executable, "-m", "plateflow", "run", SIM, "--realtime", "--duration", "120",
@@ -456,24 +509,53 @@ def test_a_killed_runs_mcap_plots_and_replays_up_to_its_last_complete_chunk(tmp_
         while (not k.exists() or k.stat().st_size < 2 * CHUNK_BYTES // 3) and time.monotonic() < end:
             time.sleep(0.1)
     finally:
+        writers = subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True, text=True).stdout.split()
+        if writers_too:
+            for w in writers:
+                os.kill(int(w), sig.SIGKILL)
         p.send_signal(sig.SIGKILL)
         p.wait(timeout=30)
+        for w in writers:  # the writers finish the files on their own (or are gone)
+            while os.path.exists(f"/proc/{w}") and "zombie" not in open(f"/proc/{w}/status").read().lower():
+                time.sleep(0.05)
+    return k, c
+
+
+def _check_killed_log(tmp_path, k, c, summary: bool):
     log = read_log(k)
-    assert "the file ends without its summary" in log.meta["recovered"] and log.t.size > 100
-    assert np.all(np.diff(log.t) > 0)
+    assert ("recovered" not in log.meta) == summary
+    if not summary:
+        assert "the file ends without its summary" in log.meta["recovered"]
+    assert log.t.size > 100 and np.all(np.diff(log.t) > 0)
     csv = read_log(c)
     n = min(log.t.size, csv.t.size)
+    assert n > 100
     np.testing.assert_allclose(log.t[:n] - log.t[0], csv.t[:n] - csv.t[0], atol=1e-6)  # wall ns as float s
     for name in csv.signals:
         np.testing.assert_array_equal(log.signals[name][:n], csv.signals[name][:n], err_msg=name)
     r = subprocess.run([sys.executable, "-m", "plateflow", "plot", str(k), "-o", str(tmp_path / "k.png")],
                        capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0 and f"note: {k}: read " in r.stderr and "the writer did not finish" in r.stderr
+    assert r.returncode == 0 and (f"note: {k}: read " in r.stderr) != summary, r.stderr
     r = subprocess.run([sys.executable, "-m", "plateflow", "run", CONTROLLER, "--inputs", str(k), "--map",
-                        "/X_est=X,/r=r,/q=q", "--log", str(tmp_path / "rep.csv")], capture_output=True, text=True,
+                        "/X_est=X,/r=r,/joint_states=q", "--log", str(tmp_path / "rep.csv")], capture_output=True, text=True,
                        timeout=120)
-    assert r.returncode == 0 and "the file ends without its summary" in r.stderr, r.stderr
-    assert read_log(tmp_path / "rep.csv").t.size == pytest.approx(log.t.size * 30 / 1500, abs=2)
+    assert r.returncode == 0 and ("the file ends without its summary" in r.stderr) != summary, r.stderr
+    assert read_log(tmp_path / "rep.csv").t.size == pytest.approx((log.t[-1] - log.t[0]) * 30, abs=2)
+
+
+def test_a_killed_run_s_log_is_finished_by_its_writer(tmp_path):
+    """SIGKILL of the run: its log writers read to the end of the pipe and finish the files, so
+    the MCAP has its summary; its rows equal the CSV's (row for row), it plots and replays."""
+    k, c = _killed_run(tmp_path, writers_too=False)
+    _check_killed_log(tmp_path, k, c, summary=True)
+
+
+def test_a_log_whose_writer_died_reads_up_to_its_last_complete_chunk(tmp_path):
+    """SIGKILL of the writers, then of the run (no summary, no footer, a chunk cut off): the log
+    reads back through the record-by-record reader, as far as its last complete chunk; `plot`
+    and the replay say how much they recovered."""
+    k, c = _killed_run(tmp_path, writers_too=True)
+    _check_killed_log(tmp_path, k, c, summary=False)
 
 
 # --- the recordings' mutation survivors --------------------------------------------------------
@@ -545,11 +627,11 @@ def test_a_truncated_payload_is_one_line_naming_the_sample(tmp_path):
 
 
 def test_a_signal_logs_as_the_message_its_shape_and_units_say():
-    from plateflow.runners.mcaplog import channel
+    from plateflow.runners.rostopics import kind_of
 
-    assert channel("qd", (6,), ["rad/s"] * 6).kind == "joint_speeds"
-    assert channel("mix", (6,), ["rad/s"] * 3 + ["m"] * 3).kind == "array"  # not joint speeds
-    assert channel("meas", (2,), ["m", "m"]).kind == "point"
+    assert kind_of((6,), ["rad/s"] * 6) == "joint_speeds"
+    assert kind_of((6,), ["rad/s"] * 3 + ["m"] * 3) == "array"  # not joint speeds
+    assert kind_of((2,), ["m", "m"]) == "point" and kind_of((), ["1"]) == "scalar" and kind_of((1,), ["1"]) == "array"
 
 
 def test_a_two_element_position_logs_as_a_point_at_z_zero(tmp_path):
@@ -557,3 +639,54 @@ def test_a_two_element_position_logs_as_a_point_at_z_zero(tmp_path):
     assert main(["run", SIM, "--duration", "0.3", "--log", str(out), "--signals", "meas=camera.meas"]) == 0
     msgs = rosbags_read(out)[0]["/meas"]
     assert msgs and all(m.point.z == 0.0 for _, m in msgs)
+
+
+def test_fixed_layouts_are_rosbags_bytes_for_any_values():
+    """Every topic's fixed CDR layout, filled with random numbers and stamps, is byte-equal to
+    rosbags serialising the same message, and decodes back to the numbers; a message of
+    another layout (another joint count) is refused (None), not misread."""
+    from plateflow.runners.rostopics import layouts, marker_layout, tf_layout, typestore
+
+    store = typestore()
+    rng = np.random.default_rng(1)
+    T = store.types
+    cases = [({"kind": k, "shape": s, "column": "c"}) for k, s in (("joints", [6]), ("joint_speeds", [6]), ("ball", [4]),
+                                                                 ("point", [2]), ("point", [3]), ("rotation", [3, 3]),
+                                                                 ("scalar", []), ("array", [3, 6]))]
+    all_layouts = [lay for c in cases for lay, _ in layouts(store, c)] + [tf_layout(store), marker_layout(store, 7, True, True),
+                                                                          marker_layout(store, 7, False, True)]
+    for lay in all_layouts:
+        for _ in range(5):
+            f = rng.normal(size=lay.n_floats) * 10.0 ** rng.integers(-300, 300, size=lay.n_floats)
+            ns = int(rng.integers(0, 2**31 * 10**9))
+            raw = lay.encode_one(f, ns)
+            msg = store.deserialize_cdr(raw, lay.msgtype)
+            assert bytes(store.serialize_cdr(msg, lay.msgtype)) == raw, lay.msgtype
+            floats, stamps = lay.decode(raw)
+            np.testing.assert_array_equal(floats, f)
+            assert list(stamps) == [ns] * lay.n_stamps
+        header = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=1, nanosec=2), frame_id="")
+    five = T["sensor_msgs/msg/JointState"](header=header, name=["a"] * 5, position=np.zeros(5), velocity=np.zeros(0),
+                                           effort=np.zeros(0))
+    joints = layouts(store, cases[0])[0][0]
+    assert joints.decode(bytes(store.serialize_cdr(five, "sensor_msgs/msg/JointState"))) is None
+
+
+def test_by_default_each_signal_is_logged_on_the_ticks_its_block_ran(tmp_path):
+    """No --log-rate: the plant's X_true at 500 Hz, the controller's q_target at 30 Hz in the
+    MCAP; the CSV has a row on each tick either ran (holding the other), which read_log gives
+    back from either file."""
+    csv, mcap = tmp_path / "d.csv", tmp_path / "d.mcap"
+    assert main(["run", SIM, "--duration", "1", "--signals", "X_true,q_target", "--log", str(csv), "--log", str(mcap)]) == 0
+    msgs = mcap_read(mcap)[0]
+    x = np.array([s for s, _ in msgs["/X_true"]]) / 1e9
+    u = np.array([s for s, _ in msgs["/q_target"]]) / 1e9
+    np.testing.assert_allclose(x, np.arange(500) / 500, atol=1e-9)
+    np.testing.assert_allclose(u, np.arange(30) / 30, atol=1e-9)
+    t = read_log(csv).t
+    np.testing.assert_allclose(t, np.union1d(np.round(np.arange(500) * 3), np.round(np.arange(30) * 50)) / 1500, atol=1e-12)
+    assert_mcap_equals_csv(mcap, csv)
+    a, b = read_log(csv), read_log(mcap)
+    np.testing.assert_allclose(a.t, b.t, atol=1e-9, rtol=0)  # k dt against whole ns
+    for name in a.signals:
+        np.testing.assert_array_equal(a.signals[name], b.signals[name])

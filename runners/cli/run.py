@@ -90,9 +90,11 @@ def cmd_run(args) -> int:
     from plateflow.runners import realtime
     from plateflow.runners.ballplate.scenario import BallRun, table
     from plateflow.runners.clock import SimClock, WallClock
-    from plateflow.runners.csvio import CsvLog, read_inputs
+    from plateflow.runners.csvio import read_inputs
     from plateflow.runners.run import run
+    from plateflow.runners.signallog import start_writer
 
+    writers = [start_writer() for _ in args.log or []]  # their imports overlap the graph's loading
     t_load = time.perf_counter()
     graph = _load_for_run(args)
     t_load = time.perf_counter() - t_load
@@ -140,32 +142,19 @@ def cmd_run(args) -> int:
     columns = _log_columns(graph, args.signals)
     observers = []
     logs = []
-    for path in args.log or []:
+    every = _every(graph, args.log_rate, "--log-rate") if args.log_rate else None
+    for path, writer in zip(args.log or [], writers):
+        from plateflow import __version__
+        from plateflow.runners.signallog import SignalLog
+
+        meta = {"graph": args.graph, "overrides": list(args.set or []), "seed": args.seed, "rate_hz": graph.rate,
+                "signals": dict(columns), "clock": "wall" if args.realtime else "simulated", "plateflow": __version__}
         try:
-            if path.endswith(".mcap"):
-                from plateflow import __version__
-                from plateflow.runners.mcaplog import McapLog
-
-                meta = {"graph": args.graph, "overrides": list(args.set or []), "seed": args.seed, "rate_hz": graph.rate,
-                        "signals": dict(columns), "clock": "wall" if args.realtime else "simulated",
-                        "plateflow": __version__}
-                logs.append(McapLog.of_graph(path, graph, columns, meta, wall_clock=args.realtime))
-            else:
-                logs.append(CsvLog(path, [c for c, _ in columns], [graph.shape(s) for _, s in columns]))
+            logs.append(SignalLog(path, graph, columns, meta, wall_clock=args.realtime, every=every, writer=writer))
         except OSError as e:
-            for log in logs:
-                log.close()
+            _close_logs(logs)
             raise UsageError(f"cannot write {path}: {e.strerror}") from None
-    if logs:
-        readers = [graph.reader(s) for _, s in columns]
-        dt = graph.dt
-
-        def write_logs(k):
-            values = [read() for read in readers]
-            for log in logs:
-                log.write(k * dt, values)
-
-        observers.append((_every(graph, args.log_rate, "--log-rate"), write_logs))
+        observers.extend(logs[-1].observers())
     live = None
     if getattr(args, "live", False):
         from plateflow.runners.live import LiveView
@@ -207,8 +196,7 @@ def cmd_run(args) -> int:
             with realtime.stop_on_signals():
                 res = run(graph, ticks, clock, replay, observers, progress)
     finally:
-        for log in logs:
-            log.close()
+        failed = _close_logs(logs)
         if live is not None:
             live.close()
     if progress is not None and res.wall_time >= 2.0:
@@ -251,9 +239,25 @@ def cmd_run(args) -> int:
             size = graph.params.get(f"{rec.ball}.size")
             plot_run(rec, args.plot, f"{graph.name}: {rec.kind} ({args.graph})", size)
             print(f"plot: {args.plot}")
-    for path in args.log or []:
-        print(f"log: {path} ({', '.join(c for c, _ in columns)})")
+    for log in logs:
+        if log.path not in failed:
+            print(f"log: {log.path} ({', '.join(c for c, _ in columns)}; {log.rows} rows)")
+    for line in failed.values():
+        print(f"error: {line}", file=sys.stderr)
+    if failed:
+        return 1
     return graph.blocks[res.stopped_by].exit_status if res.stopped_by else 0
+
+
+def _close_logs(logs) -> dict[str, str]:
+    """Close every log; {path: what went wrong} for those whose writer failed."""
+    failed = {}
+    for log in logs:
+        try:
+            log.close()
+        except OSError as e:
+            failed[log.path] = str(e)
+    return failed
 
 
 def add(command, graph_cmd) -> None:
@@ -277,10 +281,12 @@ def add(command, graph_cmd) -> None:
                         "(causal, default), or the one nearest it (up to half a tick ahead)")
     p.add_argument("--log", metavar="OUT.csv|OUT.mcap", action="append",
                    help="write t and the logged signals, one row per logged tick (CSV), or as ROS 2 messages in an MCAP "
-                        "file (.mcap: Foxglove, PlotJuggler, ros2 bag); repeatable (both formats from one run)")
+                        "file (.mcap: Foxglove, PlotJuggler, ros2 bag; with /tf and the 3D scene); repeatable (both "
+                        "formats from one run). Written by a second process, so the run loop only copies numbers")
     p.add_argument("--signals", metavar="A,B",
                    help="signals to log by dotted name, or COLUMN=signal (default: the graph outputs)")
-    p.add_argument("--log-rate", type=float, metavar="HZ", help="log at this rate, a divisor of the base rate (default: every tick)")
+    p.add_argument("--log-rate", type=float, metavar="HZ",
+                   help="log every signal at this rate, a divisor of the base rate (default: each signal on the ticks its block runs)")
     p.add_argument("--seed", type=int, help="seed of every block with a `seed` parameter (camera noise, dropouts)")
     p.add_argument("--plot", metavar="FILE.png", help="plot a ball-on-plate run: path, x and y, tilts, wrist joints")
     p.add_argument("--live", action="store_true",

@@ -74,15 +74,13 @@ def custom_function(custom: dict):
 
 
 def _log(g, spec: dict, path: str, meta: dict):
-    """An MCAP log of one run and its observer, as `plateflow run --log run.mcap --signals ...` writes it."""
-    from plateflow.runners.mcaplog import McapLog
+    """An MCAP log of one run and its observers, as `plateflow run --log run.mcap --signals ...` writes it."""
+    from plateflow.runners.signallog import SignalLog
 
     pairs = [(c or s, s) for c, _, s in (item.rpartition("=") for item in spec["signals"])]
-    log = McapLog.of_graph(path, g, pairs, meta)
-    readers = [g.reader(s) for _, s in pairs]
-    every = max(1, round(g.rate / spec["rate"])) if spec.get("rate") else 1
-    dt = g.dt
-    return log, (every, lambda k: log.write(k * dt, [read() for read in readers]))
+    every = max(1, round(g.rate / spec["rate"])) if spec.get("rate") else None
+    log = SignalLog(path, g, pairs, meta, every=every)
+    return log, log.observers()
 
 
 def run_unit(graph_path: str, overrides: dict, duration: float, seeds: list[int], metrics: list[str],
@@ -118,7 +116,7 @@ def run_unit(graph_path: str, overrides: dict, duration: float, seeds: list[int]
                 path = f"{log['folder']}/{log['name']}-seed{seed}.mcap"
                 writer, obs = _log(g, log, path, {"graph": graph_path, "overrides": {k: str(v) for k, v in overrides.items()},
                                                   "seed": seed, "rate_hz": g.rate, "clock": "simulated"})
-                observers.append(obs)
+                observers.extend(obs)
             try:
                 res = run(g, ticks, SimClock(g.dt), observers=observers)
             finally:

@@ -1,0 +1,88 @@
+"""Fixed-layout CDR: a ROS 2 message whose serialised bytes keep one layout, with only numbers changing.
+
+A JointState with the six UR names and six positions, a PointStamped in frame `plate`, a
+TFMessage of two transforms: once the strings and the sequence lengths are fixed, every field
+sits at a fixed byte offset. `Layout` finds those offsets from rosbags' own serialisation of a
+template filled with sentinel values (so the bytes are rosbags' bytes by construction), then
+encodes a value as a copy of the template with the numbers written in (numpy, no per-field
+Python), and decodes by the same offsets after checking that every other byte is the
+template's. A message of another layout (other names, other lengths) is not this layout's:
+`decode` returns None and the caller uses the generic path.
+
+Numbers are little-endian (CDR_LE, the encapsulation ROS 2 writes): float64 `f0 f1 ...` in the
+order the template's builder takes them, and stamps (int32 sec, uint32 nanosec) `s0 s1 ...`.
+"""
+
+from __future__ import annotations
+
+import struct
+from typing import Callable
+
+import numpy as np
+
+# sentinels: float64 and stamp patterns that a template's constant bytes never contain
+_FLOAT = [struct.unpack("<d", bytes([0x5A, 0xC3, i & 0xFF, i >> 8, 0x9E, 0x71, 0x3B, 0x4D]))[0] for i in range(512)]
+_SEC = [0x3C5A0000 + i for i in range(64)]
+_NSEC = [0x0C5B0000 + i for i in range(64)]  # < 1e9: a valid nanosec
+
+
+class Layout:
+    """The fixed layout of `msgtype` as `build(floats, stamps)` makes it (a rosbags message
+    from n_floats floats and n_stamps (sec, nanosec) pairs)."""
+
+    def __init__(self, store, msgtype: str, build: Callable[[list, list], object], n_floats: int, n_stamps: int = 0):
+        self.msgtype = msgtype
+        self.template = bytes(store.serialize_cdr(build(_FLOAT[:n_floats], list(zip(_SEC, _NSEC))[:n_stamps]), msgtype))
+        names, offsets, formats = [], [], []
+        for kind, patterns in (("f", [struct.pack("<d", v) for v in _FLOAT[:n_floats]]),
+                               ("s", [struct.pack("<iI", s, n) for s, n in zip(_SEC, _NSEC)][:n_stamps])):
+            for i, p in enumerate(patterns):
+                at = self.template.find(p)
+                if at < 0 or self.template.find(p, at + 1) >= 0:
+                    raise ValueError(f"{msgtype}: field {kind}{i} is not at one fixed place in the template")
+                names.append(f"{kind}{i}")
+                offsets.append(at)
+                formats.append("<f8" if kind == "f" else np.dtype([("sec", "<i4"), ("nanosec", "<u4")]))
+        self.size = len(self.template)
+        self.dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": self.size})
+        self.n_floats, self.n_stamps = n_floats, n_stamps
+        constant = np.ones(self.size, bool)
+        for at, fmt in zip(offsets, formats):
+            constant[at:at + 8] = False
+        self._constant = constant
+        self._const_bytes = np.frombuffer(self.template, np.uint8)[constant]
+        self._floats = names[:n_floats]
+        self._stamps = names[n_floats:]
+
+    def encode(self, floats: np.ndarray, stamps_ns: np.ndarray | None = None) -> np.ndarray:
+        """(m, size) uint8: m messages from floats (m, n_floats) and stamps_ns (m, n_stamps) or (m,) in ns."""
+        floats = np.asarray(floats, float).reshape(-1, self.n_floats)
+        m = floats.shape[0]
+        out = np.empty(m, self.dtype)
+        out.view(np.uint8).reshape(m, self.size)[:] = np.frombuffer(self.template, np.uint8)
+        for i, name in enumerate(self._floats):
+            out[name] = floats[:, i]
+        if self.n_stamps:
+            ns = np.asarray(stamps_ns, np.int64).reshape(m, -1)
+            ns = np.broadcast_to(ns, (m, self.n_stamps))
+            for j, name in enumerate(self._stamps):
+                out[name]["sec"] = ns[:, j] // 1_000_000_000
+                out[name]["nanosec"] = ns[:, j] % 1_000_000_000
+        return out.view(np.uint8).reshape(m, self.size)
+
+    def encode_one(self, floats, stamp_ns: int = 0) -> bytes:
+        """One message's bytes."""
+        return self.encode(np.asarray(floats, float)[None], np.array([stamp_ns]))[0].tobytes()
+
+    def decode(self, raw) -> tuple[np.ndarray, np.ndarray] | None:
+        """(floats (n_floats,), stamps ns (n_stamps,)) of one message of this layout, or None when
+        the message has another layout (its size or a constant byte differs)."""
+        if len(raw) != self.size:
+            return None
+        b = np.frombuffer(raw, np.uint8)
+        if not np.array_equal(b[self._constant], self._const_bytes):
+            return None
+        rec = b.view(self.dtype)[0]
+        floats = np.array([rec[n] for n in self._floats], float)
+        stamps = np.array([int(rec[n]["sec"]) * 1_000_000_000 + int(rec[n]["nanosec"]) for n in self._stamps], np.int64)
+        return floats, stamps
