@@ -5,7 +5,8 @@ plateflow.runners.realtime.hot_path, as `plateflow run --realtime --rate 500` do
 and, in the same invocation, the same with --live's Foxglove server publishing to a subscribed
 client (another process), and a loop with the same pacing and no work: the floor this machine
 gives any Python loop. They alternate in chunks (the machine is shared and noisy), 30 s each by
-default. Printed for both: missed ticks, lateness p50 / p99 / max; and the ratio of the p99s.
+default. Printed for both: missed ticks, lateness p50 / p99 / max; and the ratio of the p99s;
+and what one --live publish costs (p50 / p99).
 Target: ratio <= 1.2 and no missed tick beyond those the floor also misses; with --live, p99
 within 1.2x of without. --priority N and
 --cpu K put both loops under SCHED_FIFO N on CPU K (as `plateflow run --priority --cpu` does).
@@ -17,6 +18,7 @@ import contextlib
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +34,7 @@ from plateflow.runners.realtime import hot_path, tune_process  # noqa: E402
 from plateflow.runners.run import run  # noqa: E402
 
 RATE = 500.0
+PUBLISH_S = []  # s: each --live publish (the signals as CDR, /tf, /plate/tilt, /scene)
 
 
 LIVE_CLIENT = """
@@ -83,7 +86,13 @@ def graph_chunk(seconds: float, live: bool = False):
             client = subprocess.Popen(["nice", "-n", "19", sys.executable, "-c", LIVE_CLIENT, f"ws://127.0.0.1:{view.port}"],
                                       stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         client.stdout.readline()  # "subscribed"
-        observers = [view.observer(max(1, round(RATE / LIVE_HZ)))]
+        every, publish = view.observer(max(1, round(RATE / LIVE_HZ)))
+
+        def timed(k):
+            t0 = time.perf_counter()
+            publish(k)
+            PUBLISH_S.append(time.perf_counter() - t0)
+        observers = [(every, timed)]
     try:
         with hot_path():
             res = run(g, n, clock, replay, observers)
@@ -147,6 +156,9 @@ def main() -> None:
     ratio = rows["live"][2] / rows["graph"][2] if rows["graph"][2] > 0 else float("inf")
     print(f"  p99 lateness ratio with --live (a Foxglove client subscribed to every channel) / without: {ratio:.2f} "
           f"(target <= 1.2); missed beyond the graph's: {max(0, rows['live'][0] - rows['graph'][0])}")
+    cost = np.array(PUBLISH_S) * 1e6
+    print(f"  one --live publish at {LIVE_HZ:g} Hz (in the tick's slack): p50 {np.percentile(cost, 50):.0f} us, "
+          f"p99 {np.percentile(cost, 99):.0f} us ({cost.size} publishes)")
 
 
 if __name__ == "__main__":

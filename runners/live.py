@@ -45,7 +45,7 @@ class LiveView:
         row[0] = k
         for place, read in self._slots:
             row[place] = read()
-        self._topics.write(row)
+        self._topics.write_row(row)
 
     def close(self) -> None:
         self.server.stop()

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .csvio import COLUMN, _text
+from .rostopics import UR_JOINT_NAMES
 
 
 @dataclass
@@ -66,7 +67,9 @@ def _numbers(row) -> bool:
 def plot_log(log: Log, path: str, names: list[str] | None, title: str) -> list[str]:
     """A PNG of the log: with a ball state and a reference (X_true and r, as the closed-loop
     graphs log them), the ball path in the plate plane and x, y against time; then a panel per
-    other signal (or per name given) against time. Returns the signals drawn."""
+    other signal (or per name given) against time, its axis in the units an MCAP log keeps and
+    joints by their UR names. (A closed-loop log with the joints gets `run --plot`'s figure
+    instead: runners.ballplate.plot.run_of_log.) Returns the signals drawn."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -99,12 +102,17 @@ def plot_log(log: Log, path: str, names: list[str] | None, title: str) -> list[s
             a.plot(t, r[:, i], "--", color=f"C{i}", lw=1, label=f"{axis} reference")
         a.set(xlabel="t (s)", ylabel="mm", title="ball position")
         a.legend(fontsize=8)
+    units = log.meta.get("units", {})
     for n in rest:
         a = next(ax)
         v = sig[n].reshape(len(t), -1)
+        unit = units.get(n)
+        joints = v.shape[1] == 6 and unit and set(unit) <= {"rad", "rad/s"}
         for i in range(v.shape[1]):
-            a.plot(t, v[:, i], lw=1, label=f"{n}[{i}]" if v.shape[1] > 1 else n)
-        a.set(xlabel="t (s)", title=n)
+            label = UR_JOINT_NAMES[i] if joints else (f"{n}[{i}]" if v.shape[1] > 1 else n)
+            a.plot(t, v[:, i], lw=1, label=label)
+        shown = sorted(set(unit), key=unit.index) if unit else []
+        a.set(xlabel="t (s)", ylabel=", ".join(shown), title=n)
         if v.shape[1] <= 9:
             a.legend(fontsize=7)
     for a in ax:

@@ -68,7 +68,7 @@ class McapSink:
         self._writer.write_metadata("plateflow", {k: json.dumps(v) for k, v in plan["metadata"].items()})
         self._writer.write_metadata("plateflow.columns", {
             topics_of(c)[0][0]: json.dumps({"column": c["column"], "shape": c["shape"], "kind": c["kind"], "every": c["every"],
-                                          "index": i})
+                                          "index": i, "unit": c["unit"]})
             for i, c in enumerate(plan["columns"])})
         self._topics = Topics(plan, self._context)
         self._t0 = plan["t0_ns"]

@@ -31,6 +31,7 @@ def read_mcap(path) -> tuple[np.ndarray, dict[str, np.ndarray], dict]:
     columns = {topic: json.loads(v) for topic, v in got.metadata["plateflow.columns"].items()}
     columns = dict(sorted(columns.items(), key=lambda item: item[1].get("index", 0)))  # the columns' order in the run
     meta = {k: json.loads(v) for k, v in got.metadata.get("plateflow", {}).items()}
+    meta["units"] = {c["column"]: c.get("unit") for c in columns.values()}
     if not got.recovery.complete:
         meta["recovered"] = got.recovery.line(path)
     ts = typestore()

@@ -221,6 +221,17 @@ class Topics:
             self._markers = (channel(SCENE_TOPIC, MARKERS), marker_layout(store, n_points, self.scene["ball"] is not None,
                                                                          self.scene["target"] is not None))
 
+    def write_row(self, row: np.ndarray, t0_ns: int = 0) -> None:
+        """One row's messages, every column's (the live view): struct-packed, no numpy per message."""
+        k = int(row[0])
+        ns = t0_ns + round(k * self.dt * 1e9)
+        for col, _, parts in self.columns:
+            values = row[None, col["at"]:col["at"] + col["size"]]
+            for ch, layout, pick in parts:
+                ch.log(layout.encode_one(pick(values)[0], ns), log_time=ns)
+        if self.scene:
+            self._write_scene(row, ns)
+
     def write(self, rows: np.ndarray, t0_ns: int = 0) -> None:
         rows = np.atleast_2d(rows)
         k = rows[:, 0].astype(np.int64)

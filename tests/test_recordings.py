@@ -223,7 +223,9 @@ def test_plot_redraws_a_log(sim_logs, tmp_path, capsys):
         out = tmp_path / f"{log.suffix[1:]}.png"
         assert main(["plot", str(log), "-o", str(out)]) == 0
         assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-        assert "X_true, r, q, q_target" in capsys.readouterr().out
+        assert "(X_true, r, q, qdot; 200 samples" in capsys.readouterr().out  # run --plot's figure
+    assert main(["plot", str(sim_logs[1]), "--signals", "q,q_target", "-o", str(tmp_path / "q.png")]) == 0
+    assert "(q, q_target; 200 samples" in capsys.readouterr().out  # named signals: per-signal panels
     assert main(["plot", str(sim_logs[1]), "--signals", "q,nope", "-o", str(tmp_path / "x.png")]) == 2
     assert "no signal 'nope' in the log" in capsys.readouterr().err
     (tmp_path / "bad.mcap").write_bytes(b"not an mcap file")
@@ -690,3 +692,39 @@ def test_by_default_each_signal_is_logged_on_the_ticks_its_block_ran(tmp_path):
     np.testing.assert_allclose(a.t, b.t, atol=1e-9, rtol=0)  # k dt against whole ns
     for name in a.signals:
         np.testing.assert_array_equal(a.signals[name], b.signals[name])
+
+
+def test_a_closed_loop_log_plots_with_the_run_s_own_scores(tmp_path, capsys):
+    """`plot` of a closed-loop MCAP log finds the graph in the log's metadata and draws run
+    --plot's figure: its scores (settling, overshoot, error) are the run's, computed again
+    from the logged ball and reference (the tilt from the logged joints)."""
+    from plateflow.runners.ballplate.plot import run_of_log
+
+    log = tmp_path / "c.mcap"
+    assert main(["run", SIM, "--duration", "4", "--log", str(log)]) == 0
+    out = capsys.readouterr().out
+    rec, size = run_of_log(read_log(log))
+    assert rec.kind == "step" and size == 0.30
+    scores = rec.scores()
+    assert f"{scores['overshoot_pct']:.1f} %" in out and f"{scores['settling_s']:.2f} s" in out
+    assert f"{scores['steady_state_error_m'] * 1e3:.2f} mm" in out
+
+
+def test_the_shipped_foxglove_layout_is_current_and_names_topics_a_log_has(sim_logs):
+    """examples/foxglove-layout.json is what runners.layout generates, and every topic its
+    panels read is in an MCAP log of the closed loop, with the field it plots."""
+    from plateflow.runners.layout import layout_json
+
+    shipped = json.loads((ROOT / "examples" / "foxglove-layout.json").read_text())
+    assert shipped == json.loads(layout_json())
+    text = json.dumps(shipped)
+    msgs = rosbags_read(sim_logs[1])[0]
+    paths = re.findall(r'"value": "(/[^"]+)"', text) + [f"{t}." for t in re.findall(r'"(/scene)"', text)]
+    assert len(paths) == 6
+    for path in paths:
+        topic, _, field = path.partition(".")
+        assert topic in msgs, path
+        value = msgs[topic][0][1]
+        for f in filter(None, field.split(".")):
+            value = getattr(value, f)
+        assert field == "" or isinstance(value, float), path

@@ -53,6 +53,17 @@ class Layout:
         self._const_bytes = np.frombuffer(self.template, np.uint8)[constant]
         self._floats = names[:n_floats]
         self._stamps = names[n_floats:]
+        # one message by struct: runs of consecutive floats packed at once
+        runs, i = [], 0
+        while i < n_floats:
+            j = i
+            while j + 1 < n_floats and offsets[j + 1] == offsets[j] + 8:
+                j += 1
+            runs.append((offsets[i], struct.Struct(f"<{j - i + 1}d"), i, j + 1))
+            i = j + 1
+        self._runs = runs
+        self._stamp_at = offsets[n_floats:]
+        self._stamp = struct.Struct("<iI")
 
     def encode(self, floats: np.ndarray, stamps_ns: np.ndarray | None = None) -> np.ndarray:
         """(m, size) uint8: m messages from floats (m, n_floats) and stamps_ns (m, n_stamps) or (m,) in ns."""
@@ -71,8 +82,15 @@ class Layout:
         return out.view(np.uint8).reshape(m, self.size)
 
     def encode_one(self, floats, stamp_ns: int = 0) -> bytes:
-        """One message's bytes."""
-        return self.encode(np.asarray(floats, float)[None], np.array([stamp_ns]))[0].tobytes()
+        """One message's bytes (struct, for a message at a time: a few microseconds)."""
+        buf = bytearray(self.template)
+        f = [float(v) for v in floats]
+        for at, packer, i, j in self._runs:
+            packer.pack_into(buf, at, *f[i:j])
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        for at in self._stamp_at:
+            self._stamp.pack_into(buf, at, sec, nsec)
+        return bytes(buf)
 
     def decode(self, raw) -> tuple[np.ndarray, np.ndarray] | None:
         """(floats (n_floats,), stamps ns (n_stamps,)) of one message of this layout, or None when

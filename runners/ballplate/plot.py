@@ -17,6 +17,44 @@ import numpy as np  # noqa: E402
 from .scenario import BallRun, table  # noqa: E402
 
 
+def run_of_log(log) -> tuple[BallRun, float] | None:
+    """A closed-loop run's recording and plate size from its log (runners.logs.Log), or None if
+    the log is not one: it needs the true ball (X_true), the reference (r) and the arm's joints
+    (q). The reference's kind, start and period, and the plate's size and mount, come from the
+    graph the log names (an MCAP log's metadata) when it loads; else the figures score the
+    tracking from t = 0 on a 0.30 m plate. The tilt is the plate normal's from the joints
+    (runners.scene's forward kinematics)."""
+    from plateflow.runners.scene import PLATE_SIZE, Scene
+
+    sig, meta = log.signals, log.meta
+    if not {"X_true", "r", "q"} <= set(sig) or log.t.size < 2:
+        return None
+    rec = graph = None
+    if "graph" in meta:
+        from plateflow.graph import load_graph
+        from plateflow.runners.cli.options import _overrides
+
+        try:
+            graph = load_graph(meta["graph"], _overrides(meta.get("overrides") or []))
+            rec = BallRun.find(graph, 1)
+        except Exception:  # the graph moved or changed since: the log alone
+            rec = None
+    if rec is None:
+        rec = BallRun.__new__(BallRun)
+        rec.kind, rec.t_start, rec.period, rec.amplitude, rec.centre = "from the log", 0.0, 0.0, 0.0, [0.0, 0.0]
+    mount = next((b for b in graph.sched.blocks if b.type_name == "plate_motion"), None) if graph is not None else None
+    rig = Scene(mount.plate_offset, mount.plate_rpy) if mount is not None else Scene()
+    n = log.t.size
+    rec.n, rec.t, rec.X, rec.r = n, log.t, sig["X_true"].reshape(n, 4), sig["r"].reshape(n, 4)
+    rec.q = sig["q"].reshape(n, 6)
+    rec.qdot = sig["qdot"].reshape(n, 6) if "qdot" in sig else None
+    rec.u = None
+    rec.tilt = np.array([rig.pose(q).rotation[2, 2] for q in rec.q])
+    rec.on = sig["on_plate"].reshape(n) if "on_plate" in sig else np.ones(n)
+    size = graph.params.get(f"{rec.ball}.size", PLATE_SIZE) if graph is not None and hasattr(rec, "ball") else PLATE_SIZE
+    return rec, float(size)
+
+
 def plot_run(rec: BallRun, path: str, title: str, plate_size: float | None = None) -> None:
     n = rec.n
     t, X, r = rec.t[:n], rec.X[:n] * 1e3, rec.r[:n] * 1e3

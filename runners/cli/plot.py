@@ -3,10 +3,6 @@
 from __future__ import annotations
 
 import sys
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    pass
 
 from .options import UsageError, _writable
 
@@ -20,7 +16,18 @@ def cmd_plot(args) -> int:
         log = read_log(args.log)
         if "recovered" in log.meta:
             print(f"note: {log.meta['recovered']}", file=sys.stderr)
-        drawn = plot_log(log, args.output, names, f"{args.log}" + (f" ({log.meta['graph']})" if "graph" in log.meta else ""))
+        title = f"{args.log}" + (f" ({log.meta['graph']})" if "graph" in log.meta else "")
+        closed = None
+        if not names:
+            from plateflow.runners.ballplate.plot import plot_run, run_of_log
+
+            closed = run_of_log(log)
+        if closed is not None:  # a ball-on-plate closed loop: the figure `run --plot` draws
+            rec, size = closed
+            plot_run(rec, args.output, title, size)
+            drawn = ["X_true", "r", "q"] + (["qdot"] if rec.qdot is not None else [])
+        else:
+            drawn = plot_log(log, args.output, names, title)
     except (OSError, ValueError) as e:
         raise UsageError(str(e)) from None
     print(f"plot: {args.output} ({', '.join(drawn)}; {log.t.size} samples, t {log.t[0]:g} to {log.t[-1]:g} s)")
