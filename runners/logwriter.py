@@ -3,9 +3,9 @@
 stdin carries frames, each an 8-byte little-endian length and its bytes: first the plan (JSON:
 the columns, their periods and places in the row, the format, the path, the run's metadata),
 then blocks of rows (float64, `width` per row: k, then the values). A run on the wall clock is
-written block by block as it comes; a simulated run's blocks are held (up to DEFER_BYTES) and
-written when it ends, so that the writer's work does not slow the run's core (they share the
-caches; until it ends the process imports nothing). At the end of stdin (the run closed the
+written block by block as it comes; a simulated run's blocks are held for up to DEFER_S of wall
+time (or DEFER_BYTES) and written then or when it ends, so that the writer's work does not slow
+a short run's core (they share the caches; until then the process imports nothing). At the end of stdin (the run closed the
 log, or died) the file is finished: an MCAP file gets its summary, so a killed run's log is
 whole up to the last rows the run sent; a partial frame is dropped. Errors go to stderr, one
 line naming the file, and exit status 1.
@@ -18,13 +18,15 @@ from __future__ import annotations
 import json
 import os
 import sys
+import time
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     import numpy as np
 
 CHUNK_BYTES = 256 * 1024  # an MCAP chunk is written when this much is buffered (before compression)
-DEFER_BYTES = 64 << 20  # rows of a simulated run held before writing: about 10 minutes of the closed loop
+DEFER_S = 2.0  # s of wall time a simulated run's rows may wait: a short run's log is written when it ends
+DEFER_BYTES = 64 << 20  # and at most this much
 
 
 class CsvSink:
@@ -124,7 +126,7 @@ def main() -> int:
         return 0
     plan = json.loads(header)
     sink = held = None
-    pending, size = [], 0
+    pending, size, since = [], 0, 0.0
 
     def write(blocks) -> None:
         nonlocal sink, held
@@ -140,11 +142,13 @@ def main() -> int:
         if plan["wall_clock"]:
             write([])  # the file opens now, and each block is written as it comes
         for data in frames:
+            if not pending:
+                since = time.monotonic()
             pending.append(data)
             size += len(data)
-            # a simulated run's rows wait (up to DEFER_BYTES) until it ends: until then this
-            # process only reads its pipe, and neither its imports nor its work slow the run
-            if plan["wall_clock"] or size >= DEFER_BYTES:
+            # a simulated run's rows wait (DEFER_S, DEFER_BYTES): until then this process only
+            # reads its pipe, and neither its imports nor its work slow a short run
+            if plan["wall_clock"] or size >= DEFER_BYTES or time.monotonic() - since >= DEFER_S:
                 write(pending)
                 pending, size = [], 0
         write(pending)

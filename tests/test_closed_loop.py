@@ -108,8 +108,10 @@ def test_a_ball_thrown_off_the_plate_stops_the_run_reports_it_and_keeps_the_log(
     assert "by fell: the ball left the plate" in out and "NO: it left the plate" in out
     rows = list(csv.DictReader(open(log)))
     ticks = int(out.split(" ticks,")[0].split()[-1])
-    # every tick up to the stop is logged: 0.05 m to the edge at about 0.6 m/s is ~0.08 s
-    assert len(rows) == ticks and 0.05 < ticks / 1500 < 0.2
+    # every tick up to the stop on which the plant (every 3rd) or the controller (every 50th) ran
+    # is logged, the stop's included: 0.05 m to the edge at about 0.6 m/s is ~0.08 s
+    assert len(rows) == len(set(range(0, ticks, 3)) | set(range(0, ticks, 50))) and 0.05 < ticks / 1500 < 0.2
+    assert round(float(rows[-1]["t"]) * 1500) == ticks - 1
     assert float(rows[-1]["on_plate"]) == 0.0 and float(rows[-2]["on_plate"]) == 1.0
     assert abs(float(rows[-1]["X_true[0]"])) <= 0.15  # frozen at the edge, not past it, not NaN
 
