@@ -67,3 +67,11 @@ def procs():
         if p.p.poll() is None:
             p.p.kill()
             p.p.wait(timeout=10)
+
+
+# the README and every page of the documentation site: their examples are run by the tests
+DOC_FILES = [ROOT / "README.md"] + sorted((ROOT / "docs").rglob("*.md"))
+
+
+def doc_text() -> str:
+    return "\n".join(f.read_text() for f in DOC_FILES)

@@ -51,12 +51,14 @@ def test_blocks_of_an_unknown_type_is_an_error():
 
 
 def _examples():
-    """Every `plateflow COMMAND GRAPH ...` example in the README and in the commands' help."""
+    """Every `plateflow COMMAND GRAPH ...` example in the README, the docs and the commands' help."""
     import re
 
     from conftest import ROOT
 
-    lines = [line.strip() for line in (ROOT / "README.md").read_text().splitlines() if line.startswith("    plateflow ")]
+    from conftest import doc_text
+
+    lines = [line.strip() for line in doc_text().splitlines() if line.startswith("    plateflow ")]
     for p in _subparsers().values():
         lines += [line.strip() for line in (p.epilog or "").splitlines() if line.strip().startswith("plateflow ")]
     out = []

@@ -291,7 +291,7 @@ def test_ball_samples_off_the_plate_or_too_fast_are_rejected(monkeypatch):
     src = make_block("ros2_ball", "ball", 1 / 30)
     now = time.time()
     feed = []
-    monkeypatch.setattr(dds, "take", lambda block, reader: feed)
+    monkeypatch.setattr(dds, "take", lambda block, reader, **kw: feed)
     src._arrivals.last = time.monotonic()
     samples = [ball_msg(0.01, 0.02, now - 0.1), ball_msg(5.0, 0.0, now - 0.066),  # off the plate
                ball_msg(1e300, 0.0, now - 0.05), ball_msg(0.10, 0.02, now - 0.033),  # 90 mm in 67 ms: 1.35 m/s

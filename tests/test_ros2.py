@@ -225,3 +225,54 @@ def test_joint_state_timeout_counts_from_the_arrival_and_fires_within_one_tick()
         thread.join()
     assert t_hold is not None
     assert timeout - margin <= t_hold - t_stop[0] <= timeout - margin + period + 0.01
+
+
+# --- fixed-layout CDR on the DDS path -----------------------------------------------------------
+def test_the_trajectory_and_array_encoders_write_the_binding_s_own_bytes():
+    """What CommandSink writes (fastmsg's encoders) is byte for byte what cyclonedds-python
+    serialises for the same message: with velocities and without, and the forward array."""
+    from plateflow.blocks.ros2.fastmsg import ArrayEncoder, TrajectoryEncoder
+
+    M = message
+    rng = np.random.default_rng(3)
+    enc = TrajectoryEncoder(list(UR_JOINTS))
+    for speeds in (None, rng.normal(size=6)):
+        q = rng.normal(size=6)
+        point = M("trajectory_msgs/msg/JointTrajectoryPoint")(
+            positions=q.tolist(), velocities=[] if speeds is None else speeds.tolist(), accelerations=[], effort=[],
+            time_from_start=M("builtin_interfaces/msg/Duration")(sec=0, nanosec=33333333))
+        header = M("std_msgs/msg/Header")(stamp=M("builtin_interfaces/msg/Time")(sec=0, nanosec=0), frame_id="")
+        theirs = M("trajectory_msgs/msg/JointTrajectory")(header=header, joint_names=list(UR_JOINTS), points=[point])
+        assert enc(q, 0.033333333, speeds) == theirs.serialize(use_version_2=False)
+    data = rng.normal(size=6)
+    layout = M("std_msgs/msg/MultiArrayLayout")(dim=[], data_offset=0)
+    assert ArrayEncoder(6)(data) == M("std_msgs/msg/Float64MultiArray")(layout=layout, data=data.tolist()).serialize(
+        use_version_2=False)
+
+
+def test_the_joint_state_decoder_learns_the_driver_s_layout_and_falls_back_on_another():
+    """Decoder: the first sample through the binding, the next ones of the same layout by
+    offsets, equal to the binding's decoding (names in the driver's order, stamps, NaN kept);
+    a sample of another layout (a joint named twice) goes the binding's way, whole."""
+    from plateflow.blocks.ros2.fastmsg import Decoder
+
+    JS, H, T = message("sensor_msgs/msg/JointState"), message("std_msgs/msg/Header"), message("builtin_interfaces/msg/Time")
+    names = list(UR_JOINTS[3:] + UR_JOINTS[:3])
+    decode = Decoder("sensor_msgs/msg/JointState", JS)
+    rng = np.random.default_rng(4)
+    for i in range(4):
+        pos, vel = rng.normal(size=6), rng.normal(size=6)
+        pos[2] = np.nan if i == 3 else pos[2]
+        m = JS(header=H(stamp=T(sec=1000 + i, nanosec=7 * i), frame_id="base"), name=names, position=pos.tolist(),
+               velocity=vel.tolist(), effort=[])
+        got = decode(m.serialize(use_version_2=False))
+        assert (type(got) is JS) == (i == 0)  # the first one learns the layout
+        assert list(got.name) == names and got.header.frame_id == "base"
+        assert (got.header.stamp.sec, got.header.stamp.nanosec) == (1000 + i, 7 * i)
+        np.testing.assert_array_equal(np.asarray(got.position), pos)
+        np.testing.assert_array_equal(np.asarray(got.velocity), vel)
+        assert len(got.effort) == 0
+    twice = JS(header=H(stamp=T(sec=1, nanosec=0), frame_id="base"), name=names[:5] + [names[0]],
+               position=[0.0] * 6, velocity=[0.0] * 6, effort=[])
+    got = decode(twice.serialize(use_version_2=False))
+    assert type(got) is JS and list(got.name) == names[:5] + [names[0]]

@@ -172,7 +172,9 @@ def test_the_shipped_replay_example_is_what_its_recipe_makes(tmp_path):
     """graphs/examples/step_replay.csv against the README's command that makes it, run again:
     a change to the simulator or the controller that moves the recording fails here until the
     example is regenerated with that command."""
-    readme = (ROOT / "README.md").read_text()
+    from conftest import doc_text
+
+    readme = doc_text()
     recipe = "plateflow run graphs/sim_closed_loop.yaml --signals X=ctl.X,r=ctl.r,q=ctl.q --log-rate 30 --log "
     assert recipe + "graphs/examples/step_replay.csv" in readme
     out = tmp_path / "again.csv"

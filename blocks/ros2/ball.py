@@ -10,6 +10,7 @@ import numpy as np
 from plateflow.blocks.core import Block, Param, Port, State, register
 
 from . import dds
+from .fastmsg import Decoder
 from .joint_states import stamp_problem
 from .messages import message
 
@@ -56,6 +57,7 @@ class BallSource(Block):
         self._reader = None
         self._arrivals = dds.Arrivals()
         self._edge = self.plate_size / 2 + self.plate_margin
+        self._decode = None
 
     def reset(self):
         self.meas = np.zeros(2)
@@ -67,6 +69,7 @@ class BallSource(Block):
     def activate(self):
         if self._reader is None:
             self._reader = dds.reader(self.topic, MSG, arrivals=self._arrivals)
+            self._decode = Decoder(MSG, message(MSG))
 
     def deactivate(self):
         dds.close(self._reader)
@@ -80,7 +83,7 @@ class BallSource(Block):
 
     def output(self):
         arrived = self._arrivals.last
-        for m in dds.take(self, self._reader):
+        for m in dds.take(self, self._reader, decode=self._decode):
             x, y = m.point.x, m.point.y
             if self.frame and m.header.frame_id != self.frame:
                 self._reject(f"frame_id {m.header.frame_id!r}, expected {self.frame!r}")

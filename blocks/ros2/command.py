@@ -3,7 +3,6 @@ controller or a Float64MultiArray for the forward position controller; and, for 
 emulator, the same topics read back."""
 
 import logging
-import math
 
 import numpy as np
 
@@ -11,17 +10,12 @@ from plateflow.blocks.control.kinematics import Q_HOME, UR_JOINTS
 from plateflow.blocks.core import Block, Param, Port, State, register
 
 from . import dds
-from .messages import message
+from .fastmsg import ArrayEncoder, TrajectoryEncoder
 
 TRAJECTORY, FORWARD = "trajectory_msgs/msg/JointTrajectory", "std_msgs/msg/Float64MultiArray"
 TOPICS = {"trajectory": "/scaled_joint_trajectory_controller/joint_trajectory",
           "forward": "/forward_position_controller/commands"}
 log = logging.getLogger("plateflow.ros2")
-
-
-def _duration(seconds: float):
-    sec = math.floor(seconds)
-    return message("builtin_interfaces/msg/Duration")(sec=int(sec), nanosec=int(round((seconds - sec) * 1e9)))
 
 
 @register("ros2_joint_command")
@@ -56,6 +50,7 @@ class CommandSink(Block):
         self._topic = self.topic or TOPICS[self.kind]
         self._la = self.lookahead or self.dt
         self._writer = None
+        self._encode = ArrayEncoder(6) if self.kind == "forward" else TrajectoryEncoder(self._names)
 
     def reset(self):
         self.sent = 0.0
@@ -72,15 +67,11 @@ class CommandSink(Block):
 
     def _publish(self, q):
         if self.kind == "forward":
-            layout = message("std_msgs/msg/MultiArrayLayout")(dim=[], data_offset=0)
-            self._writer.write(message(FORWARD)(layout=layout, data=q.tolist()))
+            data = self._encode(q)
         else:
-            vel = ((q - self._last) / self._la).tolist() if self.velocities and self._last is not None else []
-            point = message("trajectory_msgs/msg/JointTrajectoryPoint")(
-                positions=q.tolist(), velocities=vel, accelerations=[], effort=[], time_from_start=_duration(self._la))
-            header = message("std_msgs/msg/Header")(stamp=message("builtin_interfaces/msg/Time")(sec=0, nanosec=0),
-                                                    frame_id="")
-            self._writer.write(message(TRAJECTORY)(header=header, joint_names=self._names, points=[point]))
+            vel = (q - self._last) / self._la if self.velocities and self._last is not None else None
+            data = self._encode(q, self._la, vel)
+        dds.write_raw(self._writer, data)
         self.sent += 1
 
     def output(self):

@@ -19,7 +19,8 @@ import os
 import time
 from functools import cache
 
-from cyclonedds.core import Entity, Listener
+from cyclonedds._clayer import ddspy_take, ddspy_write  # the binding's own take and write, on serialised samples
+from cyclonedds.core import DDSException, Entity, InstanceState, Listener, SampleState, ViewState
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.pub import DataWriter
 from cyclonedds.qos import Policy, Qos
@@ -35,6 +36,7 @@ COMMAND_QOS = Qos(RELIABLE, Policy.Durability.Volatile, Policy.History.KeepLast(
 SENSOR_QOS = Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile, Policy.History.KeepLast(1), XCDR1)
 STATE_QOS = Qos(RELIABLE, Policy.Durability.Volatile, Policy.History.KeepLast(1), XCDR1)
 LATCHED_QOS = Qos(RELIABLE, Policy.Durability.TransientLocal, Policy.History.KeepLast(1), XCDR1)  # published on change
+ANY_STATE = SampleState.Any | ViewState.Any | InstanceState.Any
 _open: set[int] = set()  # the readers and writers made here and not yet closed
 
 
@@ -115,16 +117,31 @@ def close(entity) -> None:
         participant.cache_clear()
 
 
-def take(block, reader: DataReader | None, n: int = 16) -> list:
-    """The samples waiting on a source block's reader (none before activate()). A sample that
-    does not deserialise is garbage on the topic: counted in block.rejected and logged, not raised.
-    A writer that goes away leaves an invalid sample (its instance's state, no data): skipped."""
+def take(block, reader: DataReader | None, n: int = 16, decode=None) -> list:
+    """The samples waiting on a source block's reader (none before activate()). With `decode`
+    (a fastmsg.Decoder) they are taken as CDR bytes and decoded by it, else by the binding. A
+    sample that does not deserialise is garbage on the topic: counted in block.rejected and
+    logged, not raised. A writer that goes away leaves an invalid sample (its instance's state,
+    no data): skipped."""
     if reader is None:
         return []
     try:
-        return [s for s in reader.take(n) if not isinstance(s, InvalidSample)]
+        if decode is None:
+            return [s for s in reader.take(n) if not isinstance(s, InvalidSample)]
+        got = ddspy_take(reader._ref, ANY_STATE, n)
+        if isinstance(got, int):
+            raise DDSException(got, f"taking from {reader.topic.name}")
+        return [decode(data) for data, info in got if info.valid_data]
     except Exception as e:
         block.rejected += 1
         logging.getLogger("plateflow.ros2").warning("%s: unreadable sample on %s (%s)", block.name,
                                                     reader.topic.name, type(e).__name__)
         return []
+
+
+def write_raw(writer: DataWriter, data: bytes) -> None:
+    """Publish one sample already serialised (CDR with its encapsulation header), as
+    DataWriter.write does after its own serialisation."""
+    ret = ddspy_write(writer._ref, data.ljust((len(data) + 3) & ~3, b"\0"))
+    if ret < 0:
+        raise DDSException(ret, f"writing to {writer.topic.name}")

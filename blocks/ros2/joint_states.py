@@ -11,6 +11,7 @@ from plateflow.blocks.control.kinematics import Q_HOME, UR_JOINTS
 from plateflow.blocks.core import Block, Param, Port, State, register
 
 from . import dds
+from .fastmsg import Decoder
 from .messages import message
 
 MSG = "sensor_msgs/msg/JointState"
@@ -71,6 +72,7 @@ class JointStateSource(Block):
             raise ValueError(f"joints: expected 6 different names, got {self._names}")
         self._reader = None
         self._arrivals = dds.Arrivals()
+        self._decode = None
 
     def reset(self):
         self.q, self.qd = np.array(self.q0, float), np.zeros(6)
@@ -84,6 +86,7 @@ class JointStateSource(Block):
     def activate(self):
         if self._reader is None:
             self._reader = dds.reader(self.topic, MSG, arrivals=self._arrivals)
+            self._decode = Decoder(MSG, message(MSG))
 
     def deactivate(self):
         dds.close(self._reader)
@@ -123,7 +126,7 @@ class JointStateSource(Block):
 
     def output(self):
         arrived = self._arrivals.last
-        for m in dds.take(self, self._reader):
+        for m in dds.take(self, self._reader, decode=self._decode):
             got = self._parse(m, arrived)
             if isinstance(got, str):
                 self.rejected += 1

@@ -155,7 +155,9 @@ class SafetyGate(Block):
         self._env_hi = np.minimum(self._home + self.envelope, self._lim)
         self._n6 = mount_normal(self.plate_rpy)
         self._n_home = plate_normal(self._home, self._n6)
-        self._ring = max(4, math.ceil(HISTORY_S / self.dt) + 2)
+        # the history holds the longest window and the entries just before it: the wall clock skips
+        # missed deadlines, so a window of W s holds at most W / dt + 1 ticks
+        self._ring = math.ceil(max(self.path_lag, self.stall_s) / self.dt) + 4
 
     def reset(self):
         self.mode_ = WAIT

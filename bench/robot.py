@@ -1,0 +1,168 @@
+"""The robot graph's tick against the DDS binding's floor, with the emulated UR driver in a second process.
+
+`plateflow emulate-robot` (the UR driver's topics and the ball tracker over DDS, loopback only)
+runs beside this process. In this process, in alternating chunks at each rate (30 Hz and
+500 Hz), after a sleep and with --spin:
+  (a) the floor: a bare loop on the same clock that does what any DDS client of these topics
+      must do each tick, with no graph: take the joint states and the ball samples
+      (cyclonedds-python's own reader and deserialisation) and write one JointTrajectory (its
+      own serialisation and writer);
+  (b) graphs/robot_ros2.yaml as `plateflow run --realtime` runs it (the gate, the estimator,
+      the controller, the DDS blocks).
+Printed per row: compute per tick p50 / p99 (us), their ratios (b)/(a), late and missed ticks;
+and, for the graph, a cProfile breakdown of one chunk by part (DDS read and deserialise, the
+blocks, the gate, serialise and write). Targets: p50 ratio <= 1.5, p99 ratio <= 2.
+Run: python bench/robot.py [--chunk 4] [--rounds 2] [--priority 50 --cpu 1]
+"""
+
+import argparse
+import contextlib
+import cProfile
+import os
+import pstats
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+os.environ.setdefault("CYCLONEDDS_URI", f"file://{ROOT / 'tests' / 'cyclonedds-loopback.xml'}")
+os.environ.setdefault("ROS_DOMAIN_ID", str(100 + os.getpid() % 100))
+
+import plateflow  # noqa: E402
+from plateflow.blocks.ros2 import dds  # noqa: E402
+from plateflow.blocks.ros2.messages import message  # noqa: E402
+from plateflow.runners.clock import WallClock  # noqa: E402
+from plateflow.runners.realtime import hot_path, tune_process  # noqa: E402
+from plateflow.runners.run import run  # noqa: E402
+
+UR = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
+PARTS = {"DDS read": ("dds.py", "joint_states.py", "ball.py", "robot_status.py", "cdr.py", "sub.py", "idl"),
+         "gate": ("safety_gate.py", "gate_kinematics.py"), "write": ("command.py", "pub.py")}
+
+
+def bare_chunk(seconds: float, rate: float, spin: bool):
+    """The floor: per tick, take every joint state and ball sample, write one trajectory."""
+    js = dds.reader("/joint_states", "sensor_msgs/msg/JointState")
+    ball = dds.reader("/ball/position", "geometry_msgs/msg/PointStamped")
+    w = dds.writer("/scaled_joint_trajectory_controller/joint_trajectory", "trajectory_msgs/msg/JointTrajectory")
+    M = {n: message(n) for n in ("trajectory_msgs/msg/JointTrajectory", "trajectory_msgs/msg/JointTrajectoryPoint",
+                                 "std_msgs/msg/Header", "builtin_interfaces/msg/Time", "builtin_interfaces/msg/Duration")}
+    q = None  # the measured joints, sent back: the arm stays where it is
+    n = round(seconds * rate)
+    clock = WallClock(1.0 / rate, spin=1.0 / rate if spin else 5e-4)
+    compute = np.zeros(n)
+    time.sleep(0.5)  # discovery
+    with hot_path():
+        clock.start()
+        for k in range(n):
+            if k:
+                clock.wait()
+            t0 = time.perf_counter()
+            for s in js.take(16):
+                if hasattr(s, "position"):
+                    index = {name: i for i, name in enumerate(s.name)}  # the driver's order is its own
+                    q = [s.position[index[name]] for name in UR]
+            for s in ball.take(16):
+                pass
+            if q is None:
+                continue
+            point = M["trajectory_msgs/msg/JointTrajectoryPoint"](
+                positions=q, velocities=[], accelerations=[], effort=[],
+                time_from_start=M["builtin_interfaces/msg/Duration"](sec=0, nanosec=int(1e9 / rate)))
+            header = M["std_msgs/msg/Header"](stamp=M["builtin_interfaces/msg/Time"](sec=0, nanosec=0), frame_id="")
+            w.write(M["trajectory_msgs/msg/JointTrajectory"](header=header, joint_names=UR, points=[point]))
+            compute[k] = time.perf_counter() - t0
+    for e in (js, ball, w):
+        dds.close(e)
+    return compute[1:], clock.late, clock.missed
+
+
+def graph_chunk(seconds: float, rate: float, spin: bool, profile: bool = False):
+    g = plateflow.load_graph(ROOT / "graphs" / "robot_ros2.yaml", rate=rate)
+    n = round(seconds * rate)
+    clock = WallClock(1.0 / rate, spin=1.0 / rate if spin else 5e-4)
+    prof = cProfile.Profile() if profile else None
+    with hot_path():
+        if prof:
+            prof.enable()
+        res = run(g, n, clock, finish_limit=0.0)
+        if prof:
+            prof.disable()
+    t = res.timing
+    return t, prof
+
+
+def breakdown(prof: cProfile.Profile) -> dict:
+    """Seconds of the profiled chunk's own time by part of the tick."""
+    out = {p: 0.0 for p in (*PARTS, "blocks")}
+    for (file, _, _), (_, _, tottime, _, _) in pstats.Stats(prof).stats.items():
+        part = next((p for p, files in PARTS.items() if any(f in file for f in files)), None)
+        if part is None and ("/blocks/" in file or "<plateflow" in file):
+            part = "blocks"
+        if part is not None:
+            out[part] += tottime
+    return out
+
+
+@contextlib.contextmanager
+def emulator():
+    p = subprocess.Popen([sys.executable, "-m", "plateflow", "emulate-robot"], cwd=ROOT, stdout=subprocess.PIPE,
+                         stderr=subprocess.STDOUT, text=True)
+    try:
+        for line in p.stdout:
+            if "running robot_emulator" in line:
+                break
+        yield p
+    finally:
+        p.terminate()
+        p.wait(timeout=30)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--chunk", type=float, default=4.0)
+    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--priority", type=int)
+    ap.add_argument("--cpu", type=int)
+    args = ap.parse_args()
+    granted, warnings = tune_process(args.cpu, args.priority)
+    for w in warnings:
+        print(f"warning: {w}")
+    rows = {}
+    with emulator():
+        for _ in range(args.rounds):
+            for rate in (30.0, 500.0):
+                for spin in (False, True):
+                    c, late, missed = bare_chunk(args.chunk, rate, spin)
+                    t, _ = graph_chunk(args.chunk, rate, spin)
+                    r = rows.setdefault((rate, spin), {"bare": [], "graph": [], "bl": 0, "bm": 0, "gl": 0, "gm": 0})
+                    r["bare"].append(c)
+                    r["graph"].append((t["compute_p50_us"], t["compute_p99_us"]))
+                    r["bl"] += late
+                    r["bm"] += missed
+                    r["gl"] += t["late"]
+                    r["gm"] += t["missed"]
+        _, prof = graph_chunk(args.chunk, 500.0, True, profile=True)
+    print(f"robot graph against the bare DDS loop, {args.rounds} x {args.chunk:g} s chunks each; " + "; ".join(granted))
+    print(f"  {'rate':>6} {'wait':<6} {'bare p50':>9} {'p99':>7} {'graph p50':>10} {'p99':>7} {'ratio p50':>10} {'p99':>6} "
+          f"{'late/missed bare':>17} {'graph':>8}")
+    for (rate, spin), r in rows.items():
+        b = np.concatenate(r["bare"]) * 1e6
+        b50, b99 = np.percentile(b, 50), np.percentile(b, 99)
+        g50 = float(np.median([x for x, _ in r["graph"]]))
+        g99 = float(np.median([y for _, y in r["graph"]]))
+        print(f"  {rate:6g} {'spin' if spin else 'sleep':<6} {b50:9.0f} {b99:7.0f} {g50:10.0f} {g99:7.0f} {g50 / b50:10.2f} "
+              f"{g99 / b99:6.2f} {r['bl']:>9}/{r['bm']:<7} {r['gl']:>4}/{r['gm']:<4}")
+    if os.environ.get("PLATEFLOW_BENCH_PROFILE"):
+        pstats.Stats(prof).sort_stats("tottime").print_stats(25)
+    parts = breakdown(prof)
+    total = sum(parts.values()) or 1.0
+    print("  the graph's tick by part (500 Hz, spin, cProfile's own time): "
+          + ", ".join(f"{p} {100 * s / total:.0f} %" for p, s in parts.items()))
+
+
+if __name__ == "__main__":
+    main()
