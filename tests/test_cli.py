@@ -54,8 +54,6 @@ def _examples():
     """Every `plateflow COMMAND GRAPH ...` example in the README, the docs and the commands' help."""
     import re
 
-    from conftest import ROOT
-
     from conftest import doc_text
 
     lines = [line.strip() for line in doc_text().splitlines() if line.startswith("    plateflow ")]
