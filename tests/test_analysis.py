@@ -10,13 +10,8 @@ from conftest import ROOT
 from scipy.optimize import brentq
 
 from plateflow.runners.analysis import loop as analysis
-from plateflow.runners.analysis.linearize import (
-    Probe,
-    block_models,
-    interconnected,
-    linearize,
-    operating_point,
-)
+from plateflow.runners.analysis.blockwise import block_models, interconnected
+from plateflow.runners.analysis.linearize import Probe, linearize, operating_point
 from plateflow.runners.cli import main
 
 SIM = ROOT / "graphs" / "sim_closed_loop.yaml"

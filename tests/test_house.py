@@ -50,3 +50,10 @@ def test_no_import_circle_among_plateflows_modules():
             if target in mods and target != name and not name.startswith(target + "."):
                 g.add_edge(name, target)
     assert list(nx.simple_cycles(g)) == []
+
+
+def test_no_module_under_runners_is_over_400_lines():
+    """One idea per module: the tools' modules stay short enough to read in one sitting."""
+    long = {str(p.relative_to(ROOT)): n for p in (ROOT / "runners").rglob("*.py")
+            if (n := len(p.read_text().splitlines())) > 400}
+    assert long == {}

@@ -25,9 +25,9 @@ from pathlib import Path
 
 from plateflow.runners.run import worth_compiling
 
+from .model import Study
 from .provenance import stale
 from .runs import margins, run_batch
-from .spec import Study
 from .store import Store
 
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .spec import Study
+from .model import Study
 from .store import Store
 
 SCALE = {"_m": (1e3, "mm"), "_rad": (180 / math.pi, "deg")}

@@ -25,127 +25,16 @@ MAX_CELLS parameter sets, MAX_RUNS runs, MAX_SEEDS seeds.
 
 from __future__ import annotations
 
-import itertools
-import json
 import math
 import re
-from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 import yaml
 
 from plateflow import yaml_marks
 
-MAX_CELLS = 100_000
-MAX_RUNS = 1_000_000
-MAX_SEEDS = 10_000
-METRICS = ("settling_s", "overshoot_pct", "steady_state_error_m", "rms_error_m", "max_error_m", "max_tilt_rad",
-           "max_joint_speed_rad_s", "duration_s")
-MARGINS = ("phase_margin_deg", "gain_margin_db", "peak_sensitivity")
-DISTRIBUTIONS = ("values", "range", "choice", "uniform", "normal", "loguniform")
-KEYS = {"graph", "set", "scenarios", "vary", "sampling", "samples", "seeds", "metrics", "margins", "scheduler", "seed",
-        "batch", "doc", "tune", "log", "custom_metrics"}
-
-
-class StudyError(ValueError):
-    """A study file that cannot be run: the message names the file and the key."""
-
-
-@dataclass
-class Vary:
-    label: str  # the column name
-    names: list[str]  # the graph parameters it sets
-    kind: str  # one of DISTRIBUTIONS
-    args: list
-
-    @property
-    def discrete(self) -> list | None:
-        """The values a grid takes, or None for a continuous distribution."""
-        if self.kind in ("values", "choice"):
-            return list(self.args)
-        if self.kind == "range":
-            (lo, hi), n = self.args
-            return np.linspace(lo, hi, n).tolist()
-        return None
-
-    def draw(self, u: np.ndarray) -> list:
-        """Values for uniform numbers u in [0, 1) (inverse CDFs)."""
-        from scipy import stats
-
-        d = self.discrete
-        if d is not None:
-            return [d[min(int(x * len(d)), len(d) - 1)] for x in u]
-        a, b = self.args
-        if self.kind == "uniform":
-            return (a + (b - a) * u).tolist()
-        if self.kind == "loguniform":
-            return np.exp(np.log(a) + (np.log(b) - np.log(a)) * u).tolist()
-        return stats.norm.ppf(np.clip(u, 1e-12, 1 - 1e-12), loc=a, scale=b).tolist()  # normal: mean, sd
-
-
-@dataclass
-class Scenario:
-    name: str
-    overrides: dict
-    duration: float
-
-
-@dataclass
-class Study:
-    path: Path
-    graph: str
-    base: dict
-    scenarios: list[Scenario]
-    vary: list[Vary]
-    sampling: str
-    samples: int
-    seeds: int
-    metrics: list[str]
-    margins: dict | None
-    scheduler: str | None
-    seed: int
-    batch: int
-    tune: dict | None = None  # the `tune:` section, read by plateflow tune
-    log: dict | None = None  # {signals: [...], rate: Hz}: every run's MCAP log
-    cells: list[dict] = field(default_factory=list)  # label -> value, one per parameter set
-    lines: dict = field(default_factory=dict)  # "graph", "set", "scenarios.NAME", "vary.LABEL" -> line in the file
-    files: dict = field(default_factory=dict)  # the graph's files, {absolute path: text} (check_against_graph)
-    custom: dict | None = None  # custom_metrics: {file, function, text} (runs.Recording gives the signature)
-
-    def provenance(self, cell: dict, scenario: Scenario) -> dict:
-        """The digests of what makes a run of this cell and scenario (study.provenance)."""
-        from plateflow import __version__
-
-        from .provenance import digest, run_digest
-
-        custom = None if self.custom is None else [self.custom["function"], self.custom["text"]]
-        return {"prov_graph": digest(sorted(self.files.items())), "prov_run": run_digest(self.overrides(cell, scenario),
-                scenario.duration), "prov_metrics": digest([sorted(self.metrics), custom]), "prov_version": __version__}
-
-    def margins_provenance(self, cell: dict) -> str:
-        from plateflow import __version__
-
-        from .provenance import digest, run_digest
-
-        return digest([digest(sorted(self.files.items())), run_digest(self.overrides(cell), 0.0), self.margins,
-                       __version__])
-
-    def overrides(self, cell: dict, scenario: Scenario | None = None, extra: dict | None = None) -> dict:
-        """The graph overrides of a run: the file's `set`, then the scenario's, the cell's values, `extra`."""
-        out = {**self.base, **(scenario.overrides if scenario else {})}
-        for v in self.vary:
-            for n in v.names:
-                out[n] = cell[v.label]
-        return {**out, **(extra or {})}
-
-    @staticmethod
-    def key(cell: dict) -> str:
-        return json.dumps(cell, sort_keys=True)
-
-    @property
-    def runs(self) -> int:
-        return len(self.cells) * len(self.scenarios) * self.seeds
+from .cells import check_against_graph, draw_cells
+from .model import DISTRIBUTIONS, KEYS, MAX_CELLS, MAX_RUNS, MAX_SEEDS, METRICS, Scenario, Study, StudyError, Vary
 
 
 def _fail(path, where: str, message: str, line: int | None = None):
@@ -335,79 +224,3 @@ def load_study(path, check: bool = True) -> Study:
     return study
 
 
-def draw_cells(study: Study) -> list[dict]:
-    """The parameter sets: the grid's product, or `samples` random or Latin-hypercube draws."""
-    from scipy.stats import qmc
-
-    if not study.vary:
-        return [{}]
-    if study.sampling == "grid":
-        grids = [v.discrete for v in study.vary]
-        if math.prod(len(g) for g in grids) > MAX_CELLS:
-            raise StudyError(f"{study.path}: vary: a grid of {math.prod(len(g) for g in grids)} parameter sets, more "
-                             f"than {MAX_CELLS}")
-        return [{v.label: x for v, x in zip(study.vary, combo)} for combo in itertools.product(*grids)]
-    d = len(study.vary)
-    if study.sampling == "lhs":
-        u = qmc.LatinHypercube(d=d, seed=study.seed).random(study.samples)
-    else:
-        u = np.random.default_rng(study.seed).random((study.samples, d))
-    cols = [v.draw(u[:, i]) for i, v in enumerate(study.vary)]
-    return [{v.label: cols[i][j] for i, v in enumerate(study.vary)} for j in range(study.samples)]
-
-
-def _probe_cells(study: Study) -> list[dict]:
-    """The first cell, and for each varied label each of its values (a continuous one's least and
-    greatest drawn) in the first cell's place: every value the study sets is loaded once."""
-    if not study.cells:
-        return []
-    first = study.cells[0]
-    probes = [first]
-    for v in study.vary:
-        seen = [c[v.label] for c in study.cells]
-        values = v.discrete if v.discrete is not None else [min(seen), max(seen)]
-        probes += [{**first, v.label: x} for x in values if x != first[v.label]]
-    return probes
-
-
-def check_against_graph(study: Study) -> None:
-    """Before any run: the graph loads (and is a ball-on-plate closed loop) with the overrides of
-    every scenario and every value the cells set (_probe_cells), and `study.files` holds the
-    graph's files for the workers; StudyError naming the study file's line."""
-    from plateflow.compile import load_scheduled
-    from plateflow.problems import GraphError
-
-    from .provenance import graph_files
-
-    try:
-        study.files = graph_files(study.graph)
-    except GraphError as e:
-        raise StudyError(f"{study.path}:{study.lines.get('graph') or 0}: graph: {str(e).splitlines()[0]}") from None
-    except OSError as e:
-        raise StudyError(f"{study.path}:{study.lines.get('graph') or 0}: graph: cannot read {e.filename}") from None
-    for sc in study.scenarios:
-        for cell in _probe_cells(study):
-            try:
-                sched = load_scheduled(study.graph, study.overrides(cell, sc))
-            except GraphError as e:
-                p = e.problems[0]
-                key = _study_key(study, sc, p.name)
-                raise StudyError(f"{study.path}:{study.lines.get(key) or 0}: {key}: {p.name}: {p.message}"
-                                 + (f" (cell {Study.key(cell)})" if cell else "")) from None
-        if not ({"ball_on_plate", "reference"} <= {b.type_name for b in sched.blocks}):
-            raise StudyError(f"{study.path}:{study.lines.get('graph') or 0}: graph: {study.graph} is not a ball-on-plate "
-                             "closed loop (no ball_on_plate and reference blocks)")
-
-
-def _study_key(study: Study, sc: Scenario, name: str) -> str:
-    """Which entry of the study file set the parameter a problem names (dotted), best guess."""
-    tail = name.rsplit(".", 1)[-1]
-    for exact in (True, False):
-        for v in study.vary:
-            if any(n == name if exact else n.rsplit(".", 1)[-1] == tail for n in v.names):
-                return f"vary.{v.label}"
-        if any(k == name if exact else k.rsplit(".", 1)[-1] == tail for k in sc.overrides):
-            return f"scenarios.{sc.name}"
-        if any(k == name if exact else k.rsplit(".", 1)[-1] == tail for k in study.base):
-            return "set"
-    return f"scenarios.{sc.name}"

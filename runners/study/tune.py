@@ -31,8 +31,8 @@ import math
 import re
 from dataclasses import dataclass
 
+from .model import MARGINS, METRICS, Study, StudyError
 from .runs import margins, run_batch
-from .spec import MARGINS, METRICS, Study, StudyError
 
 CONSTRAINT = re.compile(r"^\s*(<=|>=)\s*(-?[\d.]+(?:e-?\d+)?)\s*$")
 
