@@ -20,6 +20,7 @@ nav:
       - Simulation and scenarios: guides/simulation.md
       - Loop analysis: guides/analysis.md
       - Studies and tuning: guides/studies.md
+      - Identification from a recording: guides/identification.md
       - Recordings, replay and Foxglove: guides/recordings.md
       - The robot and its safety: guides/robot.md
       - The controller graph and the Python API: guides/controller.md

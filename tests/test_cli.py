@@ -62,7 +62,7 @@ def _examples():
     out = []
     for line in lines:
         words = line.split("#")[0].split("|")[0].split()
-        if words[1] in ("study", "tune"):  # a study file, not a graph: tests/test_study.py loads the shipped ones
+        if words[1] in ("study", "tune", "identify"):  # not a graph: tests/test_study.py and test_identify.py load the shipped ones
             continue
         graph = next((w for w in words[2:] if w.endswith(".yaml") and words[words.index(w) - 1] != "--set-file"), None)
         if words[1] == "emulate-robot":

@@ -16,7 +16,9 @@ class Reference(Block):
     smooth` the step is a minimum-jerk (quintic) path x = A s(t/T), s = 10 s^3 - 15 s^4 + 6 s^5,
     whose peak acceleration 10 A / (sqrt(3) T^2) is `accel_max`: T = sqrt(10 A / (sqrt(3) accel_max)).
     circle: radius amplitude, period T, counter-clockwise. figure8: x = A sin(wt), y = (A/2) sin(2wt).
-    square: corners at +-A, each side in T/4, at constant speed 8A/T (raw: no acceleration along
+    chirp (for identification): x = A sin p(t), y = A cos p(t), the frequency rising linearly from
+1/period to `chirp_hz` over `chirp_s` seconds, then held: the plate's tilts sweep the band the
+loop works in. square: corners at +-A, each side in T/4, at constant speed 8A/T (raw: no acceleration along
     the sides, the corners are instantaneous turns) or, with `transition: smooth`, as a
     minimum-jerk move from corner to corner (stopping at each). Paths start at t_start. With `a_lead` the acceleration is
     the path's at t + a_lead (a preview), the position and velocity stay at t.
@@ -25,7 +27,7 @@ class Reference(Block):
     outputs = (Port("r", (4,), ("m", "m", "m/s", "m/s"), "reference in {P}"),
                Port("a", (2,), "m/s^2", "reference acceleration in {P}"))
     params = (
-        Param("kind", "str", "step", "path", choices=("hold", "step", "circle", "figure8", "square")),
+        Param("kind", "str", "step", "path", choices=("hold", "step", "circle", "figure8", "square", "chirp")),
         Param("amplitude", "float", 0.10, "step size, radius or half-width (m)", lo=0.0),
         Param("period", "float", 10.0, "period of the periodic paths (s)", lo=0.0, open_lo=True),
         Param("t_start", "float", 0.0, "start time (s)", lo=0.0),
@@ -34,12 +36,17 @@ class Reference(Block):
               "minimum-jerk moves (smooth)",
               choices=("raw", "smooth")),
         Param("accel_max", "float", 0.8, "a smooth step's peak acceleration (m/s^2)", lo=0.0, open_lo=True),
+        Param("chirp_hz", "float", 0.8, "a chirp's final frequency (Hz); it starts at 1/period", lo=0.0, open_lo=True),
+        Param("chirp_s", "float", 20.0, "a chirp's sweep time (s)", lo=0.0, open_lo=True),
         Param("a_lead", "float", 0.0, "the acceleration output is the path's this long ahead (s): a preview for a "
               "feed-forward through a lagging plant", lo=0.0, hi=1.0),
     )
     state = (State("t", (), "s", abstract=True),)
 
     def setup(self):
+        if self.kind == "chirp" and not self.chirp_hz > 1.0 / self.period:
+            raise ValueError(f"chirp_hz {self.chirp_hz:g} Hz: must be above the start frequency 1/period "
+                             f"= {1.0 / self.period:g} Hz")
         self.T_step = math.sqrt(10.0 * self.amplitude / (math.sqrt(3.0) * self.accel_max))
 
     def reset(self):
@@ -69,6 +76,15 @@ class Reference(Block):
         if self.kind == "circle":
             c, sn = math.cos(w * t), math.sin(w * t)
             return A * c, A * sn, -A * w * sn, A * w * c, -A * w * w * c, -A * w * w * sn
+        if self.kind == "chirp":  # phase p(t) = 2 pi (f0 t + (f1 - f0) t^2 / 2T) up to T, then at f1
+            f0, f1, T = 1.0 / self.period, self.chirp_hz, self.chirp_s
+            k = (f1 - f0) / T
+            tc = min(t, T)
+            p = 2 * math.pi * (f0 * tc + k * tc * tc / 2 + f1 * (t - tc))
+            w = 2 * math.pi * (f0 + k * tc)  # p'
+            dw = 2 * math.pi * k if t < T else 0.0  # p''
+            c, sn = math.cos(p), math.sin(p)
+            return (A * sn, A * c, A * c * w, -A * sn * w, -A * sn * w * w + A * c * dw, -A * c * w * w - A * sn * dw)
         if self.kind == "figure8":
             s1, s2 = math.sin(w * t), math.sin(2 * w * t)
             return (A * s1, 0.5 * A * s2, A * w * math.cos(w * t), A * w * math.cos(2 * w * t),

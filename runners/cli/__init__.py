@@ -15,7 +15,7 @@ import sys
 from plateflow import __version__
 from plateflow.problems import GraphError
 
-from . import check, emulate, library, loop_analysis, plot, run, studies
+from . import check, emulate, identify, library, loop_analysis, plot, run, studies
 from .options import UsageError, _set_file, change_text, speed_text
 from .run import LIVE_HZ
 
@@ -31,6 +31,7 @@ COMMANDS = (
     ("plot", "redraw a run's plots from its log (CSV or MCAP), or the signals named"),
     ("study", "many runs over parameters, seeds and scenarios on a Dask cluster, into Parquet; summary and plots"),
     ("tune", "search gains with Optuna over a robustness set on the Dask cluster, under margin and run constraints"),
+    ("identify", "fit a model graph's parameters to a recording: estimates, intervals, an overrides file"),
     ("draw", "print the block diagram as Graphviz DOT or Mermaid"),
     ("blocks", "list the block types with their ports, parameters and origin"),
     ("schema", "print the JSON Schema of graph files (for an editor's YAML language server)"),
@@ -70,7 +71,7 @@ def parser() -> argparse.ArgumentParser:
                        help="overrides from a YAML mapping NAME: VALUE (as plateflow tune writes); --set wins")
         return p
 
-    for module in (check, run, emulate, loop_analysis, plot, studies, library):
+    for module in (check, run, emulate, loop_analysis, plot, studies, identify, library):
         module.add(command, graph_cmd)
     return ap
 

@@ -1,0 +1,215 @@
+"""An identification file: which recording, which model graph, which parameters, which error.
+
+    recording: identify_session.mcap        # MCAP, rosbag2 folder or .db3 (paths relative to this file)
+    model: graphs/identify_rig.yaml         # a graph whose inputs are fed from the recording
+    inputs: {q_cmd: /q_cmd}                 # model input: recorded topic (as run --map)
+    compare:                                # model output: recorded topic and weight (1 / the unit of error)
+      meas: {topic: /meas, weight: 1000}    #   1000 per m: residuals in mm
+      q: {topic: /joint_states, weight: 1000}
+    set: {ball.x0: [0, 0, 0, 0]}            # fixed overrides of the model (how the recording started)
+    with: {ball.inertia: custom}            # written into the overrides file beside the estimates
+    parameters:                             # dotted name (NAME[i]: one element of a vector)
+      camera.latency: {start: 0.033, bounds: [0, 0.2], step: 0.0333333333333}   # moves in whole steps
+      ball.c: {start: 0.4, bounds: [0.05, 1.5]}
+      firmware.bandwidth: {start: 60, bounds: [5, 300]}
+    windows: [[0.5, 20]]                    # s from the recording's first sample (default: all of it)
+    starts: 2                               # least-squares starts: the given one and others drawn in the bounds
+    seed: 0
+
+A parameter with `step` takes whole multiples of it (a latency in camera frames): it is searched
+over its few values around the fit of the others. Limits: MAX_PARAMETERS parameters, MAX_STARTS
+starts. Every problem is one line naming the file, the line and the key.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from plateflow import yaml_marks
+
+MAX_PARAMETERS = 20
+MAX_STARTS = 20
+KEYS = {"recording", "model", "inputs", "compare", "set", "with", "parameters", "windows", "starts", "seed", "doc"}
+NAME = re.compile(r"^(?P<name>[A-Za-z_][\w.]*)(?:\[(?P<i>\d+)\])?$")
+TOPIC = re.compile(r"^/[A-Za-z0-9_/]+$")
+
+
+class IdentError(ValueError):
+    """An identification file that cannot be run: the message names the file, the line and the key."""
+
+
+@dataclass
+class Parameter:
+    name: str  # as written: motion.plate_offset[2]
+    target: str  # the graph parameter: motion.plate_offset
+    index: int | None  # the element, for a vector
+    start: float
+    lo: float
+    hi: float
+    step: float | None  # whole multiples of it (discrete)
+
+
+@dataclass
+class Compare:
+    output: str
+    topic: str
+    weight: float
+
+
+@dataclass
+class Ident:
+    path: Path
+    recording: Path
+    model: Path
+    inputs: dict[str, str]  # model input -> topic
+    compare: list[Compare]
+    overrides: dict
+    parameters: list[Parameter]
+    windows: list[tuple[float, float]]
+    starts: int = 2
+    seed: int = 0
+    export: dict = field(default_factory=dict)  # `with:`
+    lines: dict = field(default_factory=dict)
+
+
+def _fail(path, key: str, message: str, line: int | None):
+    raise IdentError(f"{path}:{line}: {key}: {message}" if line else f"{path}: {key}: {message}")
+
+
+def _line(doc, key) -> int | None:
+    return doc.line_of(key) if hasattr(doc, "line_of") else None
+
+
+def _number(path, key, v, line) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        _fail(path, key, f"expected a finite number, got {v!r}", line)
+    return float(v)
+
+
+def _file(path: Path, key: str, value, line) -> Path:
+    if not isinstance(value, str) or not value:
+        _fail(path, key, "expected a path", line)
+    p = Path(value)
+    if not p.is_absolute():
+        p = path.parent / p
+    if not p.exists():
+        from plateflow.loader import shipped
+
+        q = shipped(value)
+        if not Path(q).exists():
+            _fail(path, key, f"no such file or folder: {p}", line)
+        p = Path(q)
+    return p
+
+
+def load_ident(path) -> Ident:
+    path = Path(path)
+    try:
+        doc = yaml_marks.load(path.read_text())
+    except OSError as e:
+        raise IdentError(f"{path}: cannot read: {e.strerror or e}") from None
+    except yaml_marks.DuplicateKey as e:
+        raise IdentError(f"{path}:{e.problem_mark.line + 1}: {e.key}: duplicate key (first on line {e.first_line})") from None
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        raise IdentError(f"{path}:{mark.line + 1 if mark else 0}: not YAML: {getattr(e, 'problem', None) or e}") from None
+    if not isinstance(doc, dict):
+        _fail(path, "top level", "expected a mapping with recording:, model:, parameters:", 1)
+    unknown = sorted(set(doc) - KEYS)
+    if unknown:
+        _fail(path, unknown[0], f"unknown key (known: {', '.join(sorted(KEYS))})", _line(doc, unknown[0]))
+    for key in ("recording", "model", "inputs", "compare", "parameters"):
+        if key not in doc:
+            _fail(path, key, "missing", 1)
+    recording = _file(path, "recording", doc["recording"], _line(doc, "recording"))
+    model = _file(path, "model", doc["model"], _line(doc, "model"))
+
+    inputs = doc["inputs"]
+    if not isinstance(inputs, dict) or not inputs:
+        _fail(path, "inputs", "expected a mapping of model inputs to recorded topics", _line(doc, "inputs"))
+    for name, topic in inputs.items():
+        if not isinstance(topic, str) or not TOPIC.match(topic):
+            _fail(path, f"inputs.{name}", f"expected a ROS topic like /q_cmd, got {topic!r}", _line(inputs, name))
+
+    compare = []
+    comp = doc["compare"]
+    if not isinstance(comp, dict) or not comp:
+        _fail(path, "compare", "expected a mapping of model outputs to {topic, weight}", _line(doc, "compare"))
+    for name, spec in comp.items():
+        where, line = f"compare.{name}", _line(comp, name)
+        if not isinstance(spec, dict) or set(spec) - {"topic", "weight"} or "topic" not in spec:
+            _fail(path, where, "expected {topic: /TOPIC, weight: NUMBER}", line)
+        if not isinstance(spec["topic"], str) or not TOPIC.match(spec["topic"]):
+            _fail(path, f"{where}.topic", f"expected a ROS topic, got {spec['topic']!r}", _line(spec, "topic") or line)
+        weight = _number(path, f"{where}.weight", spec.get("weight", 1.0), _line(spec, "weight") or line)
+        if weight <= 0:
+            _fail(path, f"{where}.weight", "must be above 0", _line(spec, "weight") or line)
+        compare.append(Compare(name, spec["topic"], weight))
+
+    overrides = doc.get("set") or {}
+    if not isinstance(overrides, dict):
+        _fail(path, "set", "expected a mapping of parameter names to values", _line(doc, "set"))
+    export = doc.get("with") or {}
+    if not isinstance(export, dict):
+        _fail(path, "with", "expected a mapping of parameter names to values", _line(doc, "with"))
+
+    params = []
+    pdoc = doc["parameters"]
+    if not isinstance(pdoc, dict) or not pdoc:
+        _fail(path, "parameters", "expected a mapping of parameter names to {start, bounds}", _line(doc, "parameters"))
+    if len(pdoc) > MAX_PARAMETERS:
+        _fail(path, "parameters", f"{len(pdoc)} parameters, more than the {MAX_PARAMETERS} one fit may have",
+              _line(doc, "parameters"))
+    for name, spec in pdoc.items():
+        where, line = f"parameters.{name}", _line(pdoc, name)
+        m = NAME.match(str(name))
+        if m is None:
+            _fail(path, where, "expected a dotted parameter name, or NAME[i] for an element of a vector", line)
+        if not isinstance(spec, dict) or set(spec) - {"start", "bounds", "step"} or not {"start", "bounds"} <= set(spec):
+            _fail(path, where, "expected {start: NUMBER, bounds: [LO, HI]} (and step: for whole multiples)", line)
+        start = _number(path, f"{where}.start", spec["start"], _line(spec, "start") or line)
+        b = spec["bounds"]
+        if not isinstance(b, list) or len(b) != 2:
+            _fail(path, f"{where}.bounds", "expected [LO, HI]", _line(spec, "bounds") or line)
+        lo, hi = (_number(path, f"{where}.bounds", v, _line(spec, "bounds") or line) for v in b)
+        if not lo < hi or not lo <= start <= hi:
+            _fail(path, where, f"expected LO < HI and the start within them, got start {start:g}, bounds [{lo:g}, {hi:g}]",
+                  line)
+        step = None
+        if "step" in spec:
+            step = _number(path, f"{where}.step", spec["step"], _line(spec, "step") or line)
+            if step <= 0 or (hi - lo) / step > 1000:
+                _fail(path, f"{where}.step", "expected a step above 0 with at most 1000 of them in the bounds", line)
+        params.append(Parameter(str(name), m["name"], int(m["i"]) if m["i"] is not None else None, start, lo, hi, step))
+
+    windows = []
+    wdoc = doc.get("windows") or []
+    if not isinstance(wdoc, list):
+        _fail(path, "windows", "expected a list of [FROM, TO] in s", _line(doc, "windows"))
+    for i, w in enumerate(wdoc):
+        line = wdoc.line_of(i) if hasattr(wdoc, "line_of") else _line(doc, "windows")
+        if not isinstance(w, list) or len(w) != 2:
+            _fail(path, f"windows[{i}]", "expected [FROM, TO] in s", line)
+        a, b = (_number(path, f"windows[{i}]", v, line) for v in w)
+        if not 0 <= a < b:
+            _fail(path, f"windows[{i}]", f"expected 0 <= FROM < TO, got [{a:g}, {b:g}]", line)
+        windows.append((a, b))
+    starts = doc.get("starts", 2)
+    if isinstance(starts, bool) or not isinstance(starts, int) or not 1 <= starts <= MAX_STARTS:
+        _fail(path, "starts", f"expected a whole number from 1 to {MAX_STARTS}", _line(doc, "starts"))
+    seed = doc.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        _fail(path, "seed", "expected a whole number", _line(doc, "seed"))
+    lines = {f"parameters.{p.name}": _line(pdoc, p.name) for p in params}
+    lines.update({f"compare.{c.output}": _line(comp, c.output) for c in compare})
+    lines.update({f"inputs.{n}": _line(inputs, n) for n in inputs})
+    lines.update(model=_line(doc, "model"), recording=_line(doc, "recording"), set=_line(doc, "set"))
+    plain = lambda d: json.loads(json.dumps(d))  # noqa: E731  (the loader's marked containers as plain ones)
+    return Ident(path, recording, model, dict(inputs), compare, plain(overrides), params, windows, starts=starts, seed=seed,
+                 lines=lines, export=plain(export))

@@ -1,0 +1,150 @@
+"""plateflow identify: the shipped example recovers the values its recording was made with;
+a recording that does not excite a parameter says so; bad identification files are one line."""
+
+import math
+import subprocess
+import sys
+
+import pytest
+import yaml
+from conftest import ROOT
+
+from plateflow.runners.cli import main
+from plateflow.runners.identify.fit import Session, fit
+from plateflow.runners.identify.spec import load_ident
+
+EXAMPLE = ROOT / "graphs" / "examples" / "identify.yaml"
+FRAME = 1 / 30
+# the values graphs/examples/identify_session.mcap was recorded with (its recipe in docs/guides/identification.md)
+TRUTH = {"camera.latency": 2 * FRAME, "ball.c": 2 / 3, "ball.damping": 0.05, "firmware.bandwidth": 40.0}
+
+
+@pytest.fixture(scope="module")
+def example():
+    session = Session(load_ident(EXAMPLE))
+    return session, fit(session)
+
+
+def test_the_example_recovers_the_recorded_truths(example):
+    """Latency exactly in frames, c within 5 %, damping within 0.01 1/s, servo bandwidth within
+    5 %, each inside its 95 % interval (c inside its 99 % one: on this recording its estimate is
+    2.2 sigma low, which a 95 % interval allows one time in twenty; see the docs)."""
+    _, f = example
+    got = {e.parameter.name: e for e in f.estimates}
+    assert abs(got["camera.latency"].value - TRUTH["camera.latency"]) < 1e-9 and got["camera.latency"].identified
+    assert abs(got["ball.c"].value / TRUTH["ball.c"] - 1) < 0.05
+    assert abs(got["ball.damping"].value - TRUTH["ball.damping"]) < 0.01
+    assert abs(got["firmware.bandwidth"].value / TRUTH["firmware.bandwidth"] - 1) < 0.05
+    for name in ("ball.damping", "firmware.bandwidth"):
+        assert abs(got[name].value - TRUTH[name]) <= got[name].half_width + 1e-9, name
+    assert abs(got["ball.c"].value - TRUTH["ball.c"]) <= got["ball.c"].half_width * 2.576 / 1.960
+    assert all(got[n].identified for n in TRUTH)
+    # the residual of the camera is its noise (1 mm), of the simulated joints nothing
+    assert 0.0009 < f.rms["meas"] < 0.0011 and f.rms["q"] < 1e-9
+
+
+def test_a_parameter_the_plant_does_not_feel_is_not_identified_and_left_at_its_start(example):
+    """The plate's offset on the flange moves neither the simulated ball (the plant takes the
+    plate's rotation only) nor the joints: no information, an unbounded interval, and the
+    overrides file keeps the start (0.05) where the truth was 0.08."""
+    session, f = example
+    offset = next(e for e in f.estimates if e.parameter.name == "motion.plate_offset[2]")
+    assert not offset.identified and math.isinf(offset.half_width) and "does not excite it" in offset.reason
+    out = f.overrides(session)
+    assert out["motion.plate_offset"] == [0.0, 0.0, 0.05] and out["ball.inertia"] == "custom"
+    assert abs(out["ball.c"] - 2 / 3) < 0.05 * 2 / 3
+
+
+def test_a_recording_that_does_not_excite_the_ball_says_so(tmp_path):
+    """A 4 s hold: the ball stays at the centre, so its inertia and damping are not identified
+    from it (their intervals are wider than their bounds), the servo bandwidth still is."""
+    rec = tmp_path / "hold.mcap"
+    assert main(["run", str(ROOT / "graphs" / "sim_closed_loop.yaml"), "--duration", "4", "--set", "reference.kind=hold",
+                 "--set", "firmware.bandwidth=40", "--signals", "q_cmd=ctl.q_target,q=firmware.q,meas=camera.meas",
+                 "--log", str(rec)]) == 0
+    doc = yaml.safe_load(EXAMPLE.read_text())
+    doc.update(recording=str(rec), model=str(ROOT / "graphs" / "identify_rig.yaml"), windows=[[0, 4]])
+    doc["parameters"] = {k: v for k, v in doc["parameters"].items() if k in ("ball.damping", "firmware.bandwidth")}
+    path = tmp_path / "hold.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    f = fit(Session(load_ident(path)))
+    got = {e.parameter.name: e for e in f.estimates}
+    assert not got["ball.damping"].identified and "does not excite it" in got["ball.damping"].reason
+    assert got["firmware.bandwidth"].identified and abs(got["firmware.bandwidth"].value - 40) < 0.4
+
+
+def test_the_command_prints_the_table_and_writes_the_overrides(tmp_path, capsys, example):
+    session, f = example
+    from plateflow.runners.cli.identify import table
+
+    text = table(f)
+    assert "not identified from this recording" in text and "correlation of the fitted parameters" in text
+    assert "residual RMS per signal" in text and "whole steps of 0.03333" in text
+
+
+@pytest.mark.parametrize("edit, message", [
+    ({"bogus": 1}, "bogus: unknown key"),
+    ({"parameters": {"ball.c": {"start": 2.0, "bounds": [0.05, 1.5]}}}, "parameters.ball.c: expected LO < HI and the start"),
+    ({"parameters": {"ball.nope": {"start": 1.0, "bounds": [0, 2]}}}, "parameters.ball.nope: no parameter ball.nope"),
+    ({"parameters": {"ball.c[1]": {"start": 0.4, "bounds": [0, 2]}}}, "ball.c is a number: no [i]"),
+    ({"compare": {"X": {"topic": "/meas"}}}, "compare.X: not an output of identify_rig"),
+    ({"inputs": {"q_cmd": "joint states"}}, "inputs.q_cmd: expected a ROS topic"),
+    ({"recording": "nowhere.mcap"}, "recording: no such file or folder"),
+    ({"compare": {"meas": {"topic": "/nope", "weight": 1}}}, "no topic /nope in the recording"),
+])
+def test_bad_identification_files_are_one_located_line(tmp_path, capsys, edit, message):
+    text = EXAMPLE.read_text()
+    doc = yaml.safe_load(text)
+    doc.update(recording=str(ROOT / "graphs" / "examples" / "identify_session.mcap"),
+               model=str(ROOT / "graphs" / "identify_rig.yaml"))
+    doc.update(edit)
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    assert main(["identify", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and f"{path}:" in err and "Traceback" not in err, err
+
+
+def test_identify_runs_from_another_folder_and_its_overrides_load_in_the_closed_loop(tmp_path, example):
+    session, f = example
+    out = tmp_path / "rig.yaml"
+    out.write_text(yaml.safe_dump(f.overrides(session)))
+    r = subprocess.run([sys.executable, "-m", "plateflow", "run", "graphs/sim_closed_loop.yaml", "--set-file", str(out),
+                        "--duration", "2"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and "ball on the plate              yes" in r.stdout, r.stderr
+
+
+def test_the_excitation_session_stays_inside_the_gate_s_bounds():
+    """graphs/identify_excitation.yaml's chirp, run on the simulator's closed loop: the plate
+    tilts less than the gate's max_tilt and no joint moves faster than its max_speed, with a
+    margin, and the ball stays on."""
+    import plateflow
+    from plateflow.runners.ballplate.scenario import simulate
+
+    robot = plateflow.load_graph(ROOT / "graphs" / "identify_excitation.yaml")
+    sets = {k: v for k, v in robot.params.items() if k.startswith("robot.reference.")}
+    assert sets["robot.reference.kind"] == "chirp"
+    _, rec, _ = simulate(ROOT / "graphs" / "sim_closed_loop.yaml", 25.0,
+                         {k.replace("robot.", "", 1): v for k, v in sets.items()})
+    s = rec.scores()
+    assert s["on_plate"] and s["max_tilt_rad"] < 0.8 * robot.params["robot.gate.max_tilt"]
+    assert s["max_joint_speed_rad_s"] < 0.85 * robot.params["robot.gate.max_speed"]
+
+
+def test_the_shipped_recording_is_what_its_recipe_makes(tmp_path):
+    """graphs/examples/identify_session.mcap against the docs' command that makes it, run again
+    into another file: the same rows, bit for bit (a change to the simulator that moves the
+    recording fails here until the example is recorded again with that command)."""
+    import numpy as np
+    from conftest import doc_text
+
+    from plateflow.runners.logs import read_log
+
+    line = next(x.strip() for x in doc_text().splitlines() if "--log graphs/examples/identify_session.mcap" in x)
+    words = line.split()
+    again = tmp_path / "again.mcap"
+    assert main(words[1:-1] + [str(again)]) == 0
+    a, b = read_log(ROOT / "graphs" / "examples" / "identify_session.mcap"), read_log(again)
+    np.testing.assert_array_equal(a.t, b.t)
+    for name in a.signals:
+        np.testing.assert_array_equal(a.signals[name], b.signals[name], err_msg=name)
