@@ -20,8 +20,17 @@ TRUTH = {"camera.latency": 2 * FRAME, "ball.c": 2 / 3, "ball.damping": 0.05, "fi
 
 
 @pytest.fixture(scope="module")
-def example():
-    session = Session(load_ident(EXAMPLE))
+def example(tmp_path_factory):
+    """The shipped example, named as a user names it from another folder (its shipped copy)."""
+    import os
+
+    here = os.getcwd()
+    os.chdir(tmp_path_factory.mktemp("elsewhere"))
+    try:
+        session = Session(load_ident("graphs/examples/identify.yaml"))
+    finally:
+        os.chdir(here)
+    assert session.ident.path.resolve() == EXAMPLE.resolve()
     return session, fit(session)
 
 

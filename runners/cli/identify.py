@@ -54,7 +54,7 @@ def cmd_identify(args) -> int:
     result = fit(session, progress=(lambda line: print(f"  {line}", file=sys.stderr)) if args.verbose else None)
     print(f"{ident.path.name}: {result.evaluations} simulations in {result.seconds:.1f} s")
     print(table(result))
-    out = Path(args.out or ident.path.with_suffix(".identified.yaml"))
+    out = Path(args.out or f"{ident.path.stem}.identified.yaml")  # in the current folder: a shipped file's may not be writable
     overrides = result.overrides(session)
     out.write_text(f"# plateflow identify {ident.path.name}: the identified parameters (not identified: at their starts)\n"
                    + yaml.safe_dump(overrides, default_flow_style=None, sort_keys=False))
@@ -72,7 +72,8 @@ def add(command, graph_cmd) -> None:
     p = command("identify", ["plateflow identify graphs/examples/identify.yaml --plot fit.png",
                              "plateflow identify rig.yaml --out rig.identified.yaml"])
     p.add_argument("ident", help="an identification file: recording, model graph, parameters, compared signals")
-    p.add_argument("--out", metavar="FILE.yaml", help="the overrides file to write (default: IDENT.identified.yaml)")
+    p.add_argument("--out", metavar="FILE.yaml", help="the overrides file to write (default: IDENT.identified.yaml in the "
+                                                       "current folder)")
     p.add_argument("--plot", metavar="FILE.png", help="measured against simulated signals at the fit")
     p.add_argument("--verbose", "-v", action="store_true", help="say each stage of the fit as it goes")
     p.set_defaults(fn=cmd_identify)

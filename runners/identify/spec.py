@@ -109,7 +109,10 @@ def _file(path: Path, key: str, value, line) -> Path:
 
 
 def load_ident(path) -> Ident:
-    path = Path(path)
+    """The identification file at path (graphs/examples/... also finds a shipped one from any folder)."""
+    from plateflow.loader import shipped
+
+    path = Path(shipped(path))
     try:
         doc = yaml_marks.load(path.read_text())
     except OSError as e:
