@@ -37,6 +37,7 @@ def read_mcap(path) -> tuple[np.ndarray, dict[str, np.ndarray], dict]:
     ts = typestore()
     channels = {cid: (topic, got.schemas[sid][0]) for cid, (topic, sid, _) in got.channels.items()}
     series: dict[str, dict[int, np.ndarray]] = {}
+    parts: dict[tuple[str, int], int] = {}  # (column, stamp) -> its topics read (a ball has two)
     for cid, stamp, raw in got.messages:
         topic, msgtype = channels[cid]
         col = columns.get(topic)
@@ -47,6 +48,7 @@ def read_mcap(path) -> tuple[np.ndarray, dict[str, np.ndarray], dict]:
         slot = series.setdefault(spec["column"], {})
         slot.setdefault(stamp, np.full(int(np.prod(spec["shape"])), np.nan))
         value = slot[stamp]
+        parts[spec["column"], stamp] = parts.get((spec["column"], stamp), 0) + 1
         kind = spec["kind"]
         if kind == "joints":
             value[:] = msg.position
@@ -65,6 +67,10 @@ def read_mcap(path) -> tuple[np.ndarray, dict[str, np.ndarray], dict]:
             value[:] = msg.data
         else:
             value[:] = msg.data
+    kinds = {c["column"]: c["kind"] for c in columns.values()}
+    for name, slot in series.items():  # a value whose topics the writer did not all reach (a ball's point, not its velocity)
+        for stamp in [k for k in slot if parts[name, k] < (2 if kinds[name] == "ball" else 1)]:
+            del slot[stamp]
     stamps = np.array(sorted(set().union(*series.values())), np.int64) if series else np.zeros(0, np.int64)
     # a row after a stamp some column due at it did not reach (the writer died in between) is not whole: left out
     dt_ns = 1e9 / float(meta.get("rate_hz", 1e9))
