@@ -156,8 +156,6 @@ def main() -> None:
         g99 = float(np.median([y for _, y in r["graph"]]))
         print(f"  {rate:6g} {'spin' if spin else 'sleep':<6} {b50:9.0f} {b99:7.0f} {g50:10.0f} {g99:7.0f} {g50 / b50:10.2f} "
               f"{g99 / b99:6.2f} {r['bl']:>9}/{r['bm']:<7} {r['gl']:>4}/{r['gm']:<4}")
-    if os.environ.get("PLATEFLOW_BENCH_PROFILE"):
-        pstats.Stats(prof).sort_stats("tottime").print_stats(25)
     parts = breakdown(prof)
     total = sum(parts.values()) or 1.0
     print("  the graph's tick by part (500 Hz, spin, cProfile's own time): "

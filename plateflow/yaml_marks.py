@@ -123,3 +123,17 @@ MarkedLoader.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(r"^[-+]
 def load(text: str):
     """Parse YAML text; raises yaml.YAMLError (with a problem_mark) on malformed input."""
     return yaml.load(text, Loader=MarkedLoader)
+
+
+def load_file(path, error: type[Exception]):
+    """The marked document of a YAML file; `error` (an exception class) with one located line
+    (FILE: cannot read, FILE:LINE: KEY: duplicate key, FILE:LINE: not YAML) otherwise."""
+    try:
+        return load(open(path).read())
+    except OSError as e:
+        raise error(f"{path}: cannot read: {e.strerror or e}") from None
+    except DuplicateKey as e:
+        raise error(f"{path}:{e.problem_mark.line + 1}: {e.key}: duplicate key (first on line {e.first_line})") from None
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        raise error(f"{path}:{mark.line + 1 if mark else 0}: not YAML: {getattr(e, 'problem', None) or e}") from None

@@ -82,7 +82,7 @@ def test_a_recording_that_does_not_excite_the_ball_says_so(tmp_path):
     assert got["firmware.bandwidth"].identified and abs(got["firmware.bandwidth"].value - 40) < 0.4
 
 
-def test_the_command_prints_the_table_and_writes_the_overrides(tmp_path, capsys, example):
+def test_the_table_says_what_was_not_identified_and_why(example):
     session, f = example
     from plateflow.runners.cli.identify import table
 

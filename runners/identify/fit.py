@@ -71,17 +71,7 @@ class Fit:
         identified values, the others at their starts (the fixed `set:` of the model is not
         written: it says how the recording started, not what the rig is)."""
         values = {e.parameter.name: (e.value if e.identified else e.parameter.start) for e in self.estimates}
-        out = dict(session.ident.export)
-        for p in session.ident.parameters:
-            v = values[p.name]
-            v = round(v / p.step) * p.step if p.step is not None else v
-            if p.index is None:
-                out[p.target] = float(v)
-            else:
-                vec = list(out.get(p.target, np.asarray(session.base.params[p.target], float).tolist()))
-                vec[p.index] = float(v)
-                out[p.target] = vec
-        return out
+        return session.overrides(values, session.ident.export)
 
 
 class Session:
@@ -149,10 +139,11 @@ class Session:
         self.samples = sum(r.size for *_, r in self.compared)
         self.evaluations = 0
 
-    def overrides(self, values: dict[str, float]) -> dict:
-        """The model's overrides for parameter values {name as written: value}: the fixed ones,
-        then each parameter (a stepped one on its steps, an element within its vector)."""
-        out = dict(self.ident.overrides)
+    def overrides(self, values: dict[str, float], fixed: dict | None = None) -> dict:
+        """The model's overrides for parameter values {name as written: value}: `fixed` (default
+        the file's `set:`), then each parameter (a stepped one on its steps, an element within
+        its vector)."""
+        out = dict(self.ident.overrides if fixed is None else fixed)
         for p in self.ident.parameters:
             v = values[p.name]
             if p.step is not None:
@@ -162,7 +153,7 @@ class Session:
             else:
                 vec = np.array(out.get(p.target, self.base.params[p.target]), float)
                 vec[p.index] = v
-                out[p.target] = vec
+                out[p.target] = vec.tolist()
         return out
 
     def simulate(self, values: dict[str, float]) -> list[np.ndarray]:

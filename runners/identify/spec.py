@@ -29,8 +29,6 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import yaml
-
 from plateflow import yaml_marks
 
 MAX_PARAMETERS = 20
@@ -113,15 +111,7 @@ def load_ident(path) -> Ident:
     from plateflow.loader import shipped
 
     path = Path(shipped(path))
-    try:
-        doc = yaml_marks.load(path.read_text())
-    except OSError as e:
-        raise IdentError(f"{path}: cannot read: {e.strerror or e}") from None
-    except yaml_marks.DuplicateKey as e:
-        raise IdentError(f"{path}:{e.problem_mark.line + 1}: {e.key}: duplicate key (first on line {e.first_line})") from None
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        raise IdentError(f"{path}:{mark.line + 1 if mark else 0}: not YAML: {getattr(e, 'problem', None) or e}") from None
+    doc = yaml_marks.load_file(path, IdentError)
     if not isinstance(doc, dict):
         _fail(path, "top level", "expected a mapping with recording:, model:, parameters:", 1)
     unknown = sorted(set(doc) - KEYS)

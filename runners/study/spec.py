@@ -29,8 +29,6 @@ import math
 import re
 from pathlib import Path
 
-import yaml
-
 from plateflow import yaml_marks
 
 from .cells import check_against_graph, draw_cells
@@ -142,15 +140,7 @@ def load_study(path, check: bool = True) -> Study:
     from plateflow.loader import shipped
 
     path = shipped(path)
-    try:
-        doc = yaml_marks.load(path.read_text())
-    except OSError as e:
-        raise StudyError(f"{path}: cannot read: {e.strerror or e}") from None
-    except yaml_marks.DuplicateKey as e:
-        raise StudyError(f"{path}:{e.problem_mark.line + 1}: {e.key}: duplicate key (first on line {e.first_line})") from None
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        raise StudyError(f"{path}:{mark.line + 1 if mark else 0}: not YAML: {getattr(e, 'problem', None) or e}") from None
+    doc = yaml_marks.load_file(path, StudyError)
     if not isinstance(doc, dict):
         _fail(path, "top level", "expected a mapping with graph:, scenarios:, vary:", 1)
     unknown = sorted(set(doc) - KEYS)
