@@ -10,6 +10,7 @@ the alias count and would expand to 10^10), so neither a deep document nor an al
 
 from __future__ import annotations
 
+import copy
 import re
 
 import yaml
@@ -120,9 +121,20 @@ MarkedLoader.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(r"^[-+]
                                    list("-+0123456789"))
 
 
+_parsed: dict[str, object] = {}  # text -> its document, for files read again in one process (at most 64)
+
+
 def load(text: str):
-    """Parse YAML text; raises yaml.YAMLError (with a problem_mark) on malformed input."""
-    return yaml.load(text, Loader=MarkedLoader)
+    """Parse YAML text; raises yaml.YAMLError (with a problem_mark) on malformed input. A text
+    parsed before in this process is not parsed again: its document is copied (analysis and
+    studies load one graph many times; the pure-Python parser takes milliseconds a file)."""
+    doc = _parsed.get(text)
+    if doc is None:
+        doc = yaml.load(text, Loader=MarkedLoader)
+        if len(_parsed) >= 64:
+            _parsed.clear()
+        _parsed[text] = doc
+    return copy.deepcopy(doc)
 
 
 def load_file(path, error: type[Exception]):

@@ -247,37 +247,50 @@ class Lifted:
                           states=[pc_name(x) for x in self.states])
 
     def response(self, omega: np.ndarray) -> np.ndarray:
-        """Fundamental frequency response H0(w), shape (measured elements, driven elements, len(omega))."""
+        """Fundamental frequency response H0(w), shape (measured elements, driven elements, len(omega)):
+        H0 = Ew^H (D + C (zI - A)^-1 B) Ev at z = e^{jwH}, where Ev, Ew hold the phasors e^{jwt}
+        of each signal's sample times t within H (Ew averaged over a signal's samples)."""
         omega = np.atleast_1d(np.asarray(omega, float))
         n = self.A.shape[0]
-        rows = sum(self.sizes[s] for s in self.measure)
         cols = sum(self.sizes[s] for s in self.drive)
-        out = np.zeros((rows, cols, omega.size), complex)
-        for k, w in enumerate(omega):
-            z = np.exp(1j * w * self.dt)
-            G = self.D + (self.C @ np.linalg.solve(z * np.eye(n) - self.A, self.B) if n else 0.0)
-            # phasors of the samples: (lifted inputs, driven elements), block-diagonal over signals
-            ev = _block_diag([np.kron(np.exp(1j * w * self.times[s])[:, None], np.eye(self.sizes[s]))
-                              for s in self.drive])
-            ew = _block_diag([np.kron(np.exp(1j * w * self.times[s])[:, None], np.eye(self.sizes[s]))
-                              / len(self.times[s]) for s in self.measure])
-            out[:, :, k] = ew.conj().T @ G @ ev
-        return out
+        out = np.zeros((omega.size, sum(self.sizes[s] for s in self.measure), cols), complex)
+        diag = np.arange(n)
+        for at in range(0, omega.size, 128):  # 128 frequencies at a time bound the (K, n, n) work arrays
+            w = omega[at:at + 128]
+            G = self._measured(self.D, w)
+            if n:
+                zI_A = np.broadcast_to(-self.A, (w.size, n, n)).astype(complex)
+                zI_A[:, diag, diag] += np.exp(1j * w * self.dt)[:, None]
+                G += self._measured(self.C, w) @ np.linalg.solve(zI_A, np.broadcast_to(self.B, (w.size,) + self.B.shape))
+            out[at:at + w.size] = self._driven(G, w)
+        return np.moveaxis(out, 0, -1)
+
+    def _measured(self, M: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Ew^H M, shape (len(w), measured elements, M's columns): M's rows, one per sample of each
+        measured element, averaged over the samples j with the phasors e^{-jwt_j}."""
+        parts, at = [], 0
+        for s in self.measure:
+            t, size = self.times[s], self.sizes[s]
+            ph = np.exp(-1j * w[:, None] * t[None, :]) / len(t)
+            parts.append(np.einsum("kt,tic->kic", ph, M[at:at + len(t) * size].reshape(len(t), size, -1)))
+            at += len(t) * size
+        return np.concatenate(parts, axis=1) if parts else np.zeros((w.size, 0, M.shape[1]), complex)
+
+    def _driven(self, G: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """G Ev: G's columns, one per sample of each driven element, summed over the samples j
+        with the phasors e^{jwt_j}."""
+        parts, at = [], 0
+        for s in self.drive:
+            t, size = self.times[s], self.sizes[s]
+            ph = np.exp(1j * w[:, None] * t[None, :])
+            parts.append(np.einsum("kt,krti->kri", ph, G[:, :, at:at + len(t) * size].reshape(len(w), -1, len(t), size)))
+            at += len(t) * size
+        return np.concatenate(parts, axis=2) if parts else np.zeros(G.shape[:2] + (0,), complex)
 
 
 def pc_name(signal: str) -> str:
     """A YAML signal name as python-control allows it ('.' is reserved there): ctl/pid_x/u."""
     return signal.replace(".", "/")
-
-
-def _block_diag(mats: list[np.ndarray]) -> np.ndarray:
-    rows, cols = sum(m.shape[0] for m in mats), sum(m.shape[1] for m in mats)
-    out = np.zeros((rows, cols), complex)
-    r = c = 0
-    for m in mats:
-        out[r:r + m.shape[0], c:c + m.shape[1]] = m
-        r, c = r + m.shape[0], c + m.shape[1]
-    return out
 
 
 def linearize(op: OperatingPoint, drive: list[str] = (), measure: list[str] = ()) -> Lifted:
