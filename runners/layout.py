@@ -1,6 +1,6 @@
 """The Foxglove layout for a ball-on-plate run, live or from its MCAP log (foxglove-sdk's layouts).
 
-Left, the 3D panel in frame `world`: /scene's markers (the arm, the plate, the ball, the target)
+Left, the 3D panel in frame `world`: /scene's entities (the arm, the plate, the ball, the target)
 and the /tf frames. Right, three plots: the ball's x and y against the reference's (mm on the
 plate frame, m, from /X_true and /r), and the plate's tilt (/plate/tilt, rad). The
 topics are runners.rostopics'; `python -m plateflow.runners.layout` prints the JSON that Foxglove's Layouts menu

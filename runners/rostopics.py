@@ -13,10 +13,10 @@ them as they read a robot's own:
   giving the shape (row-major);
 - with the arm's joints known: /tf (`tf2_msgs/msg/TFMessage`: world -> plate from the forward
   kinematics, plate -> ball), /plate/tilt (`std_msgs/msg/Float64`, rad) and /scene
-  (`visualization_msgs/msg/MarkerArray`: the arm, the plate, the ball, the target; runners.scene),
-  at the scene's rate. Markers, which RViz and Foxglove's 3D panel both draw, rather than a
-  foxglove.SceneUpdate: that one's schema is protobuf, and a file holding one is no longer a ROS
-  recording (rosbags' reader decodes every schema as ros2msg text and refuses the file).
+  (`foxglove_msgs/msg/SceneUpdate`: the arm, the plate, the ball, the target; runners.scene),
+  at the scene's rate. The scene is Foxglove's own schema, which its 3D panel draws, as ros2msg
+  and CDR (runners.foxglove_msgs) rather than protobuf, so that the file stays a ROS 2 recording
+  (rosbags' reader decodes every schema of an MCAP as ros2msg text).
 
 Other topics are the column name with dots as slashes (`ctl.pid_x.u` -> /ctl/pid_x/u). Every
 message is CDR by the fixed layouts of plateflow.blocks.ros2.cdr (rosbags' bytes), its schema
@@ -42,7 +42,6 @@ QUATERNION = "geometry_msgs/msg/QuaternionStamped"
 FLOAT64 = "std_msgs/msg/Float64"
 ARRAY = "std_msgs/msg/Float64MultiArray"
 TF = "tf2_msgs/msg/TFMessage"
-MARKERS = "visualization_msgs/msg/MarkerArray"
 JOINTS_TOPIC, TF_TOPIC, TILT_TOPIC, SCENE_TOPIC = "/joint_states", "/tf", "/plate/tilt", "/scene"
 _INFINITE = "\n    sec: 0\n    nsec: 0"  # rmw's "default": no deadline, lifespan or lease
 QOS = ("- history: 1\n  depth: 10\n  reliability: 1\n  durability: 2\n  deadline:" + _INFINITE + "\n  lifespan:" + _INFINITE
@@ -145,43 +144,46 @@ def tf_layout(store) -> Layout:
     return Layout(store, TF, build, 10, 2)
 
 
-def marker_layout(store, n_points: int, ball: bool, target: bool) -> Layout:
-    """/scene: the arm (a line strip through n_points), the plate (a cube) and the ball and the
-    target (spheres) as runners.scene.Scene.markers gives their numbers; one stamp per marker."""
+def scene_layout(store, n_points: int, ball: bool, target: bool) -> Layout:
+    """/scene: a foxglove_msgs SceneUpdate of entities in frame `world`, the arm (a line strip
+    through n_points), the plate (a cube), the ball and the target (spheres), from the numbers
+    runners.scene.Scene.markers gives; one stamp per entity."""
+    from . import foxglove_msgs
     from .scene import BALL_RADIUS, PLATE_SIZE, PLATE_THICKNESS
 
+    foxglove_msgs.register(store)
     T = store.types
-    Time, Header, V, Q, P = (T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"], T["geometry_msgs/msg/Vector3"],
-                             T["geometry_msgs/msg/Quaternion"], T["geometry_msgs/msg/Point"])
-    Pose, Color, Marker, Duration = (T["geometry_msgs/msg/Pose"], T["std_msgs/msg/ColorRGBA"], T["visualization_msgs/msg/Marker"],
-                                     T["builtin_interfaces/msg/Duration"])
-    Image, Mesh = T["sensor_msgs/msg/CompressedImage"], T["visualization_msgs/msg/MeshFile"]
-    parts = [("plate", 1, (PLATE_SIZE, PLATE_SIZE, PLATE_THICKNESS), (0.85, 0.85, 0.8, 0.9))]
-    parts += [("ball", 2, (2 * BALL_RADIUS,) * 3, (0.9, 0.4, 0.1, 1.0))] if ball else []
-    parts += [("target", 2, (0.012,) * 3, (0.1, 0.7, 0.2, 1.0))] if target else []
+    Time, Duration, V, Q, P, Pose = (T["builtin_interfaces/msg/Time"], T["builtin_interfaces/msg/Duration"],
+                                     T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"],
+                                     T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Pose"])
+    Color, Entity, Line, Cube, Sphere = (T["foxglove_msgs/msg/Color"], T["foxglove_msgs/msg/SceneEntity"],
+                                         T["foxglove_msgs/msg/LinePrimitive"], T["foxglove_msgs/msg/CubePrimitive"],
+                                         T["foxglove_msgs/msg/SpherePrimitive"])
+    parts = [("plate", Cube, (PLATE_SIZE, PLATE_SIZE, PLATE_THICKNESS), (0.85, 0.85, 0.8, 0.9))]
+    parts += [("ball", Sphere, (2 * BALL_RADIUS,) * 3, (0.9, 0.4, 0.1, 1.0))] if ball else []
+    parts += [("target", Sphere, (0.012,) * 3, (0.1, 0.7, 0.2, 1.0))] if target else []
 
-    def marker(i, stamp, kind, pose, scale, rgba, points=()):
-        return Marker(header=Header(stamp=Time(sec=stamp[0], nanosec=stamp[1]), frame_id="world"), ns="plateflow", id=i,
-                      type=kind, action=0, pose=pose, scale=V(x=scale[0], y=scale[1], z=scale[2]),
-                      color=Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]), lifetime=Duration(sec=0, nanosec=0),
-                      frame_locked=False, points=list(points), colors=[], texture_resource="",
-                      texture=Image(header=Header(stamp=Time(sec=0, nanosec=0), frame_id=""), format="", data=np.zeros(0, np.uint8)),
-                      uv_coordinates=[], text="", mesh_resource="", mesh_file=Mesh(filename="", data=np.zeros(0, np.uint8)),
-                      mesh_use_embedded_materials=False)
+    def entity(name, stamp, lines=(), cubes=(), spheres=()):
+        return Entity(timestamp=Time(sec=stamp[0], nanosec=stamp[1]), frame_id="world", id=name,
+                      lifetime=Duration(sec=0, nanosec=0), frame_locked=False, metadata=[], arrows=[], cubes=list(cubes),
+                      spheres=list(spheres), cylinders=[], lines=list(lines), triangles=[], texts=[], models=[])
 
     def build(f, s):
-        arm = [P(x=f[3 * j], y=f[3 * j + 1], z=f[3 * j + 2]) for j in range(n_points)]
         level = Pose(position=P(x=0.0, y=0.0, z=0.0), orientation=Q(x=0.0, y=0.0, z=0.0, w=1.0))
-        markers = [marker(0, s[0], 4, level, (0.03, 0.0, 0.0), (0.6, 0.6, 0.65, 1.0), arm)]
+        arm = Line(type=0, pose=level, thickness=0.03, scale_invariant=False,
+                   points=[P(x=f[3 * j], y=f[3 * j + 1], z=f[3 * j + 2]) for j in range(n_points)],
+                   color=Color(r=0.6, g=0.6, b=0.65, a=1.0), colors=[], indices=np.zeros(0, np.uint32))
+        entities = [entity("arm", s[0], lines=[arm])]
         at = 3 * n_points
-        for i, (_, kind, scale, rgba) in enumerate(parts, start=1):
+        for i, (name, kind, size, rgba) in enumerate(parts, start=1):
             p = f[at:at + 7]
-            markers.append(marker(i, s[i], kind, Pose(position=P(x=p[0], y=p[1], z=p[2]),
-                                                      orientation=Q(x=p[3], y=p[4], z=p[5], w=p[6])), scale, rgba))
+            shape = kind(pose=Pose(position=P(x=p[0], y=p[1], z=p[2]), orientation=Q(x=p[3], y=p[4], z=p[5], w=p[6])),
+                         size=V(x=size[0], y=size[1], z=size[2]), color=Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]))
+            entities.append(entity(name, s[i], **({"cubes": [shape]} if kind is Cube else {"spheres": [shape]})))
             at += 7
-        return T[MARKERS](markers=markers)
+        return T[foxglove_msgs.SCENE_UPDATE](deletions=[], entities=entities)
 
-    return Layout(store, MARKERS, build, 3 * n_points + 7 * len(parts), 1 + len(parts))
+    return Layout(store, foxglove_msgs.SCENE_UPDATE, build, 3 * n_points + 7 * len(parts), 1 + len(parts))
 
 
 class Topics:
@@ -218,8 +220,8 @@ class Topics:
             self._tf = (channel(TF_TOPIC, TF), tf_layout(store))
             self._tilt = (channel(TILT_TOPIC, FLOAT64), Layout(store, FLOAT64, lambda f, s: store.types[FLOAT64](data=f[0]), 1))
             n_points = self._rig.model.njoints  # the joint origins and the plate centre
-            self._markers = (channel(SCENE_TOPIC, MARKERS), marker_layout(store, n_points, self.scene["ball"] is not None,
-                                                                         self.scene["target"] is not None))
+            scene = scene_layout(store, n_points, self.scene["ball"] is not None, self.scene["target"] is not None)
+            self._scene = (channel(SCENE_TOPIC, scene.msgtype), scene)
 
     def write_row(self, row: np.ndarray, t0_ns: int = 0) -> None:
         """One row's messages, every column's (the live view): struct-packed, no numpy per message."""
@@ -273,5 +275,5 @@ class Topics:
         tf_channel.log(tf.encode_one(self._rig.frames(plate, ball), ns), log_time=ns)
         tilt_channel, tilt = self._tilt
         tilt_channel.log(tilt.encode_one([self._rig.tilt(plate)]), log_time=ns)
-        markers_channel, markers = self._markers
-        markers_channel.log(markers.encode_one(self._rig.markers(plate, ball, target), ns), log_time=ns)
+        scene_channel, scene = self._scene
+        scene_channel.log(scene.encode_one(self._rig.markers(plate, ball, target), ns), log_time=ns)

@@ -1,11 +1,11 @@
-"""The rig in 3D from the joints, the ball and the target: frames for /tf and the scene's markers.
+"""The rig in 3D from the joints, the ball and the target: frames for /tf and the scene's shapes.
 
 The plate's pose in the world is the forward kinematics of the URDF (pinocchio) at the measured
 joints with the run's plate mount; the ball (x, y in {P}, m) sits on the plate, its centre
 BALL_RADIUS + PLATE_THICKNESS / 2 above the plate frame's origin. The scene draws the arm as a
 line through its joint origins, the plate (a PLATE_SIZE square, PLATE_THICKNESS thick), the ball
-and the target as spheres, all in frame `world` (a visualization_msgs/MarkerArray, runners.rostopics). tilt is the plate normal's angle from vertical
-(rad): acos of R_WP[2, 2].
+and the target as spheres, all in frame `world` (a foxglove_msgs SceneUpdate, runners.rostopics).
+tilt is the plate normal's angle from vertical (rad): acos of R_WP[2, 2].
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ class Scene:
         return [*plate.translation.tolist(), x, y, z, w, bx, by, BALL_Z]
 
     def markers(self, plate: pin.SE3, ball, target) -> list[float]:
-        """The scene's numbers, for rostopics' MarkerArray layout: the arm's line through its joint
+        """The scene's numbers, for rostopics' SceneUpdate layout: the arm's line through its joint
         origins and the plate centre (x y z each), then the poses (x y z, qx qy qz qw) of the
         plate, of the ball and of the target (those given)."""
 

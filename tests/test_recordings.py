@@ -48,13 +48,15 @@ def csv_table(path):
 def rosbags_read(path):
     """{topic: [(stamp ns, message)]} and {topic: (msgtype, msgdef)} via rosbags."""
     from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
     out, types = {}, {}
     with Reader(path) as r:
         for c in r.connections:
             types[c.topic] = (c.msgtype, c.msgdef.data)
+            if c.msgtype not in ts.types:  # foxglove_msgs: the file's own ros2msg text, as rosbags' users register it
+                ts.register(get_types_from_msg(c.msgdef.data, c.msgtype))
         for conn, stamp, raw in r.messages():
             out.setdefault(conn.topic, []).append((stamp, ts.deserialize_cdr(raw, conn.msgtype)))
     return out, types
@@ -179,8 +181,11 @@ def test_the_mcap_scene_is_the_plant_s_plate_and_ball(sim_logs):
     tilt = np.array([m.data for _, m in msgs["/plate/tilt"]])
     np.testing.assert_allclose(tilt, np.arccos(cols["plate"][rows, 8]), atol=1e-9)
     for (_, scene), x in zip(msgs["/scene"], tf):
-        arm, cube, sphere, target = scene.markers
-        assert (arm.type, cube.type, sphere.type, target.type) == (4, 1, 2, 2) and len(arm.points) == 7
+        arm, plate, ball, target = scene.entities
+        assert [e.id for e in scene.entities] == ["arm", "plate", "ball", "target"]
+        assert {e.frame_id for e in scene.entities} == {"world"} and len(arm.lines[0].points) == 7
+        cube, sphere = plate.cubes[0], ball.spheres[0]
+        assert len(target.spheres) == 1 and not (plate.spheres or ball.cubes)
         p = x.transforms[0].transform.translation
         assert (cube.pose.position.x, cube.pose.position.y, cube.pose.position.z) == (p.x, p.y, p.z)
         R = Rotation.from_quat([getattr(cube.pose.orientation, c) for c in "xyzw"]).as_matrix()
@@ -191,13 +196,15 @@ def test_the_mcap_scene_is_the_plant_s_plate_and_ball(sim_logs):
 
 def test_mcap_schemas_are_the_ros2_definitions_and_the_run_is_described(sim_logs):
     _, mcap_path = sim_logs
-    _, schemas, meta = mcap_read(mcap_path)
+    decoded, schemas, meta = mcap_read(mcap_path)
+    scene = decoded["/scene"][0][1]  # mcap_ros2's decoder, from the file's own schema text
+    assert [e.id for e in scene.entities] == ["arm", "plate", "ball", "target"] and len(scene.entities[0].lines[0].points) == 7
     assert schemas["/joint_states"] == ("sensor_msgs/msg/JointState", "ros2msg", "cdr")
     assert schemas["/X_true"][0] == "geometry_msgs/msg/PointStamped"
     assert schemas["/X_true/velocity"][0] == "geometry_msgs/msg/Vector3Stamped"
     assert schemas["/plate"][0] == "geometry_msgs/msg/QuaternionStamped"
     assert schemas["/ctl/pid_x/u"][0] == "std_msgs/msg/Float64"
-    assert schemas["/tf"][0] == "tf2_msgs/msg/TFMessage" and schemas["/scene"][0] == "visualization_msgs/msg/MarkerArray"
+    assert schemas["/tf"][0] == "tf2_msgs/msg/TFMessage" and schemas["/scene"][0] == "foxglove_msgs/msg/SceneUpdate"
     types = rosbags_read(mcap_path)[1]
     for topic, expected in (("/joint_states", JOINT_STATE_MSG), ("/X_true", POINT_STAMPED_MSG)):
         text = types[topic][1]
@@ -419,7 +426,7 @@ def test_live_view_serves_the_signals_and_the_scene():
             # the topics and the types of an MCAP log of the same run
             assert {"/X_true", "/X_true/velocity", "/X_est", "/r", "/joint_states", "/q_target", "/on_plate", "/tf",
                     "/plate/tilt", "/scene"} <= set(channels)
-            assert channels["/scene"]["schemaName"] == "visualization_msgs/msg/MarkerArray"
+            assert channels["/scene"]["schemaName"] == "foxglove_msgs/msg/SceneUpdate"
             assert channels["/joint_states"]["schemaName"] == "sensor_msgs/msg/JointState"
             assert all(c["encoding"] == "cdr" and c["schemaEncoding"] == "ros2msg" for c in channels.values())
             want = {1: "/X_true", 2: "/scene"}
@@ -432,15 +439,17 @@ def test_live_view_serves_the_signals_and_the_scene():
                 if isinstance(m, bytes) and m[0] == 1:  # message data: opcode, subscription id, log time, payload
                     sub, _ = struct.unpack_from("<IQ", m, 1)
                     got[want[sub]].append(m[13:])
-        from rosbags.typesys import Stores, get_typestore
+        from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
         ts = get_typestore(Stores.ROS2_HUMBLE)
+        ts.register(get_types_from_msg(channels["/scene"]["schema"], "foxglove_msgs/msg/SceneUpdate"))  # as advertised
         ball = [ts.deserialize_cdr(b, "geometry_msgs/msg/PointStamped") for b in got["/X_true"]]
         assert len(ball) >= 5 and all(b.header.frame_id == "plate" for b in ball)
         stamps = [b.header.stamp.sec + b.header.stamp.nanosec / 1e9 for b in ball]
         assert stamps == sorted(stamps) and 0.02 < np.median(np.diff(stamps)) < 0.05  # 30 Hz
-        scenes = [ts.deserialize_cdr(b, "visualization_msgs/msg/MarkerArray") for b in got["/scene"]]
-        assert all([m.type for m in s.markers] == [4, 1, 2, 2] for s in scenes)  # arm, plate, ball, target
+        scenes = [ts.deserialize_cdr(b, "foxglove_msgs/msg/SceneUpdate") for b in got["/scene"]]
+        assert all([(e.id, len(e.lines), len(e.cubes), len(e.spheres)) for e in s.entities]
+                   == [("arm", 1, 0, 0), ("plate", 0, 1, 0), ("ball", 0, 0, 1), ("target", 0, 0, 1)] for s in scenes)
     finally:
         p.terminate()
         p.wait(timeout=30)
@@ -643,11 +652,74 @@ def test_a_two_element_position_logs_as_a_point_at_z_zero(tmp_path):
     assert msgs and all(m.point.z == 0.0 for _, m in msgs)
 
 
+def _protobuf_fields(data: bytes) -> dict[str, list[str]]:
+    """{message name: field names by field number} of a protobuf FileDescriptorSet, read from its
+    wire format (FileDescriptorSet.file = 1, FileDescriptorProto.message_type = 4,
+    DescriptorProto.name = 1 and .field = 2, FieldDescriptorProto.name = 1 and .number = 3)."""
+
+    def fields(buf):
+        i, out = 0, []
+        while i < len(buf):
+            key, i = _varint(buf, i)
+            kind = key & 7
+            if kind == 0:
+                value, i = _varint(buf, i)
+            elif kind == 2:
+                n, i = _varint(buf, i)
+                value, i = buf[i:i + n], i + n
+            else:
+                n = 8 if kind == 1 else 4
+                value, i = buf[i:i + n], i + n
+            out.append((key >> 3, value))
+        return out
+
+    messages = {}
+    for tag, file in fields(data):
+        for tag2, msg in (f for f in fields(file) if tag == 1):
+            if tag2 != 4:
+                continue
+            parts = fields(msg)
+            name = next(v.decode() for t, v in parts if t == 1)
+            numbered = []
+            for t, fld in parts:
+                if t == 2:
+                    f = dict(fields(fld))
+                    numbered.append((f[3], f[1].decode()))
+            messages[name] = [n for _, n in sorted(numbered)]
+    return messages
+
+
+def _varint(buf, i):
+    shift = value = 0
+    while True:
+        b = buf[i]
+        i += 1
+        value |= (b & 0x7F) << shift
+        shift += 7
+        if b < 0x80:
+            return value, i
+
+
+def test_the_scene_schema_has_foxglove_s_own_fields():
+    """Each foxglove_msgs definition of the scene has the fields, in order, of the message of the
+    same name in the protobuf schemas foxglove-sdk ships (SceneUpdate and all it holds), so
+    Foxglove's 3D panel reads the ROS 2 scene as it reads its own."""
+    import foxglove.messages
+
+    from plateflow.runners import foxglove_msgs
+
+    proto = _protobuf_fields(bytes(foxglove.messages.SceneUpdate.get_schema().data))
+    assert {"SceneUpdate", "SceneEntity", "LinePrimitive", "CubePrimitive", "SpherePrimitive", "Color"} <= set(proto)
+    for name, text in foxglove_msgs.DEFINITIONS.items():
+        ours = [line.split()[1] for line in text.splitlines() if line and "=" not in line]
+        assert ours == proto[name], name
+
+
 def test_fixed_layouts_are_rosbags_bytes_for_any_values():
     """Every topic's fixed CDR layout, filled with random numbers and stamps, is byte-equal to
     rosbags serialising the same message, and decodes back to the numbers; a message of
     another layout (another joint count) is refused (None), not misread."""
-    from plateflow.runners.rostopics import layouts, marker_layout, tf_layout, typestore
+    from plateflow.runners.rostopics import layouts, scene_layout, tf_layout, typestore
 
     store = typestore()
     rng = np.random.default_rng(1)
@@ -655,8 +727,8 @@ def test_fixed_layouts_are_rosbags_bytes_for_any_values():
     cases = [({"kind": k, "shape": s, "column": "c"}) for k, s in (("joints", [6]), ("joint_speeds", [6]), ("ball", [4]),
                                                                  ("point", [2]), ("point", [3]), ("rotation", [3, 3]),
                                                                  ("scalar", []), ("array", [3, 6]))]
-    all_layouts = [lay for c in cases for lay, _ in layouts(store, c)] + [tf_layout(store), marker_layout(store, 7, True, True),
-                                                                          marker_layout(store, 7, False, True)]
+    all_layouts = [lay for c in cases for lay, _ in layouts(store, c)] + [tf_layout(store), scene_layout(store, 7, True, True),
+                                                                          scene_layout(store, 7, False, True)]
     for lay in all_layouts:
         for _ in range(5):
             f = rng.normal(size=lay.n_floats) * 10.0 ** rng.integers(-300, 300, size=lay.n_floats)
