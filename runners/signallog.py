@@ -179,28 +179,36 @@ class SignalLog:
 
     def _sampler(self, slots):
         """sample(k): the signals of one period into the row of tick k, as straight-line code
-        reading the graph's signal store (no per-signal call or loop)."""
-        lines, env = [], {"at": self._at, "next_row": self._next_row, "S": self._store}
-        for i, (place, (slot, index, flat)) in enumerate(slots):
+        reading the graph's signal store (no per-signal call or loop); a new tick takes the
+        buffer's next row (a view made once), a full buffer is flushed first."""
+        lines, env = [], {"at": self._at, "rows": list(self._buf), "R": self._rows, "flush": self._flush,
+                          "first": self._first_row, "S": self._store}
+        for place, (slot, index, flat) in slots:
             value = f"S[{slot}]" + (f"[{index}]" if index is not None else "") + (".ravel()" if flat else "")
             target = f"{place}" if isinstance(place, int) else f"{place.start}:{place.stop}"
             lines.append(f"    row[{target}] = {value}")
-        code = "def sample(k):\n    row = at[2] if k == at[0] else next_row(k)\n" + "\n".join(lines) + "\n"
+        code = ("def sample(k):\n"
+                "    if k == at[0]:\n"
+                "        row = at[2]\n"
+                "    else:\n"
+                "        if at[0] < 0:\n"
+                "            first(k)\n"
+                "        n = at[1] + 1\n"
+                "        if n == R:\n"
+                "            flush(n)\n"
+                "            n = 0\n"
+                "        row = rows[n]\n"
+                "        row[0] = k\n"
+                "        at[0] = k\n"
+                "        at[1] = n\n"
+                "        at[2] = row\n" + "\n".join(lines) + "\n")
         exec(compile(code, f"<log sampler {self.path}>", "exec"), env)
         return env["sample"]
 
-    def _next_row(self, k: int) -> np.ndarray:
-        at = self._at
-        if at[0] < 0 and self._wall:  # the wall time of tick 0: stamps are the tick grid on the wall clock
+    def _first_row(self, k: int) -> None:
+        """On the wall clock, the wall time of tick 0: stamps are the tick grid on the wall clock."""
+        if self._wall:
             self.plan["t0_ns"] = time.time_ns() - round(k * self._dt * 1e9)
-        n = at[1] + 1
-        if n == self._rows:
-            self._flush(n)
-            n = 0
-        row = self._buf[n]
-        row[0] = k
-        at[:] = k, n, row
-        return row
 
     def _send(self, data: bytes, wait: bool = False) -> None:
         """Queue data for the writer and send what the pipe takes now (all of it, with wait)."""
