@@ -2,7 +2,7 @@
 # arm's firmware, the plate's motion, the rolling ball and the camera, to the two things a session
 # records of the rig itself: the measured joints and the camera's ball positions.
 #
-#   q_cmd (recorded) --> firmware --q, qdot, qddot--> motion --R, omega, alpha--> ball --X--> camera --> meas
+#   q_cmd (recorded) --> firmware --q, qdot, qddot--> motion --R, omega, alpha, a_O--> ball --X--> camera --> meas
 #                           +--> q
 #
 # The parameters plateflow identify fits are these blocks' own (dotted names): camera.latency,
@@ -20,7 +20,7 @@ outputs:
 
 blocks:
   firmware: {type: arm_firmware, lookahead: 0.0333333333333, bandwidth: 60.0, rate: 500}
-  motion:   {type: plate_motion, plate_offset: [0, 0, 0.05], plate_rpy: [0, 0, 1.5707963267948966], rate: 500}
+  motion:   {type: plate_motion, plate_offset: [0, 0, 0.05], plate_rpy: [0, 0, 1.5707963267948966], centre: carried, rate: 500}
   ball:     {type: ball_on_plate, inertia: custom, c: 0.4, damping: 0.0, radius: 0.02, size: 0.30, step: 0.001, rate: 500}
   camera:   {type: camera, latency: 0.033, noise: 0.0, dropout: 0.0, rate: 30}
 
@@ -32,6 +32,7 @@ connections:
   - motion.R_WP -> ball.R_WP
   - motion.omega -> ball.omega
   - motion.alpha -> ball.alpha
+  - motion.a_O -> ball.a_O
   - ball.X -> camera.X
   - firmware.q -> q
   - camera.meas -> meas

@@ -36,6 +36,7 @@ connections:
   - motion.R_WP -> ball.R_WP
   - motion.omega -> ball.omega
   - motion.alpha -> ball.alpha
+  - motion.a_O -> ball.a_O
   - ball.X -> camera.X
   - firmware.q -> states.q
   - firmware.qdot -> states.qdot

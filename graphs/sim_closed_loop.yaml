@@ -1,6 +1,6 @@
 # Closed-loop simulation: graphs/ball_on_plate_pid.yaml, unchanged, between the plant and sensors.
 #
-#   reference --r--> ctl (controller) --q_target--> firmware --q, qdot, qddot--> motion --R, omega, alpha--> ball
+#   reference --r--> ctl (controller) --q_target--> firmware --q, qdot, qddot--> motion --R, omega, alpha, a_O--> ball
 #        estimator --X--^        ^--q-- firmware                                                          |
 #        camera (latency, noise, dropouts) <---------------------- X (true) --------------------------------+
 #        kin (R_WP, J_r from firmware.q) and firmware.qdot --> estimator (the tilt and its rate)
@@ -49,6 +49,7 @@ connections:
   - motion.R_WP -> ball.R_WP
   - motion.omega -> ball.omega
   - motion.alpha -> ball.alpha
+  - motion.a_O -> ball.a_O
   - ball.X -> camera.X
   - camera.meas -> estimator.meas
   - camera.seq -> estimator.seq

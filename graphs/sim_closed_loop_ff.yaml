@@ -2,7 +2,7 @@
 # plant and sensors as sim_closed_loop.yaml; the reference also feeds its acceleration forward,
 # and its step is the smooth (minimum-jerk) one.
 #
-#   reference --r--> ctl (controller) --q_target--> firmware --q, qdot, qddot--> motion --R, omega, alpha--> ball
+#   reference --r--> ctl (controller) --q_target--> firmware --q, qdot, qddot--> motion --R, omega, alpha, a_O--> ball
 #        estimator --X--^        ^--q-- firmware                                                          |
 #        camera (latency, noise, dropouts) <---------------------- X (true) --------------------------------+
 #        kin (R_WP, J_r from firmware.q) and firmware.qdot --> estimator (the tilt and its rate)
@@ -53,6 +53,7 @@ connections:
   - motion.R_WP -> ball.R_WP
   - motion.omega -> ball.omega
   - motion.alpha -> ball.alpha
+  - motion.a_O -> ball.a_O
   - ball.X -> camera.X
   - camera.meas -> estimator.meas
   - camera.seq -> estimator.seq

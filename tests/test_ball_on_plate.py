@@ -18,12 +18,14 @@ def plant(dt=1e-3, **params):
 
 
 def run(p, seconds, motion):
-    """Drive the plant with motion(t) -> (R_WP, omega_W, alpha_W); return the X history."""
+    """Drive the plant with motion(t) -> (R_WP, omega_W, alpha_W[, a_O]) (a plate centre at rest
+    when a_O is not given); return the X history."""
     n = round(seconds / p.dt)
     out = np.empty((n + 1, 4))
     out[0] = p.output()[0]
     for k in range(n):
-        p.update(*motion(k * p.dt))
+        m = motion(k * p.dt)
+        p.update(*m, *(() if len(m) == 4 else (np.zeros(3),)))
         out[k + 1] = p.output()[0]
     return out
 
@@ -41,6 +43,26 @@ def test_fixed_tilt_acceleration(inertia, factor):
     X = run(p, 1.0, fixed_tilt([0.0, -tilt, 0.0]))
     acc = -factor * G * np.sin(tilt)
     np.testing.assert_allclose(X[-1], [0.5 * acc, 0.0, acc, 0.0], rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("inertia, factor", [("solid", 5 / 7), ("shell", 3 / 5)])
+def test_a_level_plate_moved_sideways_leaves_the_ball_behind(inertia, factor):
+    """The plate centre accelerating at a constant a along world x (no turn): in the plate's
+    frame the ball accelerates at -a / (1 + c), x(t) = -a t^2 / (2 (1 + c))."""
+    a = 0.8
+    p = plant(inertia=inertia, damping=0.0)
+    X = run(p, 1.0, lambda t: (np.eye(3), np.zeros(3), np.zeros(3), np.array([a, 0.0, 0.0])))
+    np.testing.assert_allclose(X[-1], [-0.5 * factor * a, 0.0, -factor * a, 0.0], rtol=1e-10, atol=1e-12)
+
+
+def test_lifting_the_plate_straight_up_is_more_gravity():
+    """A vertical acceleration a_z adds to gravity: a plate tilted by 0.05 rad and lifted at
+    g / 2 accelerates the ball 1.5 times as fast as the same plate at rest."""
+    tilt = 0.05
+    R = pin.exp3(np.array([0.0, -tilt, 0.0]))
+    still = run(plant(), 1.0, lambda t: (R, np.zeros(3), np.zeros(3)))
+    lifted = run(plant(), 1.0, lambda t: (R, np.zeros(3), np.zeros(3), np.array([0.0, 0.0, G / 2])))
+    np.testing.assert_allclose(lifted[-1], 1.5 * still[-1], rtol=1e-10)
 
 
 def test_level_plate_at_rest_does_not_drift():
@@ -115,7 +137,7 @@ def test_two_tilt_rotation_matches_classical_model_at_small_radius():
 def test_ball_leaving_the_plate_freezes_and_reports():
     p = plant(size=0.30, x0=[0.14, 0.0, 0.5, 0.0])
     for _ in range(200):
-        p.update(np.eye(3), np.zeros(3), np.zeros(3))
+        p.update(np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3))
     X, on = p.output()
     assert on == 0.0 and abs(X[0]) <= 0.15 and np.all(np.isfinite(X))
 
@@ -192,8 +214,9 @@ def continuous_rhs(motion, c, rho, g):
 
     def f(t, s):
         x, y, xd, yd, sigma = s
-        R, w_W, al_W = motion(t)
-        w, al, gP = R.T @ w_W, R.T @ al_W, R.T @ np.array([0.0, 0.0, -g])
+        R, w_W, al_W, *centre = motion(t)
+        a_O = centre[0] if centre else np.zeros(3)
+        w, al, gP = R.T @ w_W, R.T @ al_W, R.T @ (np.array([0.0, 0.0, -g]) - a_O)
         r, v = np.array([x, y, rho]), np.array([xd, yd, 0.0])
         spin = sigma - w[2]
         w_t = np.array([w[0], w[1], 0.0])
@@ -205,17 +228,32 @@ def continuous_rhs(motion, c, rho, g):
     return f
 
 
+def carried(motion, lever=np.array([0.0, 0.0, 0.15])):
+    """motion(t) with the plate centre on a lever from a fixed pivot: p_O = R(t) lever, so
+    a_O = alpha x p_O + omega x (omega x p_O) (the wrist turning the plate about a point below it)."""
+
+    def at(t):
+        R, w, al = motion(t)
+        r = R @ lever
+        return R, w, al, np.cross(al, r) + np.cross(w, np.cross(w, r))
+
+    return at
+
+
 @pytest.mark.parametrize("inertia, c, phase, B", [("solid", 2 / 5, 1.0, 0.15), ("shell", 2 / 3, 1.0, 0.15),
                                                 ("solid", 2 / 5, np.pi / 2, 0.15), ("solid", 2 / 5, 0.0, 0.0)])
-def test_the_plant_follows_a_brisk_tilt_to_within_0_05_mm(inertia, c, phase, B):
+@pytest.mark.parametrize("lever", [False, True])
+def test_the_plant_follows_a_brisk_tilt_to_within_a_tenth_of_a_mm(inertia, c, phase, B, lever):
     """0.15 rad at 1.5 Hz about one axis or two (out of phase), the ball starting off-centre with
     the velocity that cancels the tilt's drift (so it stays near the plate), 4 s at the
     simulator's 500 Hz with the plate's state given at the start of each 2 ms period, as the
     firmware and plate_motion give it: within 0.05 mm of solve_ivp's DOP853 at tight
     tolerances on the exact motion. (The motion held over the period was 1.8 to 22 mm off here:
-    the unstable centrifugal terms amplify any error.)"""
+    the unstable centrifugal terms amplify any error.) With `lever`, the plate is turned about a
+    pivot 0.15 m below its centre, which then accelerates (a_O, taken at mid-period like alpha),
+    and the ball rolls further: within 0.1 mm."""
     rho, g = 0.02, G
-    motion = two_axis_motion(phase=phase, B=B)
+    motion = carried(two_axis_motion(phase=phase, B=B)) if lever else two_axis_motion(phase=phase, B=B)
     rhs = continuous_rhs(motion, c, rho, g)
     s0 = np.array([0.02, -0.01, 0.0, 0.0, 0.0])
     for _ in range(3):  # the initial velocity with no mean drift over the first two periods
@@ -225,5 +263,5 @@ def test_the_plant_follows_a_brisk_tilt_to_within_0_05_mm(inertia, c, phase, B):
     X = run(p, 4.0, motion)
     t = np.arange(len(X)) * 0.002
     ref = solve_ivp(rhs, (0, 4.0), s0, method="DOP853", t_eval=t, rtol=1e-11, atol=1e-13)
-    assert np.abs(X[:, :2] - ref.y[:2].T).max() < 5e-5
-    assert 0.02 < np.abs(ref.y[:2]).max() < 0.3  # it moved, and stayed within 30 cm
+    assert np.abs(X[:, :2] - ref.y[:2].T).max() < (1e-4 if lever else 5e-5)
+    assert 0.02 < np.abs(ref.y[:2]).max() < (0.5 if lever else 0.3)  # it moved, and stayed within 30 (50) cm

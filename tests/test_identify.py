@@ -16,7 +16,8 @@ from plateflow.runners.identify.spec import load_ident
 EXAMPLE = ROOT / "graphs" / "examples" / "identify.yaml"
 FRAME = 1 / 30
 # the values graphs/examples/identify_session.mcap was recorded with (its recipe in docs/guides/identification.md)
-TRUTH = {"camera.latency": 2 * FRAME, "ball.c": 2 / 3, "ball.damping": 0.05, "firmware.bandwidth": 40.0}
+TRUTH = {"camera.latency": 2 * FRAME, "ball.c": 2 / 3, "ball.damping": 0.05, "firmware.bandwidth": 40.0,
+         "motion.plate_offset[2]": 0.08}
 
 
 @pytest.fixture(scope="module")
@@ -36,32 +37,51 @@ def example(tmp_path_factory):
 
 def test_the_example_recovers_the_recorded_truths(example):
     """Latency exactly in frames, c within 5 %, damping within 0.01 1/s, servo bandwidth within
-    5 %, each inside its 95 % interval (c inside its 99 % one: on this recording its estimate is
-    2.2 sigma low, which a 95 % interval allows one time in twenty; see the docs)."""
+    5 %, the plate's offset within 2 mm, each inside its 95 % interval."""
     _, f = example
     got = {e.parameter.name: e for e in f.estimates}
     assert abs(got["camera.latency"].value - TRUTH["camera.latency"]) < 1e-9 and got["camera.latency"].identified
     assert abs(got["ball.c"].value / TRUTH["ball.c"] - 1) < 0.05
     assert abs(got["ball.damping"].value - TRUTH["ball.damping"]) < 0.01
     assert abs(got["firmware.bandwidth"].value / TRUTH["firmware.bandwidth"] - 1) < 0.05
-    for name in ("ball.damping", "firmware.bandwidth"):
+    assert abs(got["motion.plate_offset[2]"].value - TRUTH["motion.plate_offset[2]"]) < 0.002
+    for name in ("ball.c", "ball.damping", "firmware.bandwidth", "motion.plate_offset[2]"):
         assert abs(got[name].value - TRUTH[name]) <= got[name].half_width + 1e-9, name
-    assert abs(got["ball.c"].value - TRUTH["ball.c"]) <= got["ball.c"].half_width * 2.576 / 1.960
     assert all(got[n].identified for n in TRUTH)
     # the residual of the camera is its noise (1 mm), of the simulated joints nothing
     assert 0.0009 < f.rms["meas"] < 0.0011 and f.rms["q"] < 1e-9
 
 
-def test_a_parameter_the_plant_does_not_feel_is_not_identified_and_left_at_its_start(example):
-    """The plate's offset on the flange moves neither the simulated ball (the plant takes the
-    plate's rotation only) nor the joints: no information, an unbounded interval, and the
-    overrides file keeps the start (0.05) where the truth was 0.08."""
+def test_the_overrides_file_holds_the_estimates(example):
     session, f = example
+    out = f.overrides(session)
+    assert out["ball.inertia"] == "custom" and abs(out["ball.c"] - 2 / 3) < 0.05 * 2 / 3
+    assert out["motion.plate_offset"][:2] == [0.0, 0.0] and abs(out["motion.plate_offset"][2] - 0.08) < 0.002
+
+
+@pytest.fixture(scope="module")
+def fixed_centre(tmp_path_factory):
+    """The example's first 6 s fitted for c and the plate offset with the model's plate centre
+    fixed (the pipeline's plant) and the latency and servos at their truths."""
+    doc = yaml.safe_load(EXAMPLE.read_text())
+    doc.update(recording=str(EXAMPLE.parent / "identify_session.mcap"), model=str(ROOT / "graphs" / "identify_rig.yaml"),
+               windows=[[0, 6]])
+    doc["set"] = {**doc["set"], "motion.centre": "fixed", "camera.latency": 2 * FRAME, "firmware.bandwidth": 40.0}
+    doc["parameters"] = {k: v for k, v in doc["parameters"].items() if k in ("ball.c", "motion.plate_offset[2]")}
+    path = tmp_path_factory.mktemp("fixed") / "fixed.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    session = Session(load_ident(path))
+    return session, fit(session)
+
+
+def test_a_parameter_the_model_does_not_feel_is_not_identified_and_left_at_its_start(fixed_centre):
+    """With the plate centre fixed, the plate's offset moves neither the ball (it feels only the
+    plate's rotation) nor the joints: no information, an unbounded interval, and the overrides
+    file keeps the start (0.05) where the truth was 0.08."""
+    session, f = fixed_centre
     offset = next(e for e in f.estimates if e.parameter.name == "motion.plate_offset[2]")
     assert not offset.identified and math.isinf(offset.half_width) and "does not excite it" in offset.reason
-    out = f.overrides(session)
-    assert out["motion.plate_offset"] == [0.0, 0.0, 0.05] and out["ball.inertia"] == "custom"
-    assert abs(out["ball.c"] - 2 / 3) < 0.05 * 2 / 3
+    assert f.overrides(session)["motion.plate_offset"] == [0.0, 0.0, 0.05]
 
 
 def test_a_recording_that_does_not_excite_the_ball_says_so(tmp_path):
@@ -82,13 +102,13 @@ def test_a_recording_that_does_not_excite_the_ball_says_so(tmp_path):
     assert got["firmware.bandwidth"].identified and abs(got["firmware.bandwidth"].value - 40) < 0.4
 
 
-def test_the_table_says_what_was_not_identified_and_why(example):
-    session, f = example
+def test_the_table_says_what_was_not_identified_and_why(example, fixed_centre):
     from plateflow.runners.cli.identify import table
 
-    text = table(f)
+    text = table(fixed_centre[1])
     assert "not identified from this recording" in text and "correlation of the fitted parameters" in text
-    assert "residual RMS per signal" in text and "whole steps of 0.03333" in text
+    assert "residual RMS per signal" in text
+    assert "whole steps of 0.03333" in table(example[1])
 
 
 @pytest.mark.parametrize("edit, message", [

@@ -7,7 +7,7 @@ import argparse
 import numpy as np
 import pinocchio as pin
 import pytest
-from test_ball_on_plate import two_axis_motion
+from test_ball_on_plate import carried, two_axis_motion
 
 import plateflow
 from plateflow.registry import block_class
@@ -31,12 +31,12 @@ def pair(type_name, dt, **params):
 def test_the_compiled_ball_follows_the_python_ball_to_the_edge_and_stops_there(inertia):
     py, jit = pair("ball_on_plate", 0.002, inertia=inertia, size=0.30, damping=0.1,
                    x0=[0.03, -0.02, 0.05, 0.08], spin0=2.0)
-    motion = two_axis_motion(A=0.15, f=1.5, phase=1.0, B=0.1)
+    motion = carried(two_axis_motion(A=0.15, f=1.5, phase=1.0, B=0.1))
     Xp, Xj = [], []
     for k in range(3000):  # 6 s: the brisk tilt throws the ball off the plate
-        R, w, a = motion(k * 0.002)
-        py.update(R, w, a)
-        jit.update(R, w, a)
+        R, w, a, a_O = motion(k * 0.002)
+        py.update(R, w, a, a_O)
+        jit.update(R, w, a, a_O)
         Xp.append(py.output())
         Xj.append(jit.output())
     assert py.on == 0.0, "the test motion should throw the ball off"
@@ -49,10 +49,10 @@ def test_the_ball_takes_its_inputs_in_any_array_layout():
     """A Fortran-order rotation and integer vectors give what C-order float64 ones give."""
     py, jit = pair("ball_on_plate", 0.002, x0=[0.01, 0.0, 0.0, 0.0])
     R = pin.exp3(np.array([0.05, -0.08, 0.3]))
-    w, a = np.array([1, 0, 0]), np.array([0, 2, 0])
+    w, a, a_O = np.array([1, 0, 0]), np.array([0, 2, 0]), np.array([0, 1, 3])
     for _ in range(50):
-        py.update(R, w.astype(float), a.astype(float))
-        jit.update(np.asfortranarray(R), w, a)
+        py.update(R, w.astype(float), a.astype(float), a_O.astype(float))
+        jit.update(np.asfortranarray(R), w, a, a_O)
     np.testing.assert_allclose(jit.s, py.s, rtol=0, atol=1e-12)
     assert not np.array_equal(py.s, [0.01, 0, 0, 0, 0])
 

@@ -59,13 +59,32 @@ def test_plate_motion_rates_match_finite_differences():
     q0, v, a = np.array(Q_HOME) + 0.1, np.array([0.1, -0.2, 0.3, 0.5, -0.4, 0.6]), np.array([1.0, 0.5, -0.3, 2.0, 1.0, -1.5])
     q = lambda t: q0 + v * t + 0.5 * a * t * t
     h = 1e-5
-    R0, w0, al0 = pm.output(q(0), v, a)
+    R0, w0, al0, _ = pm.output(q(0), v, a)
     Rp = pm.output(q(h), v + a * h, a)[0]
     Rm = pm.output(q(-h), v - a * h, a)[0]
     np.testing.assert_allclose(w0, pin.log3(Rp @ Rm.T) / (2 * h), atol=1e-7)
     wp = pm.output(q(h), v + a * h, a)[1]
     wm = pm.output(q(-h), v - a * h, a)[1]
     np.testing.assert_allclose(al0, (wp - wm) / (2 * h), atol=1e-6)
+    assert not pm.output(q(0), v, a)[3].any()  # centre: fixed, the plant of docs/pipeline.md
+
+
+def test_a_carried_plate_centre_accelerates_as_its_position_s_second_difference():
+    """centre: carried: a_O is d^2/dt^2 of the plate centre's position by forward kinematics
+    (pinocchio's frame placement), along a joint trajectory with speed and acceleration."""
+    pm = make("plate_motion", 0.002, centre="carried", plate_offset=[0.0, 0.0, 0.08])
+    q0, v, a = np.array(Q_HOME) + 0.1, np.array([0.1, -0.2, 0.3, 0.5, -0.4, 0.6]), np.array([1.0, 0.5, -0.3, 2.0, 1.0, -1.5])
+    q = lambda t: q0 + v * t + 0.5 * a * t * t
+
+    def centre(t):
+        pm.output(q(t), v + a * t, a)
+        return pm._pose.translation.copy()
+
+    h = 1e-4
+    a_O = pm.output(q(0), v, a)[3]
+    second = (centre(h) - 2 * centre(0) + centre(-h)) / h**2
+    np.testing.assert_allclose(a_O, second, atol=1e-5)
+    assert np.linalg.norm(a_O) > 0.1  # the wrist's lever: tenths of m/s^2 here
 
 
 def test_camera_latency_noise_free_and_dropouts():

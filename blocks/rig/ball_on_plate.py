@@ -1,8 +1,10 @@
-"""Plant: a ball rolling without slipping on a plate that rotates about its fixed surface centre.
+"""Plant: a ball rolling without slipping on a plate carried by the arm.
 
-Derived in the plate frame {P} (axes x_P, y_P in the surface, n = z_P), with the plate's angular
-velocity w and angular acceleration al written in {P}, gravity g_P = R_WP^T (0, 0, -g), and the
-ball centre at r = (x, y, rho), one radius above the surface. Rolling: the ball's material at the
+Derived in the plate frame {P} (axes x_P, y_P in the surface, n = z_P, origin O the surface
+centre), with the plate's angular velocity w and angular acceleration al written in {P}, and the
+ball centre at r = (x, y, rho), one radius above the surface. O itself accelerates at a_O (the
+arm turns the plate about its wrist axes, not about O), which in {P} acts on the ball as gravity
+does: g_P = R_WP^T ((0, 0, -g) - a_O) is gravity less the frame's own acceleration. Rolling: the ball's material at the
 contact moves with the plate, so v_rel = rho (Omega - w) x n, where Omega is the ball's angular
 velocity. Newton for the centre, m a = F + m g_P with a = al x r + w x (w x r) + 2 w x v_rel +
 a_rel; Euler for the ball, I dOmega/dt = -rho n x F with I = c m rho^2. Eliminating the contact
@@ -14,7 +16,8 @@ force F gives the in-plane acceleration
 with s = Omega.n - w_n the ball's spin about the normal relative to the plate, b a viscous
 rolling resistance (1/s). The absolute spin sigma = Omega.n is a state: the contact torque has no
 normal part, but n turns, so d(sigma)/dt = Omega.(w x n) = -(xdot w_x + ydot w_y) / rho.
-With w = al = 0 this is (1 + c) a_rel = g_t: (5/7) g sin(tilt) for a solid ball.
+With w = al = 0 and a_O = 0 this is (1 + c) a_rel = g_t: (5/7) g sin(tilt) for a solid ball;
+with a level plate moved sideways at a, (1 + c) a_rel = -a.
 
 With the inputs held over the block's period (zero-order hold) the right-hand side is affine in
 s = (x, y, xdot, ydot, sigma) with constant coefficients; written out (k = 1 / (1 + c)):
@@ -38,21 +41,23 @@ INERTIA = {"solid": 2.0 / 5.0, "shell": 2.0 / 3.0}
 
 
 def advance(x, y, xd, yd, sg, r00, r01, r02, r10, r11, r12, r20, r21, r22, w0, w1, w2, a0, a1, a2, b0, b1, b2,
-            started, dt, n, grav, rho, c, b, half):
+            l0, l1, l2, m0, m1, m2, started, dt, n, grav, rho, c, b, half):
     """One period dt of the plant: the state (x, y, xdot, ydot, sigma) after it, and 1.0, or the
     state where the ball crossed the edge (|x| or |y| > half) and 0.0.
 
     The plate's motion at the period's start, world axes: R_WP row by row, omega, alpha, and
     alpha one period before (b; `started` 0 on the first period, which has none), which give
-    the angular jerk j = (alpha - b) / dt. At the middle of the period (t = dt / 2)
+    the angular jerk j = (alpha - b) / dt; the acceleration of the plate centre a_O (l) and one
+    period before (m), likewise. At the middle of the period (t = dt / 2)
         alpha(t) = alpha0 + j t,  omega(t) = omega0 + alpha0 t + j t^2 / 2,
-        R(t) = Exp(omega0 t + alpha0 t^2 / 2 + j t^3 / 6) R0,
+        R(t) = Exp(omega0 t + alpha0 t^2 / 2 + j t^3 / 6) R0,  a_O(t) = l + (l - m) t / dt,
     the coefficients of the affine right-hand side (module docstring) are taken there, which
     makes the held-input error second order in the period instead of a half-period lag; then n
     classical RK4 steps. Float arithmetic only: plateflow.blocks.jit compiles this same function.
     """
     if started:
         j0, j1, j2 = (a0 - b0) / dt, (a1 - b1) / dt, (a2 - b2) / dt
+        l0, l1, l2 = 1.5 * l0 - 0.5 * m0, 1.5 * l1 - 0.5 * m1, 1.5 * l2 - 0.5 * m2  # a_O at t = dt / 2
     else:
         j0 = j1 = j2 = 0.0
     t = 0.5 * dt
@@ -75,8 +80,8 @@ def advance(x, y, xd, yd, sg, r00, r01, r02, r10, r11, r12, r20, r21, r22, w0, w
         e00 * r00 + e01 * r10 + e02 * r20, e00 * r01 + e01 * r11 + e02 * r21, e00 * r02 + e01 * r12 + e02 * r22,
         e10 * r00 + e11 * r10 + e12 * r20, e10 * r01 + e11 * r11 + e12 * r21, e10 * r02 + e11 * r12 + e12 * r22,
         e20 * r00 + e21 * r10 + e22 * r20, e20 * r01 + e21 * r11 + e22 * r21, e20 * r02 + e21 * r12 + e22 * r22)
-    g = -grav
-    gx, gy = g * r20, g * r21  # g_P = R^T (0, 0, -g)
+    l2 += grav
+    gx, gy = -(l0 * r00 + l1 * r10 + l2 * r20), -(l0 * r01 + l1 * r11 + l2 * r21)  # g_P = R^T ((0, 0, -g) - a_O)
     wx, wy, wz = o0 * r00 + o1 * r10 + o2 * r20, o0 * r01 + o1 * r11 + o2 * r21, o0 * r02 + o1 * r12 + o2 * r22
     ax, ay, az = a0 * r00 + a1 * r10 + a2 * r20, a0 * r01 + a1 * r11 + a2 * r21, a0 * r02 + a1 * r12 + a2 * r22
     k = 1.0 / (1.0 + c)
@@ -118,15 +123,16 @@ def advance(x, y, xd, yd, sg, r00, r01, r02, r10, r11, r12, r20, r21, r22, w0, w
     return x, y, xd, yd, sg, on
 
 
-def _ball_update(s, alpha_prev, R, w, a, on, started, dt, n, grav, rho, c, b, half):
-    """BallOnPlate.update on arrays (what the compiled path calls): advance() on s, in place, while the ball is on; alpha kept
-    in alpha_prev; returns on."""
+def _ball_update(s, prev, R, w, a, l, on, started, dt, n, grav, rho, c, b, half):
+    """BallOnPlate.update on arrays (what the compiled path calls): advance() on s, in place, while the ball is on; alpha
+    and a_O kept in prev (6,); returns on."""
     if on:
         x, y, xd, yd, sg, on = advance(s[0], s[1], s[2], s[3], s[4], R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2],
                                        R[2, 0], R[2, 1], R[2, 2], w[0], w[1], w[2], a[0], a[1], a[2],
-                                       alpha_prev[0], alpha_prev[1], alpha_prev[2], started, dt, n, grav, rho, c, b, half)
+                                       prev[0], prev[1], prev[2], l[0], l[1], l[2], prev[3], prev[4], prev[5],
+                                       started, dt, n, grav, rho, c, b, half)
         s[0], s[1], s[2], s[3], s[4] = x, y, xd, yd, sg
-    alpha_prev[0], alpha_prev[1], alpha_prev[2] = a[0], a[1], a[2]
+    prev[0], prev[1], prev[2], prev[3], prev[4], prev[5] = a[0], a[1], a[2], l[0], l[1], l[2]
     return on
 
 
@@ -142,6 +148,7 @@ class BallOnPlate(Block):
         Port("R_WP", (3, 3), "1", "plate orientation in {W}"),
         Port("omega", (3,), "rad/s", "plate angular velocity in {W}"),
         Port("alpha", (3,), "rad/s^2", "plate angular acceleration in {W}"),
+        Port("a_O", (3,), "m/s^2", "acceleration of the plate centre in {W}"),
     )
     outputs = (
         Port("X", (4,), ("m", "m", "m/s", "m/s"), "true ball state in {P}"),
@@ -159,7 +166,7 @@ class BallOnPlate(Block):
         Param("step", "float", 0.001, "integration step (s); the period is split into whole steps", lo=1e-6),
     )
     state = (State("s", (5,), "m, m, m/s, m/s, rad/s"), State("on", (), "1", abstract=True),
-             State("alpha_prev", (3,), "rad/s^2"), State("started", (), "1", abstract=True))
+             State("prev", (6,), "rad/s^2, m/s^2"), State("started", (), "1", abstract=True))
     feedthrough = {"X": (), "on_plate": ()}
 
     def setup(self):
@@ -172,30 +179,31 @@ class BallOnPlate(Block):
         if self.compiled:  # advance() compiled by numba (plateflow.blocks.jit), through the glue below
             from plateflow.blocks import jit
 
-            sig = jit.f(jit.F1, jit.F1, jit.F2, jit.F1, jit.F1, jit.f, jit.f, jit.f, jit.i, jit.f, jit.f, jit.f, jit.f,
-                        jit.f)
+            sig = jit.f(jit.F1, jit.F1, jit.F2, jit.F1, jit.F1, jit.F1, jit.f, jit.f, jit.f, jit.i, jit.f, jit.f, jit.f,
+                        jit.f, jit.f)
             self._update, self._f64c = jit.entry(_ball_update, sig, (advance,)), jit.f64c
 
     def reset(self):
         self.s = np.array(list(np.asarray(self.x0, float)) + [self.spin0])
         self.on = 1.0
-        self.alpha_prev = np.zeros(3)  # the plate's angular acceleration one period ago (world axes)
+        self.prev = np.zeros(6)  # the plate's angular acceleration and a_O one period ago (world axes)
         self.started = 0.0
 
     def output(self):
         return self.s[:4].copy(), self.on
 
-    def update(self, R_WP, omega, alpha):
+    def update(self, R_WP, omega, alpha, a_O):
         was_on = self.on
-        if self.compiled:  # advance() compiled, on the arrays: s and alpha_prev in place
+        if self.compiled:  # advance() compiled, on the arrays: s and prev in place
             f64c = self._f64c
-            self.on = self._update(self.s, self.alpha_prev, f64c(R_WP), f64c(omega), f64c(alpha), self.on, self.started,
-                                   *self._p)
+            self.on = self._update(self.s, self.prev, f64c(R_WP), f64c(omega), f64c(alpha), f64c(a_O), self.on,
+                                   self.started, *self._p)
         else:
             if self.on:
+                prev = self.prev.tolist()
                 *s, self.on = advance(*self.s.tolist(), *R_WP.ravel().tolist(), *omega.tolist(), *alpha.tolist(),
-                                      *self.alpha_prev.tolist(), self.started, *self._p)
+                                      *prev[:3], *a_O.tolist(), *prev[3:], self.started, *self._p)
                 self.s = np.array(s)
-            self.alpha_prev = alpha.copy()
+            self.prev = np.concatenate([alpha, a_O])
         if was_on:
             self.started = 1.0

@@ -1,5 +1,6 @@
-"""Plate orientation, angular velocity and angular acceleration from the actual joint motion."""
+"""Plate orientation, angular velocity and angular acceleration, and its centre's acceleration, from the actual joint motion."""
 
+import numpy as np
 import pinocchio as pin
 
 from plateflow.blocks.control.kinematics import UR7E_URDF, load_arm
@@ -9,11 +10,15 @@ from plateflow.blocks.models.urdf_from_dh import PLATE_RPY
 
 @register("plate_motion")
 class PlateMotion(Block):
-    """R_WP(q), omega^W = J_r qdot and alpha^W = d(omega^W)/dt (world-aligned axes), from one
-    pinocchio forward pass of second order. omega and alpha are those of the joint the plate is
-    fixed to (a rigid body has one angular velocity, and the angular part of its spatial
-    acceleration is d(omega)/dt at any point): pinocchio's joint velocity and acceleration,
-    which it does not move to the frame first."""
+    """R_WP(q), omega^W = J_r qdot and alpha^W = d(omega^W)/dt (world-aligned axes), and a_O, the
+    acceleration of the plate centre O (d^2 p_O / dt^2 in {W}), from one pinocchio forward pass of
+    second order. omega and alpha are those of the joint the plate is fixed to (a rigid body has
+    one angular velocity, and the angular part of its spatial acceleration is d(omega)/dt at any
+    point): pinocchio's joint velocity and acceleration, which it does not move to the frame
+    first. With `centre: carried`, a_O is the frame's classical acceleration: the spatial acceleration's linear part at O
+    plus omega x v_O, which the wrist's turn about axes away from O makes centimetres a second
+    squared per rad/s^2 (alpha x r with r the lever from the axis); with `centre: fixed` (the
+    default, the plant of docs/pipeline.md: the plate turns about its own centre) it is 0."""
 
     inputs = (
         Port("q", (6,), "rad"),
@@ -24,12 +29,16 @@ class PlateMotion(Block):
         Port("R_WP", (3, 3), "1", "plate orientation in {W}"),
         Port("omega", (3,), "rad/s", "plate angular velocity in {W}"),
         Port("alpha", (3,), "rad/s^2", "plate angular acceleration in {W}"),
+        Port("a_O", (3,), "m/s^2", "acceleration of the plate centre in {W}"),
     )
     params = (
         Param("urdf", "str", UR7E_URDF, "URDF file of the arm"),
         Param("frame", "str", "plate", "frame of the plate centre"),
         Param("plate_offset", "vector", [0.0, 0.0, 0.05], "flange to plate centre, flange axes (m)", size=3),
         Param("plate_rpy", "vector", list(PLATE_RPY), "plate orientation on the flange (rad)", size=3),
+        Param("centre", "str", "fixed", "fixed: the plate turns about its centre, which stays put (a_O = 0, the "
+              "pipeline's plant); carried: the centre moves as the arm carries it, the wrist turning the plate about "
+              "axes below it (a_O its acceleration)", choices=("fixed", "carried")),
     )
 
     def setup(self):
@@ -45,4 +54,7 @@ class PlateMotion(Block):
         frame = pin.LOCAL_WORLD_ALIGNED
         omega = pin.getVelocity(model, data, joint, frame).angular
         alpha = pin.getAcceleration(model, data, joint, frame).angular
-        return self._pose.rotation.copy(), omega.copy(), alpha.copy()
+        if self.centre == "fixed":
+            return self._pose.rotation.copy(), omega.copy(), alpha.copy(), np.zeros(3)
+        a_O = pin.getFrameClassicalAcceleration(model, data, self._fid, frame).linear
+        return self._pose.rotation.copy(), omega.copy(), alpha.copy(), a_O.copy()
