@@ -1,18 +1,18 @@
 """What `--log` adds to the run loop: the default closed loop with no log, a CSV log and an MCAP log.
 
-Each round runs graphs/sim_closed_loop.yaml for --duration simulated seconds through
-plateflow.runners.run.run with the scenario recorder (what `plateflow run` does), three ways
-in turn: no log, `--log run.csv`, `--log run.mcap`, the default signals (the graph outputs) on
-the ticks their blocks ran, the order of the three rotated from round to round (the third run of a
-round was measured 5-9 % slower than the second whatever its log). Printed per way: the run loop's wall time (median and best over
---repeats rounds), its ratio to the run without a log (the median of the per-round ratios), the
-wait at close for the writer to finish the file, and the writer process's CPU time (it runs on
-the other core). Target: the run loop with a log <= 1.10x the run without, for either format,
-in the loop's own CPU time (time.thread_time: what the log adds to the loop's work; the wall
-time of identical runs on this shared machine varies by half, so it is printed beside it). As the
-ratio of two loops of a few hundred ms moves by +-10 % between invocations, the log's own work is
-also timed alone: its observers called on the ticks they fire on, on a graph ticked that far.
-Run: python bench/log_cost.py [--duration 10] [--repeats 7]
+Each round sets up graphs/sim_closed_loop.yaml three ways, as `plateflow run` does (the scenario
+recorder on): no log, `--log run.csv`, `--log run.mcap`, the default signals (the graph outputs)
+on the ticks their blocks ran, each log's writer process started before its graph is loaded and
+alive throughout. The three runs are advanced through plateflow.runners.run.run 1 s of
+simulated time at a time, in turn, the order rotated from chunk to chunk, for --duration
+simulated seconds, and each run loop's own CPU time (time.thread_time) is summed. Target: the run
+loop with a log <= 1.10x the run without, for either format (the median of the rounds' ratios).
+Runs compared whole, one after the other, moved by +-10 % between invocations on this shared
+machine with the machine's drift; interleaved 20 ms apart, the three see the same machine.
+Also printed: one whole run of each, for the wait at close for the writer to finish the file,
+the writer process's CPU time (on the other core) and the file's size; and the log's own work,
+its observers called alone on the ticks they fire on.
+Run: python bench/log_cost.py [--duration 10] [--repeats 5]
 """
 
 import argparse
@@ -67,6 +67,46 @@ def once(seconds: float, fmt: str | None, folder: str) -> tuple[float, float, fl
     return own, res.wall_time, wait, children_cpu() - cpu0, size
 
 
+def interleaved(seconds: float, chunk_s: float, folder: str) -> dict:
+    """{way: run loop CPU s}: the three runs (no log, CSV, MCAP, each with its writer process
+    alive throughout) advanced through plateflow.runners.run.run chunk_s simulated seconds at a
+    time in turn, the order rotated from chunk to chunk, so that all three see the same machine:
+    the ratio of two of them is not the drift of the machine between two runs."""
+    import math
+
+    ways = [None, "csv", "mcap"]
+    runs = {}
+    for w in ways:
+        writer = start_writer() if w else None
+        g = plateflow.load_graph(GRAPH)
+        ticks = round(seconds * g.rate)
+        observers = [BallRun.find(g, ticks).observer()]
+        log = None
+        if w:
+            log = SignalLog(os.path.join(folder, f"chunked.{w}"), g, [(n, n) for n in g.output_specs],
+                            {"graph": str(GRAPH)}, writer=writer)
+            observers += log.observers()
+        chunk = math.lcm(len(g.phases), *[e for e, _ in observers])
+        chunk *= max(1, round(chunk_s * g.rate / chunk))
+        runs[w] = (g, observers, log, chunk, ticks)
+    cpu = dict.fromkeys(ways, 0.0)
+    done = 0
+    while done < runs[None][4]:
+        for w in ways[(done // runs[None][3]) % 3:] + ways[:(done // runs[None][3]) % 3]:
+            g, observers, _, chunk, _ = runs[w]
+            # each chunk's run counts its ticks from 0: the observers see the tick of the whole run
+            shifted = [(e, (lambda fn, off: lambda k: fn(k + off))(fn, done)) for e, fn in observers]
+            gc.collect()
+            t0 = time.thread_time()
+            run(g, chunk, SimClock(g.dt), observers=shifted)
+            cpu[w] += time.thread_time() - t0
+        done += runs[None][3]
+    for g, _, log, _, _ in runs.values():
+        if log is not None:
+            log.close()
+    return cpu
+
+
 def own_work(seconds: float, fmt: str, folder: str) -> tuple[float, float]:
     """(s, s): the log's observers called on the ticks they fire on in a run of `seconds`, on a
     graph ticked that far, timed alone (their rows go to a writer that discards them), and the
@@ -98,30 +138,28 @@ def own_work(seconds: float, fmt: str, folder: str) -> tuple[float, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=10.0)
-    ap.add_argument("--repeats", type=int, default=9)
+    ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
     ways = [None, "csv", "mcap"]
-    got = {w: [] for w in ways}
     with tempfile.TemporaryDirectory() as folder:
         for w in ways:  # warm: caches, imports, the writer's first start
             once(0.5, w, folder)
+        rounds = [interleaved(args.duration, 1.0, folder) for _ in range(args.repeats)]
+        whole = {w: once(args.duration, w, folder) for w in ways}
         own = {w: [own_work(args.duration, w, folder) for _ in range(5)] for w in ways[1:]}
-        for i in range(args.repeats):
-            for w in ways[i % 3:] + ways[:i % 3]:  # each way first, second and third in turn: no order bias
-                got[w].append(once(args.duration, w, folder))
-    print(f"run loop of {GRAPH.name}, {args.duration:g} s simulated x {args.repeats} rounds, default signals; "
-          "ratio: the loop's CPU time (this thread) to the run without a log, median of the per-round ratios")
-    print(f"  {'log':<6} {'loop CPU ms':>11} {'ratio':>6} {'loop wall ms':>12} {'ratio':>6} {'close wait s':>12} "
-          f"{'writer CPU s':>12} {'file':>8}")
+    print(f"run loop of {GRAPH.name}, {args.duration:g} s simulated, default signals, x {args.repeats} rounds of the three "
+          "runs advanced 1 s at a time in turn; ratio: the loop's CPU time (this thread) to the run without a log, "
+          "median of the rounds'")
+    print(f"  {'log':<6} {'loop CPU ms':>11} {'ratio':>6} {'rounds':>24}  {'close wait s':>12} {'writer CPU s':>12} {'file':>8}")
     for w in ways:
-        cols = list(zip(*got[w]))
-        cpu_ratio = statistics.median(a / b for a, b in zip(cols[0], [r[0] for r in got[None]]))
-        wall_ratio = statistics.median(a / b for a, b in zip(cols[1], [r[1] for r in got[None]]))
-        verdict = "" if w is None else ("  within target" if cpu_ratio <= TARGET else f"  OVER the {TARGET:.2f}x target")
-        print(f"  {w or 'none':<6} {1e3 * statistics.median(cols[0]):11.1f} {cpu_ratio:6.3f} {1e3 * statistics.median(cols[1]):12.1f} "
-              f"{wall_ratio:6.3f} {statistics.median(cols[2]):12.3f} {statistics.median(cols[3]):12.3f} "
-              f"{cols[4][-1] / 1e6:5.2f} MB{verdict}")
-    loop = statistics.median(r[0] for r in got[None])
+        ratios = [r[w] / r[None] for r in rounds]
+        ratio = statistics.median(ratios)
+        verdict = "" if w is None else ("  within target" if ratio <= TARGET else f"  OVER the {TARGET:.2f}x target")
+        spread = " ".join(f"{x:.3f}" for x in ratios[:4]) + (" ..." if len(ratios) > 4 else "")
+        _, _, wait, writer_cpu, size = whole[w]
+        print(f"  {w or 'none':<6} {1e3 * statistics.median(r[w] for r in rounds):11.1f} {ratio:6.3f} {spread:>24}  "
+              f"{wait:12.3f} {writer_cpu:12.3f} {size / 1e6:5.2f} MB{verdict}")
+    loop = statistics.median(r[None] for r in rounds)
     for w in ways[1:]:
         work = statistics.median(a for a, _ in own[w])
         call = statistics.median(b for _, b in own[w])

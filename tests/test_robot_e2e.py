@@ -250,16 +250,24 @@ def test_a_session_logged_as_mcap_reads_back_and_replays_through_the_controller(
     """Both sides of an emulated session log CSV and MCAP from one run; the MCAPs hold the CSVs'
     values through two readers; the runner's recording replayed through the controller graph on its
     own stamps (the wall clock's tick grid; each tick takes the latest sample at or before it)
-    gives the same tick count and the joint targets the controller computed live, bit for bit."""
+    gives the same tick count and the joint targets the controller computed live, bit for bit.
+    The session is recorded with both cores busy (two `yes` processes beside it): late ticks
+    move the stamps, not what the replay reproduces."""
     from test_recordings import assert_mcap_equals_csv
 
     from plateflow.runners.logs import read_log
 
     procs.append(emu := Proc("emulate-robot", "--log", tmp_path / "emu.csv", "--log", tmp_path / "emu.mcap", "--log-rate", "100"))
     emu.wait_for("running robot_emulator")
-    procs.append(run := Proc("run", ROBOT, "--realtime", "--duration", "4", "--log", tmp_path / "run.csv", "--log",
-                             tmp_path / "run.mcap", "--signals", "q=joints.q,X=estimator.X,r=reference.r,q_target=ctl.q_target"))
-    assert run.end(sig=None) == 0, run.out
+    load = [subprocess.Popen(["yes"], stdout=subprocess.DEVNULL) for _ in range(2)]
+    try:
+        procs.append(run := Proc("run", ROBOT, "--realtime", "--duration", "4", "--log", tmp_path / "run.csv", "--log",
+                                 tmp_path / "run.mcap", "--signals", "q=joints.q,X=estimator.X,r=reference.r,q_target=ctl.q_target"))
+        assert run.end(sig=None) == 0, run.out
+    finally:
+        for p in load:
+            p.kill()
+            p.wait()
     emu.end()
     assert_mcap_equals_csv(tmp_path / "run.mcap", tmp_path / "run.csv", wall_clock=True)
     assert_mcap_equals_csv(tmp_path / "emu.mcap", tmp_path / "emu.csv", wall_clock=True)
