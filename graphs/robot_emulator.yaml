@@ -17,6 +17,7 @@ outputs:
   q: {shape: [6], unit: rad}
   q_target: {shape: [6], unit: rad}
   on_plate: {unit: "1"}
+  meas: {shape: [2], unit: m, doc: "the camera's ball position in {P}, as the tracker publishes it"}
 
 blocks:
   command:   {type: ros2_joint_command_source, kind: trajectory, rate: 500}
@@ -49,3 +50,4 @@ connections:
   - firmware.q -> q
   - command.q_target -> q_target
   - ball.on_plate -> on_plate
+  - camera.meas -> meas

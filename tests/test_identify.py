@@ -177,3 +177,14 @@ def test_the_shipped_recording_is_what_its_recipe_makes(tmp_path):
     np.testing.assert_array_equal(a.t, b.t)
     for name in a.signals:
         np.testing.assert_array_equal(a.signals[name], b.signals[name], err_msg=name)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--recording", "nosuch.mcap"], "--recording: no such file or folder: nosuch.mcap"),
+    (["--window", "5,1"], "--window: expected 0 <= FROM < TO, got 5,1"),
+    (["--window", "five"], "--window: expected FROM,TO in s, got five"),
+])
+def test_bad_recording_and_window_options_are_one_line(args, message, capsys):
+    assert main(["identify", "graphs/examples/identify.yaml", *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err

@@ -22,13 +22,17 @@ JOINT = [n.removesuffix("_joint") for n in UR_JOINTS]
 HISTORY_S = 2.0  # the longest window (path_lag, stall_s) the command history may cover
 
 
-def _braking(distance, rate, dt):
+def _braking(distance: float, rate: float, dt: float) -> float:
     """The largest v that still stops exactly on `distance` when it falls by at most rate dt a
     step (a speed under an acceleration bound, or an acceleration under a jerk bound): n + 1
     steps v, v - r dt, ..., v - n r dt cover (n + 1) v dt - r dt^2 n (n + 1) / 2 = distance, so
     v = distance / ((n + 1) dt) + n r dt / 2 with n = floor((sqrt(1 + 8 distance / (r dt^2)) - 1) / 2)."""
-    n = np.floor((np.sqrt(1.0 + 8.0 * distance / (rate * dt * dt)) - 1.0) / 2.0)
+    n = float(math.floor((math.sqrt(1.0 + 8.0 * distance / (rate * dt * dt)) - 1.0) / 2.0))
     return distance / ((n + 1.0) * dt) + n * rate * dt / 2.0
+
+
+def _sign(x: float) -> float:
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
 @register("safety_gate")
@@ -153,6 +157,7 @@ class SafetyGate(Block):
         self._home = np.asarray(self.q_home, float)
         self._env_lo = np.maximum(self._home - self.envelope, -self._lim)
         self._env_hi = np.minimum(self._home + self.envelope, self._lim)
+        self._lim_f, self._env_lo_f, self._env_hi_f = self._lim.tolist(), self._env_lo.tolist(), self._env_hi.tolist()
         self._n6 = mount_normal(self.plate_rpy)
         self._n_home = plate_normal(self._home, self._n6)
         # the history holds the longest window and the entries just before it: the wall clock skips
@@ -265,36 +270,42 @@ class SafetyGate(Block):
 
     def _toward(self, goal, speed, now, balancing):
         """The next command toward goal: the joint limits (and while balancing the envelope),
-        the step and speed bound, the acceleration and jerk limits, then the tilt bound."""
+        the step and speed bound, the acceleration and jerk limits, then the tilt bound. Joint
+        by joint on floats (six numbers: numpy's per-call cost is most of the work otherwise)."""
         dt = self._dt(now)
-        goal = np.clip(goal, -self._lim, self._lim)
+        lim, lo, hi = self._lim_f, self._env_lo_f, self._env_hi_f
+        last, v0, a0 = self.last.tolist(), self.v.tolist(), self.a.tolist()
+        goal = [min(max(float(g), -m), m) for g, m in zip(goal, lim)]
         if balancing:
-            inside = np.clip(goal, self._env_lo, self._env_hi)
-            if not np.array_equal(inside, goal):
+            inside = [min(max(g, a), b) for g, a, b in zip(goal, lo, hi)]
+            if inside != goal:
                 self.bounded["envelope"] += 1
             goal = inside
         bound = min(self.max_step, speed * dt)
-        if np.abs(goal - self.last).max() > bound:
+        if max(abs(g - c) for g, c in zip(goal, last)) > bound:
             self.bounded["step"] += 1
         # the speed toward the goal from which braking at max_accel, a step of dt at a time, still
         # stops on it, and the acceleration toward that speed from
         # which max_jerk still brings the acceleration to zero on it: no overshoot to chatter
-        x = goal - self.last
-        v_goal = np.sign(x) * np.minimum(np.minimum(np.abs(x) / dt, bound / dt), _braking(np.abs(x), self.max_accel, dt))
-        w = v_goal - self.v
-        a_goal = np.sign(w) * np.minimum(np.minimum(np.abs(w) / dt, self.max_accel), _braking(np.abs(w), self.max_jerk, dt))
-        a = np.clip(a_goal, self.a - self.max_jerk * dt, self.a + self.max_jerk * dt)
-        if not np.array_equal(a, (x / dt - self.v) / dt):
+        acc, jerk = self.max_accel, self.max_jerk
+        cmd, v_out, cut = [], [], False
+        for j in range(6):
+            x = goal[j] - last[j]
+            v_goal = _sign(x) * min(min(abs(x) / dt, bound / dt), _braking(abs(x), acc, dt))
+            w = v_goal - v0[j]
+            a_goal = _sign(w) * min(min(abs(w) / dt, acc), _braking(abs(w), jerk, dt))
+            a = min(max(a_goal, a0[j] - jerk * dt), a0[j] + jerk * dt)
+            cut = cut or a != (x / dt - v0[j]) / dt
+            # the speed the acceleration limits allow can exceed the step bound for a tick when the
+            # command turns back hard: the step bound wins (and the acceleration is what results)
+            v = min(max(v0[j] + a * dt, -bound / dt), bound / dt)
+            c = min(max(last[j] + v * dt, -lim[j]), lim[j])
+            cmd.append(min(max(c, lo[j]), hi[j]) if balancing else c)
+            v_out.append(v)
+        if cut:
             self.bounded["accel"] += 1
-        v = self.v + a * dt
-        # the speed the acceleration limits allow can exceed the step bound for a tick when the
-        # command turns back hard: the step bound wins (and the acceleration is what results)
-        v = np.clip(v, -bound / dt, bound / dt)
-        cmd = np.clip(self.last + v * dt, -self._lim, self._lim)
         if balancing:
-            cmd = np.clip(cmd, self._env_lo, self._env_hi)
-        if balancing:
-            cmd = self._tilt_bound(cmd, v, dt, now)
+            cmd = self._tilt_bound(cmd, v_out, dt, now)
         self._sent(cmd, dt, now)
         return self.last
 
@@ -303,7 +314,7 @@ class SafetyGate(Block):
         plate past max_tilt, further than the last command does; the last one if even braking
         would pass it. Held there (tilt_fault_s) is a fault; the episode ends 0.01 rad inside."""
         t_last = self._tilt(self.last)
-        stop = cmd + v * np.abs(v) / (2 * self.max_accel)
+        stop = [c + s * abs(s) / (2 * self.max_accel) for c, s in zip(cmd, v)]
         t_stop = self._tilt(stop)
         if t_stop <= self.max_tilt or t_stop <= t_last:
             if self._t_tilted is not None and self._tilt(cmd) < self.max_tilt - 0.01:
@@ -314,16 +325,18 @@ class SafetyGate(Block):
             self._t_tilted = now
             log.warning("%s: the controller asks for more than max_tilt %.1f deg: braking, commands held there",
                         self.name, math.degrees(self.max_tilt))
-        braked = self.last + (self.v + np.clip(-self.v / dt, -self.max_accel, self.max_accel) * dt) * dt
+        acc = self.max_accel
+        braked = [c + (s + min(max(-s / dt, -acc), acc) * dt) * dt for c, s in zip(self.last.tolist(), self.v.tolist())]
         t_braked = self._tilt(braked)
         return braked if t_braked <= self.max_tilt or t_braked <= t_last else self.last.copy()
 
     def _sent(self, cmd, dt, now):
         """Bookkeeping for a command that goes out now: its speed and acceleration, the history."""
+        cmd = np.array(cmd, float)
         v = (cmd - self.last) / dt
         self.a = (v - self.v) / dt if self._t_send is not None else np.zeros(6)
         self.v = v if self._t_send is not None else np.zeros(6)
-        self.last = np.array(cmd, float)
+        self.last = cmd
         self._t_send = now
         i = self._n_sent % self._ring
         self._sent_t[i], self._sent_c[i] = now, self.last

@@ -44,8 +44,16 @@ def cmd_identify(args) -> int:
         _writable(args.out, "--out")
     if args.plot:
         _writable(args.plot, "--plot")
+    windows = None
+    if args.window:
+        try:
+            windows = [tuple(float(v) for v in w.split(",", 1)) for w in args.window]
+            if any(len(w) != 2 for w in windows):
+                raise ValueError
+        except ValueError:
+            raise UsageError(f"--window: expected FROM,TO in s, got {', '.join(args.window)}") from None
     try:
-        ident = load_ident(args.ident)
+        ident = load_ident(args.ident, recording=args.recording, windows=windows)
         session = Session(ident)
     except IdentError as e:
         raise UsageError(str(e)) from None
@@ -70,10 +78,15 @@ def cmd_identify(args) -> int:
 def add(command, graph_cmd) -> None:
     """This module's subcommands and their options on the `plateflow` parser."""
     p = command("identify", ["plateflow identify graphs/examples/identify.yaml --plot fit.png",
+                             "plateflow identify graphs/examples/identify_emulator.yaml --recording emu.mcap --window 0,24",
                              "plateflow identify rig.yaml --out rig.identified.yaml"])
     p.add_argument("ident", help="an identification file: recording, model graph, parameters, compared signals")
     p.add_argument("--out", metavar="FILE.yaml", help="the overrides file to write (default: IDENT.identified.yaml in the "
                                                        "current folder)")
+    p.add_argument("--recording", metavar="PATH", help="fit this recording (MCAP, rosbag2 folder or .db3, relative to "
+                                                       "the current folder) instead of the file's")
+    p.add_argument("--window", metavar="FROM,TO", action="append",
+                   help="fit over this window (s from the recording's first sample) instead of the file's; repeatable")
     p.add_argument("--plot", metavar="FILE.png", help="measured against simulated signals at the fit")
     p.add_argument("--verbose", "-v", action="store_true", help="say each stage of the fit as it goes")
     p.set_defaults(fn=cmd_identify)

@@ -106,8 +106,10 @@ def _file(path: Path, key: str, value, line) -> Path:
     return p
 
 
-def load_ident(path) -> Ident:
-    """The identification file at path (graphs/examples/... also finds a shipped one from any folder)."""
+def load_ident(path, recording: str | None = None, windows: list | None = None) -> Ident:
+    """The identification file at path (graphs/examples/... also finds a shipped one from any folder);
+    `recording` (relative to the current folder) and `windows` ([(FROM, TO)] in s) replace the
+    file's, as `plateflow identify --recording --window` give them."""
     from plateflow.loader import shipped
 
     path = Path(shipped(path))
@@ -120,7 +122,12 @@ def load_ident(path) -> Ident:
     for key in ("recording", "model", "inputs", "compare", "parameters"):
         if key not in doc:
             _fail(path, key, "missing", 1)
-    recording = _file(path, "recording", doc["recording"], _line(doc, "recording"))
+    if recording is not None:
+        if not Path(recording).exists():
+            raise IdentError(f"--recording: no such file or folder: {recording}")
+        recording = Path(recording).resolve()
+    else:
+        recording = _file(path, "recording", doc["recording"], _line(doc, "recording"))
     model = _file(path, "model", doc["model"], _line(doc, "model"))
 
     inputs = doc["inputs"]
@@ -181,7 +188,7 @@ def load_ident(path) -> Ident:
                 _fail(path, f"{where}.step", "expected a step above 0 with at most 1000 of them in the bounds", line)
         params.append(Parameter(str(name), m["name"], int(m["i"]) if m["i"] is not None else None, start, lo, hi, step))
 
-    windows = []
+    given, windows = windows, []
     wdoc = doc.get("windows") or []
     if not isinstance(wdoc, list):
         _fail(path, "windows", "expected a list of [FROM, TO] in s", _line(doc, "windows"))
@@ -193,6 +200,11 @@ def load_ident(path) -> Ident:
         if not 0 <= a < b:
             _fail(path, f"windows[{i}]", f"expected 0 <= FROM < TO, got [{a:g}, {b:g}]", line)
         windows.append((a, b))
+    if given is not None:
+        for a, b in given:
+            if not 0 <= a < b:
+                raise IdentError(f"--window: expected 0 <= FROM < TO, got {a:g},{b:g}")
+        windows = [(float(a), float(b)) for a, b in given]
     starts = doc.get("starts", 2)
     if isinstance(starts, bool) or not isinstance(starts, int) or not 1 <= starts <= MAX_STARTS:
         _fail(path, "starts", f"expected a whole number from 1 to {MAX_STARTS}", _line(doc, "starts"))
