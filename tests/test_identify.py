@@ -56,6 +56,7 @@ def test_the_overrides_file_holds_the_estimates(example):
     session, f = example
     out = f.overrides(session)
     assert out["ball.inertia"] == "custom" and abs(out["ball.c"] - 2 / 3) < 0.05 * 2 / 3
+    assert out["motion.centre"] == "carried"  # the model the offset was identified with
     assert out["motion.plate_offset"][:2] == [0.0, 0.0] and abs(out["motion.plate_offset"][2] - 0.08) < 0.002
 
 
@@ -67,6 +68,7 @@ def fixed_centre(tmp_path_factory):
     doc.update(recording=str(EXAMPLE.parent / "identify_session.mcap"), model=str(ROOT / "graphs" / "identify_rig.yaml"),
                windows=[[0, 6]])
     doc["set"] = {**doc["set"], "motion.centre": "fixed", "camera.latency": 2 * FRAME, "firmware.bandwidth": 40.0}
+    doc["with"] = {"ball.inertia": "custom"}
     doc["parameters"] = {k: v for k, v in doc["parameters"].items() if k in ("ball.c", "motion.plate_offset[2]")}
     path = tmp_path_factory.mktemp("fixed") / "fixed.yaml"
     path.write_text(yaml.safe_dump(doc))

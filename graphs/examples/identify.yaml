@@ -10,7 +10,7 @@ compare:
   meas: {topic: /meas, weight: 1000}           # the camera's ball positions: errors in mm
   q: {topic: /joint_states, weight: 1000}      # the measured joints: in mrad
 set: {ball.x0: [0, 0, 0, 0]}                   # the ball at rest at the centre when the recording starts
-with: {ball.inertia: custom}                   # what makes ball.c apply in the other graphs
+with: {ball.inertia: custom, motion.centre: carried}   # what makes ball.c and the offset apply in the other graphs
 parameters:
   camera.latency: {start: 0.0333333333333, bounds: [0, 0.2], step: 0.0333333333333}   # whole frames
   ball.c: {start: 0.4, bounds: [0.05, 1.5]}

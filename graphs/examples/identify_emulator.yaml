@@ -13,7 +13,7 @@ compare:
   meas: {topic: /meas, weight: 1000}           # the tracker's ball positions: errors in mm
   q: {topic: /joint_states, weight: 1000}      # the measured joints: in mrad
 set: {ball.x0: [0, 0, 0, 0], firmware.lookahead: 0}   # the ball at rest at the centre; the emulator's servo
-with: {ball.inertia: custom}
+with: {ball.inertia: custom, motion.centre: carried}   # the model the estimates belong to, for the other graphs
 parameters:
   camera.latency: {start: 0.0333333333333, bounds: [0, 0.2], step: 0.0333333333333}   # whole frames
   ball.c: {start: 0.4, bounds: [0.05, 1.5]}
