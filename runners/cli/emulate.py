@@ -68,7 +68,8 @@ def add(command, graph_cmd) -> None:
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter; repeatable")
     p.add_argument("--duration", type=float, default=None, help="seconds (default: until SIGINT or SIGTERM)")
     p.add_argument("--log", metavar="OUT.csv|OUT.mcap", action="append",
-                   help="log the emulator's outputs (true ball state, joints), as CSV or MCAP; repeatable")
+                   help="log the emulator's outputs (true ball state, joints, the targets received, the "
+                        "camera's measurements), as CSV or MCAP; repeatable")
     p.add_argument("--log-rate", type=float, metavar="HZ", help="log at this rate, a divisor of the base rate")
     p.add_argument("--fault", choices=list(FAULTS), default="none",
                    help="play a fault for the runner's safety checks: " + "; ".join(f"{k}: {d}" for k, d in FAULT_DOCS.items()))
