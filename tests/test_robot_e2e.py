@@ -287,8 +287,8 @@ def test_an_emulator_session_identifies_the_rig_it_was_recorded_on(tmp_path, pro
     measured, on its clock) identified with graphs/examples/identify_emulator.yaml over the
     controlled part of the session: the latency exactly in frames, the servo bandwidth within 5 %,
     c within 5 %, the damping within 0.01 1/s, and each of those and the plate's offset inside its
-    99.9 % interval (the offset's 95 % interval is about +-9 mm from 14 s of this gentler chirp,
-    the simulator example's +-0.6 mm from 20 s)."""
+    99.9 % interval (the offset's 95 % interval is about +-5 mm from this short session of a gentler
+    chirp, the simulator example's +-0.6 mm from 20 s: its 2 mm is not asked here)."""
     from plateflow.runners.identify.fit import Session, fit
     from plateflow.runners.identify.spec import load_ident
     from plateflow.runners.logs import read_log
@@ -297,7 +297,9 @@ def test_an_emulator_session_identifies_the_rig_it_was_recorded_on(tmp_path, pro
              "--set", "firmware.bandwidth=40", "--set", "plate_offset=[0,0,0.08]", "--set", "motion.centre=carried"]
     procs.append(emu := Proc("emulate-robot", "--log", tmp_path / "emu.mcap", *truth))
     emu.wait_for("running robot_emulator")
-    procs.append(run := Proc("run", ROOT / "graphs" / "identify_excitation.yaml", "--realtime", "--duration", "14"))
+    # the chirp's whole sweep (0.1 to 0.8 Hz) in 12 s: the faster tilts tell the lever (the offset) from the ball's c
+    procs.append(run := Proc("run", ROOT / "graphs" / "identify_excitation.yaml", "--realtime", "--duration", "14",
+                             "--set", "robot.reference.chirp_s=12"))
     assert run.end(sig=None) == 0, run.out
     emu.end()
     log = read_log(tmp_path / "emu.mcap")
@@ -306,12 +308,12 @@ def test_an_emulator_session_identifies_the_rig_it_was_recorded_on(tmp_path, pro
     f = fit(Session(load_ident("graphs/examples/identify_emulator.yaml", recording=str(tmp_path / "emu.mcap"),
                                windows=[(0.0, float(end))])))
     got = {e.parameter.name: e for e in f.estimates}
-    assert abs(got["camera.latency"].value - 2 / 30) < 1e-9
-    assert abs(got["firmware.bandwidth"].value / 40 - 1) < 0.05
+    said = "; ".join(f"{e.parameter.name} {e.value:.6g} +- {e.half_width:.3g}" for e in f.estimates) + f"; rms {f.rms}"
+    assert abs(got["camera.latency"].value - 2 / 30) < 1e-9, said
+    assert abs(got["firmware.bandwidth"].value / 40 - 1) < 0.05, said
     truths = {"ball.c": 2 / 3, "ball.damping": 0.05, "motion.plate_offset[2]": 0.08}
     for name, truth in truths.items():  # each truth inside its 99.9 % interval (3.29 sigma)
         e = got[name]
-        assert abs(e.value - truth) <= e.half_width * 3.29 / 1.96, (name, e.value, e.half_width)
-    assert abs(got["ball.c"].value / (2 / 3) - 1) < 0.05 and abs(got["ball.damping"].value - 0.05) < 0.01
-    assert abs(got["motion.plate_offset[2]"].value - 0.08) < 0.01  # the offset: +-9 mm (95 %) from this short session
-    assert 0.0009 < f.rms["meas"] < 0.0011 and f.rms["q"] < 1e-9  # the model is the emulator's: only the camera's noise is left
+        assert e.identified and abs(e.value - truth) <= e.half_width * 3.29 / 1.96, said
+    assert abs(got["ball.c"].value / (2 / 3) - 1) < 0.05 and abs(got["ball.damping"].value - 0.05) < 0.01, said
+    assert 0.0009 < f.rms["meas"] < 0.0011 and f.rms["q"] < 1e-9, said  # the model is the emulator's: the camera's noise is left

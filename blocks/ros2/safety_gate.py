@@ -35,6 +35,38 @@ def _sign(x: float) -> float:
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
+class _History:
+    """The last `size` (time, six joints) entries, in time order, in a buffer twice as long that
+    is compacted when full: the entries since a time are a slice, found by binary search."""
+
+    def __init__(self, size: int):
+        self.size = size
+        self.t = np.empty(2 * size)
+        self.x = np.empty((2 * size, 6))
+        self.clear()
+
+    def clear(self) -> None:
+        self.end = self.n = 0
+
+    def add(self, t: float, x) -> None:
+        if self.end == self.t.size:  # keep the newest size - 1 at the front
+            keep = self.size - 1
+            self.t[:keep], self.x[:keep] = self.t[self.end - keep:self.end], self.x[self.end - keep:self.end]
+            self.end = keep
+            self.n = min(self.n, keep)
+        self.t[self.end], self.x[self.end] = t, x
+        self.end += 1
+        self.n = min(self.n + 1, self.size)
+
+    def first(self) -> int:
+        return self.end - self.n
+
+    def since(self, t: float) -> int:
+        """The index of the first entry at or after t (self.end when there is none)."""
+        a = self.end - self.n
+        return a + int(np.searchsorted(self.t[a:self.end], t))
+
+
 @register("safety_gate")
 class SafetyGate(Block):
     """q_cmd = what may go to the arm, `send` whether anything may, `mode` what the gate does.
@@ -177,11 +209,8 @@ class SafetyGate(Block):
         self._finishing = False
         self._t_send = None  # the clock at the last command sent
         self._clock = 0.0  # the nominal clock (send_clock: nominal), s
-        self._sent_t = np.full(self._ring, -np.inf)  # the commands sent and the measured joints, a ring
-        self._sent_c = np.zeros((self._ring, 6))
-        self._meas_t = np.full(self._ring, -np.inf)
-        self._meas_q = np.zeros((self._ring, 6))
-        self._n_sent = self._n_meas = 0
+        self._commands = _History(self._ring)  # the commands sent and the measured joints, with their times
+        self._measurements = _History(self._ring)
         self._t_tilted = None  # since when the commands are held at max_tilt
         self._arm = None  # the arm's reported state while it is not normal (a line), else None
         self._exit_path = None
@@ -228,24 +257,23 @@ class SafetyGate(Block):
         if dev[j] > self.max_deviation:
             return (f"fault: {JOINT[j]} measured {q[j] - self.last[j]:+.3f} rad from the last command "
                     f"(max_deviation {self.max_deviation:g} rad): a protective stop, a collision or a wrong driver")
-        t, c = self._sent_t, self._sent_c
-        recent = t >= now - self.path_lag
-        if recent.any():
-            before = t < now - self.path_lag
-            if before.any():  # the command before the window: the arm may still be on its way from it
-                recent = recent | (t == t[before].max())
-            lo, hi = c[recent].min(axis=0), c[recent].max(axis=0)
+        sent, end = self._commands, self._commands.end
+        a = sent.since(now - self.path_lag)
+        if a < end:
+            a = max(a - 1, sent.first())  # and the command before the window: the arm may still be on its way from it
+            lo, hi = sent.x[a:end].min(axis=0), sent.x[a:end].max(axis=0)
             out = np.maximum(q - hi, lo - q)
             j = int(np.argmax(out))
             if out[j] > self.path_tolerance:
                 return (f"fault: {JOINT[j]} measured {out[j]:.3f} rad outside the commands of the last "
                         f"{self.path_lag:g} s (path_tolerance {self.path_tolerance:g} rad): a joint bias or a drift "
                         "(the arm is where no command put it)")
-        window = t >= now - self.stall_s
-        if window.sum() >= 2 and np.any(np.isfinite(t) & (t < now - self.stall_s)):  # a whole window of history
-            span = np.ptp(c[window], axis=0)
-            mw = self._meas_t >= now - self.stall_s
-            moved = np.ptp(self._meas_q[mw], axis=0) if mw.sum() >= 2 else np.zeros(6)
+        a = sent.since(now - self.stall_s)
+        if end - a >= 2 and a > sent.first():  # a whole window of history
+            span = np.ptp(sent.x[a:end], axis=0)
+            meas = self._measurements
+            b = meas.since(now - self.stall_s)
+            moved = np.ptp(meas.x[b:meas.end], axis=0) if meas.end - b >= 2 else np.zeros(6)
             stalled = (span > self.stall_motion) & (moved < 0.2 * span)
             if stalled.any():
                 j = int(np.argmax(np.where(stalled, span, 0.0)))
@@ -338,9 +366,7 @@ class SafetyGate(Block):
         self.v = v if self._t_send is not None else np.zeros(6)
         self.last = cmd
         self._t_send = now
-        i = self._n_sent % self._ring
-        self._sent_t[i], self._sent_c[i] = now, self.last
-        self._n_sent += 1
+        self._commands.add(now, self.last)
 
     def _resend(self, now):
         """The last command once more (a hold stops the command where it is: the one place where
@@ -350,14 +376,11 @@ class SafetyGate(Block):
         return self.last
 
     def _measured(self, q, now):
-        i = self._n_meas % self._ring
-        self._meas_t[i], self._meas_q[i] = now, q
-        self._n_meas += 1
+        self._measurements.add(now, q)
 
     def _clear_history(self):
-        self._sent_t[:] = -np.inf
-        self._meas_t[:] = -np.inf
-        self._n_sent = self._n_meas = 0
+        self._commands.clear()
+        self._measurements.clear()
         self.v, self.a = np.zeros(6), np.zeros(6)
 
     @staticmethod
