@@ -79,6 +79,20 @@ def test_a_joint_bias_is_a_path_fault_on_the_first_sample_it_shows_in(joint, bia
     assert f"{safety_gate.JOINT[joint]} measured {bias:.3f} rad outside the commands" in g.message
 
 
+@pytest.mark.parametrize("joint", [3, 4])
+def test_a_bias_toward_zero_right_after_the_start_is_a_path_fault_too(joint):
+    """On the first tick after the start, before path_lag s of commands exist, a reading 0.05 rad
+    off toward 0 rad (wrist_1 and wrist_2 sit at -pi/2): outside the commands sent, a fault. The
+    history holds only the commands sent: empty places counted as commands at 0 rad would let
+    such a bias through for the first path_lag."""
+    g, q = running()
+    off = np.zeros(6)
+    off[joint] = 0.05
+    cmd, send, mode = tick(g, q, q + off)
+    assert g.stopped and send == 0.0
+    assert f"{safety_gate.JOINT[joint]} measured 0.050 rad outside the commands" in g.message
+
+
 def test_a_reading_within_the_path_tolerance_is_no_fault():
     g, q = running()
     off = np.array([0, 0, 0, 0.02, 0, 0])  # 0.02 < path_tolerance 0.03
