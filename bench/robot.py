@@ -8,7 +8,7 @@ runs beside this process. In this process, in alternating chunks at each rate (3
       (cyclonedds-python's own reader and deserialisation) and write one JointTrajectory (its
       own serialisation and writer);
   (b) graphs/robot_ros2.yaml as `plateflow run --realtime` runs it (the gate, the estimator,
-      the controller, the DDS blocks).
+      the controller, the DDS blocks), and with `--jit on` (the blocks' numba kernels).
 Printed per row: compute per tick p50 / p99 (us), their ratios (b)/(a), late and missed ticks;
 and, for the graph, a cProfile breakdown of one chunk by part (DDS read and deserialise, the
 blocks, the gate, serialise and write). Targets: p50 ratio <= 1.5, p99 ratio <= 2.
@@ -80,8 +80,8 @@ def bare_chunk(seconds: float, rate: float, spin: bool):
     return compute[1:], clock.late, clock.missed
 
 
-def graph_chunk(seconds: float, rate: float, spin: bool, profile: bool = False):
-    g = plateflow.load_graph(ROOT / "graphs" / "robot_ros2.yaml", rate=rate)
+def graph_chunk(seconds: float, rate: float, spin: bool, profile: bool = False, compiled: bool = False):
+    g = plateflow.load_graph(ROOT / "graphs" / "robot_ros2.yaml", rate=rate, compiled=compiled)
     n = round(seconds * rate)
     clock = WallClock(1.0 / rate, spin=1.0 / rate if spin else 5e-4)
     prof = cProfile.Profile() if profile else None
@@ -138,24 +138,31 @@ def main() -> None:
                 for spin in (False, True):
                     c, late, missed = bare_chunk(args.chunk, rate, spin)
                     t, _ = graph_chunk(args.chunk, rate, spin)
-                    r = rows.setdefault((rate, spin), {"bare": [], "graph": [], "bl": 0, "bm": 0, "gl": 0, "gm": 0})
+                    tj, _ = graph_chunk(args.chunk, rate, spin, compiled=True)
+                    r = rows.setdefault((rate, spin), {"bare": [], "graph": [], "jit": [], "bl": 0, "bm": 0, "gl": 0, "gm": 0,
+                                                       "jl": 0, "jm": 0})
                     r["bare"].append(c)
                     r["graph"].append((t["compute_p50_us"], t["compute_p99_us"]))
+                    r["jit"].append((tj["compute_p50_us"], tj["compute_p99_us"]))
                     r["bl"] += late
                     r["bm"] += missed
                     r["gl"] += t["late"]
                     r["gm"] += t["missed"]
+                    r["jl"] += tj["late"]
+                    r["jm"] += tj["missed"]
         _, prof = graph_chunk(args.chunk, 500.0, True, profile=True)
     print(f"robot graph against the bare DDS loop, {args.rounds} x {args.chunk:g} s chunks each; " + "; ".join(granted))
+    print("  graph: as `plateflow run --realtime` runs it; --jit on: the blocks' compiled kernels (numba), the same arithmetic")
     print(f"  {'rate':>6} {'wait':<6} {'bare p50':>9} {'p99':>7} {'graph p50':>10} {'p99':>7} {'ratio p50':>10} {'p99':>6} "
-          f"{'late/missed bare':>17} {'graph':>8}")
+          f"{'--jit on p50':>13} {'p99':>7} {'ratio p50':>10} {'p99':>6} {'late/missed bare':>17} {'graph':>8} {'jit':>8}")
     for (rate, spin), r in rows.items():
         b = np.concatenate(r["bare"]) * 1e6
         b50, b99 = np.percentile(b, 50), np.percentile(b, 99)
-        g50 = float(np.median([x for x, _ in r["graph"]]))
-        g99 = float(np.median([y for _, y in r["graph"]]))
+        g50, g99 = (float(np.median([x[i] for x in r["graph"]])) for i in (0, 1))
+        j50, j99 = (float(np.median([x[i] for x in r["jit"]])) for i in (0, 1))
         print(f"  {rate:6g} {'spin' if spin else 'sleep':<6} {b50:9.0f} {b99:7.0f} {g50:10.0f} {g99:7.0f} {g50 / b50:10.2f} "
-              f"{g99 / b99:6.2f} {r['bl']:>9}/{r['bm']:<7} {r['gl']:>4}/{r['gm']:<4}")
+              f"{g99 / b99:6.2f} {j50:13.0f} {j99:7.0f} {j50 / b50:10.2f} {j99 / b99:6.2f} {r['bl']:>9}/{r['bm']:<7} "
+              f"{r['gl']:>4}/{r['gm']:<4} {r['jl']:>3}/{r['jm']:<4}")
     parts = breakdown(prof)
     total = sum(parts.values()) or 1.0
     print("  the graph's tick by part (500 Hz, spin, cProfile's own time): "
