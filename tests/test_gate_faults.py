@@ -93,6 +93,16 @@ def test_a_bias_toward_zero_right_after_the_start_is_a_path_fault_too(joint):
     assert f"{safety_gate.JOINT[joint]} measured 0.050 rad outside the commands" in g.message
 
 
+def test_a_non_finite_goal_inside_the_bound_resends_the_last_command():
+    """The bound itself, given a NaN goal (its callers hold before that): the last command again,
+    finite, and the gate's state unpoisoned."""
+    g, q = running()
+    before = g.last.copy()
+    out = g._toward(np.array([NAN, 0, 0, 0, 0, 0]), g.max_speed, g._now(), balancing=True)
+    np.testing.assert_array_equal(out, before)
+    assert np.all(np.isfinite(g.last)) and np.all(np.isfinite(g.v))
+
+
 def test_a_reading_within_the_path_tolerance_is_no_fault():
     g, q = running()
     off = np.array([0, 0, 0, 0.02, 0, 0])  # 0.02 < path_tolerance 0.03

@@ -300,10 +300,13 @@ class SafetyGate(Block):
         """The next command toward goal: the joint limits (and while balancing the envelope),
         the step and speed bound, the acceleration and jerk limits, then the tilt bound. Joint
         by joint on floats (six numbers: numpy's per-call cost is most of the work otherwise)."""
+        goal = [float(g) for g in goal]
+        if not all(map(math.isfinite, goal)):  # the callers hold on a non-finite target; never a NaN command
+            return self._resend(now)
         dt = self._dt(now)
         lim, lo, hi = self._lim_f, self._env_lo_f, self._env_hi_f
         last, v0, a0 = self.last.tolist(), self.v.tolist(), self.a.tolist()
-        goal = [min(max(float(g), -m), m) for g, m in zip(goal, lim)]
+        goal = [min(max(g, -m), m) for g, m in zip(goal, lim)]
         if balancing:
             inside = [min(max(g, a), b) for g, a, b in zip(goal, lo, hi)]
             if inside != goal:
