@@ -42,8 +42,8 @@ class Optimised:
         self.R_ref_T = np.ascontiguousarray(hand.R_ref.T)
         self.Ix = self.Iy = 0.0
         self.f = [0.0] * 6
-        self.lwork = int(lapack.dgelsd_lwork(3, 3, 1, self.rcond)[0])
-        self.liwork = 3 * 3 * 3 + 11 * 3  # dgelsd's IWORK for n = 3 (3 * minmn * nlvl + 11 * minmn, nlvl <= 1)
+        work, iwork, _ = lapack.dgelsd_lwork(3, 3, 1, self.rcond)
+        self.lwork, self.liwork = int(work), int(iwork)
         self.A = np.empty((3, 3), order="F")
         self.b = np.empty((3, 1), order="F")
 

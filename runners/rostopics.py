@@ -147,7 +147,7 @@ def tf_layout(store) -> Layout:
 def scene_layout(store, n_points: int, ball: bool, target: bool) -> Layout:
     """/scene: a foxglove_msgs SceneUpdate of entities in frame `world`, the arm (a line strip
     through n_points), the plate (a cube), the ball and the target (spheres), from the numbers
-    runners.scene.Scene.markers gives; one stamp per entity."""
+    runners.scene.Scene.shapes gives; one stamp per entity."""
     from . import foxglove_msgs
     from .scene import BALL_RADIUS, PLATE_SIZE, PLATE_THICKNESS
 
@@ -276,4 +276,4 @@ class Topics:
         tilt_channel, tilt = self._tilt
         tilt_channel.log(tilt.encode_one([self._rig.tilt(plate)]), log_time=ns)
         scene_channel, scene = self._scene
-        scene_channel.log(scene.encode_one(self._rig.markers(plate, ball, target), ns), log_time=ns)
+        scene_channel.log(scene.encode_one(self._rig.shapes(plate, ball, target), ns), log_time=ns)

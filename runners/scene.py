@@ -41,7 +41,7 @@ class Scene:
         bx, by = (float(v) for v in np.asarray(ball, float)[:2]) if ball is not None else (0.0, 0.0)
         return [*plate.translation.tolist(), x, y, z, w, bx, by, BALL_Z]
 
-    def markers(self, plate: pin.SE3, ball, target) -> list[float]:
+    def shapes(self, plate: pin.SE3, ball, target) -> list[float]:
         """The scene's numbers, for rostopics' SceneUpdate layout: the arm's line through its joint
         origins and the plate centre (x y z each), then the poses (x y z, qx qy qz qw) of the
         plate, of the ball and of the target (those given)."""

@@ -46,6 +46,8 @@ class PlateMotion(Block):
         self.data = self.model.createData()
         self._pose = self.data.oMf[self._fid]
         self._joint = self.model.frames[self._fid].parentJoint
+        self._still = np.zeros(3)  # a_O of a fixed centre, one read-only array for every tick
+        self._still.flags.writeable = False
 
     def output(self, q, qdot, qddot):
         model, data, joint = self.model, self.data, self._joint
@@ -55,6 +57,6 @@ class PlateMotion(Block):
         omega = pin.getVelocity(model, data, joint, frame).angular
         alpha = pin.getAcceleration(model, data, joint, frame).angular
         if self.centre == "fixed":
-            return self._pose.rotation.copy(), omega.copy(), alpha.copy(), np.zeros(3)
+            return self._pose.rotation.copy(), omega.copy(), alpha.copy(), self._still
         a_O = pin.getFrameClassicalAcceleration(model, data, self._fid, frame).linear
         return self._pose.rotation.copy(), omega.copy(), alpha.copy(), a_O.copy()
