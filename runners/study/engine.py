@@ -15,6 +15,7 @@ rows. Ctrl-C stops the study with every finished batch on disk.
 
 from __future__ import annotations
 
+import logging
 import os
 import signal
 import sys
@@ -117,8 +118,12 @@ def client_for(scheduler: str | None, workers: int | None, dashboard: bool = Tru
                 # without the dashboard (and bokeh, 0.35 s to import) the scheduler still serves /health and /metrics
                 # on 8787, or on any free port when that is taken: nothing to warn about
                 warnings.filterwarnings("ignore", "Port 8787 is already in use", UserWarning)
+                # distributed's own logs only at CRITICAL: what goes wrong in a study reaches the user as the
+                # client's error or a row's status, and a worker mid-run when Ctrl-C closes the cluster logs its
+                # heartbeat to the scheduler failing, at ERROR, with a traceback, in its own process
                 cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                       dashboard_address="127.0.0.1:8787" if dashboard else None, silence_logs=40)
+                                       dashboard_address="127.0.0.1:8787" if dashboard else None,
+                                       silence_logs=logging.CRITICAL)
     finally:
         signal.signal(signal.SIGINT, previous)
     return Client(cluster)
