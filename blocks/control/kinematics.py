@@ -8,6 +8,7 @@ import pinocchio as pin
 from plateflow.blocks.core import Block, Param, Port, register
 from plateflow.blocks.models import urdf_from_dh
 
+LWA = pin.LOCAL_WORLD_ALIGNED
 UR7E_URDF = str(resources.files("plateflow.blocks.models") / "ur7e.urdf")
 UR_JOINTS = tuple(f"{name}_joint" for name in urdf_from_dh.JOINTS)
 # Home: upper arm at (0, -pi/2, pi/2), flange z up; the shipped plate frame is level there with
@@ -46,8 +47,8 @@ class Kinematics(Block):
     Jacobian in world-aligned axes (pinocchio LOCAL_WORLD_ALIGNED): omega^W = J_r qdot; and
     R_home = R_WP(q_home), the level reference of the rotation residual, for this plate mount.
 
-    One computeJointJacobians pass (forward kinematics included) serves R_WP and J_r; R_home is
-    computed once.
+    One computeFrameJacobian pass (the forward kinematics to the plate frame included) serves
+    R_WP and J_r; R_home is computed once.
     """
 
     inputs = (Port("q", (6,), "rad", "joint angles, UR order"),)
@@ -74,8 +75,5 @@ class Kinematics(Block):
         self._R_home = self._pose.rotation.copy()  # never mutated: the same array every tick
 
     def output(self, q):
-        model, data, fid = self.model, self.data, self._fid
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacement(model, data, fid)
-        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        J = pin.computeFrameJacobian(self.model, self.data, q, self._fid, LWA)  # and data.oMf[fid], the pose
         return self._pose.rotation.copy(), J[3:], self._R_home  # rotation is a view into data: copy it

@@ -27,7 +27,7 @@ class RotationResidual(Block):
             self.output = self._output_exact
 
     def output(self, theta_tar, R_WP, R_ref):
-        return theta_tar - pin.log3(R_WP @ R_ref.T)
+        return theta_tar - pin.log3(R_WP.dot(R_ref.T))
 
     def _output_exact(self, theta_tar, R_WP, R_ref):
         return pin.log3(pin.exp3(theta_tar) @ R_ref @ R_WP.T)

@@ -1,7 +1,5 @@
 """docs/pipeline.md stage 3: tilt commands to a target rotation vector in {W} (change of basis)."""
 
-import numpy as np
-
 from plateflow.blocks.core import Block, Port, register
 
 
@@ -20,11 +18,5 @@ class Wiring(Block):
     )
     outputs = (Port("theta_tar", (3,), "rad", "target rotation vector in {W}"),)
 
-    def setup(self):
-        self._axis = np.zeros(3)
-
     def output(self, u_x, u_y, R_WP):
-        a = self._axis
-        a[0] = u_y
-        a[1] = -u_x
-        return R_WP @ a
+        return R_WP.dot((u_y, -u_x, 0.0))

@@ -1,5 +1,6 @@
 """docs/pipeline.md stage 5: wrist inverse kinematics, minimum-norm least squares by SVD."""
 
+from math import isfinite
 
 import numpy as np
 
@@ -30,7 +31,8 @@ class WristIK(Block):
     columns of the locked joints. The pseudo-inverse solve is LAPACK dgelsd (SVD, the routine
     numpy.linalg.lstsq calls), with its work arrays sized once: singular values below
     rcond * sigma_max count as zero, so a singular wrist gives a finite minimum-norm step.
-    A solve that fails or is not finite (a NaN input) gives a zero step.
+    A solve that fails or is not finite (a NaN input) gives a zero step; the checks are sums
+    (in Python floats: no numpy call, no warning), so entries that sum past 1e308 count as not finite too.
     """
 
     inputs = (
@@ -80,13 +82,13 @@ class WristIK(Block):
         return dq
 
     def output(self, delta_theta, J_r):
-        if not (np.isfinite(J_r).all() and np.isfinite(delta_theta).all()):
+        if not isfinite(sum(J_r.ravel().tolist()) + sum(delta_theta.tolist())):  # a NaN or an inf (or a sum past 1e308)
             return np.zeros(6)  # a zero step; a non-finite matrix would also make LAPACK print to the terminal
         rhs = self._rhs
         rhs[:3] = delta_theta
         x, _, _, info = self._dgelsd(J_r[:, self._free], rhs, self._lwork, self._iwork, self.rcond)
         dq = np.zeros(6)
         x = x[: self._n]
-        if info == 0 and np.isfinite(x).all():
+        if info == 0 and isfinite(sum(x.tolist())):
             dq[self._free] = x
         return dq
