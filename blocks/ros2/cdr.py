@@ -46,11 +46,15 @@ class Layout:
         self.size = len(self.template)
         self.dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": self.size})
         self.n_floats, self.n_stamps = n_floats, n_stamps
-        constant = np.ones(self.size, bool)
-        for at, fmt in zip(offsets, formats):
-            constant[at:at + 8] = False
-        self._constant = constant
-        self._const_bytes = np.frombuffer(self.template, np.uint8)[constant]
+        # the constant bytes, as the spans between the numbers: a message is of this layout when they match
+        spans, start = [], 0
+        for at in sorted(offsets):
+            if at > start:
+                spans.append((start, at, self.template[start:at]))
+            start = at + 8
+        if start < self.size:
+            spans.append((start, self.size, self.template[start:]))
+        self._constant_spans = spans
         self._floats = names[:n_floats]
         self._stamps = names[n_floats:]
         # one message by struct: runs of consecutive floats packed at once
@@ -92,15 +96,21 @@ class Layout:
             self._stamp.pack_into(buf, at, sec, nsec)
         return bytes(buf)
 
-    def decode(self, raw) -> tuple[np.ndarray, np.ndarray] | None:
-        """(floats (n_floats,), stamps ns (n_stamps,)) of one message of this layout, or None when
-        the message has another layout (its size or a constant byte differs)."""
+    def decode(self, raw) -> tuple[list, list] | None:
+        """(floats [n_floats], stamps in ns [n_stamps]) of one message of this layout, or None when
+        the message has another layout (its size or a constant byte differs). By struct: a few
+        microseconds a message."""
         if len(raw) != self.size:
             return None
-        b = np.frombuffer(raw, np.uint8)
-        if not np.array_equal(b[self._constant], self._const_bytes):
-            return None
-        rec = b.view(self.dtype)[0]
-        floats = np.array([rec[n] for n in self._floats], float)
-        stamps = np.array([int(rec[n]["sec"]) * 1_000_000_000 + int(rec[n]["nanosec"]) for n in self._stamps], np.int64)
+        raw = bytes(raw)
+        for a, b, constant in self._constant_spans:
+            if raw[a:b] != constant:
+                return None
+        floats = []
+        for at, packer, _, _ in self._runs:
+            floats += packer.unpack_from(raw, at)
+        stamps = []
+        for at in self._stamp_at:
+            sec, nsec = self._stamp.unpack_from(raw, at)
+            stamps.append(sec * 1_000_000_000 + nsec)
         return floats, stamps

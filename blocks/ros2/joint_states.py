@@ -4,6 +4,7 @@ emulator) published."""
 import logging
 import math
 import time
+from math import isfinite
 
 import numpy as np
 
@@ -81,6 +82,7 @@ class JointStateSource(Block):
         self._why = None
         self._bad = 0  # samples rejected in the current episode
         self._prev = None  # (q, stamp, arrival) of the previous well-formed sample, good or not
+        self._names_seen, self._order_seen = None, None
         self._next_wait_line = -math.inf
 
     def activate(self):
@@ -92,20 +94,33 @@ class JointStateSource(Block):
         dds.close(self._reader)
         self._reader = None
 
+    def _order(self, names) -> list[int] | str:
+        """Where each of `joints` is in a sample naming `names` (a driver keeps its own order), or
+        why the names do not do; kept for the names seen last, which a driver does not change."""
+        key = tuple(names)
+        if key != self._names_seen:
+            if len(set(key)) != len(key):
+                twice = next(n for n in key if key.count(n) > 1)
+                order = f"joint {twice} named twice"
+            else:
+                index = {n: i for i, n in enumerate(key)}
+                missing = [n for n in self._names if n not in index]
+                order = f"joint {missing[0]} missing" if missing else [index[n] for n in self._names]
+            self._names_seen, self._order_seen = key, order
+        return self._order_seen
+
     def _parse(self, m, arrived):
-        if len(set(m.name)) != len(m.name):
-            twice = next(n for n in m.name if list(m.name).count(n) > 1)
-            return f"joint {twice} named twice"
-        index = {n: i for i, n in enumerate(m.name)}
-        missing = [n for n in self._names if n not in index]
-        if missing:
-            return f"joint {missing[0]} missing"
+        order = self._order(m.name)
+        if isinstance(order, str):
+            return order
+        pos, vel = m.position, m.velocity
         try:
-            q = np.array([m.position[index[n]] for n in self._names], float)
-            qd = np.array([m.velocity[index[n]] if index[n] < len(m.velocity) else 0.0 for n in self._names], float)
+            q = [float(pos[i]) for i in order]
         except IndexError:
             return "fewer positions than names"
-        if not np.all(np.isfinite(q)) or not np.all(np.isfinite(qd)):
+        n_v = len(vel)
+        qd = [float(vel[i]) if i < n_v else 0.0 for i in order]
+        if not (all(map(isfinite, q)) and all(map(isfinite, qd))):
             return "non-finite value"
         stamp = dds.stamp_s(m.header)
         bad = stamp_problem(stamp, self._prev[1] if self._prev is not None else 0.0, self.stamp_tolerance)
@@ -117,12 +132,12 @@ class JointStateSource(Block):
                 dt = stamp - prev[1]
             else:  # unstamped: arrival times, never less than a tick (so a slow reader never over-rejects)
                 dt = max(arrived - prev[2], self.dt)
-            step = np.abs(q - prev[0])
-            j = int(np.argmax(step))
+            step = [abs(a - b) for a, b in zip(q, prev[0])]
+            j = max(range(6), key=step.__getitem__)
             if step[j] > self.plausible_speed * dt:
                 return (f"{self._names[j]} moved {step[j]:.3f} rad in {dt * 1e3:.1f} ms "
                         f"({step[j] / dt:.0f} rad/s > plausible {self.plausible_speed:.2f} rad/s)")
-        return q, qd, stamp
+        return np.array(q), np.array(qd), stamp
 
     def output(self):
         arrived = self._arrivals.last

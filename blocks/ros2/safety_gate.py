@@ -3,6 +3,8 @@
 import logging
 import math
 import time
+from bisect import bisect_left
+from math import floor, sqrt
 
 import numpy as np
 
@@ -37,24 +39,26 @@ def _sign(x: float) -> float:
 
 class _History:
     """The last `size` (time, six joints) entries, in time order, in a buffer twice as long that
-    is compacted when full: the entries since a time are a slice, found by binary search."""
+    is compacted when full: the entries since a time are a slice, found by binary search. Joint
+    major (x[j, i]), so that a window's reduction per joint runs over contiguous memory."""
 
     def __init__(self, size: int):
         self.size = size
-        self.t = np.empty(2 * size)
-        self.x = np.empty((2 * size, 6))
+        self.t = [0.0] * (2 * size)
+        self.x = np.empty((6, 2 * size))
         self.clear()
 
     def clear(self) -> None:
         self.end = self.n = 0
 
     def add(self, t: float, x) -> None:
-        if self.end == self.t.size:  # keep the newest size - 1 at the front
+        if self.end == len(self.t):  # keep the newest size - 1 at the front
             keep = self.size - 1
-            self.t[:keep], self.x[:keep] = self.t[self.end - keep:self.end], self.x[self.end - keep:self.end]
+            self.t[:keep], self.x[:, :keep] = self.t[self.end - keep:self.end], self.x[:, self.end - keep:self.end]
             self.end = keep
             self.n = min(self.n, keep)
-        self.t[self.end], self.x[self.end] = t, x
+        self.t[self.end] = t
+        self.x[:, self.end] = x
         self.end += 1
         self.n = min(self.n + 1, self.size)
 
@@ -63,8 +67,7 @@ class _History:
 
     def since(self, t: float) -> int:
         """The index of the first entry at or after t (self.end when there is none)."""
-        a = self.end - self.n
-        return a + int(np.searchsorted(self.t[a:self.end], t))
+        return bisect_left(self.t, t, self.end - self.n, self.end)
 
 
 @register("safety_gate")
@@ -261,7 +264,8 @@ class SafetyGate(Block):
         a = sent.since(now - self.path_lag)
         if a < end:
             a = max(a - 1, sent.first())  # and the command before the window: the arm may still be on its way from it
-            lo, hi = sent.x[a:end].min(axis=0), sent.x[a:end].max(axis=0)
+            window = sent.x[:, a:end]
+            lo, hi = window.min(axis=1), window.max(axis=1)
             out = np.maximum(q - hi, lo - q)
             j = int(np.argmax(out))
             if out[j] > self.path_tolerance:
@@ -270,10 +274,12 @@ class SafetyGate(Block):
                         "(the arm is where no command put it)")
         a = sent.since(now - self.stall_s)
         if end - a >= 2 and a > sent.first():  # a whole window of history
-            span = np.ptp(sent.x[a:end], axis=0)
+            window = sent.x[:, a:end]
+            span = window.max(axis=1) - window.min(axis=1)
             meas = self._measurements
             b = meas.since(now - self.stall_s)
-            moved = np.ptp(meas.x[b:meas.end], axis=0) if meas.end - b >= 2 else np.zeros(6)
+            window = meas.x[:, b:meas.end]
+            moved = window.max(axis=1) - window.min(axis=1) if meas.end - b >= 2 else np.zeros(6)
             stalled = (span > self.stall_motion) & (moved < 0.2 * span)
             if stalled.any():
                 j = int(np.argmax(np.where(stalled, span, 0.0)))
@@ -319,17 +325,24 @@ class SafetyGate(Block):
         # stops on it, and the acceleration toward that speed from
         # which max_jerk still brings the acceleration to zero on it: no overshoot to chatter
         acc, jerk = self.max_accel, self.max_jerk
+        v_max, acc_dt2, jerk_dt2, jerk_dt = bound / dt, acc * dt * dt, jerk * dt * dt, jerk * dt
         cmd, v_out, cut = [], [], False
-        for j in range(6):
+        for j in range(6):  # _braking and _sign written out: the same operations, in the same order
             x = goal[j] - last[j]
-            v_goal = _sign(x) * min(min(abs(x) / dt, bound / dt), _braking(abs(x), acc, dt))
+            d = abs(x)
+            n = floor((sqrt(1.0 + 8.0 * d / acc_dt2) - 1.0) / 2.0)
+            m = min(min(d / dt, v_max), d / ((n + 1.0) * dt) + n * acc * dt / 2.0)
+            v_goal = m if x > 0.0 else (-m if x < 0.0 else 0.0)
             w = v_goal - v0[j]
-            a_goal = _sign(w) * min(min(abs(w) / dt, acc), _braking(abs(w), jerk, dt))
-            a = min(max(a_goal, a0[j] - jerk * dt), a0[j] + jerk * dt)
+            d = abs(w)
+            n = floor((sqrt(1.0 + 8.0 * d / jerk_dt2) - 1.0) / 2.0)
+            m = min(min(d / dt, acc), d / ((n + 1.0) * dt) + n * jerk * dt / 2.0)
+            a_goal = m if w > 0.0 else (-m if w < 0.0 else 0.0)
+            a = min(max(a_goal, a0[j] - jerk_dt), a0[j] + jerk_dt)
             cut = cut or a != (x / dt - v0[j]) / dt
             # the speed the acceleration limits allow can exceed the step bound for a tick when the
             # command turns back hard: the step bound wins (and the acceleration is what results)
-            v = min(max(v0[j] + a * dt, -bound / dt), bound / dt)
+            v = min(max(v0[j] + a * dt, -v_max), v_max)
             c = min(max(last[j] + v * dt, -lim[j]), lim[j])
             cmd.append(min(max(c, lo[j]), hi[j]) if balancing else c)
             v_out.append(v)
