@@ -33,8 +33,10 @@ def _braking(distance: float, rate: float, dt: float) -> float:
     return distance / ((n + 1.0) * dt) + n * rate * dt / 2.0
 
 
-def _sign(x: float) -> float:
-    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+def _finite(x) -> bool:
+    """Every element of x (an array or a sequence) finite: on floats, numpy's isfinite().all()
+    costs more than six comparisons."""
+    return all(map(math.isfinite, x.tolist() if type(x) is np.ndarray else x))
 
 
 class _History:
@@ -226,7 +228,7 @@ class SafetyGate(Block):
 
     # --- the checks -------------------------------------------------------------------------
     def _tilt(self, q) -> float:
-        return tilt(plate_normal(q, self._n6), self._n_home)
+        return tilt(plate_normal(q.tolist() if type(q) is np.ndarray else q, self._n6), self._n_home)
 
     def start_problems(self, q) -> list[str]:
         """What keeps the arm at q from starting to balance: joints outside their limits or off
@@ -245,29 +247,29 @@ class SafetyGate(Block):
     def _stale(self, q_target, q, joint_age, ball_age):
         if not joint_age <= self.joint_timeout - self.hold_margin:  # also NaN and inf
             return f"joint states {joint_age:.3g} s old" if np.isfinite(joint_age) else "no joint states"
-        if not np.all(np.isfinite(q)):
+        if not _finite(q):
             return "non-finite joint state"
         if not ball_age <= self.ball_timeout:
             return f"ball data {ball_age:.3g} s old" if np.isfinite(ball_age) else "no ball data"
-        if not np.all(np.isfinite(q_target)):
+        if not _finite(q_target):
             return "non-finite target"
         return None
 
     def _fault(self, q, now) -> str | None:
         """The tracking supervision on fresh joint states: deviation, path, stall, tilt held."""
-        dev = np.abs(q - self.last)
-        j = int(np.argmax(dev))
+        q, last = q.tolist(), self.last.tolist()  # six floats: the same arithmetic as numpy's, without its per-call cost
+        dev = [abs(a - b) for a, b in zip(q, last)]
+        j = max(range(6), key=dev.__getitem__)
         if dev[j] > self.max_deviation:
-            return (f"fault: {JOINT[j]} measured {q[j] - self.last[j]:+.3f} rad from the last command "
+            return (f"fault: {JOINT[j]} measured {q[j] - last[j]:+.3f} rad from the last command "
                     f"(max_deviation {self.max_deviation:g} rad): a protective stop, a collision or a wrong driver")
         sent, end = self._commands, self._commands.end
         a = sent.since(now - self.path_lag)
         if a < end:
             a = max(a - 1, sent.first())  # and the command before the window: the arm may still be on its way from it
             window = sent.x[:, a:end]
-            lo, hi = window.min(axis=1), window.max(axis=1)
-            out = np.maximum(q - hi, lo - q)
-            j = int(np.argmax(out))
+            out = [max(x - h, l - x) for x, l, h in zip(q, window.min(axis=1).tolist(), window.max(axis=1).tolist())]
+            j = max(range(6), key=out.__getitem__)
             if out[j] > self.path_tolerance:
                 return (f"fault: {JOINT[j]} measured {out[j]:.3f} rad outside the commands of the last "
                         f"{self.path_lag:g} s (path_tolerance {self.path_tolerance:g} rad): a joint bias or a drift "
@@ -275,14 +277,14 @@ class SafetyGate(Block):
         a = sent.since(now - self.stall_s)
         if end - a >= 2 and a > sent.first():  # a whole window of history
             window = sent.x[:, a:end]
-            span = window.max(axis=1) - window.min(axis=1)
+            span = (window.max(axis=1) - window.min(axis=1)).tolist()
             meas = self._measurements
             b = meas.since(now - self.stall_s)
             window = meas.x[:, b:meas.end]
-            moved = window.max(axis=1) - window.min(axis=1) if meas.end - b >= 2 else np.zeros(6)
-            stalled = (span > self.stall_motion) & (moved < 0.2 * span)
-            if stalled.any():
-                j = int(np.argmax(np.where(stalled, span, 0.0)))
+            moved = (window.max(axis=1) - window.min(axis=1)).tolist() if meas.end - b >= 2 else [0.0] * 6
+            stalled = [w if w > self.stall_motion and m < 0.2 * w else 0.0 for w, m in zip(span, moved)]
+            if any(stalled):
+                j = max(range(6), key=stalled.__getitem__)
                 return (f"fault: {JOINT[j]} commanded over {span[j]:.3f} rad in the last {self.stall_s:g} s but moved "
                         f"{moved[j]:.4f} rad (stall_motion {self.stall_motion:g} rad): the arm is not following "
                         "(a protective stop or a frozen arm)")
@@ -420,7 +422,7 @@ class SafetyGate(Block):
         mode = self.mode_
         if mode == STOPPED:
             return self.last, 0.0, STOPPED
-        joints_fresh = joint_age <= self.joint_timeout - self.hold_margin and bool(np.all(np.isfinite(q)))
+        joints_fresh = joint_age <= self.joint_timeout - self.hold_margin and _finite(q)
         if joints_fresh:
             self._measured(q, now)
         if mode == WAIT:
@@ -464,9 +466,11 @@ class SafetyGate(Block):
             self.start, self.t_ramp, self.mode_ = self.last.copy(), 0.0, RUN
             self._why = None
         self.t_ramp += self._dt(now)
-        target = np.clip(q_target, self._env_lo, self._env_hi)
         f = 1.0 if self.ramp == 0.0 else min(1.0, self.t_ramp / self.ramp)
-        return self._toward(self.start + f * (target - self.start), self.max_speed, now, balancing=True), 1.0, RUN
+        # start + f (clip(q_target, envelope) - start), on floats
+        goal = [s + f * (min(max(t, lo), hi) - s)
+                for t, s, lo, hi in zip(q_target.tolist(), self.start.tolist(), self._env_lo_f, self._env_hi_f)]
+        return self._toward(goal, self.max_speed, now, balancing=True), 1.0, RUN
 
     def _wait(self, q, joints_fresh, link, robot_mode, safety_mode, program_running, now):
         if not joints_fresh:
