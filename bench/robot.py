@@ -9,7 +9,9 @@ runs beside this process. In this process, in alternating chunks at each rate (3
       own serialisation and writer);
   (b) graphs/robot_ros2.yaml as `plateflow run --realtime` runs it (the gate, the estimator,
       the controller, the DDS blocks), and with `--jit on` (the blocks' numba kernels).
-Printed per row: compute per tick p50 / p99 (us), their ratios (b)/(a), late and missed ticks;
+Printed per row: compute per tick p50 / p99 (us), their ratios (b)/(a), late and missed ticks,
+the least share of the graph's ticks on which the gate was balancing (a gate that holds, on data
+gone stale because the emulator is starved of CPU, does less: such a row flatters the graph);
 and, for the graph, a cProfile breakdown of one chunk by part (DDS read and deserialise, the
 blocks, the gate, serialise and write). Targets: p50 ratio <= 1.5, p99 ratio <= 2.
 Run: python bench/robot.py [--chunk 4] [--rounds 2] [--priority 50 --cpu 1]
@@ -85,13 +87,19 @@ def graph_chunk(seconds: float, rate: float, spin: bool, profile: bool = False, 
     n = round(seconds * rate)
     clock = WallClock(1.0 / rate, spin=1.0 / rate if spin else 5e-4)
     prof = cProfile.Profile() if profile else None
+    mode, running = g.reader("mode"), [0]
+
+    def count(k):  # after the tick's compute is timed
+        running[0] += mode() == 1.0
+
     with hot_path():
         if prof:
             prof.enable()
-        res = run(g, n, clock, finish_limit=0.0)
+        res = run(g, n, clock, observers=[(1, count)], finish_limit=0.0)
         if prof:
             prof.disable()
     t = res.timing
+    t["running"] = running[0] / n  # the share of ticks the gate was balancing (not holding, not stopped)
     return t, prof
 
 
@@ -128,6 +136,7 @@ def main() -> None:
     ap.add_argument("--priority", type=int)
     ap.add_argument("--cpu", type=int)
     args = ap.parse_args()
+    dds.participant()  # Cyclone's threads first, unpinned at normal priority (runners.realtime.start_dds_threads)
     granted, warnings = tune_process(args.cpu, args.priority)
     for w in warnings:
         print(f"warning: {w}")
@@ -140,7 +149,7 @@ def main() -> None:
                     t, _ = graph_chunk(args.chunk, rate, spin)
                     tj, _ = graph_chunk(args.chunk, rate, spin, compiled=True)
                     r = rows.setdefault((rate, spin), {"bare": [], "graph": [], "jit": [], "bl": 0, "bm": 0, "gl": 0, "gm": 0,
-                                                       "jl": 0, "jm": 0})
+                                                       "jl": 0, "jm": 0, "run": []})
                     r["bare"].append(c)
                     r["graph"].append((t["compute_p50_us"], t["compute_p99_us"]))
                     r["jit"].append((tj["compute_p50_us"], tj["compute_p99_us"]))
@@ -150,11 +159,13 @@ def main() -> None:
                     r["gm"] += t["missed"]
                     r["jl"] += tj["late"]
                     r["jm"] += tj["missed"]
+                    r["run"] += [t["running"], tj["running"]]
         _, prof = graph_chunk(args.chunk, 500.0, True, profile=True)
     print(f"robot graph against the bare DDS loop, {args.rounds} x {args.chunk:g} s chunks each; " + "; ".join(granted))
     print("  graph: as `plateflow run --realtime` runs it; --jit on: the blocks' compiled kernels (numba), the same arithmetic")
     print(f"  {'rate':>6} {'wait':<6} {'bare p50':>9} {'p99':>7} {'graph p50':>10} {'p99':>7} {'ratio p50':>10} {'p99':>6} "
-          f"{'--jit on p50':>13} {'p99':>7} {'ratio p50':>10} {'p99':>6} {'late/missed bare':>17} {'graph':>8} {'jit':>8}")
+          f"{'--jit on p50':>13} {'p99':>7} {'ratio p50':>10} {'p99':>6} {'late/missed bare':>17} {'graph':>8} {'jit':>8} "
+          f"{'balancing':>9}")
     for (rate, spin), r in rows.items():
         b = np.concatenate(r["bare"]) * 1e6
         b50, b99 = np.percentile(b, 50), np.percentile(b, 99)
@@ -162,7 +173,7 @@ def main() -> None:
         j50, j99 = (float(np.median([x[i] for x in r["jit"]])) for i in (0, 1))
         print(f"  {rate:6g} {'spin' if spin else 'sleep':<6} {b50:9.0f} {b99:7.0f} {g50:10.0f} {g99:7.0f} {g50 / b50:10.2f} "
               f"{g99 / b99:6.2f} {j50:13.0f} {j99:7.0f} {j50 / b50:10.2f} {j99 / b99:6.2f} {r['bl']:>9}/{r['bm']:<7} "
-              f"{r['gl']:>4}/{r['gm']:<4} {r['jl']:>3}/{r['jm']:<4}")
+              f"{r['gl']:>4}/{r['gm']:<4} {r['jl']:>3}/{r['jm']:<4} {100 * min(r['run']):8.0f}%")
     parts = breakdown(prof)
     total = sum(parts.values()) or 1.0
     print("  the graph's tick by part (500 Hz, spin, cProfile's own time): "

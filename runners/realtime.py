@@ -12,9 +12,22 @@ import signal
 STOP: list[str] = []  # names of the signals received inside hot_path(); the run loop polls it
 
 
+def start_dds_threads(graph) -> None:
+    """Start the DDS participant of a graph with ROS 2 blocks now, before tune_process: Cyclone's
+    threads (receive, timed events, delivery, collector) are created with it and take the
+    creating thread's CPU affinity and scheduling. Made after tuning they would share the pinned
+    CPU at the loop's SCHED_FIFO priority, and a loop that spins (--spin) would starve them: no
+    sample would ever arrive. Made first, only the loop's own thread is pinned and real-time."""
+    if any(b.type_name.startswith("ros2_") for b in graph.sched.blocks):
+        from plateflow.blocks.ros2 import dds
+
+        dds.participant()
+
+
 def tune_process(cpu: int | None = None, priority: int | None = None) -> tuple[list[str], list[str]]:
-    """Pin to `cpu` and ask for SCHED_FIFO `priority`. Returns (granted, warnings): a line for
-    each setting as the run has it (for the report), and a warning for each request refused."""
+    """Pin the calling thread (and the threads it starts later) to `cpu` and ask for SCHED_FIFO
+    `priority`. Returns (granted, warnings): a line for each setting as the run has it (for the
+    report), and a warning for each request refused."""
     granted, warnings = [], []
     if cpu is None:
         granted.append("CPU affinity: any CPU (no --cpu)")

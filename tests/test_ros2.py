@@ -276,3 +276,47 @@ def test_the_joint_state_decoder_learns_the_driver_s_layout_and_falls_back_on_an
                position=[0.0] * 6, velocity=[0.0] * 6, effort=[])
     got = decode(twice.serialize(use_version_2=False))
     assert type(got) is JS and list(got.name) == names[:5] + [names[0]]
+
+
+@pytest.mark.parametrize("dds_first", [True, False])
+def test_a_pinned_run_leaves_cyclone_s_threads_unpinned(dds_first):
+    """--cpu pins the run loop's thread, and the threads it starts later inherit the pin (and a
+    --priority's SCHED_FIFO): Cyclone's threads, made with the participant, must exist before
+    (realtime.start_dds_threads), else a spinning loop at real-time priority on that CPU starves
+    them and no sample arrives. Checked on /proc's affinity of every thread, in a process of its
+    own; the case without start_dds_threads shows that the check sees a pinned thread."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2:
+        pytest.skip("one CPU: nothing to pin apart")
+    code = f"""
+import glob, os
+import plateflow
+from plateflow.blocks.ros2 import dds
+from plateflow.runners import realtime
+graph = plateflow.load_graph({str(Path(__file__).parents[1] / "graphs" / "robot_ros2.yaml")!r})
+if {dds_first}:
+    realtime.start_dds_threads(graph)
+realtime.tune_process({cpus[-1]}, None)
+dds.participant()
+main = os.getpid()
+for task in glob.glob("/proc/self/task/*"):
+    cpus = [line.split()[1] for line in open(task + "/status") if line.startswith("Cpus_allowed_list")][0]
+    print(int(task.rsplit("/", 1)[1]) == main, open(task + "/comm").read().strip(), cpus)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    rows = [line.split() for line in out.stdout.splitlines()]
+    main = [r for r in rows if r[0] == "True"]
+    others = [r for r in rows if r[0] == "False"]
+    assert main and main[0][2] == str(cpus[-1])
+    assert {"recv", "tev"} <= {r[1] for r in others}, rows  # Cyclone's receive and timed-event threads
+    pinned = [r[1] for r in others if r[2] == str(cpus[-1])]
+    if dds_first:
+        assert not pinned, rows
+    else:
+        assert {"recv", "tev"} <= set(pinned), rows

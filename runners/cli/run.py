@@ -184,6 +184,7 @@ def cmd_run(args) -> int:
     granted = []
     try:
         if args.realtime:
+            realtime.start_dds_threads(graph)
             granted, warnings = realtime.tune_process(args.cpu, args.priority)
             for warning in warnings:
                 print(f"warning: {warning}", file=sys.stderr)
