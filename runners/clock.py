@@ -1,7 +1,9 @@
 """Clocks for the run loop: simulated (as fast as possible) and wall clock at a fixed rate.
 
 WallClock keeps monotonic deadlines t0 + k T (no drift from accumulated sleeps): it sleeps
-until `spin` s before each deadline, then spins. A tick that starts after its deadline is late
+until `spin` s before each deadline, then spins, letting go of the GIL at each turn (a thread
+that waits for it, such as a DDS listener on Cyclone's receive thread that must run before the
+next sample is delivered, would otherwise wait for the interpreter's 5 ms switch interval). A tick that starts after its deadline is late
 by the difference; a tick whose deadline passed by a whole period or more is missed (its
 deadline is skipped, the loop does not try to catch up in a burst). Lateness samples live in a
 fixed-size ring, so a run of any length uses bounded memory; count and max are exact.
@@ -63,7 +65,7 @@ class WallClock:
         if deadline - now > self.spin:
             time.sleep(deadline - now - self.spin)
         while (now := time.perf_counter()) < deadline:
-            pass
+            time.sleep(0)  # the GIL for any thread that waits for it: a DDS listener runs on Cyclone's receive thread
         lateness = now - deadline
         self._lateness[self._n % self._lateness.size] = lateness
         self._n += 1

@@ -87,6 +87,55 @@ def test_wall_clock_counts_missed_deadlines_and_lateness_exactly(monkeypatch):
     assert r["lateness_p50_us"] == pytest.approx(0, abs=1)
 
 
+def _gil_waits(spin) -> list[float]:
+    """How long a thread woken every 1 ms waits for the GIL while this one runs spin() for 0.3 s,
+    with the interpreter's switch interval at 100 ms (a thread that never lets go of the GIL
+    then keeps it that long)."""
+    import threading
+
+    waits, stop = [], threading.Event()
+
+    def wake():
+        while not stop.is_set():
+            t = time.perf_counter()
+            stop.wait(0.001)  # the GIL is let go here and must be taken back to go on
+            waits.append(time.perf_counter() - t - 0.001)
+
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(0.1)
+    thread = threading.Thread(target=wake)
+    try:
+        thread.start()
+        time.sleep(0.01)
+        spin()
+    finally:
+        stop.set()
+        sys.setswitchinterval(old)
+        thread.join()
+    return waits
+
+
+def test_a_spinning_wall_clock_lets_other_threads_take_the_gil():
+    """--spin busy-waits for each deadline: a DDS listener on Cyclone's receive thread (which
+    delivers no sample until the listener returns) must still get the GIL within the spin, not
+    after the interpreter's switch interval. A plain spin loop, the control, holds it."""
+    def plain():
+        end = time.perf_counter() + 0.3
+        while time.perf_counter() < end:
+            pass
+
+    def clock():
+        c = WallClock(0.002, spin=0.002)
+        c.start()
+        for _ in range(150):
+            c.wait()
+
+    held = _gil_waits(plain)
+    assert max(held) > 0.05, held  # the control: the waiting thread waited for the switch interval
+    waits = _gil_waits(clock)
+    assert len(waits) > 50 and np.median(waits) < 0.01, (len(waits), np.median(waits))
+
+
 def test_replay_round_trip_reproduces_hand_fused(tmp_path):
     src = ROOT / "graphs" / "examples" / "step_replay.csv"
     out = tmp_path / "out.csv"
