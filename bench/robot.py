@@ -136,12 +136,12 @@ def main() -> None:
     ap.add_argument("--priority", type=int)
     ap.add_argument("--cpu", type=int)
     args = ap.parse_args()
-    dds.participant()  # Cyclone's threads first, unpinned at normal priority (runners.realtime.start_dds_threads)
-    granted, warnings = tune_process(args.cpu, args.priority)
-    for w in warnings:
-        print(f"warning: {w}")
     rows = {}
-    with emulator():
+    with emulator():  # first: a process started after tuning would inherit this one's CPU and SCHED_FIFO
+        dds.participant()  # Cyclone's threads too, unpinned at normal priority (runners.realtime.start_dds_threads)
+        granted, warnings = tune_process(args.cpu, args.priority)
+        for w in warnings:
+            print(f"warning: {w}")
         for _ in range(args.rounds):
             for rate in (30.0, 500.0):
                 for spin in (False, True):

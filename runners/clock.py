@@ -1,9 +1,11 @@
 """Clocks for the run loop: simulated (as fast as possible) and wall clock at a fixed rate.
 
 WallClock keeps monotonic deadlines t0 + k T (no drift from accumulated sleeps): it sleeps
-until `spin` s before each deadline, then spins, letting go of the GIL at each turn (a thread
-that waits for it, such as a DDS listener on Cyclone's receive thread that must run before the
-next sample is delivered, would otherwise wait for the interpreter's 5 ms switch interval). A tick that starts after its deadline is late
+until `spin` s before each deadline, then spins, sleeping 20 us at each turn until the last
+0.1 ms: a thread that waits for the GIL (a DDS listener on Cyclone's receive thread, which
+delivers no sample until the listener returns) takes it then, where a bare spin would make it
+wait for the interpreter's 5 ms switch interval (a sleep(0) lets go of the GIL, but takes it
+back before a thread woken on another CPU can). A tick that starts after its deadline is late
 by the difference; a tick whose deadline passed by a whole period or more is missed (its
 deadline is skipped, the loop does not try to catch up in a burst). Lateness samples live in a
 fixed-size ring, so a run of any length uses bounded memory; count and max are exact.
@@ -33,6 +35,10 @@ class SimClock:
 
     def report(self) -> dict:
         return {"clock": "simulated"}
+
+
+YIELD_S = 2e-5  # a spinning wait sleeps this long at each turn, until YIELD_UNTIL_S before the deadline
+YIELD_UNTIL_S = 1e-4
 
 
 class WallClock:
@@ -65,7 +71,8 @@ class WallClock:
         if deadline - now > self.spin:
             time.sleep(deadline - now - self.spin)
         while (now := time.perf_counter()) < deadline:
-            time.sleep(0)  # the GIL for any thread that waits for it: a DDS listener runs on Cyclone's receive thread
+            if deadline - now > YIELD_UNTIL_S:  # the GIL to a thread that waits for it, for long enough to take it
+                time.sleep(YIELD_S)
         lateness = now - deadline
         self._lateness[self._n % self._lateness.size] = lateness
         self._n += 1
