@@ -744,6 +744,15 @@ def test_fixed_layouts_are_rosbags_bytes_for_any_values():
                                            effort=np.zeros(0))
     joints = layouts(store, cases[0])[0][0]
     assert joints.decode(bytes(store.serialize_cdr(five, "sensor_msgs/msg/JointState"))) is None
+    # the same size, one constant byte off (a joint name, a sequence length, the encapsulation): not this layout
+    raw = bytearray(joints.encode_one(np.arange(6.0), 5))
+    offsets = [field[1] for field in joints.dtype.fields.values()]  # where the numbers are, 8 bytes each
+    number = {at + i for at in offsets for i in range(8)}
+    for at in [i for i in range(len(raw)) if i not in number][::7]:
+        other = bytearray(raw)
+        other[at] ^= 0x01
+        assert joints.decode(bytes(other)) is None, at
+    assert joints.decode(bytes(raw)) == ([float(x) for x in range(6)], [5])
 
 
 def test_by_default_each_signal_is_logged_on_the_ticks_its_block_ran(tmp_path):
