@@ -294,7 +294,7 @@ def test_a_pinned_run_leaves_cyclone_s_threads_unpinned(dds_first):
     if len(cpus) < 2:
         pytest.skip("one CPU: nothing to pin apart")
     code = f"""
-import glob, os
+import glob, os, time
 import plateflow
 from plateflow.blocks.ros2 import dds
 from plateflow.runners import realtime
@@ -304,6 +304,12 @@ if {dds_first}:
 realtime.tune_process({cpus[-1]}, None)
 dds.participant()
 main = os.getpid()
+end = time.monotonic() + 20
+while time.monotonic() < end:  # a thread names itself once it runs: on a busy machine, not at once
+    names = {{open(task + "/comm").read().strip() for task in glob.glob("/proc/self/task/*")}}
+    if {{"recv", "tev"}} <= names:
+        break
+    time.sleep(0.01)
 for task in glob.glob("/proc/self/task/*"):
     cpus = [line.split()[1] for line in open(task + "/status") if line.startswith("Cpus_allowed_list")][0]
     print(int(task.rsplit("/", 1)[1]) == main, open(task + "/comm").read().strip(), cpus)
