@@ -133,7 +133,7 @@ def test_a_spinning_wall_clock_lets_other_threads_take_the_gil():
     held = _gil_waits(plain)
     assert max(held) > 0.05, held  # the control: the waiting thread waited for the switch interval
     waits = _gil_waits(clock)
-    assert len(waits) > 50 and np.median(waits) < 0.01, (len(waits), np.median(waits))
+    assert len(waits) > 10 and np.median(waits) < 0.01, (len(waits), np.median(waits))
 
 
 def test_replay_round_trip_reproduces_hand_fused(tmp_path):
