@@ -314,14 +314,17 @@ class SafetyGate(Block):
         dt = self._dt(now)
         lim, lo, hi = self._lim_f, self._env_lo_f, self._env_hi_f
         last, v0, a0 = self.last.tolist(), self.v.tolist(), self.a.tolist()
-        goal = [min(max(g, -m), m) for g, m in zip(goal, lim)]
+        # clamps as min(max(x, lo), hi), written as comparisons (the same result, NaN and lo > hi
+        # included: max returns lo only when lo > x, min returns hi only when hi < it) without
+        # builtin calls, which were most of this function's time
+        goal = [(m if m < g else g) if not -m > g else (m if m < -m else -m) for g, m in zip(goal, lim)]
         if balancing:
-            inside = [min(max(g, a), b) for g, a, b in zip(goal, lo, hi)]
+            inside = [(b if b < g else g) if not a > g else (b if b < a else a) for g, a, b in zip(goal, lo, hi)]
             if inside != goal:
                 self.bounded["envelope"] += 1
             goal = inside
         bound = min(self.max_step, speed * dt)
-        if max(abs(g - c) for g, c in zip(goal, last)) > bound:
+        if max([abs(g - c) for g, c in zip(goal, last)]) > bound:
             self.bounded["step"] += 1
         # the speed toward the goal from which braking at max_accel, a step of dt at a time, still
         # stops on it, and the acceleration toward that speed from
@@ -329,24 +332,51 @@ class SafetyGate(Block):
         acc, jerk = self.max_accel, self.max_jerk
         v_max, acc_dt2, jerk_dt2, jerk_dt = bound / dt, acc * dt * dt, jerk * dt * dt, jerk * dt
         cmd, v_out, cut = [], [], False
-        for j in range(6):  # _braking and _sign written out: the same operations, in the same order
+        for j in range(6):  # _braking, _sign and min/max written out: the same operations, in the same order
             x = goal[j] - last[j]
             d = abs(x)
             n = floor((sqrt(1.0 + 8.0 * d / acc_dt2) - 1.0) / 2.0)
-            m = min(min(d / dt, v_max), d / ((n + 1.0) * dt) + n * acc * dt / 2.0)
+            m = d / dt
+            if v_max < m:
+                m = v_max
+            brake = d / ((n + 1.0) * dt) + n * acc * dt / 2.0
+            if brake < m:
+                m = brake
             v_goal = m if x > 0.0 else (-m if x < 0.0 else 0.0)
             w = v_goal - v0[j]
             d = abs(w)
             n = floor((sqrt(1.0 + 8.0 * d / jerk_dt2) - 1.0) / 2.0)
-            m = min(min(d / dt, acc), d / ((n + 1.0) * dt) + n * jerk * dt / 2.0)
+            m = d / dt
+            if acc < m:
+                m = acc
+            brake = d / ((n + 1.0) * dt) + n * jerk * dt / 2.0
+            if brake < m:
+                m = brake
             a_goal = m if w > 0.0 else (-m if w < 0.0 else 0.0)
-            a = min(max(a_goal, a0[j] - jerk_dt), a0[j] + jerk_dt)
+            a = a0[j] - jerk_dt  # clamp a_goal to a0 -+ jerk dt
+            if not a > a_goal:
+                a = a_goal
+            if a0[j] + jerk_dt < a:
+                a = a0[j] + jerk_dt
             cut = cut or a != (x / dt - v0[j]) / dt
             # the speed the acceleration limits allow can exceed the step bound for a tick when the
             # command turns back hard: the step bound wins (and the acceleration is what results)
-            v = min(max(v0[j] + a * dt, -v_max), v_max)
-            c = min(max(last[j] + v * dt, -lim[j]), lim[j])
-            cmd.append(min(max(c, lo[j]), hi[j]) if balancing else c)
+            v = v0[j] + a * dt
+            if -v_max > v:
+                v = -v_max
+            if v_max < v:
+                v = v_max
+            c = last[j] + v * dt
+            if -lim[j] > c:
+                c = -lim[j]
+            if lim[j] < c:
+                c = lim[j]
+            if balancing:
+                if lo[j] > c:
+                    c = lo[j]
+                if hi[j] < c:
+                    c = hi[j]
+            cmd.append(c)
             v_out.append(v)
         if cut:
             self.bounded["accel"] += 1
