@@ -4,7 +4,6 @@ import logging
 import math
 import time
 from bisect import bisect_left
-from math import floor, sqrt
 
 import numpy as np
 
@@ -31,6 +30,16 @@ def _braking(distance: float, rate: float, dt: float) -> float:
     v = distance / ((n + 1) dt) + n r dt / 2 with n = floor((sqrt(1 + 8 distance / (r dt^2)) - 1) / 2)."""
     n = float(math.floor((math.sqrt(1.0 + 8.0 * distance / (rate * dt * dt)) - 1.0) / 2.0))
     return distance / ((n + 1.0) * dt) + n * rate * dt / 2.0
+
+
+def _toward_bound(distance: float, dt: float, cap: float, rate: float) -> float:
+    """min(distance / dt, cap, _braking(distance, rate, dt)): the largest step rate toward a
+    goal `distance` away (a speed, or an acceleration toward a speed), written as comparisons."""
+    m = distance / dt
+    if cap < m:
+        m = cap
+    brake = _braking(distance, rate, dt)
+    return brake if brake < m else m
 
 
 def _finite(x) -> bool:
@@ -330,28 +339,14 @@ class SafetyGate(Block):
         # stops on it, and the acceleration toward that speed from
         # which max_jerk still brings the acceleration to zero on it: no overshoot to chatter
         acc, jerk = self.max_accel, self.max_jerk
-        v_max, acc_dt2, jerk_dt2, jerk_dt = bound / dt, acc * dt * dt, jerk * dt * dt, jerk * dt
+        v_max, jerk_dt = bound / dt, jerk * dt
         cmd, v_out, cut = [], [], False
-        for j in range(6):  # _braking, _sign and min/max written out: the same operations, in the same order
+        for j in range(6):  # min/max and the signs written out as comparisons: the same results
             x = goal[j] - last[j]
-            d = abs(x)
-            n = floor((sqrt(1.0 + 8.0 * d / acc_dt2) - 1.0) / 2.0)
-            m = d / dt
-            if v_max < m:
-                m = v_max
-            brake = d / ((n + 1.0) * dt) + n * acc * dt / 2.0
-            if brake < m:
-                m = brake
+            m = _toward_bound(abs(x), dt, v_max, acc)
             v_goal = m if x > 0.0 else (-m if x < 0.0 else 0.0)
             w = v_goal - v0[j]
-            d = abs(w)
-            n = floor((sqrt(1.0 + 8.0 * d / jerk_dt2) - 1.0) / 2.0)
-            m = d / dt
-            if acc < m:
-                m = acc
-            brake = d / ((n + 1.0) * dt) + n * jerk * dt / 2.0
-            if brake < m:
-                m = brake
+            m = _toward_bound(abs(w), dt, acc, jerk)
             a_goal = m if w > 0.0 else (-m if w < 0.0 else 0.0)
             a = a0[j] - jerk_dt  # clamp a_goal to a0 -+ jerk dt
             if not a > a_goal:
