@@ -8,7 +8,8 @@ runs beside this process. In this process, in alternating chunks at each rate (3
       (cyclonedds-python's own reader and deserialisation) and write one JointTrajectory (its
       own serialisation and writer);
   (b) graphs/robot_ros2.yaml as `plateflow run --realtime` runs it (the gate, the estimator,
-      the controller, the DDS blocks), and with `--jit on` (the blocks' numba kernels).
+      the controller, the DDS blocks; the blocks' numba kernels, `--jit auto`), and with
+      `--jit off` (every block in Python).
 Printed per row: compute per tick p50 / p99 (us), their ratios (b)/(a), late and missed ticks,
 the least share of the graph's ticks on which the gate was balancing (a gate that holds, on data
 gone stale because the emulator is starved of CPU, does less: such a row flatters the graph);
@@ -82,7 +83,7 @@ def bare_chunk(seconds: float, rate: float, spin: bool):
     return compute[1:], clock.late, clock.missed
 
 
-def graph_chunk(seconds: float, rate: float, spin: bool, profile: bool = False, compiled: bool = False):
+def graph_chunk(seconds: float, rate: float, spin: bool, profile: bool = False, compiled: bool = True):
     g = plateflow.load_graph(ROOT / "graphs" / "robot_ros2.yaml", rate=rate, compiled=compiled)
     n = round(seconds * rate)
     clock = WallClock(1.0 / rate, spin=1.0 / rate if spin else 5e-4)
@@ -147,12 +148,12 @@ def main() -> None:
                 for spin in (False, True):
                     c, late, missed = bare_chunk(args.chunk, rate, spin)
                     t, _ = graph_chunk(args.chunk, rate, spin)
-                    tj, _ = graph_chunk(args.chunk, rate, spin, compiled=True)
-                    r = rows.setdefault((rate, spin), {"bare": [], "graph": [], "jit": [], "bl": 0, "bm": 0, "gl": 0, "gm": 0,
+                    tj, _ = graph_chunk(args.chunk, rate, spin, compiled=False)
+                    r = rows.setdefault((rate, spin), {"bare": [], "graph": [], "python": [], "bl": 0, "bm": 0, "gl": 0, "gm": 0,
                                                        "jl": 0, "jm": 0, "run": []})
                     r["bare"].append(c)
                     r["graph"].append((t["compute_p50_us"], t["compute_p99_us"]))
-                    r["jit"].append((tj["compute_p50_us"], tj["compute_p99_us"]))
+                    r["python"].append((tj["compute_p50_us"], tj["compute_p99_us"]))
                     r["bl"] += late
                     r["bm"] += missed
                     r["gl"] += t["late"]
@@ -162,15 +163,16 @@ def main() -> None:
                     r["run"] += [t["running"], tj["running"]]
         _, prof = graph_chunk(args.chunk, 500.0, True, profile=True)
     print(f"robot graph against the bare DDS loop, {args.rounds} x {args.chunk:g} s chunks each; " + "; ".join(granted))
-    print("  graph: as `plateflow run --realtime` runs it; --jit on: the blocks' compiled kernels (numba), the same arithmetic")
+    print("  graph: as `plateflow run --realtime` runs it, the blocks' compiled kernels (numba); --jit off: every block "
+          "in Python, the same arithmetic")
     print(f"  {'rate':>6} {'wait':<6} {'bare p50':>9} {'p99':>7} {'graph p50':>10} {'p99':>7} {'ratio p50':>10} {'p99':>6} "
-          f"{'--jit on p50':>13} {'p99':>7} {'ratio p50':>10} {'p99':>6} {'late/missed bare':>17} {'graph':>8} {'jit':>8} "
+          f"{'--jit off p50':>13} {'p99':>7} {'ratio p50':>10} {'p99':>6} {'late/missed bare':>17} {'graph':>8} {'python':>8} "
           f"{'balancing':>9}")
     for (rate, spin), r in rows.items():
         b = np.concatenate(r["bare"]) * 1e6
         b50, b99 = np.percentile(b, 50), np.percentile(b, 99)
         g50, g99 = (float(np.median([x[i] for x in r["graph"]])) for i in (0, 1))
-        j50, j99 = (float(np.median([x[i] for x in r["jit"]])) for i in (0, 1))
+        j50, j99 = (float(np.median([x[i] for x in r["python"]])) for i in (0, 1))
         print(f"  {rate:6g} {'spin' if spin else 'sleep':<6} {b50:9.0f} {b99:7.0f} {g50:10.0f} {g99:7.0f} {g50 / b50:10.2f} "
               f"{g99 / b99:6.2f} {j50:13.0f} {j99:7.0f} {j50 / b50:10.2f} {j99 / b99:6.2f} {r['bl']:>9}/{r['bm']:<7} "
               f"{r['gl']:>4}/{r['gm']:<4} {r['jl']:>3}/{r['jm']:<4} {100 * min(r['run']):8.0f}%")

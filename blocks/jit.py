@@ -40,9 +40,11 @@ def f64c(x) -> np.ndarray:
 def entry(fn, signature, calls: tuple = ()):
     """The compiled entry point of fn for `signature` (compiled, or loaded from the cache), once
     a process. `calls`: the functions fn calls; fn is compiled over its globals with those
-    compiled too."""
+    compiled too. An entry (name, g) compiles g in place of the function `name`: the loop form
+    of a helper whose Python form calls numpy."""
     if calls:
-        glob = {**fn.__globals__, **{g.__name__: numba.njit(cache=True)(g) for g in calls}}
+        named = [c if isinstance(c, tuple) else (c.__name__, c) for c in calls]
+        glob = {**fn.__globals__, **{name: numba.njit(cache=True)(g) for name, g in named}}
         fn = type(fn)(fn.__code__, glob, fn.__name__, fn.__defaults__, fn.__closure__)
     kernel = numba.njit(signature, cache=True)(fn)
     return kernel.overloads[kernel.signatures[0]].entry_point

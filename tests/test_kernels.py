@@ -135,7 +135,7 @@ def test_a_simulated_run_steps_over_idle_ticks_with_the_same_results():
     np.testing.assert_array_equal(a, b)
 
 
-def test_jit_auto_compiles_long_simulated_runs_only():
+def test_jit_auto_compiles_real_time_runs_and_long_simulated_runs_only():
     from plateflow.runners.cli.run import _compiled
 
     def args(**kw):
@@ -144,7 +144,8 @@ def test_jit_auto_compiles_long_simulated_runs_only():
     assert not _compiled(args())  # the default 10 s
     assert not _compiled(args(duration=COMPILE_FROM_S / 2))
     assert _compiled(args(duration=COMPILE_FROM_S))
-    assert not _compiled(args(duration=COMPILE_FROM_S, realtime=True))
+    assert _compiled(args(realtime=True)) and _compiled(args(duration=1.0, realtime=True))  # deadlines gain from them
+    assert not _compiled(args(jit="off", realtime=True))
     assert _compiled(args(jit="on")) and not _compiled(args(jit="off", duration=1e4))
 
 
@@ -165,3 +166,58 @@ def test_the_compiled_wrist_ik_solves_as_lapack_does_through_scipy():
             a, b = py.output(d, J), jit.output(d, np.asfortranarray(J))
             np.testing.assert_allclose(b, a, rtol=0, atol=1e-12)
             assert np.isfinite(a).all() and (np.any(a) or i % 50 in (1, 2))
+
+
+def _gate_scenario(kind: str, rate: float):
+    """The safety gate, Python and compiled, on the same ticks of one scenario (nominal clock):
+    their outputs per tick, and the two gates."""
+    py, jit = pair("safety_gate", 1 / rate, send_clock="nominal", **({"hold": "level"} if kind == "stale" else {}))
+    home, rng, out = np.array(py.q_home), np.random.default_rng(1), ([], [])
+    n = int(4 * rate)
+    for g in (py, jit):
+        g.reset()
+    for k in range(n):
+        t = k / rate
+        amp = {"jump": 0.6, "tilt": 0.5}.get(kind, 0.05)
+        target = home + amp * np.sin(2.0 * t + np.arange(6)) * np.array([0.3, 0.3, 0.3, 1.0, 1.0, 0.5])
+        if kind == "jump" and k % int(rate / 3) == 0:
+            target = target + rng.normal(0.0, 0.3, 6)  # far past the step and speed bounds
+        if kind == "nan" and 1.5 < t < 2.0:
+            target = target * np.nan
+        noise = rng.normal(0.0, 2e-4, 6)
+        for g, o in zip((py, jit), out):
+            q = g.last + noise
+            if kind == "bias" and t > 1.5:
+                q = q + np.array([0.0, 0.0, 0.0, 0.05 * (t - 1.5), 0.0, 0.0])
+            if kind == "stall" and t > 1.5:
+                q = g._frozen
+            elif kind == "stall":
+                g._frozen = q.copy()
+            if kind == "deviation" and t > 2.0:
+                q = q + np.array([0.0, 0.3, 0.0, 0.0, 0.0, 0.0])
+            if kind == "exit" and k == n // 2:
+                g.finish()
+            joint_age = 0.5 if kind == "stale" and 1.5 < t < 2.5 else 0.002
+            cmd, send, mode, _ = g.output(target, q, joint_age, 0.01, 7.0, 1.0, 1.0, 1.0)
+            o.append(np.r_[cmd, send, mode])
+    return np.array(out[0]), np.array(out[1]), py, jit
+
+
+@pytest.mark.parametrize("rate", [30.0, 500.0])
+@pytest.mark.parametrize("kind, shows", [
+    ("run", None), ("jump", "step"), ("tilt", "tilt"), ("nan", "holding"), ("stale", "holding"), ("exit", "leaving"),
+    ("bias", "fault: wrist_1 measured"), ("stall", "not following"), ("deviation", "from the last command")])
+def test_the_compiled_safety_gate_sends_the_python_gates_commands_bit_for_bit(kind, shows, rate):
+    a, b, py, jit = _gate_scenario(kind, rate)
+    np.testing.assert_array_equal(a, b)
+    assert py.message == jit.message and py.bounded == jit.bounded and py.mode_ == jit.mode_
+    # each scenario reaches what it is about (else the two could agree on nothing happening)
+    assert (a[:, 7] == 1.0).sum() > rate / 2  # balancing for more than half a second
+    if shows in ("step", "tilt"):
+        assert py.bounded[shows] > 0
+    elif shows == "holding":
+        assert (a[:, 7] == 2.0).any() and (a[-1, 7] == 1.0)
+    elif shows == "leaving":
+        assert a[-1, 7] == 4.0
+    elif shows is not None:
+        assert shows in py.message and py.mode_ == 5.0

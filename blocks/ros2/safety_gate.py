@@ -11,6 +11,8 @@ from plateflow.blocks.control.kinematics import Q_HOME, UR_JOINTS
 from plateflow.blocks.core import Block, Param, Port, State, register
 from plateflow.blocks.models.urdf_from_dh import PLATE_RPY
 
+from . import gate_bounds
+from .gate_bounds import ACCEL, DEVIATION, ENVELOPE, PATH, STALL, STEP
 from .gate_kinematics import mount_normal, plate_normal, tilt
 from .ur_modes import arm_state_problem
 
@@ -23,23 +25,9 @@ JOINT = [n.removesuffix("_joint") for n in UR_JOINTS]
 HISTORY_S = 2.0  # the longest window (path_lag, stall_s) the command history may cover
 
 
-def _braking(distance: float, rate: float, dt: float) -> float:
-    """The largest v that still stops exactly on `distance` when it falls by at most rate dt a
-    step (a speed under an acceleration bound, or an acceleration under a jerk bound): n + 1
-    steps v, v - r dt, ..., v - n r dt cover (n + 1) v dt - r dt^2 n (n + 1) / 2 = distance, so
-    v = distance / ((n + 1) dt) + n r dt / 2 with n = floor((sqrt(1 + 8 distance / (r dt^2)) - 1) / 2)."""
-    n = float(math.floor((math.sqrt(1.0 + 8.0 * distance / (rate * dt * dt)) - 1.0) / 2.0))
-    return distance / ((n + 1.0) * dt) + n * rate * dt / 2.0
-
-
-def _toward_bound(distance: float, dt: float, cap: float, rate: float) -> float:
-    """min(distance / dt, cap, _braking(distance, rate, dt)): the largest step rate toward a
-    goal `distance` away (a speed, or an acceleration toward a speed), written as comparisons."""
-    m = distance / dt
-    if cap < m:
-        m = cap
-    brake = _braking(distance, rate, dt)
-    return brake if brake < m else m
+def _floats(x) -> list:
+    """x (an array or a sequence of floats) as a list of floats."""
+    return x.tolist() if type(x) is np.ndarray else x
 
 
 def _finite(x) -> bool:
@@ -204,11 +192,31 @@ class SafetyGate(Block):
         self._env_lo = np.maximum(self._home - self.envelope, -self._lim)
         self._env_hi = np.minimum(self._home + self.envelope, self._lim)
         self._lim_f, self._env_lo_f, self._env_hi_f = self._lim.tolist(), self._env_lo.tolist(), self._env_hi.tolist()
+        self._bounded_step, self._tracking_fault = gate_bounds.bounded_step, gate_bounds.tracking_fault
+        self._seq = _floats  # what the functions take: lists of floats (float64 arrays compiled)
+        self._work, self._out = [[0.0] * 6 for _ in range(5)], ([0.0] * 6, [0.0] * 6)  # their work space and outputs
+        self._lim_s, self._lo_s, self._hi_s = self._lim_f, self._env_lo_f, self._env_hi_f
         self._n6 = mount_normal(self.plate_rpy)
         self._n_home = plate_normal(self._home, self._n6)
         # the history holds the longest window and the entries just before it: the wall clock skips
         # missed deadlines, so a window of W s holds at most W / dt + 1 ticks
         self._ring = math.ceil(max(self.path_lag, self.stall_s) / self.dt) + 4
+
+    def configure(self):
+        """The bounded step and the tracking supervision (gate_bounds): on lists of floats (set
+        in setup), or compiled for float64 arrays in a compiled graph."""
+        if self.compiled:
+            from plateflow.blocks import jit
+
+            F1, F2, f, i = jit.F1, jit.F2, jit.f, jit.i
+            self._bounded_step = jit.entry(gate_bounds.bounded_step, i(*[F1] * 7, jit.boolean, f, f, f, f, F1, F1),
+                                           (gate_bounds.toward_bound,))
+            self._tracking_fault = jit.entry(gate_bounds.tracking_fault, i(F1, F1, F2, i, i, i, F2, i, i, f, f, f,
+                                                                           F1, F1, F1, F1, F1),
+                                             (("spans", gate_bounds.spans_loop),))
+            self._seq = jit.f64c
+            self._work, self._out = tuple(np.zeros(6) for _ in range(5)), (np.zeros(6), np.zeros(6))
+            self._lim_s, self._lo_s, self._hi_s = self._lim, self._env_lo, self._env_hi
 
     def reset(self):
         self.mode_ = WAIT
@@ -265,38 +273,31 @@ class SafetyGate(Block):
         return None
 
     def _fault(self, q, now) -> str | None:
-        """The tracking supervision on fresh joint states: deviation, path, stall, tilt held."""
-        q, last = q.tolist(), self.last.tolist()  # six floats: the same arithmetic as numpy's, without its per-call cost
-        dev = [abs(a - b) for a, b in zip(q, last)]
-        j = max(range(6), key=dev.__getitem__)
-        if dev[j] > self.max_deviation:
-            return (f"fault: {JOINT[j]} measured {q[j] - last[j]:+.3f} rad from the last command "
-                    f"(max_deviation {self.max_deviation:g} rad): a protective stop, a collision or a wrong driver")
-        sent, end = self._commands, self._commands.end
+        """The tracking supervision on fresh joint states: deviation, path, stall
+        (gate_bounds.tracking_fault), tilt held."""
+        sent, meas, end = self._commands, self._measurements, self._commands.end
         a = sent.since(now - self.path_lag)
-        if a < end:
-            a = max(a - 1, sent.first())  # and the command before the window: the arm may still be on its way from it
-            window = sent.x[:, a:end]
-            out = [max(x - h, l - x) for x, l, h in zip(q, window.min(axis=1).tolist(), window.max(axis=1).tolist())]
-            j = max(range(6), key=out.__getitem__)
-            if out[j] > self.path_tolerance:
-                return (f"fault: {JOINT[j]} measured {out[j]:.3f} rad outside the commands of the last "
-                        f"{self.path_lag:g} s (path_tolerance {self.path_tolerance:g} rad): a joint bias or a drift "
-                        "(the arm is where no command put it)")
-        a = sent.since(now - self.stall_s)
-        if end - a >= 2 and a > sent.first():  # a whole window of history
-            window = sent.x[:, a:end]
-            span = (window.max(axis=1) - window.min(axis=1)).tolist()
-            meas = self._measurements
-            b = meas.since(now - self.stall_s)
-            window = meas.x[:, b:meas.end]
-            moved = (window.max(axis=1) - window.min(axis=1)).tolist() if meas.end - b >= 2 else [0.0] * 6
-            stalled = [w if w > self.stall_motion and m < 0.2 * w else 0.0 for w, m in zip(span, moved)]
-            if any(stalled):
-                j = max(range(6), key=stalled.__getitem__)
-                return (f"fault: {JOINT[j]} commanded over {span[j]:.3f} rad in the last {self.stall_s:g} s but moved "
-                        f"{moved[j]:.4f} rad (stall_motion {self.stall_motion:g} rad): the arm is not following "
-                        "(a protective stop or a frozen arm)")
+        path_from = max(a - 1, sent.first()) if a < end else -1  # and the command before the window: the arm
+        a = sent.since(now - self.stall_s)                       # may still be on its way from it
+        stall_from = a if end - a >= 2 and a > sent.first() else -1  # a whole window of history
+        b = meas.since(now - self.stall_s)
+        moved_from = b if meas.end - b >= 2 else -1
+        lo, hi, m_lo, m_hi, found = self._work
+        kind = self._tracking_fault(self._seq(q), self._seq(self.last), sent.x, path_from, stall_from, end, meas.x,
+                                    moved_from, meas.end, self.max_deviation, self.path_tolerance, self.stall_motion,
+                                    lo, hi, m_lo, m_hi, found)
+        j = int(found[0])
+        if kind == DEVIATION:
+            return (f"fault: {JOINT[j]} measured {found[1]:+.3f} rad from the last command "
+                    f"(max_deviation {self.max_deviation:g} rad): a protective stop, a collision or a wrong driver")
+        if kind == PATH:
+            return (f"fault: {JOINT[j]} measured {found[1]:.3f} rad outside the commands of the last "
+                    f"{self.path_lag:g} s (path_tolerance {self.path_tolerance:g} rad): a joint bias or a drift "
+                    "(the arm is where no command put it)")
+        if kind == STALL:
+            return (f"fault: {JOINT[j]} commanded over {found[1]:.3f} rad in the last {self.stall_s:g} s but moved "
+                    f"{found[2]:.4f} rad (stall_motion {self.stall_motion:g} rad): the arm is not following "
+                    "(a protective stop or a frozen arm)")
         if self._t_tilted is not None and now - self._t_tilted > self.tilt_fault_s:
             return (f"fault: the commands were held at max_tilt {math.degrees(self.max_tilt):.1f} deg for "
                     f"{now - self._t_tilted:.2f} s (tilt_fault_s {self.tilt_fault_s:g} s): the controller keeps "
@@ -314,69 +315,22 @@ class SafetyGate(Block):
         return self.dt if self._t_send is None else max(now - self._t_send, 1e-4)
 
     def _toward(self, goal, speed, now, balancing):
-        """The next command toward goal: the joint limits (and while balancing the envelope),
-        the step and speed bound, the acceleration and jerk limits, then the tilt bound. Joint
-        by joint on floats (six numbers: numpy's per-call cost is most of the work otherwise)."""
+        """The next command toward goal (gate_bounds.bounded_step): the joint limits (and while
+        balancing the envelope), the step and speed bound, the acceleration and jerk limits, then
+        the tilt bound."""
         goal = [float(g) for g in goal]
         if not all(map(math.isfinite, goal)):  # the callers hold on a non-finite target; never a NaN command
             return self._resend(now)
         dt = self._dt(now)
-        lim, lo, hi = self._lim_f, self._env_lo_f, self._env_hi_f
-        last, v0, a0 = self.last.tolist(), self.v.tolist(), self.a.tolist()
-        # clamps as min(max(x, lo), hi), written as comparisons (the same result, NaN and lo > hi
-        # included: max returns lo only when lo > x, min returns hi only when hi < it) without
-        # builtin calls, which were most of this function's time
-        goal = [(m if m < g else g) if not -m > g else (m if m < -m else -m) for g, m in zip(goal, lim)]
+        seq, (cmd, v) = self._seq, self._out  # written by the step, copied by _sent
+        cut = self._bounded_step(seq(goal), seq(self.last), seq(self.v), seq(self.a), self._lim_s, self._lo_s,
+                                 self._hi_s, balancing, dt, min(self.max_step, speed * dt), self.max_accel,
+                                 self.max_jerk, cmd, v)
+        for flag, bound in ((ENVELOPE, "envelope"), (STEP, "step"), (ACCEL, "accel")):
+            if cut & flag:
+                self.bounded[bound] += 1
         if balancing:
-            inside = [(b if b < g else g) if not a > g else (b if b < a else a) for g, a, b in zip(goal, lo, hi)]
-            if inside != goal:
-                self.bounded["envelope"] += 1
-            goal = inside
-        bound = min(self.max_step, speed * dt)
-        if max([abs(g - c) for g, c in zip(goal, last)]) > bound:
-            self.bounded["step"] += 1
-        # the speed toward the goal from which braking at max_accel, a step of dt at a time, still
-        # stops on it, and the acceleration toward that speed from
-        # which max_jerk still brings the acceleration to zero on it: no overshoot to chatter
-        acc, jerk = self.max_accel, self.max_jerk
-        v_max, jerk_dt = bound / dt, jerk * dt
-        cmd, v_out, cut = [], [], False
-        for j in range(6):  # min/max and the signs written out as comparisons: the same results
-            x = goal[j] - last[j]
-            m = _toward_bound(abs(x), dt, v_max, acc)
-            v_goal = m if x > 0.0 else (-m if x < 0.0 else 0.0)
-            w = v_goal - v0[j]
-            m = _toward_bound(abs(w), dt, acc, jerk)
-            a_goal = m if w > 0.0 else (-m if w < 0.0 else 0.0)
-            a = a0[j] - jerk_dt  # clamp a_goal to a0 -+ jerk dt
-            if not a > a_goal:
-                a = a_goal
-            if a0[j] + jerk_dt < a:
-                a = a0[j] + jerk_dt
-            cut = cut or a != (x / dt - v0[j]) / dt
-            # the speed the acceleration limits allow can exceed the step bound for a tick when the
-            # command turns back hard: the step bound wins (and the acceleration is what results)
-            v = v0[j] + a * dt
-            if -v_max > v:
-                v = -v_max
-            if v_max < v:
-                v = v_max
-            c = last[j] + v * dt
-            if -lim[j] > c:
-                c = -lim[j]
-            if lim[j] < c:
-                c = lim[j]
-            if balancing:
-                if lo[j] > c:
-                    c = lo[j]
-                if hi[j] < c:
-                    c = hi[j]
-            cmd.append(c)
-            v_out.append(v)
-        if cut:
-            self.bounded["accel"] += 1
-        if balancing:
-            cmd = self._tilt_bound(cmd, v_out, dt, now)
+            cmd = self._tilt_bound(_floats(cmd), _floats(v), dt, now)
         self._sent(cmd, dt, now)
         return self.last
 
@@ -384,9 +338,9 @@ class SafetyGate(Block):
         """cmd, or a braked one if cmd's stopping point (cmd + v|v| / 2 max_accel) would tilt the
         plate past max_tilt, further than the last command does; the last one if even braking
         would pass it. Held there (tilt_fault_s) is a fault; the episode ends 0.01 rad inside."""
-        t_last = self._tilt(self.last)
         stop = [c + s * abs(s) / (2 * self.max_accel) for c, s in zip(cmd, v)]
         t_stop = self._tilt(stop)
+        t_last = self._tilt(self.last) if not t_stop <= self.max_tilt else 0.0  # wanted past max_tilt only
         if t_stop <= self.max_tilt or t_stop <= t_last:
             if self._t_tilted is not None and self._tilt(cmd) < self.max_tilt - 0.01:
                 self._t_tilted = None

@@ -48,12 +48,14 @@ def _load_for_run(args):
     return Graph(sched, _compiled(args))
 
 def _compiled(args) -> bool:
-    """--jit: on, off, or auto (on for a simulated run of --duration COMPILE_FROM_S or more)."""
+    """--jit: on, off, or auto: on for a real-time run (the kernels load before the first tick,
+    and every tick's deadline gains from them) and for a simulated run of --duration
+    COMPILE_FROM_S or more."""
     from plateflow.runners.run import worth_compiling
 
     mode = getattr(args, "jit", "off")
     if mode == "auto":
-        return not args.realtime and worth_compiling(args.duration if args.duration is not None else DEFAULT_SIM_S)
+        return args.realtime or worth_compiling(args.duration if args.duration is not None else DEFAULT_SIM_S)
     return mode == "on"
 
 def _log_columns(graph: Graph, spec: str | None) -> list[tuple[str, str]]:
@@ -304,6 +306,7 @@ def add(command, graph_cmd) -> None:
                    help="on the robot: if the arm is away from home, move it there slowly first instead of refusing "
                         "(sets approach: true on the safety gate)")
     p.add_argument("--jit", choices=("auto", "on", "off"), default="auto",
-                   help="run the rig blocks' and the wrist IK's numba kernels (same results, about 2x the simulated speed; "
-                        "0.55 s to load, more the first time); auto: on for simulated runs of 100 s or more")
+                   help="run the blocks' numba kernels: the rig's, the estimator's, the wrist IK's and the safety gate's "
+                        "(same results, about 2x the simulated speed; 0.55 s to load, more the first time); auto: on "
+                        "for --realtime and for simulated runs of 100 s or more")
     p.set_defaults(fn=cmd_run)
