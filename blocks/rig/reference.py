@@ -48,6 +48,7 @@ loop works in. square: corners at +-A, each side in T/4, at constant speed 8A/T 
             raise ValueError(f"chirp_hz {self.chirp_hz:g} Hz: must be above the start frequency 1/period "
                              f"= {1.0 / self.period:g} Hz")
         self.T_step = math.sqrt(10.0 * self.amplitude / (math.sqrt(3.0) * self.accel_max))
+        self._centre = [float(c) for c in self.centre]  # floats: numpy scalars cost more each tick
 
     def reset(self):
         self.t = 0.0
@@ -55,7 +56,7 @@ loop works in. square: corners at +-A, each side in T/4, at constant speed 8A/T 
     def output(self):
         t = self.t - self.t_start
         self.t += self.dt
-        cx, cy = self.centre
+        cx, cy = self._centre
         x, y, vx, vy, ax, ay = self.path(t)
         if self.a_lead:
             ax, ay = self.path(t + self.a_lead)[4:]

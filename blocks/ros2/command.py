@@ -3,6 +3,7 @@ controller or a Float64MultiArray for the forward position controller; and, for 
 emulator, the same topics read back."""
 
 import logging
+import math
 
 import numpy as np
 
@@ -83,7 +84,7 @@ class CommandSink(Block):
 
     def update(self, q, send):
         if send and self._writer is not None:
-            if not np.all(np.isfinite(q)):  # the gate never lets one through; a last guard all the same
+            if not all(map(math.isfinite, q.tolist())):  # the gate never lets one through; a last guard all the same
                 log.error("%s: non-finite target withheld", self.name)
                 return
             self._publish(q)

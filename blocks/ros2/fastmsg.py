@@ -91,6 +91,10 @@ class Decoder:
         return msg
 
 
+def _floats(x) -> list:
+    return x.tolist() if isinstance(x, np.ndarray) else list(x)
+
+
 class TrajectoryEncoder:
     """One-point JointTrajectory bytes: the joint names, positions (and velocities), time_from_start; header stamp 0."""
 
@@ -108,7 +112,7 @@ class TrajectoryEncoder:
             self._layouts[with_speeds] = Layout(store, "trajectory_msgs/msg/JointTrajectory", build, 12 if with_speeds else 6, 1)
 
     def __call__(self, q, time_from_start_s: float, velocities=None) -> bytes:
-        floats = list(q) + (list(velocities) if velocities is not None else [])
+        floats = _floats(q) + (_floats(velocities) if velocities is not None else [])
         return self._layouts[velocities is not None].encode_one(floats, round(time_from_start_s * 1e9))
 
 

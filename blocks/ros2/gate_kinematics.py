@@ -43,3 +43,8 @@ def tilt(n, n_ref) -> float:
     """The angle between two unit normals (rad), in [0, pi]."""
     d = n[0] * n_ref[0] + n[1] * n_ref[1] + n[2] * n_ref[2]
     return math.acos(max(-1.0, min(1.0, d)))
+
+
+def tilt_at(q, n6, n_ref) -> float:
+    """tilt(plate_normal(q, n6), n_ref): the plate's tilt at joints q from the normal n_ref (rad)."""
+    return tilt(plate_normal(q, n6), n_ref)

@@ -13,7 +13,7 @@ from plateflow.blocks.models.urdf_from_dh import PLATE_RPY
 
 from . import gate_bounds
 from .gate_bounds import ACCEL, DEVIATION, ENVELOPE, PATH, STALL, STEP
-from .gate_kinematics import mount_normal, plate_normal, tilt
+from .gate_kinematics import mount_normal, plate_normal, tilt, tilt_at
 from .ur_modes import arm_state_problem
 
 log = logging.getLogger("plateflow.safety")
@@ -198,13 +198,14 @@ class SafetyGate(Block):
         self._lim_s, self._lo_s, self._hi_s = self._lim_f, self._env_lo_f, self._env_hi_f
         self._n6 = mount_normal(self.plate_rpy)
         self._n_home = plate_normal(self._home, self._n6)
+        self._tilt_at, self._n6_s, self._n_home_s = tilt_at, self._n6, self._n_home
         # the history holds the longest window and the entries just before it: the wall clock skips
         # missed deadlines, so a window of W s holds at most W / dt + 1 ticks
         self._ring = math.ceil(max(self.path_lag, self.stall_s) / self.dt) + 4
 
     def configure(self):
-        """The bounded step and the tracking supervision (gate_bounds): on lists of floats (set
-        in setup), or compiled for float64 arrays in a compiled graph."""
+        """The bounded step, the tracking supervision (gate_bounds) and the tilt (gate_kinematics):
+        on lists of floats (set in setup), or compiled for float64 arrays in a compiled graph."""
         if self.compiled:
             from plateflow.blocks import jit
 
@@ -214,7 +215,8 @@ class SafetyGate(Block):
             self._tracking_fault = jit.entry(gate_bounds.tracking_fault, i(F1, F1, F2, i, i, i, F2, i, i, f, f, f,
                                                                            F1, F1, F1, F1, F1),
                                              (("spans", gate_bounds.spans_loop),))
-            self._seq = jit.f64c
+            self._tilt_at = jit.entry(tilt_at, f(F1, F1, F1), (plate_normal, tilt))
+            self._seq, self._n6_s, self._n_home_s = jit.f64c, np.array(self._n6), np.array(self._n_home)
             self._work, self._out = tuple(np.zeros(6) for _ in range(5)), (np.zeros(6), np.zeros(6))
             self._lim_s, self._lo_s, self._hi_s = self._lim, self._env_lo, self._env_hi
 
@@ -245,7 +247,7 @@ class SafetyGate(Block):
 
     # --- the checks -------------------------------------------------------------------------
     def _tilt(self, q) -> float:
-        return tilt(plate_normal(q.tolist() if type(q) is np.ndarray else q, self._n6), self._n_home)
+        return self._tilt_at(self._seq(q), self._n6_s, self._n_home_s)
 
     def start_problems(self, q) -> list[str]:
         """What keeps the arm at q from starting to balance: joints outside their limits or off
