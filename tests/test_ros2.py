@@ -177,11 +177,13 @@ def test_a_command_sink_with_no_reader_is_not_ready():
 
 
 
-def test_joint_state_timeout_counts_from_the_arrival_and_fires_within_one_tick():
+def test_joint_state_timeout_counts_from_the_earliest_arrival_and_fires_within_one_tick():
     """A driver publishes at 500 Hz, then stops at t_stop; the source and the gate tick at 30 Hz.
-    The first tick that holds must come after t_stop + joint_timeout - hold_margin (the gate
-    decides that much early, for its compute and the send) and within one tick of it (measured
-    from the tick that took the last sample instead, it came up to two ticks late)."""
+    The first tick that holds comes within one tick of t_stop + joint_timeout - hold_margin (the
+    gate decides that much early, for its compute and the send): never later, and at most one
+    tick earlier, since the age counts from the earliest the last sample can have arrived (the
+    take before the one that took it). Measured from the tick that took the last sample
+    instead, it came up to two ticks late."""
     import threading
 
     period, timeout = 1 / 30, 0.1
@@ -224,7 +226,7 @@ def test_joint_state_timeout_counts_from_the_arrival_and_fires_within_one_tick()
         stopped.set()
         thread.join()
     assert t_hold is not None
-    assert timeout - margin <= t_hold - t_stop[0] <= timeout - margin + period + 0.01
+    assert timeout - margin - period - 0.01 <= t_hold - t_stop[0] <= timeout - margin + period + 0.01
 
 
 # --- fixed-layout CDR on the DDS path -----------------------------------------------------------

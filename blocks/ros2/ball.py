@@ -30,8 +30,9 @@ class BallSource(Block):
     header stamps, else by arrival), or its stamp is more than `stamp_tolerance` ahead of this
     machine's clock or not after the last valid one's. A rejected sample is used for nothing: a
     run of them ages the ball data, and the safety gate holds after its ball_timeout. `age`
-    counts from the arrival of the last valid sample (monotonic, at reception), or with
-    `age_from: stamp` from its header stamp; inf before.
+    counts from the arrival of the last valid sample (monotonic; the earliest it can have
+    arrived, dds.Arrivals: never understated, at most a tick over), or with `age_from: stamp`
+    from its header stamp; inf before.
     """
 
     outputs = (
@@ -68,7 +69,8 @@ class BallSource(Block):
 
     def activate(self):
         if self._reader is None:
-            self._reader = dds.reader(self.topic, MSG, arrivals=self._arrivals)
+            self._reader = dds.reader(self.topic, MSG)
+            self._arrivals = dds.Arrivals()
             self._decode = Decoder(MSG, message(MSG))
 
     def deactivate(self):
@@ -82,7 +84,7 @@ class BallSource(Block):
             log.warning("%s on %s: %s (sample rejected)", self.name, self.topic, why)
 
     def output(self):
-        arrived = self._arrivals.last
+        arrived = self._arrivals.taken()
         for m in dds.take(self, self._reader, decode=self._decode):
             x, y = m.point.x, m.point.y
             if self.frame and m.header.frame_id != self.frame:
@@ -177,7 +179,7 @@ class BallStateSource(Block):
     """A tracker that estimates the state itself: X = (x, y, xdot, ydot) in {P} (m, m/s) from
     std_msgs/Float64MultiArray samples of four values on `topic`, wired straight to the
     controller instead of the estimator. A sample of another length or with a non-finite
-    value is rejected. `age`: time since the last valid sample arrived (inf before); the message
+    value is rejected. `age`: time since the last valid sample arrived (as the ball's; inf before); the message
     has no header, so the arrival is all there is (and no frame to check)."""
 
     outputs = (Port("X", (4,), ("m", "m", "m/s", "m/s"), "ball state"), Port("age", (), "s"))
@@ -196,14 +198,15 @@ class BallStateSource(Block):
 
     def activate(self):
         if self._reader is None:
-            self._reader = dds.reader(self.topic, "std_msgs/msg/Float64MultiArray", arrivals=self._arrivals)
+            self._reader = dds.reader(self.topic, "std_msgs/msg/Float64MultiArray")
+            self._arrivals = dds.Arrivals()
 
     def deactivate(self):
         dds.close(self._reader)
         self._reader = None
 
     def output(self):
-        arrived = self._arrivals.last
+        arrived = self._arrivals.taken()
         for m in dds.take(self, self._reader):
             X = np.array(m.data, float)
             if X.shape != (4,) or not np.all(np.isfinite(X)):

@@ -14,13 +14,12 @@ late reader gets the current value).
 from __future__ import annotations
 
 import logging
-import math
 import os
 import time
 from functools import cache
 
 from cyclonedds._clayer import ddspy_take, ddspy_write  # the binding's own take and write, on serialised samples
-from cyclonedds.core import DDSException, Entity, InstanceState, Listener, SampleState, ViewState
+from cyclonedds.core import DDSException, Entity, InstanceState, SampleState, ViewState
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.pub import DataWriter
 from cyclonedds.qos import Policy, Qos
@@ -50,16 +49,22 @@ def participant() -> DomainParticipant:
 
 
 class Arrivals:
-    """The monotonic time (s) at which the newest sample reached a reader: a listener on the
-    DDS receive thread sets it, so a sample's age counts from its arrival, not from the tick
-    that takes it. Read `last` before take(): every sample taken then arrived by that time or
-    later, so the age is never understated."""
+    """The earliest time (monotonic, s) at which the samples a take returns can have arrived:
+    the start of the take before it, or the reader's creation before the first. A sensor
+    reader keeps the last sample only, so a take empties it, and whatever the next one returns
+    came after this one began. Call taken() just before each take: an age counted from what it
+    returns is never understated, and overstated by at most the time between two takes (one
+    tick). No Python runs on Cyclone's receive thread for it: a listener stamping each arrival
+    there took the GIL from the loop mid-tick, wherever numpy or the binding released it
+    (bench/robot.py measured what that cost)."""
 
     def __init__(self):
-        self.last = -math.inf
-
-    def __call__(self, reader) -> None:
         self.last = time.monotonic()
+
+    def taken(self) -> float:
+        now = time.monotonic()
+        earliest, self.last = self.last, now
+        return earliest
 
 
 def dds_topic_name(ros_topic: str) -> str:
@@ -72,9 +77,8 @@ def topic(ros_topic: str, msg: str) -> Topic:
     return Topic(participant(), dds_topic_name(ros_topic), message(msg))
 
 
-def reader(ros_topic: str, msg: str, qos: Qos = SENSOR_QOS, arrivals: Arrivals | None = None) -> DataReader:
-    listener = Listener(on_data_available=arrivals) if arrivals is not None else None
-    r = DataReader(participant(), topic(ros_topic, msg), qos=qos, listener=listener)
+def reader(ros_topic: str, msg: str, qos: Qos = SENSOR_QOS) -> DataReader:
+    r = DataReader(participant(), topic(ros_topic, msg), qos=qos)
     _open.add(id(r))
     return r
 
@@ -101,14 +105,11 @@ def writer(ros_topic: str, msg: str, qos: Qos = COMMAND_QOS) -> DataWriter:
 
 
 def close(entity) -> None:
-    """Delete a reader or writer now (its listener first), not whenever the collector or the
-    interpreter's exit gets to it: a listener called from Cyclone's receive thread while the
-    interpreter shuts down crashed the process (seen with SCHED_FIFO and CPU pinning, where the
-    receive thread inherits the run's priority). When the last one is gone, so is the participant."""
+    """Delete a reader or writer now, not whenever the collector or the interpreter's exit gets
+    to it (Cyclone's threads still running while the interpreter shuts down crashed the process
+    once). When the last one is gone, so is the participant."""
     if entity is None:
         return
-    if isinstance(entity, DataReader):
-        entity.set_listener(None)
     _open.discard(id(entity))
     Entity.__del__(entity)
     if not _open and participant.cache_info().currsize:

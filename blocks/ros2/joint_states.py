@@ -43,7 +43,8 @@ class JointStateSource(Block):
     anything, staleness and plausibility included), or is implausible: some joint moved faster
     than `plausible_speed` since the previous sample (by header stamps; by arrival where the
     driver does not stamp). A missing velocity reads as 0. `age` counts from the arrival of
-    the last valid sample (monotonic, at reception), or with `age_from: stamp` from its header
+    the last valid sample (monotonic; the earliest it can have arrived, dds.Arrivals: never
+    understated, at most a tick over), or with `age_from: stamp` from its header
     stamp (the driver's and this machine's clocks synchronised); inf before the first. Until
     the first sample q is q0, and a line each second says what it waits for.
     """
@@ -87,7 +88,8 @@ class JointStateSource(Block):
 
     def activate(self):
         if self._reader is None:
-            self._reader = dds.reader(self.topic, MSG, arrivals=self._arrivals)
+            self._reader = dds.reader(self.topic, MSG)
+            self._arrivals = dds.Arrivals()
             self._decode = Decoder(MSG, message(MSG))
 
     def deactivate(self):
@@ -140,7 +142,7 @@ class JointStateSource(Block):
         return np.array(q), np.array(qd), stamp
 
     def output(self):
-        arrived = self._arrivals.last
+        arrived = self._arrivals.taken()
         for m in dds.take(self, self._reader, decode=self._decode):
             got = self._parse(m, arrived)
             if isinstance(got, str):
