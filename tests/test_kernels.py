@@ -221,3 +221,16 @@ def test_the_compiled_safety_gate_sends_the_python_gates_commands_bit_for_bit(ki
         assert a[-1, 7] == 4.0
     elif shows is not None:
         assert shows in py.message and py.mode_ == 5.0
+
+
+@pytest.mark.parametrize("jit, says", [("on", True), ("off", False)])
+def test_a_run_whose_kernels_took_long_to_compile_says_so_once_built(jit, says, monkeypatch, capsys):
+    """numba compiling the kernels (8-10 s once after an install) is explained, not silent; a run
+    without them never mentions it. The threshold is lowered so that loading from the cache counts."""
+    from conftest import ROOT
+
+    from plateflow.runners.cli import main, run
+
+    monkeypatch.setattr(run, "SLOW_COMPILE_S", 0.0)
+    assert main(["run", str(ROOT / "graphs" / "sim_closed_loop.yaml"), "--duration", "0.1", "--jit", jit]) == 0
+    assert ("compiled the blocks' kernels in" in capsys.readouterr().err) == says

@@ -4,12 +4,15 @@ recording, logged, plotted, served live; the run's report."""
 from __future__ import annotations
 
 import sys
+import time
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from plateflow.graph import Graph
 
 from .options import DEFAULT_SIM_S, UNTIL_STOPPED, UsageError, _every, _number, _overrides, _writable, speed_text
+
+SLOW_COMPILE_S = 2.0  # building a compiled graph slower than this: numba compiled its kernels (say so)
 
 
 def _load_for_run(args):
@@ -45,7 +48,12 @@ def _load_for_run(args):
         implied.update({f"{n}.approach": True for n in gates})
     if implied:
         sched = load_scheduled(args.graph, {**implied, **overrides}, args.rate)
-    return Graph(sched, _compiled(args))
+    compiled, t0 = _compiled(args), time.perf_counter()
+    graph = Graph(sched, compiled)
+    if compiled and (took := time.perf_counter() - t0) > SLOW_COMPILE_S:  # numba compiling, once after an install
+        print(f"plateflow: compiled the blocks' kernels in {took:.1f} s, once: they are cached, and later runs load "
+              "them in under a second (--jit off runs every block in Python)", file=sys.stderr)
+    return graph
 
 def _compiled(args) -> bool:
     """--jit: on, off, or auto: on for a real-time run (the kernels load before the first tick,
