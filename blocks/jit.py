@@ -36,15 +36,29 @@ def f64c(x) -> np.ndarray:
     return np.ascontiguousarray(x, dtype=np.float64)
 
 
+def _over(fn, compiled: dict):
+    """fn over its own globals with the compiled functions in place of theirs."""
+    glob = {**fn.__globals__, **compiled}
+    return type(fn)(fn.__code__, glob, fn.__name__, fn.__defaults__, fn.__closure__), glob
+
+
 @cache
 def entry(fn, signature, calls: tuple = ()):
     """The compiled entry point of fn for `signature` (compiled, or loaded from the cache), once
-    a process. `calls`: the functions fn calls; fn is compiled over its globals with those
-    compiled too. An entry (name, g) compiles g in place of the function `name`: the loop form
-    of a helper whose Python form calls numpy."""
+    a process. `calls`: the functions fn calls, and those they call; each is compiled over its
+    own globals with all of them compiled (numba types a call when it compiles the caller). An
+    entry (name, g) compiles g in place of the function `name`: the loop form of a helper whose
+    Python form calls numpy. numba's cache goes stale when fn's own file changes, not when a
+    callee's does: keep a kernel and the functions it calls in one file."""
     if calls:
         named = [c if isinstance(c, tuple) else (c.__name__, c) for c in calls]
-        glob = {**fn.__globals__, **{name: numba.njit(cache=True)(g) for name, g in named}}
-        fn = type(fn)(fn.__code__, glob, fn.__name__, fn.__defaults__, fn.__closure__)
+        compiled, globs = {}, []
+        for name, g in named:
+            g, glob = _over(g, {})
+            compiled[name] = numba.njit(cache=True)(g)
+            globs.append(glob)
+        for glob in globs:
+            glob.update(compiled)
+        fn, _ = _over(fn, compiled)
     kernel = numba.njit(signature, cache=True)(fn)
     return kernel.overloads[kernel.signatures[0]].entry_point

@@ -1,5 +1,6 @@
 """The safety gate's per-tick arithmetic on six joints: the bounded step toward a goal and the
-tracking supervision over the histories of commands and measurements.
+tracking supervision over the histories of commands and measurements (the tilt bound is in
+gate_kinematics, beside the kinematics it calls).
 
 Plain functions over indexable sequences, written so that numba compiles them: the gate calls
 them on lists of floats, and a graph built compiled (`plateflow run --jit on`, the default for

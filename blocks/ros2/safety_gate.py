@@ -13,7 +13,7 @@ from plateflow.blocks.models.urdf_from_dh import PLATE_RPY
 
 from . import gate_bounds
 from .gate_bounds import ACCEL, DEVIATION, ENVELOPE, PATH, STALL, STEP
-from .gate_kinematics import mount_normal, plate_normal, tilt, tilt_at
+from .gate_kinematics import BRAKED, LEVELLED, WITHIN, mount_normal, plate_normal, tilt, tilt_at, tilt_bound
 from .ur_modes import arm_state_problem
 
 log = logging.getLogger("plateflow.safety")
@@ -194,11 +194,12 @@ class SafetyGate(Block):
         self._lim_f, self._env_lo_f, self._env_hi_f = self._lim.tolist(), self._env_lo.tolist(), self._env_hi.tolist()
         self._bounded_step, self._tracking_fault = gate_bounds.bounded_step, gate_bounds.tracking_fault
         self._seq = _floats  # what the functions take: lists of floats (float64 arrays compiled)
-        self._work, self._out = [[0.0] * 6 for _ in range(5)], ([0.0] * 6, [0.0] * 6)  # their work space and outputs
+        self._work, self._out = [[0.0] * 6 for _ in range(5)], [[0.0] * 6 for _ in range(3)]  # their work space, outputs
         self._lim_s, self._lo_s, self._hi_s = self._lim_f, self._env_lo_f, self._env_hi_f
         self._n6 = mount_normal(self.plate_rpy)
         self._n_home = plate_normal(self._home, self._n6)
-        self._tilt_at, self._n6_s, self._n_home_s = tilt_at, self._n6, self._n_home
+        self._tilt_at, self._tilt_bound_at = tilt_at, tilt_bound
+        self._n6_s, self._n_home_s = self._n6, self._n_home
         # the history holds the longest window and the entries just before it: the wall clock skips
         # missed deadlines, so a window of W s holds at most W / dt + 1 ticks
         self._ring = math.ceil(max(self.path_lag, self.stall_s) / self.dt) + 4
@@ -216,8 +217,10 @@ class SafetyGate(Block):
                                                                            F1, F1, F1, F1, F1),
                                              (("spans", gate_bounds.spans_loop),))
             self._tilt_at = jit.entry(tilt_at, f(F1, F1, F1), (plate_normal, tilt))
+            self._tilt_bound_at = jit.entry(tilt_bound, i(*[F1] * 6, f, f, f, jit.boolean, F1),
+                                            (tilt_at, plate_normal, tilt))
             self._seq, self._n6_s, self._n_home_s = jit.f64c, np.array(self._n6), np.array(self._n_home)
-            self._work, self._out = tuple(np.zeros(6) for _ in range(5)), (np.zeros(6), np.zeros(6))
+            self._work, self._out = tuple(np.zeros(6) for _ in range(5)), tuple(np.zeros(6) for _ in range(3))
             self._lim_s, self._lo_s, self._hi_s = self._lim, self._env_lo, self._env_hi
 
     def reset(self):
@@ -324,7 +327,7 @@ class SafetyGate(Block):
         if not all(map(math.isfinite, goal)):  # the callers hold on a non-finite target; never a NaN command
             return self._resend(now)
         dt = self._dt(now)
-        seq, (cmd, v) = self._seq, self._out  # written by the step, copied by _sent
+        seq, (cmd, v, _) = self._seq, self._out  # written by the step, copied by _sent
         cut = self._bounded_step(seq(goal), seq(self.last), seq(self.v), seq(self.a), self._lim_s, self._lo_s,
                                  self._hi_s, balancing, dt, min(self.max_step, speed * dt), self.max_accel,
                                  self.max_jerk, cmd, v)
@@ -332,30 +335,29 @@ class SafetyGate(Block):
             if cut & flag:
                 self.bounded[bound] += 1
         if balancing:
-            cmd = self._tilt_bound(_floats(cmd), _floats(v), dt, now)
+            cmd = self._tilt_bound(cmd, v, dt, now)
         self._sent(cmd, dt, now)
         return self.last
 
     def _tilt_bound(self, cmd, v, dt, now):
-        """cmd, or a braked one if cmd's stopping point (cmd + v|v| / 2 max_accel) would tilt the
-        plate past max_tilt, further than the last command does; the last one if even braking
-        would pass it. Held there (tilt_fault_s) is a fault; the episode ends 0.01 rad inside."""
-        stop = [c + s * abs(s) / (2 * self.max_accel) for c, s in zip(cmd, v)]
-        t_stop = self._tilt(stop)
-        t_last = self._tilt(self.last) if not t_stop <= self.max_tilt else 0.0  # wanted past max_tilt only
-        if t_stop <= self.max_tilt or t_stop <= t_last:
-            if self._t_tilted is not None and self._tilt(cmd) < self.max_tilt - 0.01:
-                self._t_tilted = None
+        """cmd, or a braked one if cmd's stopping point would tilt the plate past max_tilt, further
+        than the last command does; the last one if even braking would pass it
+        (gate_kinematics.tilt_bound). Held there (tilt_fault_s) is a fault; the episode ends 0.01
+        rad inside."""
+        braked = self._out[2]
+        bound = self._tilt_bound_at(cmd, v, self._seq(self.last), self._seq(self.v), self._n6_s, self._n_home_s,
+                                    self.max_tilt, self.max_accel, dt, self._t_tilted is not None, braked)
+        if bound == WITHIN:
+            return cmd
+        if bound == LEVELLED:
+            self._t_tilted = None
             return cmd
         self.bounded["tilt"] += 1
         if self._t_tilted is None:
             self._t_tilted = now
             log.warning("%s: the controller asks for more than max_tilt %.1f deg: braking, commands held there",
                         self.name, math.degrees(self.max_tilt))
-        acc = self.max_accel
-        braked = [c + (s + min(max(-s / dt, -acc), acc) * dt) * dt for c, s in zip(self.last.tolist(), self.v.tolist())]
-        t_braked = self._tilt(braked)
-        return braked if t_braked <= self.max_tilt or t_braked <= t_last else self.last.copy()
+        return braked if bound == BRAKED else self.last.copy()
 
     def _sent(self, cmd, dt, now):
         """Bookkeeping for a command that goes out now: its speed and acceleration, the history."""
@@ -448,8 +450,9 @@ class SafetyGate(Block):
             self._why = None
         self.t_ramp += self._dt(now)
         f = 1.0 if self.ramp == 0.0 else min(1.0, self.t_ramp / self.ramp)
-        # start + f (clip(q_target, envelope) - start), on floats
-        goal = [s + f * (min(max(t, lo), hi) - s)
+        # start + f (clip(q_target, envelope) - start), on floats (the target is finite: _stale), the
+        # clip as comparisons
+        goal = [s + f * ((hi if hi < (c := lo if lo > t else t) else c) - s)
                 for t, s, lo, hi in zip(q_target.tolist(), self.start.tolist(), self._env_lo_f, self._env_hi_f)]
         return self._toward(goal, self.max_speed, now, balancing=True), 1.0, RUN
 
