@@ -83,7 +83,7 @@ class JointStateSource(Block):
         self._why = None
         self._bad = 0  # samples rejected in the current episode
         self._prev = None  # (q, stamp, arrival) of the previous well-formed sample, good or not
-        self._names_seen, self._order_seen = None, None
+        self._names_seen, self._order_seen, self._names_list = None, None, None
         self._next_wait_line = -math.inf
 
     def activate(self):
@@ -99,6 +99,8 @@ class JointStateSource(Block):
     def _order(self, names) -> list[int] | str:
         """Where each of `joints` is in a sample naming `names` (a driver keeps its own order), or
         why the names do not do; kept for the names seen last, which a driver does not change."""
+        if names is self._names_list:  # the decoder's light messages share their names list
+            return self._order_seen
         key = tuple(names)
         if key != self._names_seen:
             if len(set(key)) != len(key):
@@ -109,6 +111,7 @@ class JointStateSource(Block):
                 missing = [n for n in self._names if n not in index]
                 order = f"joint {missing[0]} missing" if missing else [index[n] for n in self._names]
             self._names_seen, self._order_seen = key, order
+        self._names_list = names if type(names) is list else None
         return self._order_seen
 
     def _parse(self, m, arrived):
@@ -122,7 +125,7 @@ class JointStateSource(Block):
             return "fewer positions than names"
         n_v = len(vel)
         qd = [float(vel[i]) if i < n_v else 0.0 for i in order]
-        if not (all(map(isfinite, q)) and all(map(isfinite, qd))):
+        if not isfinite(sum(q) + sum(qd)):  # a NaN or an inf makes the sum one (so does a sum past 1e308)
             return "non-finite value"
         stamp = dds.stamp_s(m.header)
         bad = stamp_problem(stamp, self._prev[1] if self._prev is not None else 0.0, self.stamp_tolerance)
@@ -135,8 +138,8 @@ class JointStateSource(Block):
             else:  # unstamped: arrival times, never less than a tick (so a slow reader never over-rejects)
                 dt = max(arrived - prev[2], self.dt)
             step = [abs(a - b) for a, b in zip(q, prev[0])]
-            j = max(range(6), key=step.__getitem__)
-            if step[j] > self.plausible_speed * dt:
+            if max(step) > self.plausible_speed * dt:
+                j = step.index(max(step))
                 return (f"{self._names[j]} moved {step[j]:.3f} rad in {dt * 1e3:.1f} ms "
                         f"({step[j] / dt:.0f} rad/s > plausible {self.plausible_speed:.2f} rad/s)")
         return np.array(q), np.array(qd), stamp
