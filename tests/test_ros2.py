@@ -229,6 +229,57 @@ def test_joint_state_timeout_counts_from_the_earliest_arrival_and_fires_within_o
     assert timeout - margin - period - 0.01 <= t_hold - t_stop[0] <= timeout - margin + period + 0.01
 
 
+def test_a_joint_state_s_age_is_never_less_than_since_it_was_written_and_at_most_a_tick_more():
+    """A driver writes every 47 ms, each sample's first position its index; the source ticks at
+    30 Hz, so a sample waits in the reader for up to a tick before it is taken. At every tick the
+    age reported is at least the time since the sample it holds was written (its arrival is
+    later; loopback delivers within `slack`) and at most one tick more: the age counts from the
+    earliest the sample can have arrived (dds.Arrivals). Ages stamped at the take instead come
+    out up to a tick short and fail the first bound."""
+    import threading
+
+    period, slack = 1 / 30, 0.005
+    src = make("ros2_joint_states", dt=period, topic="/t5/joint_states", plausible_speed=1e6)
+    src.activate()
+    w = dds.writer("/t5/joint_states", "sensor_msgs/msg/JointState", dds.STATE_QOS)
+    JS, H, T = message("sensor_msgs/msg/JointState"), message("std_msgs/msg/Header"), message("builtin_interfaces/msg/Time")
+    written, stopped = {}, threading.Event()
+
+    def driver():
+        k = 0
+        while not stopped.is_set():
+            q = list(Q_HOME)
+            q[0] = float(k)
+            written[k] = time.monotonic()
+            w.write(JS(header=H(stamp=T(sec=0, nanosec=0), frame_id=""), name=list(UR_JOINTS), position=q,
+                       velocity=[0.0] * 6, effort=[]))
+            k += 1
+            time.sleep(0.047)
+
+    assert wait_for(lambda: dds.publishers(src._reader) >= 1)
+    thread = threading.Thread(target=driver)
+    thread.start()
+    checked = 0
+    try:
+        next_tick = time.monotonic()
+        for _ in range(60):
+            q, _, age = src.output()
+            now = time.monotonic()
+            k = int(q[0])
+            if k in written and src.received:
+                since_written = now - written[k]
+                assert since_written - slack <= age <= since_written + period + slack, (k, age, since_written)
+                checked += 1
+            next_tick += period
+            time.sleep(max(0.0, next_tick - time.monotonic()))
+    finally:
+        stopped.set()
+        thread.join()
+        dds.close(w)
+        src.deactivate()
+    assert checked > 50
+
+
 # --- fixed-layout CDR on the DDS path -----------------------------------------------------------
 def test_the_trajectory_and_array_encoders_write_the_binding_s_own_bytes():
     """What CommandSink writes (fastmsg's encoders) is byte for byte what cyclonedds-python
