@@ -2,9 +2,9 @@
 
 WallClock keeps monotonic deadlines t0 + k T (no drift from accumulated sleeps): it sleeps
 until `spin` s before each deadline, then spins, sleeping 20 us at each turn until the last
-0.1 ms: another thread of the process that waits for the GIL (the live view's server, a
-callback from a library's own thread) takes it then, where a bare spin would make it wait for
-the interpreter's 5 ms switch interval (a sleep(0) lets go of the GIL, but takes it
+0.1 ms: another thread of the process that waits for the GIL (a library calling back into
+Python from a thread of its own) takes it then, where a bare spin would make it wait for the
+interpreter's 5 ms switch interval (a sleep(0) lets go of the GIL, but takes it
 back before a thread woken on another CPU can). A tick that starts after its deadline is late
 by the difference; a tick whose deadline passed by a whole period or more is missed (its
 deadline is skipped, the loop does not try to catch up in a burst). Lateness samples live in a
