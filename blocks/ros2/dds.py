@@ -56,7 +56,7 @@ class Arrivals:
     returns is never understated, and overstated by at most the time between two takes (one
     tick). No Python runs on Cyclone's receive thread for it: a listener stamping each arrival
     there took the GIL from the loop mid-tick, wherever numpy or the binding released it
-    (bench/robot.py measured what that cost)."""
+    (docs/guides/benchmarks.md gives what that cost)."""
 
     def __init__(self):
         self.last = time.monotonic()

@@ -6,7 +6,7 @@ Plain functions over indexable sequences, written so that numba compiles them: t
 them on lists of floats, and a graph built compiled (`plateflow run --jit on`, the default for
 `--realtime`) calls these same functions compiled for float64 arrays (plateflow.blocks.jit),
 IEEE arithmetic in the same order, so the two give the same commands bit for bit
-(tests/test_gate_kernels.py). Nothing here is shared with the controller's blocks.
+(tests/test_kernels.py). Nothing here is shared with the controller's blocks.
 
 min and max are written as comparisons throughout: on six numbers the builtins' calls were most
 of the work, and `x if x < y else y` is what min(x, y) returns for every pair of floats the

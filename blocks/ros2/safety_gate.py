@@ -33,7 +33,7 @@ def _floats(x) -> list:
 def _finite(x) -> bool:
     """Every element of x (an array or a sequence) finite: on floats, numpy's isfinite().all()
     costs more than six comparisons."""
-    return all(map(math.isfinite, x.tolist() if type(x) is np.ndarray else x))
+    return all(map(math.isfinite, _floats(x)))
 
 
 class _History:
@@ -191,11 +191,11 @@ class SafetyGate(Block):
         self._home = np.asarray(self.q_home, float)
         self._env_lo = np.maximum(self._home - self.envelope, -self._lim)
         self._env_hi = np.minimum(self._home + self.envelope, self._lim)
-        self._lim_f, self._env_lo_f, self._env_hi_f = self._lim.tolist(), self._env_lo.tolist(), self._env_hi.tolist()
         self._bounded_step, self._tracking_fault = gate_bounds.bounded_step, gate_bounds.tracking_fault
         self._seq = _floats  # what the functions take: lists of floats (float64 arrays compiled)
         self._work, self._out = [[0.0] * 6 for _ in range(5)], [[0.0] * 6 for _ in range(3)]  # their work space, outputs
-        self._lim_s, self._lo_s, self._hi_s = self._lim_f, self._env_lo_f, self._env_hi_f
+        self._lim_s, self._lo_s, self._hi_s = self._lim.tolist(), self._env_lo.tolist(), self._env_hi.tolist()
+        self._env_lo_f, self._env_hi_f = self._lo_s, self._hi_s  # floats whatever the functions take (the ramp)
         self._n6 = mount_normal(self.plate_rpy)
         self._n_home = plate_normal(self._home, self._n6)
         self._tilt_at, self._tilt_bound_at = tilt_at, tilt_bound
