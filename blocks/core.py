@@ -225,6 +225,10 @@ class Block:
     state: ClassVar[tuple[State, ...]] = ()
     feedthrough: ClassVar[dict[str, tuple[str, ...]] | None] = None
     stochastic: ClassVar[tuple[str, ...]] = ()  # parameters that add randomness: zero for analysis
+    # output() is a function of the parameters and this tick's inputs alone (no state, no device,
+    # no randomness): the generated tick computes two such blocks of one type, parameters and
+    # inputs once (plateflow.codegen)
+    pure: ClassVar[bool] = False
     can_stop: ClassVar[bool] = False  # may end the run: sets `stopped` (nonzero) and `message`
     exit_status: ClassVar[int] = 1  # the command's exit status when this block ended the run
     compiled: bool = False  # the graph runs compiled kernels where a block has them (set before configure)

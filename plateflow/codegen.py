@@ -5,11 +5,40 @@ execution order: each block's output() on its feedthrough inputs, then each upda
 live in the slot list S (so slower blocks' outputs hold between their ticks, and any signal
 can be logged); within a phase they are also locals. The functions bind every callable as a
 default argument: a tick is calls and local loads, no lookups by name, no graph work.
+
+A pure block (Block.pure: outputs a function of its parameters and this tick's inputs alone)
+of the same type, parameters and input signals as one before it in the phase is not called:
+its outputs are that block's (the robot graph's estimator and its controller both take the
+plate's kinematics from the measured joints; pinocchio runs once a tick). Outputs are never
+mutated once returned, so sharing them is what fanning one signal out to two inputs does.
 """
 
 from __future__ import annotations
 
+import numpy as np
+
 from .compile import Scheduled
+
+
+def _frozen(value):
+    """A parameter's value as something hashable and exact (arrays by dtype, shape and bytes)."""
+    if isinstance(value, np.ndarray):
+        return (value.dtype.str, value.shape, value.tobytes())
+    if isinstance(value, (list, tuple)):
+        return tuple(_frozen(v) for v in value)
+    if isinstance(value, dict):
+        return tuple(sorted((k, _frozen(v)) for k, v in value.items()))
+    return (type(value).__name__, value)
+
+
+def _computes(sched: Scheduled, block) -> tuple | None:
+    """What a pure block's outputs are a function of: its type, period, parameters and the
+    signals on its feedthrough inputs (None for a block that is not pure)."""
+    if not block.pure or block.update is not None:
+        return None
+    wires = tuple((w.signal.slot, w.index) for w in (sched.wires[(block.name, p)] for p in block.feedthrough_inputs()))
+    return (type(block), sched.every[block.name], tuple((p.name, _frozen(getattr(block, p.name))) for p in block.params),
+            wires)
 
 
 def _phase_source(sched: Scheduled, k: int, fn: str) -> tuple[str, dict]:
@@ -26,10 +55,21 @@ def _phase_source(sched: Scheduled, k: int, fn: str) -> tuple[str, dict]:
         return f"s{j}" if w.index is None else f"_float(s{j}[{w.index}])"
 
     running = [b for b in sched.blocks if k % sched.every[b.name] == 0]
+    computed: dict[tuple, tuple[str, list[int]]] = {}  # what a pure block computes -> (its name, its output slots)
     for n, b in enumerate(running):
+        outs = [sched.signals[f"{b.name}.{p.name}"].slot for p in b.outputs]
+        same = _computes(sched, b)
+        if same in computed:
+            first, slots = computed[same]
+            lines.append(f"    # {b.name} ({b.type_name}): the outputs of {first}, a pure block of the same parameters "
+                         "and inputs")
+            lines.extend(f"    s{j} = S[{j}] = s{i}" for j, i in zip(outs, slots))
+            local.update(outs)
+            continue
+        if same is not None:
+            computed[same] = (b.name, outs)
         args = ", ".join(arg(b, p) for p in b.feedthrough_inputs())
         env[f"out{n}"] = b.output
-        outs = [sched.signals[f"{b.name}.{p.name}"].slot for p in b.outputs]
         lines.append(f"    # {b.name} ({b.type_name})")
         if not outs:
             lines.append(f"    out{n}({args})")

@@ -255,3 +255,70 @@ def test_sigterm_ends_a_simulated_run_like_sigint(tmp_path):
         with open(log) as f:
             rows = list(csv.DictReader(f))
         assert len(rows) == -(-ticks // 15)  # one row per 15 base ticks (1500 Hz logged at 100 Hz), the last included
+
+
+COUNTING = """\
+from plateflow.blocks.core import Block, Param, Port, register
+
+CALLS = []
+
+
+@register("counted_square")
+class CountedSquare(Block):
+    '''y = k u^2, a pure function; every call is recorded in CALLS.'''
+
+    pure = True
+    inputs = (Port("u", (), "m"),)
+    outputs = (Port("y", (), "m"),)
+    params = (Param("k", "float", 1.0, "gain"),)
+
+    def output(self, u):
+        CALLS.append(self.name)
+        return self.k * u * u
+
+
+@register("counted_square_with_state")
+class CountedSquareWithState(CountedSquare):
+    '''The same arithmetic, not declared pure.'''
+
+    pure = False
+"""
+
+
+def test_a_pure_block_of_the_same_parameters_and_inputs_is_computed_once(write_graph, tmp_path):
+    """Two pure blocks of one type, parameters and input: one call a tick, both outputs its
+    value. Another parameter, another input or a block not declared pure: called for itself."""
+    (tmp_path / "counting.py").write_text(COUNTING)
+    g = plateflow.load_graph(write_graph(
+        "rate: 10\nimports: [./counting.py]\ninputs: {u: {unit: m}, v: {unit: m}}\n"
+        "outputs: {ya: {unit: m}, yb: {unit: m}, yc: {unit: m}, yd: {unit: m}, ye: {unit: m}, yf: {unit: m}}\n"
+        "blocks:\n"
+        "  a: {type: counted_square, k: 2.0}\n  b: {type: counted_square, k: 2.0}\n"
+        "  c: {type: counted_square, k: 3.0}\n  d: {type: counted_square, k: 2.0}\n"
+        "  e: {type: counted_square_with_state, k: 2.0}\n  f: {type: counted_square_with_state, k: 2.0}\n"
+        "connections: [u -> a.u, u -> b.u, u -> c.u, v -> d.u, u -> e.u, u -> f.u,\n"
+        "              a.y -> ya, b.y -> yb, c.y -> yc, d.y -> yd, e.y -> ye, f.y -> yf]\n"))
+    calls = sys.modules[type(g.blocks["a"]).__module__].CALLS
+    for u, v in ((1.5, 0.5), (-2.0, 4.0)):
+        calls.clear()
+        y = g.step({"u": u, "v": v})
+        assert sorted(calls) == ["a", "c", "d", "e", "f"]  # b is a's
+        assert y == {"ya": 2 * u * u, "yb": 2 * u * u, "yc": 3 * u * u, "yd": 2 * v * v, "ye": 2 * u * u, "yf": 2 * u * u}
+
+
+def test_the_robot_graph_computes_the_plate_kinematics_once_a_tick():
+    """The estimator's kinematics and the controller's own take the same joints with the same
+    mount: one pinocchio pass, whose outputs both carry (the controller's, checked against
+    pinocchio by hand)."""
+    import pinocchio as pin
+
+    g = plateflow.load_graph(ROOT / "graphs" / "robot_ros2.yaml", compiled=False)
+    assert "# ctl.kin (kinematics): the outputs of kin," in g.source
+    q = np.array([0.1, -1.4, 1.5, -1.6, 1.4, 0.2])
+    g.blocks["joints"].q = q  # no reader before activate(): the source gives the joints it holds
+    g.phases[0]()
+    own = g.blocks["ctl.kin"]
+    J = pin.computeFrameJacobian(own.model, own.data, q, own._fid, pin.LOCAL_WORLD_ALIGNED)
+    for name in ("kin", "ctl.kin"):
+        np.testing.assert_array_equal(g.read(f"{name}.R_WP"), own.data.oMf[own._fid].rotation)
+        np.testing.assert_array_equal(g.read(f"{name}.J_r"), J[3:])

@@ -9,6 +9,8 @@ from plateflow.blocks.core import MAX_ELEMENTS, Block, Param, Port, register
 class Clip(Block):
     """y_j = clip(u_j, -limit_j, +limit_j); limit is one value or one per element (unit of u)."""
 
+    pure = True
+
     inputs = (Port("u", "shape", "*"),)
     outputs = (Port("y", "shape", "*"),)
     params = (

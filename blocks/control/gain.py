@@ -8,6 +8,8 @@ class Gain(Block):
     """y = k u. y has the unit of u, or `unit` when k converts (rad per m/s^2 turns an
     acceleration into a tilt)."""
 
+    pure = True
+
     inputs = (Port("u", "shape", "*"),)
     outputs = (Port("y", "shape", "$unit"),)
     params = (

@@ -7,6 +7,8 @@ from plateflow.blocks.core import Block, Port, register
 class JointTargetIntegrator(Block):
     """q_target = q + dq   (rad), with q the joints measured this tick."""
 
+    pure = True
+
     inputs = (Port("q", (6,), "rad", "measured joints"), Port("dq", (6,), "rad", "filtered step"))
     outputs = (Port("q_target", (6,), "rad", "joint target"),)
 

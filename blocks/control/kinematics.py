@@ -51,6 +51,8 @@ class Kinematics(Block):
     R_WP and J_r; R_home is computed once.
     """
 
+    pure = True
+
     inputs = (Port("q", (6,), "rad", "joint angles, UR order"),)
     outputs = (
         Port("R_WP", (3, 3), "1", "plate orientation in {W}"),

@@ -14,6 +14,8 @@ class RotationResidual(Block):
     the graph declares (the shipped mount makes it the identity).
     """
 
+    pure = True
+
     inputs = (
         Port("theta_tar", (3,), "rad", "target rotation vector in {W}"),
         Port("R_WP", (3, 3), "1", "plate orientation in {W}"),

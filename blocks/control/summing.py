@@ -7,6 +7,8 @@ from plateflow.blocks.core import MAX_ELEMENTS, Block, Param, Port, register
 class Sum(Block):
     """y = ka a + kb b   (the unit of a and b; ka = 1, kb = -1 is a comparator)."""
 
+    pure = True
+
     inputs = (Port("a", "shape", "*"), Port("b", "shape", "*"))
     outputs = (Port("y", "shape", "*"),)
     params = (

@@ -12,6 +12,8 @@ class TrackingError(Block):
     X and r are (x, y, xdot, ydot) in the plate frame {P}.
     """
 
+    pure = True
+
     inputs = (Port("X", (4,), BALL_STATE_UNIT, "ball state"), Port("r", (4,), BALL_STATE_UNIT, "reference"))
     outputs = (Port("e_p", (2,), "m", "position error"), Port("e_v", (2,), "m/s", "velocity error"))
 

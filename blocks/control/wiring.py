@@ -11,6 +11,8 @@ class Wiring(Block):
     -x edge, rolls the ball toward -x); u_y > 0 is a rotation about +x_P (rolls it toward -y).
     """
 
+    pure = True
+
     inputs = (
         Port("u_x", (), "rad", "tilt command of the x axis"),
         Port("u_y", (), "rad", "tilt command of the y axis"),

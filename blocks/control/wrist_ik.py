@@ -35,6 +35,8 @@ class WristIK(Block):
     (in Python floats: no numpy call, no warning), so entries that sum past 1e308 count as not finite too.
     """
 
+    pure = True
+
     inputs = (
         Port("delta_theta", (3,), "rad", "rotation residual in {W}"),
         Port("J_r", (3, 6), "1", "rotational Jacobian, world-aligned"),
