@@ -82,6 +82,30 @@ def estimate(x, P, acc, row, m0, m1, new, t, t_meas, dt, latency, q, R, X):
     return t_meas
 
 
+def plate_acceleration(R_WP, J_r, qdot, k, rates, row):
+    """row[:2] = (a_x, a_y) = g_P,xy / (1 + c) = -k R_WP[2, :2] (k = g / (1 + c)); with `rates`,
+    row[2:] = their rates -k (w_x R_WP[1, j] - w_y R_WP[0, j]), omega = J_r qdot (a non-finite
+    omega counts as zero: a hold). Nested lists here, float64 arrays compiled."""
+    r0, r1, r2 = R_WP[0], R_WP[1], R_WP[2]
+    row[0], row[1] = -k * r2[0], -k * r2[1]
+    if rates:
+        j0, j1 = J_r[0], J_r[1]
+        wx = wy = 0.0
+        for j in range(6):
+            wx += j0[j] * qdot[j]
+            wy += j1[j] * qdot[j]
+        if not (math.isfinite(wx) and math.isfinite(wy)):
+            wx = wy = 0.0
+        row[2], row[3] = -k * (wx * r1[0] - wy * r0[0]), -k * (wx * r1[1] - wy * r0[1])
+
+
+def estimate_tick(R_WP, J_r, qdot, k, rates, row, x, P, acc, m0, m1, new, t, t_meas, dt, latency, q, R, X):
+    """One tick: this tick's accelerations (plate_acceleration), then estimate(); returns the
+    time of the last frame. The compiled path is this function as one kernel."""
+    plate_acceleration(R_WP, J_r, qdot, k, rates, row)
+    return estimate(x, P, acc, row, m0, m1, new, t, t_meas, dt, latency, q, R, X)
+
+
 @register("ball_estimator")
 class BallEstimator(Block):
     """X = (x, y, xdot, ydot) in {P} at the controller rate from delayed camera positions.
@@ -135,19 +159,23 @@ class BallEstimator(Block):
     def setup(self):
         # accelerations of the last ticks, newest last: enough to span the latency and one tick
         self.acc_shape = [int(np.ceil(self.latency / self.dt)) + 2, 4 if self.tilt_rate else 2]
+        self._k = self.g / (1.0 + self.c)  # the model's rolling acceleration per unit of tilt (m/s^2)
         if self.tilt_rate:
             self.inputs = self.inputs + (Port("J_r", (3, 6), "1", "rotational Jacobian of the plate, world-aligned"),
                                          Port("qdot", (6,), "rad/s", "measured joint speeds"))
 
     def configure(self):
         self._consts = (self.dt, self.latency, self.q_acc, self.noise**2)
-        if self.compiled:  # numba's compilation of estimate(), the same arithmetic
+        if self.compiled:  # numba's compilation of estimate_tick(), the same arithmetic
             from plateflow.blocks import jit
 
-            ball_estimate = jit.entry(estimate, jit.f(jit.F2, jit.F3, jit.F2, jit.F1, jit.f, jit.f, jit.boolean, jit.f,
-                                                      jit.f, jit.f, jit.f, jit.f, jit.f, jit.F1), (propagate,))
-
-            self._estimate = ball_estimate
+            self._tick = jit.entry(estimate_tick, jit.f(jit.F2, jit.F2, jit.F1, jit.f, jit.boolean, jit.F1, jit.F2,
+                                                        jit.F3, jit.F2, jit.f, jit.f, jit.boolean, jit.f, jit.f, jit.f,
+                                                        jit.f, jit.f, jit.f, jit.F1),
+                                   (plate_acceleration, estimate, propagate))
+            self._f64c = jit.f64c
+            self._row = np.zeros(self.acc_shape[1])
+            self._still = (np.zeros((3, 6)), np.zeros(6))  # J_r and qdot without tilt_rate: not read
 
     def reset(self):
         self.x = np.zeros((2, 2))  # axis, (p, v): at measurement time t_meas
@@ -158,23 +186,22 @@ class BallEstimator(Block):
         self.seq_seen = 0.0
 
     def output(self, meas, seq, R_WP, J_r=None, qdot=None):
-        t, k = self.t, self.g / (1.0 + self.c)
+        t = self.t
         new = bool(seq != self.seq_seen)
         self.seq_seen = seq
-        (r00, r01, _), (r10, r11, _), (r20, r21, _) = R_WP.tolist()
-        row = [-k * r20, -k * r21]  # g_P,xy / (1 + c), g_P = R^T (0, 0, -g)
-        if J_r is not None:  # and their rates: d/dt R[2, j] = w_x R[1, j] - w_y R[0, j]
-            wx, wy, _ = (J_r @ qdot).tolist()
-            if not (math.isfinite(wx) and math.isfinite(wy)):
-                wx = wy = 0.0
-            row += [-k * (wx * r10 - wy * r00), -k * (wx * r11 - wy * r01)]
         m0, m1 = float(meas[0]), float(meas[1])
+        rates = J_r is not None
         if self.compiled:
+            f64c = self._f64c
+            J_r, qdot = (f64c(J_r), f64c(qdot)) if rates else self._still
             X = np.empty(4)
-            self.t_meas = self._estimate(self.x, self.P, self.acc, np.array(row), m0, m1, new, t, self.t_meas, *self._consts, X)
+            self.t_meas = self._tick(f64c(R_WP), J_r, qdot, self._k, rates, self._row, self.x, self.P, self.acc, m0, m1,
+                                     new, t, self.t_meas, *self._consts, X)
         else:
             x, P, acc, X = self.x.tolist(), self.P.tolist(), self.acc.tolist(), [0.0] * 4
-            self.t_meas = estimate(x, P, acc, row, m0, m1, new, t, self.t_meas, *self._consts, X)
+            self.t_meas = estimate_tick(R_WP.tolist(), J_r.tolist() if rates else None, qdot.tolist() if rates else None,
+                                        self._k, rates, [0.0] * self.acc_shape[1], x, P, acc, m0, m1, new, t, self.t_meas,
+                                        *self._consts, X)
             self.x, self.P, self.acc, X = np.array(x), np.array(P), np.array(acc), np.array(X)
         self.t = t + self.dt
         if not math.isfinite(self.t_meas):

@@ -23,7 +23,7 @@ from cyclonedds.core import DDSException, Entity, InstanceState, SampleState, Vi
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.pub import DataWriter
 from cyclonedds.qos import Policy, Qos
-from cyclonedds.sub import DataReader, InvalidSample
+from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
@@ -119,19 +119,22 @@ def close(entity) -> None:
 
 
 def take(block, reader: DataReader | None, n: int = 16, decode=None) -> list:
-    """The samples waiting on a source block's reader (none before activate()). With `decode`
-    (a fastmsg.Decoder) they are taken as CDR bytes and decoded by it, else by the binding. A
-    sample that does not deserialise is garbage on the topic: counted in block.rejected and
-    logged, not raised. A writer that goes away leaves an invalid sample (its instance's state,
-    no data): skipped."""
+    """The samples waiting on a source block's reader (none before activate()), taken as CDR
+    bytes and decoded by `decode` (a fastmsg.Decoder), else by the binding's deserialiser (what
+    DataReader.take calls, without its per-call condition and state-mask work: 1.3 -> 0.5 us a
+    take that finds nothing). A sample that does not deserialise is garbage on the topic:
+    counted in block.rejected and logged, not raised. A writer that goes away leaves an invalid
+    sample (its instance's state, no data): skipped."""
     if reader is None:
         return []
     try:
-        if decode is None:
-            return [s for s in reader.take(n) if not isinstance(s, InvalidSample)]
         got = ddspy_take(reader._ref, ANY_STATE, n)
         if isinstance(got, int):
             raise DDSException(got, f"taking from {reader.topic.name}")
+        if not got:
+            return got
+        if decode is None:
+            decode = reader.topic.data_type.deserialize
         return [decode(data) for data, info in got if info.valid_data]
     except Exception as e:
         block.rejected += 1
