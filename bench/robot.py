@@ -1,7 +1,8 @@
 """The robot graph's tick against the DDS binding's floor, with the emulated UR driver in a second process.
 
 `plateflow emulate-robot` (the UR driver's topics and the ball tracker over DDS, loopback only)
-runs beside this process. In this process, in alternating chunks at each rate (30 Hz and
+runs beside this process; with --cpu, on the other CPUs (a rig keeps the loop's CPU for the loop:
+the driver and the rest on the others). In this process, in alternating chunks at each rate (30 Hz and
 500 Hz), after a sleep and with --spin:
   (a) the floor: a bare loop on the same clock that does what any DDS client of these topics
       must do each tick, with no graph: take the joint states and the ball samples
@@ -117,9 +118,11 @@ def breakdown(prof: cProfile.Profile) -> dict:
 
 
 @contextlib.contextmanager
-def emulator():
+def emulator(cpus: set[int] | None):
+    """`plateflow emulate-robot` in a second process, on `cpus` (None: any)."""
+    pin = None if cpus is None else (lambda: os.sched_setaffinity(0, cpus))
     p = subprocess.Popen([sys.executable, "-m", "plateflow", "emulate-robot"], cwd=ROOT, stdout=subprocess.PIPE,
-                         stderr=subprocess.STDOUT, text=True)
+                         stderr=subprocess.STDOUT, text=True, preexec_fn=pin)
     try:
         for line in p.stdout:
             if "running robot_emulator" in line:
@@ -138,7 +141,8 @@ def main() -> None:
     ap.add_argument("--cpu", type=int)
     args = ap.parse_args()
     rows = {}
-    with emulator():  # first: a process started after tuning would inherit this one's CPU and SCHED_FIFO
+    others = os.sched_getaffinity(0) - {args.cpu} if args.cpu is not None else None
+    with emulator(others or None):  # first: a process started after tuning would inherit this one's CPU and SCHED_FIFO
         dds.participant()  # Cyclone's threads too, unpinned at normal priority (runners.realtime.start_dds_threads)
         granted, warnings = tune_process(args.cpu, args.priority)
         for w in warnings:
@@ -162,7 +166,9 @@ def main() -> None:
                     r["jm"] += tj["missed"]
                     r["run"] += [t["running"], tj["running"]]
         _, prof = graph_chunk(args.chunk, 500.0, True, profile=True)
-    print(f"robot graph against the bare DDS loop, {args.rounds} x {args.chunk:g} s chunks each; " + "; ".join(granted))
+    where = f"the emulator on CPU {', '.join(map(str, sorted(others)))}" if others else "the emulator on any CPU"
+    print(f"robot graph against the bare DDS loop, {args.rounds} x {args.chunk:g} s chunks each; "
+          + "; ".join(granted + [where]))
     print("  graph: as `plateflow run --realtime` runs it, the blocks' compiled kernels (numba); --jit off: every block "
           "in Python, the same arithmetic")
     print(f"  {'rate':>6} {'wait':<6} {'bare p50':>9} {'p99':>7} {'graph p50':>10} {'p99':>7} {'ratio p50':>10} {'p99':>6} "

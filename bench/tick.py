@@ -10,7 +10,11 @@ Three ways of computing the same tick are timed interleaved, tick by tick, on th
               equal to hand-fused before it is timed. Target: graph <= 1.2x it.
   blocks      the graph's own block objects called one after the other by hand: step() minus
               this is the framework's overhead (input checks, schedule, slots, output dict).
-Run: python bench/tick.py [--ticks N]
+Then the graph and the optimised loop cold: each tick after a pass over 64 MB, more than the
+last-level cache, as a loop finds its caches after idling 33 ms between ticks on a shared
+machine (the robot loop at 30 Hz: bench/robot.py). Cold, the maths' own libraries (pinocchio,
+LAPACK, numpy) cost several times their warm figure, written by hand or not.
+Run: python bench/tick.py [--ticks N] [--cold-ticks N]
 """
 
 import argparse
@@ -89,9 +93,33 @@ def blocks_by_hand(b, X, r, q):
     return b["integrator"].output(q, dq)
 
 
+EVICT_BYTES = 64 << 20  # more than this machine's last-level cache (32 MB)
+
+
+def cold_ticks(graph, fast, Xs, r, qs, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Seconds a tick of the graph and of the optimised loop take, interleaved, each after a
+    pass over EVICT_BYTES of memory."""
+    evict = np.ones(EVICT_BYTES // 8)
+    t_graph, t_fast = np.empty(n), np.empty(n)
+    clock = time.perf_counter
+    for i in range(n):
+        X, q = Xs[i], qs[i]
+        inputs = {"X": X, "r": r, "q": q}
+        evict.sum()
+        t0 = clock()
+        graph.step(inputs)
+        t_graph[i] = clock() - t0
+        evict.sum()
+        t0 = clock()
+        fast.step(X, r, q)
+        t_fast[i] = clock() - t0
+    return t_graph, t_fast
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ticks", type=int, default=20000)
+    ap.add_argument("--cold-ticks", type=int, default=400)
     args = ap.parse_args(argv)
     graph = plateflow.load_graph(ROOT / "graphs/ball_on_plate_pid.yaml")
     p = graph.params
@@ -127,6 +155,7 @@ def main(argv=None):
         fast.step(X, r, q)
         t4 = clock()
         t_graph[i], t_hand[i], t_blocks[i], t_fast[i] = t1 - t0, t2 - t1, t3 - t2, t4 - t3
+    cold_g, cold_o = cold_ticks(graph, fast, Xs, r, qs, min(args.cold_ticks, n))
     gc.enable()
     w = n // 10  # warm-up
     g, h, b, o = t_graph[w:] / 1e3, t_hand[w:] / 1e3, t_blocks[w:] / 1e3, t_fast[w:] / 1e3
@@ -143,6 +172,10 @@ def main(argv=None):
           f"(target <= 1.2: {'within' if ratio <= 1.2 else 'NOT met'})")
     print(f"framework overhead (graph - blocks): {np.median(g) - np.median(b):.2f} us median, "
           f"{(np.median(g) - np.median(b)) / np.median(g):.0%} of a tick")
+    cg, co = np.median(cold_g) * 1e6, np.median(cold_o) * 1e6
+    print(f"cold ({cold_g.size} ticks, each after a pass over {EVICT_BYTES >> 20} MB): graph {cg:.1f} us, "
+          f"optimised {co:.1f} us, ratio {cg / co:.3f}; {cg / np.median(g):.1f}x and {co / np.median(o):.1f}x "
+          "their warm medians")
 
 
 if __name__ == "__main__":
