@@ -306,11 +306,16 @@ def test_the_trajectory_and_array_encoders_write_the_binding_s_own_bytes():
 def test_the_joint_state_decoder_learns_the_driver_s_layout_and_falls_back_on_another():
     """Decoder: the first sample through the binding, the next ones of the same layout by
     offsets, equal to the binding's decoding (names in the driver's order, stamps, NaN kept);
-    a sample of another layout (a joint named twice) goes the binding's way, whole."""
+    a sample of another layout (a joint named twice) goes the binding's way, whole. The example
+    each decoder learns from when it is made (the first-use costs, before a run's first tick)
+    leaves no layout behind."""
     from plateflow.blocks.ros2.fastmsg import Decoder
 
     JS, H, T = message("sensor_msgs/msg/JointState"), message("std_msgs/msg/Header"), message("builtin_interfaces/msg/Time")
     names = list(UR_JOINTS[3:] + UR_JOINTS[:3])
+    for msgtype in ("sensor_msgs/msg/JointState", "geometry_msgs/msg/PointStamped"):
+        made = Decoder(msgtype, message(msgtype))
+        assert made._layouts == {} and made._count == 0
     decode = Decoder("sensor_msgs/msg/JointState", JS)
     rng = np.random.default_rng(4)
     for i in range(4):

@@ -67,13 +67,31 @@ def learn_point_stamped(msg) -> tuple[Layout, callable]:
 LEARN = {"sensor_msgs/msg/JointState": learn_joint_state, "geometry_msgs/msg/PointStamped": learn_point_stamped}
 
 
+def _example(msgtype: str):
+    """A message of msgtype as a driver sends one (six joints; a point in frame `plate`)."""
+    from .messages import message
+
+    header = message("std_msgs/msg/Header")(stamp=message("builtin_interfaces/msg/Time")(sec=0, nanosec=0),
+                                            frame_id="plate" if msgtype.startswith("geometry") else "")
+    if msgtype == "sensor_msgs/msg/JointState":
+        return message(msgtype)(header=header, name=[f"joint_{i}" for i in range(6)], position=[0.0] * 6,
+                                velocity=[0.0] * 6, effort=[])
+    return message(msgtype)(header=header, point=message("geometry_msgs/msg/Point")(x=0.0, y=0.0, z=0.0))
+
+
 class Decoder:
-    """raw CDR bytes -> a message (light, by a learnt layout; else the binding's own)."""
+    """raw CDR bytes -> a message (light, by a learnt layout; else the binding's own).
+
+    Made in a source block's activate(), before a run's first tick, it learns once from an
+    example message and forgets the layout: the first use of the binding's deserialiser and of
+    rosbags' serialiser for the type (about 10 ms in a process, once) is paid then, not in the
+    tick of the first sample (at 500 Hz, five deadlines missed)."""
 
     def __init__(self, msgtype: str, data_type):
         self._learn, self._type = LEARN[msgtype], data_type
         self._layouts: dict[int, list] = {}
         self._count = 0
+        self._learn(data_type.deserialize(data_type.serialize(_example(msgtype))))
 
     def __call__(self, raw: bytes):
         for layout, make in self._layouts.get(len(raw), ()):
