@@ -37,8 +37,13 @@ def _computes(sched: Scheduled, block) -> tuple | None:
     if not block.pure or block.update is not None:
         return None
     wires = tuple((w.signal.slot, w.index) for w in (sched.wires[(block.name, p)] for p in block.feedthrough_inputs()))
-    return (type(block), sched.every[block.name], tuple((p.name, _frozen(getattr(block, p.name))) for p in block.params),
-            wires)
+    key = (type(block), sched.every[block.name], tuple((p.name, _frozen(getattr(block, p.name))) for p in block.params),
+           wires)
+    try:
+        hash(key)
+    except TypeError:  # a parameter of a kind _frozen does not know: computed for itself
+        return None
+    return key
 
 
 def _phase_source(sched: Scheduled, k: int, fn: str) -> tuple[str, dict]:

@@ -85,7 +85,7 @@ class Decoder:
     Made in a source block's activate(), before a run's first tick, it learns once from an
     example message and forgets the layout: the first use of the binding's deserialiser and of
     rosbags' serialiser for the type (about 10 ms in a process, once) is paid then, not in the
-    tick of the first sample (at 500 Hz, five deadlines missed)."""
+    tick of the first sample (at 500 Hz, three to five deadlines missed)."""
 
     def __init__(self, msgtype: str, data_type):
         self._learn, self._type = LEARN[msgtype], data_type
