@@ -3,8 +3,8 @@ function it is given, and imports nothing of the blocks (they import it, in conf
 graph is built with `compiled=True`: plateflow.load_graph, `plateflow run --jit`).
 
 The functions compiled are the blocks' own (the ball's advance(), the firmware's servo(), the
-estimator's tick (its tilt's accelerations and the filter), the wrist IK's least-squares solve, the safety gate's bounded step,
-tracking supervision and tilt bound), not copies. numba is imported here only; each function is
+estimator's tick (its tilt's accelerations and the filter), the wrist IK's least-squares solve,
+the safety gate's bounded step, tracking supervision and tilt bound), not copies. numba is imported here only; each function is
 compiled for one signature and cached on disk, so a process pays about 0.2 s to import numba and
 0.3 s to load them (8-10 s to compile them the first time after an install, 6 s of it the IK's).
 

@@ -199,9 +199,9 @@ class BallEstimator(Block):
                                      new, t, self.t_meas, *self._consts, X)
         else:
             x, P, acc, X = self.x.tolist(), self.P.tolist(), self.acc.tolist(), [0.0] * 4
-            self.t_meas = estimate_tick(R_WP.tolist(), J_r.tolist() if rates else None, qdot.tolist() if rates else None,
-                                        self._k, rates, [0.0] * self.acc_shape[1], x, P, acc, m0, m1, new, t, self.t_meas,
-                                        *self._consts, X)
+            J, qd = (J_r.tolist(), qdot.tolist()) if rates else (None, None)
+            self.t_meas = estimate_tick(R_WP.tolist(), J, qd, self._k, rates, [0.0] * self.acc_shape[1], x, P, acc, m0,
+                                        m1, new, t, self.t_meas, *self._consts, X)
             self.x, self.P, self.acc, X = np.array(x), np.array(P), np.array(acc), np.array(X)
         self.t = t + self.dt
         if not math.isfinite(self.t_meas):

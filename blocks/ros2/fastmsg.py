@@ -17,7 +17,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from .cdr import Layout
-from .messages import rosbags_typestore
+from .messages import message, rosbags_typestore
 
 MAX_LAYOUTS = 8  # layouts learnt per decoder: a topic whose layout keeps changing stays on the generic path
 
@@ -69,8 +69,6 @@ LEARN = {"sensor_msgs/msg/JointState": learn_joint_state, "geometry_msgs/msg/Poi
 
 def _example(msgtype: str):
     """A message of msgtype as a driver sends one (six joints; a point in frame `plate`)."""
-    from .messages import message
-
     header = message("std_msgs/msg/Header")(stamp=message("builtin_interfaces/msg/Time")(sec=0, nanosec=0),
                                             frame_id="plate" if msgtype.startswith("geometry") else "")
     if msgtype == "sensor_msgs/msg/JointState":
