@@ -3,7 +3,8 @@
 `plateflow emulate-robot` (the UR driver's topics and the ball tracker over DDS, loopback only)
 runs beside this process; with --cpu, on the other CPUs (a rig keeps the loop's CPU for the loop:
 the driver and the rest on the others). In this process, in alternating chunks at each rate (30 Hz and
-500 Hz), after a sleep and with --spin:
+500 Hz), after a sleep and with --spin, each loop's endpoints open and 0.5 s of discovery before
+its chunk's first tick:
   (a) the floor: a bare loop on the same clock that does what any DDS client of these topics
       must do each tick, with no graph: take the joint states and the ball samples
       (cyclonedds-python's own reader and deserialisation) and write one JointTrajectory (its
@@ -11,12 +12,15 @@ the driver and the rest on the others). In this process, in alternating chunks a
   (b) graphs/robot_ros2.yaml as `plateflow run --realtime` runs it (the gate, the estimator,
       the controller, the DDS blocks; the blocks' numba kernels, `--jit auto`), and with
       `--jit off` (every block in Python).
-Printed per row: compute per tick p50 / p99 (us), their ratios (b)/(a), late and missed ticks,
+A round runs the three loops in turn, in the reverse order every other round, so that a drift of
+the shared machine's speed favours none of them. Printed per row: compute per tick p50 / p99 (us),
+the median over the rounds of each; their ratios (b)/(a), the median over the rounds of each round's
+ratio (the loops of one round ran within seconds of each other), with their range; late and missed ticks,
 the least share of the graph's ticks on which the gate was balancing (a gate that holds, on data
 gone stale because the emulator is starved of CPU, does less: such a row flatters the graph);
 and, for the graph, a cProfile breakdown of one chunk by part (DDS read and deserialise, the
 blocks, the gate, serialise and write). Targets: p50 ratio <= 1.5, p99 ratio <= 2.
-Run: python bench/robot.py [--chunk 4] [--rounds 2] [--priority 50 --cpu 1]
+Run: python bench/robot.py [--chunk 2] [--rounds 6] [--priority 50 --cpu 1]
 """
 
 import argparse
@@ -43,8 +47,9 @@ from plateflow.runners.realtime import hot_path, tune_process  # noqa: E402
 from plateflow.runners.run import run  # noqa: E402
 
 UR = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
+LOOPS = ("bare", "graph", "python")  # (a), (b), (b) with --jit off
 PARTS = {"DDS read": ("dds.py", "joint_states.py", "ball.py", "robot_status.py", "cdr.py", "sub.py", "idl"),
-         "gate": ("safety_gate.py", "gate_kinematics.py"), "write": ("command.py", "pub.py")}
+         "gate": ("safety_gate.py", "gate_arithmetic.py"), "write": ("command.py", "pub.py")}
 
 
 def bare_chunk(seconds: float, rate: float, spin: bool):
@@ -90,6 +95,8 @@ def graph_chunk(seconds: float, rate: float, spin: bool, profile: bool = False, 
     clock = WallClock(1.0 / rate, spin=1.0 / rate if spin else 5e-4)
     prof = cProfile.Profile() if profile else None
     mode, running = g.reader("mode"), [0]
+    g.activate()  # its readers and writer, as the bare loop's: run() finds them open
+    time.sleep(0.5)  # discovery, as the bare loop waits for it
 
     def count(k):  # after the tick's compute is timed
         running[0] += mode() == 1.0
@@ -135,8 +142,8 @@ def emulator(cpus: set[int] | None):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--chunk", type=float, default=4.0)
-    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--chunk", type=float, default=2.0)
+    ap.add_argument("--rounds", type=int, default=6)
     ap.add_argument("--priority", type=int)
     ap.add_argument("--cpu", type=int)
     args = ap.parse_args()
@@ -147,24 +154,20 @@ def main() -> None:
         granted, warnings = tune_process(args.cpu, args.priority)
         for w in warnings:
             print(f"warning: {w}")
-        for _ in range(args.rounds):
+        for n in range(args.rounds):
             for rate in (30.0, 500.0):
                 for spin in (False, True):
-                    c, late, missed = bare_chunk(args.chunk, rate, spin)
-                    t, _ = graph_chunk(args.chunk, rate, spin)
-                    tj, _ = graph_chunk(args.chunk, rate, spin, compiled=False)
-                    r = rows.setdefault((rate, spin), {"bare": [], "graph": [], "python": [], "bl": 0, "bm": 0, "gl": 0, "gm": 0,
-                                                       "jl": 0, "jm": 0, "run": []})
-                    r["bare"].append(c)
-                    r["graph"].append((t["compute_p50_us"], t["compute_p99_us"]))
-                    r["python"].append((tj["compute_p50_us"], tj["compute_p99_us"]))
-                    r["bl"] += late
-                    r["bm"] += missed
-                    r["gl"] += t["late"]
-                    r["gm"] += t["missed"]
-                    r["jl"] += tj["late"]
-                    r["jm"] += tj["missed"]
-                    r["run"] += [t["running"], tj["running"]]
+                    r = rows.setdefault((rate, spin), {"bare": [], "graph": [], "python": [], "late": {}, "run": []})
+                    for loop in LOOPS[::-1] if n % 2 else LOOPS:
+                        if loop == "bare":
+                            c, late, missed = bare_chunk(args.chunk, rate, spin)
+                            p50, p99 = np.percentile(c * 1e6, [50, 99])
+                        else:
+                            t, _ = graph_chunk(args.chunk, rate, spin, compiled=loop == "graph")
+                            p50, p99, late, missed = t["compute_p50_us"], t["compute_p99_us"], t["late"], t["missed"]
+                            r["run"].append(t["running"])
+                        r[loop].append((p50, p99))
+                        r["late"][loop] = tuple(np.add(r["late"].get(loop, (0, 0)), (late, missed)))
         _, prof = graph_chunk(args.chunk, 500.0, True, profile=True)
     where = f"the emulator on CPU {', '.join(map(str, sorted(others)))}" if others else "the emulator on any CPU"
     print(f"robot graph against the bare DDS loop, {args.rounds} x {args.chunk:g} s chunks each; "
@@ -172,16 +175,16 @@ def main() -> None:
     print("  graph: as `plateflow run --realtime` runs it, the blocks' compiled kernels (numba); --jit off: every block "
           "in Python, the same arithmetic")
     print(f"  {'rate':>6} {'wait':<6} {'bare p50':>9} {'p99':>7} {'graph p50':>10} {'p99':>7} {'ratio p50':>10} {'p99':>6} "
-          f"{'--jit off p50':>13} {'p99':>7} {'ratio p50':>10} {'p99':>6} {'late/missed bare':>17} {'graph':>8} {'python':>8} "
+          f"{'p50 range':>11} {'--jit off p50':>13} {'p99':>7} {'ratio p50':>10} {'p99':>6} {'late/missed bare':>17} {'graph':>8} {'python':>8} "
           f"{'balancing':>9}")
     for (rate, spin), r in rows.items():
-        b = np.concatenate(r["bare"]) * 1e6
-        b50, b99 = np.percentile(b, 50), np.percentile(b, 99)
-        g50, g99 = (float(np.median([x[i] for x in r["graph"]])) for i in (0, 1))
-        j50, j99 = (float(np.median([x[i] for x in r["python"]])) for i in (0, 1))
-        print(f"  {rate:6g} {'spin' if spin else 'sleep':<6} {b50:9.0f} {b99:7.0f} {g50:10.0f} {g99:7.0f} {g50 / b50:10.2f} "
-              f"{g99 / b99:6.2f} {j50:13.0f} {j99:7.0f} {j50 / b50:10.2f} {j99 / b99:6.2f} {r['bl']:>9}/{r['bm']:<7} "
-              f"{r['gl']:>4}/{r['gm']:<4} {r['jl']:>3}/{r['jm']:<4} {100 * min(r['run']):8.0f}%")
+        (b50, b99), (g50, g99), (j50, j99) = (np.median(r[loop], axis=0) for loop in LOOPS)
+        g, j = (np.median(np.divide(r[loop], r["bare"]), axis=0) for loop in ("graph", "python"))
+        spread = np.divide(r["graph"], r["bare"])[:, 0]
+        late = [f"{r['late'][loop][0]}/{r['late'][loop][1]}" for loop in LOOPS]
+        print(f"  {rate:6g} {'spin' if spin else 'sleep':<6} {b50:9.0f} {b99:7.0f} {g50:10.0f} {g99:7.0f} {g[0]:10.2f} "
+              f"{g[1]:6.2f} {spread.min():5.2f}-{spread.max():<5.2f} {j50:13.0f} {j99:7.0f} {j[0]:10.2f} {j[1]:6.2f} "
+              f"{late[0]:>17} {late[1]:>8} {late[2]:>8} {100 * min(r['run']):8.0f}%")
     parts = breakdown(prof)
     total = sum(parts.values()) or 1.0
     print("  the graph's tick by part (500 Hz, spin, cProfile's own time): "

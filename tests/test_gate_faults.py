@@ -17,7 +17,7 @@ from conftest import Q_HOME, make_block
 from test_safety_gate import DT, NORMAL, follow, gate, tick, tilt_of
 
 from plateflow.blocks.ros2 import safety_gate
-from plateflow.blocks.ros2.gate_kinematics import mount_normal, plate_normal
+from plateflow.blocks.ros2.gate_arithmetic import mount_normal, plate_normal
 
 NAN = float("nan")
 

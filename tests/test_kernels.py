@@ -168,10 +168,15 @@ def test_the_compiled_wrist_ik_solves_as_lapack_does_through_scipy():
             assert np.isfinite(a).all() and (np.any(a) or i % 50 in (1, 2))
 
 
-def _gate_scenario(kind: str, rate: float):
+def _gate_scenario(kind: str, rate: float, step_by_step: bool = False):
     """The safety gate, Python and compiled, on the same ticks of one scenario (nominal clock):
-    their outputs per tick, and the two gates."""
+    their outputs per tick, and the two gates. step_by_step: the second gate is the compiled one
+    that never takes its one-call balancing tick (as if q or the target were not finite every
+    tick: the tick then runs its steps one by one, measurement, supervision, command)."""
     py, jit = pair("safety_gate", 1 / rate, send_clock="nominal", **({"hold": "level"} if kind == "stale" else {}))
+    if step_by_step:
+        py, jit = jit, pair("safety_gate", 1 / rate, send_clock="nominal", **({"hold": "level"} if kind == "stale" else {}))[1]
+        jit._balance_tick = lambda *args: -1
     home, rng, out = np.array(py.q_home), np.random.default_rng(1), ([], [])
     n = int(4 * rate)
     for g in (py, jit):
@@ -221,6 +226,17 @@ def test_the_compiled_safety_gate_sends_the_python_gates_commands_bit_for_bit(ki
         assert a[-1, 7] == 4.0
     elif shows is not None:
         assert shows in py.message and py.mode_ == 5.0
+
+
+@pytest.mark.parametrize("rate", [30.0, 500.0])
+@pytest.mark.parametrize("kind", ["run", "jump", "tilt", "nan", "stale", "bias", "stall", "deviation"])
+def test_the_one_call_balancing_tick_is_the_gates_tick_step_by_step(kind, rate):
+    a, b, one, steps = _gate_scenario(kind, rate, step_by_step=True)
+    np.testing.assert_array_equal(a, b)
+    assert one.message == steps.message and one.bounded == steps.bounded and one.mode_ == steps.mode_
+    np.testing.assert_array_equal(one._x_hist, steps._x_hist)
+    np.testing.assert_array_equal(one._ends, steps._ends)
+    assert (a[:, 7] == 1.0).sum() > rate / 2
 
 
 @pytest.mark.parametrize("jit, says", [("on", True), ("off", False)])

@@ -3,7 +3,6 @@
 import logging
 import math
 import time
-from bisect import bisect_left
 
 import numpy as np
 
@@ -11,9 +10,8 @@ from plateflow.blocks.control.kinematics import Q_HOME, UR_JOINTS
 from plateflow.blocks.core import Block, Param, Port, State, register
 from plateflow.blocks.models.urdf_from_dh import PLATE_RPY
 
-from . import gate_bounds
-from .gate_bounds import ACCEL, DEVIATION, ENVELOPE, PATH, STALL, STEP
-from .gate_kinematics import BRAKED, LEVELLED, WITHIN, mount_normal, plate_normal, tilt, tilt_at, tilt_bound
+from . import gate_arithmetic as ga
+from .gate_arithmetic import ACCEL, BRAKED, DEVIATION, ENVELOPE, HELD, LEVELLED, PATH, STALL, STEP, TILT_HELD, WITHIN, history_add
 from .ur_modes import arm_state_problem
 
 log = logging.getLogger("plateflow.safety")
@@ -34,39 +32,6 @@ def _finite(x) -> bool:
     """Every element of x (an array or a sequence) finite: on floats, numpy's isfinite().all()
     costs more than six comparisons."""
     return all(map(math.isfinite, _floats(x)))
-
-
-class _History:
-    """The last `size` (time, six joints) entries, in time order, in a buffer twice as long that
-    is compacted when full: the entries since a time are a slice, found by binary search. Joint
-    major (x[j, i]), so that a window's reduction per joint runs over contiguous memory."""
-
-    def __init__(self, size: int):
-        self.size = size
-        self.t = [0.0] * (2 * size)
-        self.x = np.empty((6, 2 * size))
-        self.clear()
-
-    def clear(self) -> None:
-        self.end = self.n = 0
-
-    def add(self, t: float, x) -> None:
-        if self.end == len(self.t):  # keep the newest size - 1 at the front
-            keep = self.size - 1
-            self.t[:keep], self.x[:, :keep] = self.t[self.end - keep:self.end], self.x[:, self.end - keep:self.end]
-            self.end = keep
-            self.n = min(self.n, keep)
-        self.t[self.end] = t
-        self.x[:, self.end] = x
-        self.end += 1
-        self.n = min(self.n + 1, self.size)
-
-    def first(self) -> int:
-        return self.end - self.n
-
-    def since(self, t: float) -> int:
-        """The index of the first entry at or after t (self.end when there is none)."""
-        return bisect_left(self.t, t, self.end - self.n, self.end)
 
 
 @register("safety_gate")
@@ -191,37 +156,41 @@ class SafetyGate(Block):
         self._home = np.asarray(self.q_home, float)
         self._env_lo = np.maximum(self._home - self.envelope, -self._lim)
         self._env_hi = np.minimum(self._home + self.envelope, self._lim)
-        self._bounded_step, self._tracking_fault = gate_bounds.bounded_step, gate_bounds.tracking_fault
-        self._seq = _floats  # what the functions take: lists of floats (float64 arrays compiled)
-        self._work, self._out = [[0.0] * 6 for _ in range(5)], [[0.0] * 6 for _ in range(3)]  # their work space, outputs
-        self._lim_s, self._lo_s, self._hi_s = self._lim.tolist(), self._env_lo.tolist(), self._env_hi.tolist()
-        self._env_lo_f, self._env_hi_f = self._lo_s, self._hi_s  # floats whatever the functions take (the ramp)
-        self._n6 = mount_normal(self.plate_rpy)
-        self._n_home = plate_normal(self._home, self._n6)
-        self._tilt_at, self._tilt_bound_at = tilt_at, tilt_bound
-        self._n6_s, self._n_home_s = self._n6, self._n_home
-        # the history holds the longest window and the entries just before it: the wall clock skips
+        self._n6 = ga.mount_normal(self.plate_rpy)
+        self._n_home = ga.plate_normal(self._home, self._n6)
+        # the arithmetic (gate_arithmetic) on lists of floats; compiled for float64 arrays in configure()
+        self._bounded_step, self._tilt_at, self._tilt_bound_at = ga.bounded_step, ga.tilt_at, ga.tilt_bound
+        self._supervise, self._balance_tick, self._ramp_step = ga.supervise, ga.balance_tick, ga.ramp_step
+        self._seq = _floats  # what the functions take
+        self._box = [self._lim.tolist(), self._env_lo.tolist(), self._env_hi.tolist()]
+        self._normals = [self._n6, self._n_home]
+        self._p = [float(getattr(self, name)) for name in ga.PARAMS]
+        self._work, self._found, self._ramped = [[0.0] * 6 for _ in range(4)], [0.0] * 3, [0.0] * 3  # work space, outputs
+        self._out = [[0.0] * 6 for _ in range(3)]  # bounded_step's and tilt_bound's commands (_toward)
+        # the histories hold the longest window and the entries just before it: the wall clock skips
         # missed deadlines, so a window of W s holds at most W / dt + 1 ticks
         self._ring = math.ceil(max(self.path_lag, self.stall_s) / self.dt) + 4
 
     def configure(self):
-        """The bounded step, the tracking supervision (gate_bounds) and the tilt (gate_kinematics):
-        on lists of floats (set in setup), or compiled for float64 arrays in a compiled graph."""
+        """The arithmetic (gate_arithmetic) compiled for float64 arrays in a compiled graph: the
+        balancing tick, and the bounded step and the tilt for the other modes (a tick that is not
+        balancing, rare or slow, supervises and resumes in Python, on the same arrays)."""
         if self.compiled:
             from plateflow.blocks import jit
 
-            F1, F2, f, i = jit.F1, jit.F2, jit.f, jit.i
-            self._bounded_step = jit.entry(gate_bounds.bounded_step, i(*[F1] * 7, jit.boolean, f, f, f, f, F1, F1),
-                                           (gate_bounds.toward_bound,))
-            self._tracking_fault = jit.entry(gate_bounds.tracking_fault, i(F1, F1, F2, i, i, i, F2, i, i, f, f, f,
-                                                                           F1, F1, F1, F1, F1),
-                                             (("spans", gate_bounds.spans_loop),))
-            self._tilt_at = jit.entry(tilt_at, f(F1, F1, F1), (plate_normal, tilt))
-            self._tilt_bound_at = jit.entry(tilt_bound, i(*[F1] * 6, f, f, f, jit.boolean, F1),
-                                            (tilt_at, plate_normal, tilt))
-            self._seq, self._n6_s, self._n_home_s = jit.f64c, np.array(self._n6), np.array(self._n_home)
-            self._work, self._out = tuple(np.zeros(6) for _ in range(5)), tuple(np.zeros(6) for _ in range(3))
-            self._lim_s, self._lo_s, self._hi_s = self._lim, self._env_lo, self._env_hi
+            F1, F2, F3, I1, f, i = jit.F1, jit.F2, jit.F3, jit.I1, jit.f, jit.i
+            tilt = (ga.tilt_at, ga.plate_normal, ga.tilt)
+            self._bounded_step = jit.entry(ga.bounded_step, i(*[F1] * 7, jit.boolean, f, f, f, f, F1, F1), (ga.toward_bound,))
+            self._tilt_at = jit.entry(ga.tilt_at, f(F1, F1, F1), tilt[1:])
+            self._tilt_bound_at = jit.entry(ga.tilt_bound, i(*[F1] * 6, f, f, f, jit.boolean, F1), tilt)
+            self._balance_tick = jit.entry(ga.balance_tick, i(*[F1] * 6, F2, F2, F1, F2, F3, I1, f, f, f, f, F2, F2, F1, F1),
+                                           (ga.supervise, ga.history_since, ga.tracking_fault, ("spans", ga.spans_loop),
+                                            ga.ramp_step, ga.history_add, ("compact", ga.compact_loop), ga.bounded_step,
+                                            ga.toward_bound, ga.tilt_bound, *tilt))
+            self._seq = jit.f64c
+            self._box, self._normals, self._p = np.array(self._box), np.array(self._normals), np.array(self._p)
+            self._work, self._found, self._ramped = np.zeros((4, 6)), np.zeros(3), np.zeros(3)
+            self._out = tuple(np.zeros(6) for _ in range(3))
 
     def reset(self):
         self.mode_ = WAIT
@@ -236,8 +205,9 @@ class SafetyGate(Block):
         self._finishing = False
         self._t_send = None  # the clock at the last command sent
         self._clock = 0.0  # the nominal clock (send_clock: nominal), s
-        self._commands = _History(self._ring)  # the commands sent and the measured joints, with their times
-        self._measurements = _History(self._ring)
+        # the commands sent (0) and the measured joints (1), with their times (gate_arithmetic.history_add)
+        self._t_hist, self._x_hist = np.zeros((2, 2 * self._ring)), np.zeros((2, 6, 2 * self._ring))
+        self._ends = np.zeros(4, np.int64)
         self._t_tilted = None  # since when the commands are held at max_tilt
         self._arm = None  # the arm's reported state while it is not normal (a line), else None
         self._exit_path = None
@@ -250,7 +220,7 @@ class SafetyGate(Block):
 
     # --- the checks -------------------------------------------------------------------------
     def _tilt(self, q) -> float:
-        return self._tilt_at(self._seq(q), self._n6_s, self._n_home_s)
+        return self._tilt_at(self._seq(q), self._normals[0], self._normals[1])
 
     def start_problems(self, q) -> list[str]:
         """What keeps the arm at q from starting to balance: joints outside their limits or off
@@ -277,20 +247,20 @@ class SafetyGate(Block):
             return "non-finite target"
         return None
 
+    def _tilted_since(self) -> float:
+        return math.nan if self._t_tilted is None else self._t_tilted
+
     def _fault(self, q, now) -> str | None:
-        """The tracking supervision on fresh joint states: deviation, path, stall
-        (gate_bounds.tracking_fault), tilt held."""
-        sent, meas, end = self._commands, self._measurements, self._commands.end
-        a = sent.since(now - self.path_lag)
-        path_from = max(a - 1, sent.first()) if a < end else -1  # and the command before the window: the arm
-        a = sent.since(now - self.stall_s)                       # may still be on its way from it
-        stall_from = a if end - a >= 2 and a > sent.first() else -1  # a whole window of history
-        b = meas.since(now - self.stall_s)
-        moved_from = b if meas.end - b >= 2 else -1
-        lo, hi, m_lo, m_hi, found = self._work
-        kind = self._tracking_fault(self._seq(q), self._seq(self.last), sent.x, path_from, stall_from, end, meas.x,
-                                    moved_from, meas.end, self.max_deviation, self.path_tolerance, self.stall_motion,
-                                    lo, hi, m_lo, m_hi, found)
+        """The tracking supervision on fresh joint states (gate_arithmetic.supervise): deviation,
+        path, stall, tilt held."""
+        kind = self._supervise(self._seq(q), self._seq(self.last), now, self._t_hist, self._x_hist, self._ends, self.path_lag,
+                               self.stall_s, self.max_deviation, self.path_tolerance, self.stall_motion,
+                               self._tilted_since(), self.tilt_fault_s, self._work, self._found)
+        return self._fault_line(kind, now)
+
+    def _fault_line(self, kind: int, now: float) -> str | None:
+        """What supervise's finding `kind` (0: none) is, in a line."""
+        found = self._found
         j = int(found[0])
         if kind == DEVIATION:
             return (f"fault: {JOINT[j]} measured {found[1]:+.3f} rad from the last command "
@@ -303,7 +273,7 @@ class SafetyGate(Block):
             return (f"fault: {JOINT[j]} commanded over {found[1]:.3f} rad in the last {self.stall_s:g} s but moved "
                     f"{found[2]:.4f} rad (stall_motion {self.stall_motion:g} rad): the arm is not following "
                     "(a protective stop or a frozen arm)")
-        if self._t_tilted is not None and now - self._t_tilted > self.tilt_fault_s:
+        if kind == TILT_HELD:
             return (f"fault: the commands were held at max_tilt {math.degrees(self.max_tilt):.1f} deg for "
                     f"{now - self._t_tilted:.2f} s (tilt_fault_s {self.tilt_fault_s:g} s): the controller keeps "
                     "asking for more tilt")
@@ -320,44 +290,58 @@ class SafetyGate(Block):
         return self.dt if self._t_send is None else max(now - self._t_send, 1e-4)
 
     def _toward(self, goal, speed, now, balancing):
-        """The next command toward goal (gate_bounds.bounded_step): the joint limits (and while
+        """The next command toward goal (gate_arithmetic.bounded_step): the joint limits (and while
         balancing the envelope), the step and speed bound, the acceleration and jerk limits, then
-        the tilt bound."""
+        (balancing) the tilt bound (gate_arithmetic.tilt_bound): the command, the last one braked,
+        or the last one."""
         goal = [float(g) for g in goal]
         if not all(map(math.isfinite, goal)):  # the callers hold on a non-finite target; never a NaN command
             return self._resend(now)
         dt = self._dt(now)
-        seq, (cmd, v, _) = self._seq, self._out  # written by the step, copied by _sent
-        cut = self._bounded_step(seq(goal), seq(self.last), seq(self.v), seq(self.a), self._lim_s, self._lo_s,
-                                 self._hi_s, balancing, dt, min(self.max_step, speed * dt), self.max_accel,
-                                 self.max_jerk, cmd, v)
-        for flag, bound in ((ENVELOPE, "envelope"), (STEP, "step"), (ACCEL, "accel")):
-            if cut & flag:
-                self.bounded[bound] += 1
+        seq, (cmd, v, braked) = self._seq, self._out  # written by the step and the tilt bound, copied by _sent
+        lim, lo, hi = self._box
+        cut = self._bounded_step(seq(goal), seq(self.last), seq(self.v), seq(self.a), lim, lo, hi, balancing, dt,
+                                 min(self.max_step, speed * dt), self.max_accel, self.max_jerk, cmd, v)
+        bound = WITHIN
         if balancing:
-            cmd = self._tilt_bound(cmd, v, dt, now)
+            bound = self._tilt_bound_at(cmd, v, seq(self.last), seq(self.v), self._normals[0], self._normals[1],
+                                        self.max_tilt, self.max_accel, dt, self._t_tilted is not None, braked)
+            cmd = braked if bound == BRAKED else self.last.copy() if bound == HELD else cmd
+        self._count(cut, bound, now)
         self._sent(cmd, dt, now)
         return self.last
 
-    def _tilt_bound(self, cmd, v, dt, now):
-        """cmd, or a braked one if cmd's stopping point would tilt the plate past max_tilt, further
-        than the last command does; the last one if even braking would pass it
-        (gate_kinematics.tilt_bound). Held there (tilt_fault_s) is a fault; the episode ends 0.01
-        rad inside."""
-        braked = self._out[2]
-        bound = self._tilt_bound_at(cmd, v, self._seq(self.last), self._seq(self.v), self._n6_s, self._n_home_s,
-                                    self.max_tilt, self.max_accel, dt, self._t_tilted is not None, braked)
-        if bound == WITHIN:
-            return cmd
+    def _ramp(self, q_target, now):
+        """The balancing command toward a finite target (gate_arithmetic.ramp_step)."""
+        new, seq = np.empty((3, 6)), self._seq
+        self._ramp_step(seq(q_target), seq(self.start), seq(self.last), seq(self.v), seq(self.a), self._box, self._normals,
+                        self._p, self._t_hist, self._x_hist, self._ends, now, self._dt(now), self.t_ramp,
+                        self._tilted_since(), new, self._work, self._ramped)
+        return self._ramped_to(new, now)
+
+    def _ramped_to(self, new, now):
+        """Bookkeeping for ramp_step's command `new` (with its speed and acceleration), sent now."""
+        t_ramp, cut, bound = self._ramped
+        self.t_ramp = float(t_ramp)
+        self._count(int(cut), int(bound), now)
+        self.last, self.v, self.a = new
+        self._t_send = now
+        return self.last
+
+    def _count(self, cut: int, bound: int, now: float) -> None:
+        """The bounds that cut a command (bounded_step's flags, tilt_bound's outcome), for the report;
+        an episode at the tilt bound starts (logged) or ends 0.01 rad inside (LEVELLED)."""
+        for flag, name in ((ENVELOPE, "envelope"), (STEP, "step"), (ACCEL, "accel")):
+            if cut & flag:
+                self.bounded[name] += 1
         if bound == LEVELLED:
             self._t_tilted = None
-            return cmd
-        self.bounded["tilt"] += 1
-        if self._t_tilted is None:
-            self._t_tilted = now
-            log.warning("%s: the controller asks for more than max_tilt %.1f deg: braking, commands held there",
-                        self.name, math.degrees(self.max_tilt))
-        return braked if bound == BRAKED else self.last.copy()
+        elif bound != WITHIN:
+            self.bounded["tilt"] += 1
+            if self._t_tilted is None:
+                self._t_tilted = now
+                log.warning("%s: the controller asks for more than max_tilt %.1f deg: braking, commands held there",
+                            self.name, math.degrees(self.max_tilt))
 
     def _sent(self, cmd, dt, now):
         """Bookkeeping for a command that goes out now: its speed and acceleration, the history."""
@@ -367,7 +351,7 @@ class SafetyGate(Block):
         self.v = v if self._t_send is not None else np.zeros(6)
         self.last = cmd
         self._t_send = now
-        self._commands.add(now, self.last)
+        history_add(self._t_hist, self._x_hist, self._ends, 0, now, cmd)
 
     def _resend(self, now):
         """The last command once more (a hold stops the command where it is: the one place where
@@ -377,11 +361,10 @@ class SafetyGate(Block):
         return self.last
 
     def _measured(self, q, now):
-        self._measurements.add(now, q)
+        history_add(self._t_hist, self._x_hist, self._ends, 1, now, q)
 
     def _clear_history(self):
-        self._commands.clear()
-        self._measurements.clear()
+        self._ends[:] = 0
         self.v, self.a = np.zeros(6), np.zeros(6)
 
     @staticmethod
@@ -405,6 +388,19 @@ class SafetyGate(Block):
         mode = self.mode_
         if mode == STOPPED:
             return self.last, 0.0, STOPPED
+        if (mode == RUN and self._arm is None and joint_age <= self.joint_timeout - self.hold_margin
+                and ball_age <= self.ball_timeout and arm_state_problem(robot_mode, safety_mode, program_running) is None):
+            # balancing, on fresh data, the arm normal: the tick below in one call (gate_arithmetic.balance_tick)
+            new, seq = np.empty((3, 6)), self._seq
+            kind = self._balance_tick(seq(q), seq(q_target), seq(self.start), seq(self.last), seq(self.v), seq(self.a),
+                                      self._box, self._normals, self._p, self._t_hist, self._x_hist, self._ends, now,
+                                      self._dt(now), self.t_ramp, self._tilted_since(), new, self._work, self._found,
+                                      self._ramped)
+            if kind == 0:
+                return self._ramped_to(new, now), 1.0, RUN
+            if kind > 0:
+                return self._stop(self._fault_line(kind, now) + "; commands stopped")
+            # q or the target not finite (nothing changed): the tick below holds
         joints_fresh = joint_age <= self.joint_timeout - self.hold_margin and _finite(q)
         if joints_fresh:
             self._measured(q, now)
@@ -448,13 +444,7 @@ class SafetyGate(Block):
                         "running" if first else "resume", self.ramp)
             self.start, self.t_ramp, self.mode_ = self.last.copy(), 0.0, RUN
             self._why = None
-        self.t_ramp += self._dt(now)
-        f = 1.0 if self.ramp == 0.0 else min(1.0, self.t_ramp / self.ramp)
-        # start + f (clip(q_target, envelope) - start), on floats (the target is finite: _stale), the
-        # clip as comparisons
-        goal = [s + f * ((hi if hi < (c := lo if lo > t else t) else c) - s)
-                for t, s, lo, hi in zip(q_target.tolist(), self.start.tolist(), self._env_lo_f, self._env_hi_f)]
-        return self._toward(goal, self.max_speed, now, balancing=True), 1.0, RUN
+        return self._ramp(q_target, now), 1.0, RUN
 
     def _wait(self, q, joints_fresh, link, robot_mode, safety_mode, program_running, now):
         if not joints_fresh:
