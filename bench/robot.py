@@ -12,15 +12,16 @@ its chunk's first tick:
   (b) graphs/robot_ros2.yaml as `plateflow run --realtime` runs it (the gate, the estimator,
       the controller, the DDS blocks; the blocks' numba kernels, `--jit auto`), and with
       `--jit off` (every block in Python).
-A round runs the three loops in turn, in the reverse order every other round, so that a drift of
-the shared machine's speed favours none of them. Printed per row: compute per tick p50 / p99 (us),
-the median over the rounds of each; their ratios (b)/(a), the median over the rounds of each round's
-ratio (the loops of one round ran within seconds of each other), with their range; late and missed ticks,
+A round runs the three loops in turn, in the reverse order every other round, and the rounds are
+many and short, so that the shared machine's changes of speed (every block 2-3x slower for
+seconds at a time, the host's) land on each loop alike. Printed per row: compute per tick p50 /
+p99 (us) over all the rounds' ticks, their ratios (b)/(a), the range of the rounds' own p50 ratios
+(how much the machine moved under them), late and missed ticks,
 the least share of the graph's ticks on which the gate was balancing (a gate that holds, on data
 gone stale because the emulator is starved of CPU, does less: such a row flatters the graph);
 and, for the graph, a cProfile breakdown of one chunk by part (DDS read and deserialise, the
 blocks, the gate, serialise and write). Targets: p50 ratio <= 1.5, p99 ratio <= 2.
-Run: python bench/robot.py [--chunk 2] [--rounds 6] [--priority 50 --cpu 1]
+Run: python bench/robot.py [--chunk 2] [--rounds 8] [--priority 50 --cpu 1]
 """
 
 import argparse
@@ -86,7 +87,7 @@ def bare_chunk(seconds: float, rate: float, spin: bool):
             compute[k] = time.perf_counter() - t0
     for e in (js, ball, w):
         dds.close(e)
-    return compute[1:], clock.late, clock.missed
+    return compute[1:][compute[1:] > 0.0], clock.late, clock.missed  # the ticks that wrote
 
 
 def graph_chunk(seconds: float, rate: float, spin: bool, profile: bool = False, compiled: bool = True):
@@ -109,7 +110,7 @@ def graph_chunk(seconds: float, rate: float, spin: bool, profile: bool = False, 
             prof.disable()
     t = res.timing
     t["running"] = running[0] / n  # the share of ticks the gate was balancing (not holding, not stopped)
-    return t, prof
+    return res.compute, t, prof
 
 
 def breakdown(prof: cProfile.Profile) -> dict:
@@ -143,7 +144,7 @@ def emulator(cpus: set[int] | None):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--chunk", type=float, default=2.0)
-    ap.add_argument("--rounds", type=int, default=6)
+    ap.add_argument("--rounds", type=int, default=8)
     ap.add_argument("--priority", type=int)
     ap.add_argument("--cpu", type=int)
     args = ap.parse_args()
@@ -161,14 +162,13 @@ def main() -> None:
                     for loop in LOOPS[::-1] if n % 2 else LOOPS:
                         if loop == "bare":
                             c, late, missed = bare_chunk(args.chunk, rate, spin)
-                            p50, p99 = np.percentile(c * 1e6, [50, 99])
                         else:
-                            t, _ = graph_chunk(args.chunk, rate, spin, compiled=loop == "graph")
-                            p50, p99, late, missed = t["compute_p50_us"], t["compute_p99_us"], t["late"], t["missed"]
+                            c, t, _ = graph_chunk(args.chunk, rate, spin, compiled=loop == "graph")
+                            late, missed = t["late"], t["missed"]
                             r["run"].append(t["running"])
-                        r[loop].append((p50, p99))
+                        r[loop].append(c * 1e6)
                         r["late"][loop] = tuple(np.add(r["late"].get(loop, (0, 0)), (late, missed)))
-        _, prof = graph_chunk(args.chunk, 500.0, True, profile=True)
+        _, _, prof = graph_chunk(args.chunk, 500.0, True, profile=True)
     where = f"the emulator on CPU {', '.join(map(str, sorted(others)))}" if others else "the emulator on any CPU"
     print(f"robot graph against the bare DDS loop, {args.rounds} x {args.chunk:g} s chunks each; "
           + "; ".join(granted + [where]))
@@ -178,12 +178,12 @@ def main() -> None:
           f"{'p50 range':>11} {'--jit off p50':>13} {'p99':>7} {'ratio p50':>10} {'p99':>6} {'late/missed bare':>17} {'graph':>8} {'python':>8} "
           f"{'balancing':>9}")
     for (rate, spin), r in rows.items():
-        (b50, b99), (g50, g99), (j50, j99) = (np.median(r[loop], axis=0) for loop in LOOPS)
-        g, j = (np.median(np.divide(r[loop], r["bare"]), axis=0) for loop in ("graph", "python"))
-        spread = np.divide(r["graph"], r["bare"])[:, 0]
+        (b50, b99), (g50, g99), (j50, j99) = (np.percentile(np.concatenate(r[loop]), [50, 99]) for loop in LOOPS)
+        g, j = (g50 / b50, g99 / b99), (j50 / b50, j99 / b99)
+        spread = [np.median(x) / np.median(b) for x, b in zip(r["graph"], r["bare"])]  # each round's p50 ratio
         late = [f"{r['late'][loop][0]}/{r['late'][loop][1]}" for loop in LOOPS]
         print(f"  {rate:6g} {'spin' if spin else 'sleep':<6} {b50:9.0f} {b99:7.0f} {g50:10.0f} {g99:7.0f} {g[0]:10.2f} "
-              f"{g[1]:6.2f} {spread.min():5.2f}-{spread.max():<5.2f} {j50:13.0f} {j99:7.0f} {j[0]:10.2f} {j[1]:6.2f} "
+              f"{g[1]:6.2f} {min(spread):5.2f}-{max(spread):<5.2f} {j50:13.0f} {j99:7.0f} {j[0]:10.2f} {j[1]:6.2f} "
               f"{late[0]:>17} {late[1]:>8} {late[2]:>8} {100 * min(r['run']):8.0f}%")
     parts = breakdown(prof)
     total = sum(parts.values()) or 1.0

@@ -51,6 +51,7 @@ class RunResult:
     stopped_by: str | None = None  # the stop block that ended the run
     stop_message: str = ""
     traffic: dict = field(default_factory=dict)  # block -> messages in / out / rejected
+    compute: np.ndarray | None = None  # on the wall clock: the compute of each tick but the first (s), at most 65535
 
 
 def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | None = None,
@@ -134,13 +135,14 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
     graph.k = k0 + k
     wall = time.perf_counter() - t_wall
     timing = clock.report()
+    c = None
     if realtime and n_compute > 1:
         c = compute[1:min(n_compute, compute.size)]
         timing.update(compute_p50_us=float(np.percentile(c, 50) * 1e6), compute_p99_us=float(np.percentile(c, 99) * 1e6),
                       compute_max_us=float(c.max() * 1e6))
     return RunResult(k, k * graph.dt, wall, dict(graph.rejected), timing, interrupted,
                      stopped.name if stopped is not None else None, stopped.message if stopped is not None else "",
-                     graph.traffic())
+                     graph.traffic(), c)
 
 
 def _finish(graph: Graph, k: int, k0: int, clock, observers, limit: int) -> int:

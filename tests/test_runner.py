@@ -1,6 +1,7 @@
 """Multi-rate schedules, the clocks, CSV replay through the CLI, drawings."""
 
 import csv
+import itertools
 import re
 import subprocess
 import sys
@@ -13,7 +14,8 @@ from handfused import HandFused
 
 import plateflow
 from plateflow.runners.cli import main
-from plateflow.runners.clock import WallClock
+from plateflow.runners.clock import SimClock, WallClock
+from plateflow.runners.run import run
 
 MULTIRATE = """\
 rate: 100
@@ -85,6 +87,31 @@ def test_wall_clock_counts_missed_deadlines_and_lateness_exactly(monkeypatch):
     assert r["ticks"] == 20 and r["missed"] == 1 and r["late"] == 1
     assert r["lateness_max_us"] == pytest.approx(2500, abs=1)
     assert r["lateness_p50_us"] == pytest.approx(0, abs=1)
+
+
+def test_a_wall_clock_run_reports_each_ticks_compute(write_graph, monkeypatch):
+    """Tick k's work takes 1 + k % 3 ms on a fake clock: the run's compute is those, the first
+    tick left out, and its p50 and p99 are theirs."""
+    from plateflow.runners import clock as clock_module
+    from plateflow.runners import run as run_module
+
+    fake = FakeTime()
+    monkeypatch.setattr(clock_module, "time", fake)
+    monkeypatch.setattr(run_module, "time", fake)
+    g = plateflow.load_graph(write_graph(MULTIRATE))
+    work, tick, ticks = [1e-3 * (1 + k % 3) for k in range(30)], g.phases, itertools.count()
+
+    def timed():
+        k = next(ticks)
+        fake.sleep(work[k % 30])
+        tick[k % len(tick)]()
+
+    g.phases = [timed] * len(tick)
+    res = run(g, 30, WallClock(0.01, spin=5e-4))
+    np.testing.assert_allclose(res.compute, work[1:], atol=1e-6)  # each clock reading moves it 0.1 us
+    assert res.timing["compute_p50_us"] == pytest.approx(2000, abs=1)
+    assert res.timing["compute_p99_us"] == pytest.approx(3000, abs=1)
+    assert run(g, 30, SimClock(g.dt)).compute is None
 
 
 def _gil_waits(spin) -> list[float]:
