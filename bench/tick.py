@@ -1,7 +1,7 @@
 """Cost of one tick of graphs/ball_on_plate_pid.yaml through step(), against docs/pipeline.md fused by hand.
 
-Three ways of computing the same tick are timed interleaved, tick by tick, on the same inputs
-(this machine is shared and noisy; the ratios are the figures):
+Four ways of computing the same tick are timed interleaved, tick by tick, on the same inputs, in
+another order each tick (this machine is shared and noisy; the ratios are the figures):
   graph       plateflow.load_graph(...).step({"X", "r", "q"})
   hand-fused  tests/handfused.py: the plain transcription of docs/pipeline.md (numpy + pinocchio + lstsq)
   optimised   the same maths as the fastest plain Python this author could write (Optimised below):
@@ -140,21 +140,18 @@ def main(argv=None):
     fast = Optimised(hand_fused())
     t_graph, t_hand, t_fast, t_blocks = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     twin = plateflow.load_graph(ROOT / "graphs/ball_on_plate_pid.yaml").blocks  # separate state
+    loops = ((lambda X, q, inputs: graph.step(inputs), t_graph), (lambda X, q, inputs: hand.step(X, r, q), t_hand),
+             (lambda X, q, inputs: blocks_by_hand(twin, X, r, q), t_blocks), (lambda X, q, inputs: fast.step(X, r, q), t_fast))
     clock = time.perf_counter_ns
     gc.disable()
     for i in range(n):
         X, q = Xs[i], qs[i]
         inputs = {"X": X, "r": r, "q": q}
-        t0 = clock()
-        graph.step(inputs)
-        t1 = clock()
-        hand.step(X, r, q)
-        t2 = clock()
-        blocks_by_hand(twin, X, r, q)
-        t3 = clock()
-        fast.step(X, r, q)
-        t4 = clock()
-        t_graph[i], t_hand[i], t_blocks[i], t_fast[i] = t1 - t0, t2 - t1, t3 - t2, t4 - t3
+        for j in range(4):  # each tick the four in another order: none always runs after the same one
+            tick, times = loops[(i + j) % 4]
+            t0 = clock()
+            tick(X, q, inputs)
+            times[i] = clock() - t0
     cold_g, cold_o = cold_ticks(graph, fast, Xs, r, qs, min(args.cold_ticks, n))
     gc.enable()
     w = n // 10  # warm-up

@@ -2,7 +2,7 @@
 
 Graph inputs. step() takes a dict of some or all graph inputs (numpy arrays or lists of the
 declared shape, floats for scalars). An input that is absent holds its last value (at first its
-declared default, else zeros). A value with a NaN or inf is rejected: the input holds its last
+declared default, else zeros). A value with a NaN or inf (or, a vector, whose sum passes 1e308) is rejected: the input holds its last
 finite value and `rejected[name]` counts it, so one bad sample never poisons the state of a
 PID or a filter. A value of the wrong shape raises ValueError (a programming error).
 """
@@ -18,6 +18,15 @@ import numpy as np
 
 from .codegen import generate
 from .compile import Scheduled, load_scheduled
+
+
+def _outputs_of(outs: list, S: list):
+    """A function returning the graph outputs {name: value} from the slots S, generated once:
+    a dict display, cheaper a tick than a comprehension over `outs` (name, slot, index)."""
+    items = ", ".join(f"{name!r}: S[{j}]" + ("" if i is None else f"[{i}]") for name, j, i in outs)
+    env = {"S": S}
+    exec(f"def outputs(S=S):\n    return {{{items}}}\n", env)
+    return env["outputs"]
 
 
 class Graph:
@@ -39,6 +48,7 @@ class Graph:
         self.phases, self.source = generate(sched, self._S)  # phases[k % period]() is base tick k
         self._tick0 = self.phases[0] if sched.period == 1 else None
         self._outs = [(name, w.signal.slot, w.index) for name, w in sched.outputs.items()]
+        self._outputs = _outputs_of(self._outs, self._S)
         self.rejected = {name: 0 for name in self.input_specs}
         self._setters = {name: self._setter(name) for name in self.input_specs}
         self.reset()
@@ -59,14 +69,15 @@ class Graph:
         """One base tick: set the given inputs, run this tick's phase, return the graph outputs."""
         if inputs:
             setters = self._setters
-            for name, value in inputs.items():
-                setter = setters.get(name)
-                if setter is None:
-                    raise KeyError(f"{name!r} is not an input of {self.name} (inputs: {', '.join(setters)})")
-                setter(value)
+            try:
+                for name, value in inputs.items():
+                    setters[name](value)
+            except KeyError:
+                if name not in setters:
+                    raise KeyError(f"{name!r} is not an input of {self.name} (inputs: {', '.join(setters)})") from None
+                raise
         self.tick()
-        S = self._S
-        return {name: S[j] if i is None else S[j][i] for name, j, i in self._outs}
+        return self._outputs()
 
     def tick(self) -> None:
         """One base tick on the inputs as they are (the runner's hot path)."""
@@ -91,17 +102,18 @@ class Graph:
                     rejected[name] += 1
             return set_scalar
 
-        ndarray, float64 = np.ndarray, np.float64
+        ndarray, float64 = np.ndarray, np.dtype(np.float64)
         one_d = len(shape) == 1
 
         def set_array(value):
-            if type(value) is ndarray and value.dtype == float64:
+            if type(value) is ndarray and value.dtype is float64 and value.shape == shape:  # the usual case
                 v = value.copy()
             else:
                 v = np.array(value, dtype=float)
-            if v.shape != shape:
-                raise ValueError(f"input {name}: shape {list(v.shape)}, expected {list(shape)}")
-            if isfinite(v.dot(v)) if one_d else bool(np.isfinite(v).all()):
+                if v.shape != shape:
+                    raise ValueError(f"input {name}: shape {list(v.shape)}, expected {list(shape)}")
+            # a NaN or an inf makes the sum one (so does a sum past 1e308): on a vector cheaper than isfinite()
+            if isfinite(sum(v.tolist())) if one_d else bool(np.isfinite(v).all()):
                 S[slot] = v
             else:
                 rejected[name] += 1

@@ -62,14 +62,16 @@ def test_missing_input_holds_last_value():
     np.testing.assert_allclose(out, h.step(X, np.zeros(4), q), atol=1e-12)
 
 
-@pytest.mark.parametrize("bad", [np.nan, np.inf])
+@pytest.mark.parametrize("bad", [np.array([np.nan, 0.0, 0.0, 0.0]), np.array([np.inf, 0.0, 0.0, 0.0]),
+                                 np.array([0.0, -np.inf, 0.0, 0.0]), np.array([np.inf, -np.inf, 0.0, 0.0]),
+                                 [0.0, 0.0, np.nan, 0.0], np.array([0.0, 0.0, 0.0, np.nan], np.float32)])
 def test_non_finite_input_is_rejected_and_held(bad):
     g = plateflow.load_graph(CONTROLLER)
     h = hand_for(g)
     X = np.array([0.05, 0.01, 0.0, 0.0])
     g.step({"X": X, "q": Q_HOME})
     h.step(X, np.zeros(4), Q_HOME)
-    out = g.step({"X": np.array([bad, 0.0, 0.0, 0.0]), "q": Q_HOME})["q_target"]
+    out = g.step({"X": bad, "q": Q_HOME})["q_target"]
     assert np.all(np.isfinite(out)) and g.rejected["X"] == 1
     np.testing.assert_allclose(out, h.step(X, np.zeros(4), Q_HOME), atol=1e-12)  # as if X had held
     assert np.isfinite(g.blocks["pid_x"].I)
