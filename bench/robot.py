@@ -11,17 +11,18 @@ its chunk's first tick:
       own serialisation and writer);
   (b) graphs/robot_ros2.yaml as `plateflow run --realtime` runs it (the gate, the estimator,
       the controller, the DDS blocks; the blocks' numba kernels, `--jit auto`), and with
-      `--jit off` (every block in Python).
-A round runs the three loops in turn, in the reverse order every other round, and the rounds are
+      --python a third loop: the graph with `--jit off` (every block in Python).
+A round runs the loops in turn, in the reverse order every other round, and the rounds are
 many and short, so that the shared machine's changes of speed (every block 2-3x slower for
 seconds at a time, the host's) land on each loop alike. Printed per row: compute per tick p50 /
 p99 (us) over all the rounds' ticks, their ratios (b)/(a), the range of the rounds' own p50 ratios
-(how much the machine moved under them), late and missed ticks,
+(how much the machine moved under them), late and missed ticks, the longest compute (us: a late
+tick that no compute near the period explains is the host's, which stalls this VM for ms at times),
 the least share of the graph's ticks on which the gate was balancing (a gate that holds, on data
 gone stale because the emulator is starved of CPU, does less: such a row flatters the graph);
 and, for the graph, a cProfile breakdown of one chunk by part (DDS read and deserialise, the
 blocks, the gate, serialise and write). Targets: p50 ratio <= 1.5, p99 ratio <= 2.
-Run: python bench/robot.py [--chunk 2] [--rounds 8] [--priority 50 --cpu 1]
+Run: python bench/robot.py [--chunk 2] [--rounds 16] [--python] [--priority 50 --cpu 1]
 """
 
 import argparse
@@ -144,10 +145,12 @@ def emulator(cpus: set[int] | None):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--chunk", type=float, default=2.0)
-    ap.add_argument("--rounds", type=int, default=8)
+    ap.add_argument("--rounds", type=int, default=16)
+    ap.add_argument("--python", action="store_true", help="a third loop: the graph with --jit off")
     ap.add_argument("--priority", type=int)
     ap.add_argument("--cpu", type=int)
     args = ap.parse_args()
+    loops = LOOPS if args.python else LOOPS[:2]
     rows = {}
     others = os.sched_getaffinity(0) - {args.cpu} if args.cpu is not None else None
     with emulator(others or None):  # first: a process started after tuning would inherit this one's CPU and SCHED_FIFO
@@ -158,8 +161,8 @@ def main() -> None:
         for n in range(args.rounds):
             for rate in (30.0, 500.0):
                 for spin in (False, True):
-                    r = rows.setdefault((rate, spin), {"bare": [], "graph": [], "python": [], "late": {}, "run": []})
-                    for loop in LOOPS[::-1] if n % 2 else LOOPS:
+                    r = rows.setdefault((rate, spin), {**{loop: [] for loop in loops}, "late": {}, "run": []})
+                    for loop in loops[::-1] if n % 2 else loops:
                         if loop == "bare":
                             c, late, missed = bare_chunk(args.chunk, rate, spin)
                         else:
@@ -172,24 +175,26 @@ def main() -> None:
     where = f"the emulator on CPU {', '.join(map(str, sorted(others)))}" if others else "the emulator on any CPU"
     print(f"robot graph against the bare DDS loop, {args.rounds} x {args.chunk:g} s chunks each; "
           + "; ".join(granted + [where]))
-    print("  graph: as `plateflow run --realtime` runs it, the blocks' compiled kernels (numba); --jit off: every block "
-          "in Python, the same arithmetic")
+    print("  graph: as `plateflow run --realtime` runs it, the blocks' compiled kernels (numba)"
+          + ("; --jit off: every block in Python, the same arithmetic" if args.python else ""))
+    python = f" {'--jit off p50':>13} {'p99':>7} {'ratio p50':>10} {'p99':>6}" if args.python else ""
     print(f"  {'rate':>6} {'wait':<6} {'bare p50':>9} {'p99':>7} {'graph p50':>10} {'p99':>7} {'ratio p50':>10} {'p99':>6} "
-          f"{'p50 range':>11} {'--jit off p50':>13} {'p99':>7} {'ratio p50':>10} {'p99':>6} {'late/missed bare':>17} {'graph':>8} {'python':>8} "
-          f"{'balancing':>9}")
+          f"{'p50 range':>11}{python} {'late/missed bare':>17} " + " ".join(f"{loop:>8}" for loop in loops[1:])
+          + f" {'max bare':>9} " + " ".join(f"{loop:>6}" for loop in loops[1:]) + f" {'balancing':>9}")
     for (rate, spin), r in rows.items():
-        (b50, b99), (g50, g99), (j50, j99) = (np.percentile(np.concatenate(r[loop]), [50, 99]) for loop in LOOPS)
-        g, j = (g50 / b50, g99 / b99), (j50 / b50, j99 / b99)
+        (b50, b99), *others = (np.percentile(np.concatenate(r[loop]), [50, 99]) for loop in loops)
         spread = [np.median(x) / np.median(b) for x, b in zip(r["graph"], r["bare"])]  # each round's p50 ratio
-        late = [f"{r['late'][loop][0]}/{r['late'][loop][1]}" for loop in LOOPS]
-        print(f"  {rate:6g} {'spin' if spin else 'sleep':<6} {b50:9.0f} {b99:7.0f} {g50:10.0f} {g99:7.0f} {g[0]:10.2f} "
-              f"{g[1]:6.2f} {min(spread):5.2f}-{max(spread):<5.2f} {j50:13.0f} {j99:7.0f} {j[0]:10.2f} {j[1]:6.2f} "
-              f"{late[0]:>17} {late[1]:>8} {late[2]:>8} {100 * min(r['run']):8.0f}%")
+        cells = [f"{x50:10.0f} {x99:7.0f} {x50 / b50:10.2f} {x99 / b99:6.2f}" for x50, x99 in others]
+        cells.insert(1, f"{min(spread):5.2f}-{max(spread):<5.2f}")
+        late = [f"{r['late'][loop][0]}/{r['late'][loop][1]}" for loop in loops]
+        print(f"  {rate:6g} {'spin' if spin else 'sleep':<6} {b50:9.0f} {b99:7.0f} " + " ".join(cells)
+              + f" {late[0]:>17} " + " ".join(f"{x:>8}" for x in late[1:])
+              + f" {max(map(max, r['bare'])):9.0f} " + " ".join(f"{max(map(max, r[loop])):6.0f}" for loop in loops[1:])
+              + f" {100 * min(r['run']):8.0f}%")
     parts = breakdown(prof)
     total = sum(parts.values()) or 1.0
     print("  the graph's tick by part (500 Hz, spin, cProfile's own time): "
           + ", ".join(f"{p} {100 * s / total:.0f} %" for p, s in parts.items()))
-
 
 if __name__ == "__main__":
     main()
