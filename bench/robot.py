@@ -45,7 +45,7 @@ import plateflow  # noqa: E402
 from plateflow.blocks.ros2 import dds  # noqa: E402
 from plateflow.blocks.ros2.messages import message  # noqa: E402
 from plateflow.runners.clock import WallClock  # noqa: E402
-from plateflow.runners.realtime import hot_path, tune_process  # noqa: E402
+from plateflow.runners.realtime import hot_path, start_dds_threads, tune_process  # noqa: E402
 from plateflow.runners.run import run  # noqa: E402
 
 UR = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
@@ -154,7 +154,7 @@ def main() -> None:
     rows = {}
     others = os.sched_getaffinity(0) - {args.cpu} if args.cpu is not None else None
     with emulator(others or None):  # first: a process started after tuning would inherit this one's CPU and SCHED_FIFO
-        dds.participant()  # Cyclone's threads too, unpinned at normal priority (runners.realtime.start_dds_threads)
+        start_dds_threads(None, args.cpu)  # Cyclone's threads on the other CPUs, at normal priority
         granted, warnings = tune_process(args.cpu, args.priority)
         for w in warnings:
             print(f"warning: {w}")

@@ -12,16 +12,28 @@ import signal
 STOP: list[str] = []  # names of the signals received inside hot_path(); the run loop polls it
 
 
-def start_dds_threads(graph) -> None:
-    """Start the DDS participant of a graph with ROS 2 blocks now, before tune_process: Cyclone's
-    threads (receive, timed events, delivery, collector) are created with it and take the
-    creating thread's CPU affinity and scheduling. Made after tuning they would share the pinned
-    CPU at the loop's SCHED_FIFO priority, and a loop that spins (--spin) would starve them: no
-    sample would ever arrive. Made first, only the loop's own thread is pinned and real-time."""
-    if any(b.type_name.startswith("ros2_") for b in graph.sched.blocks):
+def start_dds_threads(graph, cpu: int | None = None) -> None:
+    """Start the DDS participant of a graph with ROS 2 blocks (any graph: None) now, before
+    tune_process: Cyclone's threads (receive, timed events, delivery, collector) are created
+    with it and take the creating thread's CPU affinity and scheduling. Made after tuning they
+    would share the pinned CPU at the loop's SCHED_FIFO priority, and a loop that spins (--spin)
+    would starve them: no sample would ever arrive. Made first, only the loop's own thread is
+    pinned and real-time. With `cpu`, the loop's CPU, they are made on the other CPUs: a rig
+    keeps the loop's core for the loop, and Cyclone's threads, run there while the loop sleeps,
+    took its caches (its first blocks then ran cold)."""
+    if graph is None or any(b.type_name.startswith("ros2_") for b in graph.sched.blocks):
         from plateflow.blocks.ros2 import dds
 
-        dds.participant()
+        mine = os.sched_getaffinity(0)
+        others = mine - {cpu}
+        if cpu is None or not others:
+            dds.participant()
+            return
+        os.sched_setaffinity(0, others)
+        try:
+            dds.participant()
+        finally:
+            os.sched_setaffinity(0, mine)
 
 
 def tune_process(cpu: int | None = None, priority: int | None = None) -> tuple[list[str], list[str]]:

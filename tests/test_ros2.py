@@ -336,13 +336,23 @@ def test_the_joint_state_decoder_learns_the_driver_s_layout_and_falls_back_on_an
     assert type(got) is JS and list(got.name) == names[:5] + [names[0]]
 
 
+def _cpu_list(text: str) -> set[int]:
+    """/proc's Cpus_allowed_list ("0-2,5") as a set of CPUs."""
+    out = set()
+    for part in text.split(","):
+        lo, _, hi = part.partition("-")
+        out.update(range(int(lo), int(hi or lo) + 1))
+    return out
+
+
 @pytest.mark.parametrize("dds_first", [True, False])
-def test_a_pinned_run_leaves_cyclone_s_threads_unpinned(dds_first):
+def test_a_pinned_run_keeps_cyclone_s_threads_off_its_cpu(dds_first):
     """--cpu pins the run loop's thread, and the threads it starts later inherit the pin (and a
     --priority's SCHED_FIFO): Cyclone's threads, made with the participant, must exist before
     (realtime.start_dds_threads), else a spinning loop at real-time priority on that CPU starves
-    them and no sample arrives. Checked on /proc's affinity of every thread, in a process of its
-    own; the case without start_dds_threads shows that the check sees a pinned thread."""
+    them and no sample arrives; they are made on the other CPUs, where they never take the loop's
+    caches. Checked on /proc's affinity of every thread, in a process of its own; the case
+    without start_dds_threads shows that the check sees a pinned thread."""
     import os
     import subprocess
     import sys
@@ -358,7 +368,7 @@ from plateflow.blocks.ros2 import dds
 from plateflow.runners import realtime
 graph = plateflow.load_graph({str(Path(__file__).parents[1] / "graphs" / "robot_ros2.yaml")!r})
 if {dds_first}:
-    realtime.start_dds_threads(graph)
+    realtime.start_dds_threads(graph, {cpus[-1]})
 realtime.tune_process({cpus[-1]}, None)
 dds.participant()
 main = os.getpid()
@@ -381,6 +391,7 @@ for task in glob.glob("/proc/self/task/*"):
     assert {"recv", "tev"} <= {r[1] for r in others}, rows  # Cyclone's receive and timed-event threads
     pinned = [r[1] for r in others if r[2] == str(cpus[-1])]
     if dds_first:
-        assert not pinned, rows
+        cyclone = {r[2] for r in others if r[1] in ("recv", "tev")}
+        assert not pinned and all(_cpu_list(c) == set(cpus[:-1]) for c in cyclone), rows
     else:
         assert {"recv", "tev"} <= set(pinned), rows

@@ -194,7 +194,7 @@ def cmd_run(args) -> int:
     granted = []
     try:
         if args.realtime:
-            realtime.start_dds_threads(graph)
+            realtime.start_dds_threads(graph, args.cpu)
             granted, warnings = realtime.tune_process(args.cpu, args.priority)
             for warning in warnings:
                 print(f"warning: {warning}", file=sys.stderr)
