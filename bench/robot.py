@@ -182,9 +182,9 @@ def main() -> None:
           f"{'p50 range':>11}{python} {'late/missed bare':>17} " + " ".join(f"{loop:>8}" for loop in loops[1:])
           + f" {'max bare':>9} " + " ".join(f"{loop:>6}" for loop in loops[1:]) + f" {'balancing':>9}")
     for (rate, spin), r in rows.items():
-        (b50, b99), *others = (np.percentile(np.concatenate(r[loop]), [50, 99]) for loop in loops)
+        (b50, b99), *graphs = (np.percentile(np.concatenate(r[loop]), [50, 99]) for loop in loops)
         spread = [np.median(x) / np.median(b) for x, b in zip(r["graph"], r["bare"])]  # each round's p50 ratio
-        cells = [f"{x50:10.0f} {x99:7.0f} {x50 / b50:10.2f} {x99 / b99:6.2f}" for x50, x99 in others]
+        cells = [f"{x50:10.0f} {x99:7.0f} {x50 / b50:10.2f} {x99 / b99:6.2f}" for x50, x99 in graphs]
         cells.insert(1, f"{min(spread):5.2f}-{max(spread):<5.2f}")
         late = [f"{r['late'][loop][0]}/{r['late'][loop][1]}" for loop in loops]
         print(f"  {rate:6g} {'spin' if spin else 'sleep':<6} {b50:9.0f} {b99:7.0f} " + " ".join(cells)
@@ -195,6 +195,7 @@ def main() -> None:
     total = sum(parts.values()) or 1.0
     print("  the graph's tick by part (500 Hz, spin, cProfile's own time): "
           + ", ".join(f"{p} {100 * s / total:.0f} %" for p, s in parts.items()))
+
 
 if __name__ == "__main__":
     main()

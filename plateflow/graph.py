@@ -2,9 +2,9 @@
 
 Graph inputs. step() takes a dict of some or all graph inputs (numpy arrays or lists of the
 declared shape, floats for scalars). An input that is absent holds its last value (at first its
-declared default, else zeros). A value with a NaN or inf (or, a vector, whose sum passes 1e308) is rejected: the input holds its last
-finite value and `rejected[name]` counts it, so one bad sample never poisons the state of a
-PID or a filter. A value of the wrong shape raises ValueError (a programming error).
+declared default, else zeros). A value with a NaN or inf (a vector: or whose sum passes 1e308)
+is rejected: the input holds its last finite value and `rejected[name]` counts it, so one bad
+sample never poisons the state of a PID or a filter. A value of the wrong shape raises ValueError (a programming error).
 """
 
 from __future__ import annotations

@@ -173,9 +173,10 @@ def _gate_scenario(kind: str, rate: float, step_by_step: bool = False):
     their outputs per tick, and the two gates. step_by_step: the second gate is the compiled one
     that never takes its one-call balancing tick (as if q or the target were not finite every
     tick: the tick then runs its steps one by one, measurement, supervision, command)."""
-    py, jit = pair("safety_gate", 1 / rate, send_clock="nominal", **({"hold": "level"} if kind == "stale" else {}))
+    params = {"send_clock": "nominal", **({"hold": "level"} if kind == "stale" else {})}
+    py, jit = pair("safety_gate", 1 / rate, **params)
     if step_by_step:
-        py, jit = jit, pair("safety_gate", 1 / rate, send_clock="nominal", **({"hold": "level"} if kind == "stale" else {}))[1]
+        py, jit = jit, pair("safety_gate", 1 / rate, **params)[1]
         jit._balance_tick = lambda *args: -1
     home, rng, out = np.array(py.q_home), np.random.default_rng(1), ([], [])
     n = int(4 * rate)
