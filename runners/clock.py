@@ -53,15 +53,16 @@ class WallClock:
         self.late = 0  # ticks started after their deadline by more than 10 % of a period
         self.missed = 0  # deadlines skipped
 
-    def start(self) -> None:
-        self._t0 = time.perf_counter()
+    def start(self, t0: float | None = None) -> None:
+        """Deadlines from t0 (time.perf_counter() s; now when None): t0 + T, t0 + 2 T, ..."""
+        self.t0 = time.perf_counter() if t0 is None else t0
         self._k = 0
 
     def wait(self) -> None:
         """Block until the next deadline; record how late this tick starts."""
         self._k += 1
         period = self.period
-        deadline = self._t0 + self._k * period
+        deadline = self.t0 + self._k * period
         now = time.perf_counter()
         if now >= deadline + period:
             skip = int((now - deadline) // period)

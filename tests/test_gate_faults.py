@@ -31,8 +31,13 @@ def test_the_gates_own_kinematics_agree_with_pinocchio(rpy):
         np.testing.assert_allclose(plate_normal(q, n6), kin.output(q)[0][:, 2], atol=1e-12)
 
 
-def running(**params):
+def running(compiled: bool = False, **params):
+    """A gate balancing at home after two ticks there; compiled: its one-call balancing tick."""
     g = gate(**params)
+    if compiled:
+        g.compiled = True
+        g.configure()
+        g.reset()
     q = np.array(Q_HOME)
     tick(g, q, q)
     tick(g, q, q)
@@ -40,14 +45,18 @@ def running(**params):
     return g, q
 
 
-def test_a_controller_asking_for_too_much_tilt_is_braked_below_max_tilt_then_faults():
+@pytest.mark.parametrize("compiled", [False, True])
+@pytest.mark.parametrize("drift", [0.0, 0.004])
+def test_a_controller_asking_for_too_much_tilt_is_braked_below_max_tilt_then_faults(drift, compiled):
     """wrist_1 0.3 rad off home tilts the plate 0.3 rad; the envelope allows it, max_tilt (0.2)
-    does not. The arm follows; the commands approach 0.2 rad, braking, and never pass it (by
-    pinocchio's R_WP); held there for tilt_fault_s = 0.5 s, the gate faults."""
-    g, q = running(ramp=0.0)
-    want = q + np.array([0, 0, 0, 0.3, 0, 0])
+    does not. Asked at once (drift 0), or by a controller that drifts there (the target 0.004 rad
+    further each tick, 0.4 rad/s, inside the step and speed bounds). The arm follows; the
+    commands approach 0.2 rad, braking, and never pass it (by pinocchio's R_WP); held there for
+    tilt_fault_s = 0.5 s, the gate faults."""
+    g, q = running(compiled, ramp=0.0)
     sent = []
-    for k in range(200):
+    for k in range(1, 200):
+        want = Q_HOME + np.array([0, 0, 0, min(drift * k, 0.3) if drift else 0.3, 0, 0])
         cmd, send, mode = tick(g, want, q)
         if not send:
             break
@@ -55,9 +64,28 @@ def test_a_controller_asking_for_too_much_tilt_is_braked_below_max_tilt_then_fau
         q = cmd
     tilts = [tilt_of(c) for c in sent]
     assert max(tilts) <= 0.20 + 1e-9 and max(tilts) > 0.19
-    assert g.stopped and "held at max_tilt 11.5 deg" in g.message
+    assert g.stopped and "held at max_tilt 11.5 deg" in g.message and g.bounded["tilt"] > 0
     first_at_bound = next(i for i, t in enumerate(tilts) if t > 0.19)
     assert (len(sent) - first_at_bound) * DT == pytest.approx(0.5, abs=0.1)
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_the_report_counts_each_command_the_step_bound_cut(compiled):
+    """shoulder_pan (no tilt) asked 0.095 rad away, max_step 0.01 rad a tick, speed, acceleration
+    and jerk out of the way (3 rad/s x 0.01 s = 0.03; a speed of 1 rad/s reached in one tick,
+    100 rad/s^2, is within max_accel dt = 10 rad/s and max_jerk dt = 1e5 rad/s^2): commands 0.01,
+    0.02, ..., 0.09 (nine cut), then 0.095 and 0.095 (not cut). The report: step 9, accel 9 (a
+    command's acceleration that is not the one landing on the goal is flagged, as on every
+    command a step cut short), nothing else."""
+    g, q = running(compiled, ramp=0.0, max_step=0.01, max_speed=3.0, max_accel=1000.0, max_jerk=1e7)
+    target = q + np.array([0.095, 0, 0, 0, 0, 0])
+    sent = []
+    for _ in range(11):
+        cmd, send, mode = tick(g, target, q)
+        sent.append(cmd[0] - Q_HOME[0])
+        q = cmd
+    np.testing.assert_allclose(sent, [0.01 * k for k in range(1, 10)] + [0.095, 0.095], atol=1e-12)
+    assert g.bounded == {"envelope": 0, "step": 9, "accel": 9, "tilt": 0} and g.mode_ == 1.0
 
 
 @pytest.mark.parametrize("bias", [0.05, 0.1, 0.2])

@@ -89,6 +89,28 @@ def test_wall_clock_counts_missed_deadlines_and_lateness_exactly(monkeypatch):
     assert r["lateness_p50_us"] == pytest.approx(0, abs=1)
 
 
+def test_two_wall_clocks_interleave_from_a_given_start(monkeypatch):
+    """bench/robot.py's floor ticks half a period after the graph: a clock started at t0 - T/2
+    of another's t0 has its deadlines at t0 + T/2, t0 + 3T/2, ... Waited for in turn, the two
+    return alternately, T/2 apart, none late (period 4 ms on a fake clock)."""
+    from plateflow.runners import clock as clock_module
+
+    fake = FakeTime()
+    monkeypatch.setattr(clock_module, "time", fake)
+    graph, floor = WallClock(0.004, spin=5e-4), WallClock(0.004, spin=5e-4)
+    graph.start()
+    t0 = graph.t0
+    floor.start(t0 - 0.002)
+    starts = []
+    for _ in range(5):
+        floor.wait()
+        starts.append(fake.now - t0)
+        graph.wait()
+        starts.append(fake.now - t0)
+    np.testing.assert_allclose(starts, 0.002 * np.arange(1, 11), atol=1e-5)
+    assert graph.late == floor.late == 0 and graph.missed == floor.missed == 0
+
+
 def test_a_wall_clock_run_reports_each_ticks_compute(write_graph, monkeypatch):
     """Tick k's work takes 1 + k % 3 ms on a fake clock: the run's compute is those, the first
     tick left out, and its p50 and p99 are theirs."""

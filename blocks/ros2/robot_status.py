@@ -22,7 +22,8 @@ ROBOT_MODE, SAFETY_MODE, PROGRAM = "ur_dashboard_msgs/msg/RobotMode", "ur_dashbo
 TOPICS = ("robot_mode", "safety_mode", "robot_program_running")
 
 
-def _topics(namespace: str) -> list[tuple[str, str]]:
+def status_topics(namespace: str) -> list[tuple[str, str]]:
+    """(topic, message type) of the three, under the status controller's namespace."""
     ns = "/" + namespace.strip("/")
     return [(f"{ns}/{name}", msg) for name, msg in zip(TOPICS, (ROBOT_MODE, SAFETY_MODE, PROGRAM))]
 
@@ -47,7 +48,7 @@ class RobotStatusSource(Block):
 
     def activate(self):
         if self._readers is None:
-            self._readers = [dds.reader(topic, msg, dds.LATCHED_QOS) for topic, msg in _topics(self.namespace)]
+            self._readers = [dds.reader(topic, msg, dds.LATCHED_QOS) for topic, msg in status_topics(self.namespace)]
 
     def deactivate(self):
         for r in self._readers or ():
@@ -97,7 +98,7 @@ class RobotStatusPublisher(Block):
 
     def activate(self):
         if self._writers is None and self.fault != "silent":
-            self._writers = [dds.writer(topic, msg, dds.LATCHED_QOS) for topic, msg in _topics(self.namespace)]
+            self._writers = [dds.writer(topic, msg, dds.LATCHED_QOS) for topic, msg in status_topics(self.namespace)]
 
     def deactivate(self):
         for w in self._writers or ():
@@ -112,6 +113,6 @@ class RobotStatusPublisher(Block):
         state = (RUNNING, 3 if stopped else NORMAL, not stopped)
         if self._writers is not None and state != self._published:
             self._published = state
-            for w, (name, msg), value in zip(self._writers, _topics(self.namespace), state):
+            for w, (name, msg), value in zip(self._writers, status_topics(self.namespace), state):
                 w.write(message(msg)(data=value) if msg == PROGRAM else message(msg)(mode=value))
         return 1.0 if stopped else 0.0

@@ -321,9 +321,10 @@ class SafetyGate(Block):
 
     def _ramped_to(self, new, now):
         """Bookkeeping for ramp_step's command `new` (with its speed and acceleration), sent now."""
-        t_ramp, cut, bound = self._ramped
-        self.t_ramp = float(t_ramp)
-        self._count(int(cut), int(bound), now)
+        t_ramp, cut, bound = _floats(self._ramped)
+        self.t_ramp = t_ramp
+        if cut or bound != WITHIN:  # else _count has nothing to count
+            self._count(int(cut), int(bound), now)
         self.last, self.v, self.a = new
         self._t_send = now
         return self.last
