@@ -4,9 +4,11 @@ graph is built with `compiled=True`: plateflow.load_graph, `plateflow run --jit`
 
 The functions compiled are the blocks' own (the ball's advance(), the firmware's servo(), the
 estimator's tick (its tilt's accelerations and the filter), the wrist IK's least-squares solve,
-the safety gate's balancing tick and the bounded step, supervision and tilt bound it calls), not
+the controller's small stages (tracking error, wiring, the residual's difference, clip, low-pass,
+integrator: the same float operations in the same order as their numpy forms, so the same
+results to the bit), the safety gate's balancing tick and the bounded step, supervision and tilt bound it calls), not
 copies. numba is imported here only; each function is compiled for one signature and cached on
-disk, so a process pays about 0.2 s to import numba and 0.3 s to load them (8-10 s to compile
+disk, so a process pays about 0.2 s to import numba and 0.3 s to load them (9-11 s to compile
 them the first time after an install, 6 s of it the IK's).
 
 A block calls a kernel's compiled entry point, not numba's dispatcher: the dispatcher works out

@@ -1,6 +1,6 @@
-"""The compiled (numba) paths of the plant, firmware and estimator blocks against their Python
-paths, the straightforward implementations; the run loop's stepping over idle ticks against
-ticking every one."""
+"""The compiled (numba) paths of the plant, firmware, estimator, controller and gate blocks against
+their Python paths, the straightforward implementations; the run loop's stepping over idle ticks
+against ticking every one."""
 
 import argparse
 
@@ -166,6 +166,64 @@ def test_the_compiled_wrist_ik_solves_as_lapack_does_through_scipy():
             a, b = py.output(d, J), jit.output(d, np.asfortranarray(J))
             np.testing.assert_allclose(b, a, rtol=0, atol=1e-12)
             assert np.isfinite(a).all() and (np.any(a) or i % 50 in (1, 2))
+
+
+ODD = np.array([np.nan, np.inf, -np.inf, -0.0, 1e300, 5e-324])  # values a joint stage must pass as numpy does
+
+
+def test_the_compiled_joint_stages_give_the_python_blocks_outputs():
+    """The controller's small stages compiled (tracking error, wiring, residual, clip, low-pass,
+    integrator) on random inputs with NaN, inf, -0.0 and extreme values mixed in: the Python
+    block's outputs, bit for bit (a run compiled live replays in Python to the bit)."""
+    rng = np.random.default_rng(5)
+    dt = 1 / 30
+    blocks = {name: pair(name, dt, **params) for name, params in (
+        ("tracking_error", {}), ("wiring", {}), ("rotation_residual", {}), ("clip", {"n": 6, "limit": [0.05] * 3 + [0.1] * 3}),
+        ("lowpass", {"n": 6, "tau": 0.02}), ("integrator", {}))}
+    for b in blocks.values():
+        for x in b:
+            x.reset()
+    for i in range(400):
+        X, r, u6, q = rng.normal(0, 0.1, 4), rng.normal(0, 0.1, 4), rng.normal(0, 0.1, 6), rng.normal(0, 1, 6)
+        R = pin.exp3(rng.normal(0, 0.5, 3))
+        R_ref = pin.exp3(rng.normal(0, 0.5, 3))
+        theta = rng.normal(0, 0.1, 3)
+        u_x, u_y = rng.normal(0, 0.1, 2)
+        if i % 5 == 0:  # an odd value in one place of each input
+            for v in (X, r, u6, q, theta):
+                v[rng.integers(v.size)] = rng.choice(ODD)
+        calls = {"tracking_error": (X, r), "wiring": (u_x, u_y, R), "rotation_residual": (theta, R, R_ref),
+                 "clip": (u6,), "lowpass": (u6,), "integrator": (q, u6)}
+        for name, args in calls.items():
+            py, jit = blocks[name]
+            with np.errstate(all="ignore"):  # inf - inf in numpy's low-pass: NaN, as in the kernel
+                a = py.output(*args)
+            b = jit.output(*args)
+            for x, y in zip(*((o,) if isinstance(o, np.ndarray) else o for o in (a, b))):
+                assert x.shape == y.shape and y.dtype == np.float64
+                np.testing.assert_array_equal(y, x)  # NaN where x has NaN
+                np.testing.assert_array_equal(np.signbit(y), np.signbit(x))  # -0.0 where x has -0.0
+        if i % 50 == 49:  # a NaN fed to the low-pass stays in its state, in both: start both again
+            for x in blocks["lowpass"]:
+                x.reset()
+    # the clip by hand: limits 0.05 on the first three elements, 0.1 on the others
+    clip = blocks["clip"][1]
+    np.testing.assert_array_equal(clip.output(np.array([0.2, -0.2, 0.01, np.nan, np.inf, -np.inf])),
+                                  [0.05, -0.05, 0.01, np.nan, 0.1, -0.1])
+
+
+@pytest.mark.parametrize("name, params, args", [
+    ("tracking_error", {}, (np.zeros(3), np.zeros(4))), ("wiring", {}, (0.0, 0.0, np.eye(2))),
+    ("rotation_residual", {}, (np.zeros(3), np.eye(3), np.eye(4))), ("clip", {"n": 6}, (np.zeros(5),)),
+    ("lowpass", {"n": 6, "tau": 0.02}, (np.zeros(7),)), ("integrator", {}, (np.zeros(6), np.zeros(5)))])
+def test_a_compiled_joint_stage_refuses_an_input_of_the_wrong_size_as_numpy_does(name, params, args):
+    """A compiled kernel reads what its loops index, unchecked: a wrong-sized input (a block
+    elsewhere that breaks its port's shape) raises ValueError, as the Python block's numpy
+    does, and never reads past an array."""
+    for b in pair(name, 0.01, **params):
+        b.reset()
+        with pytest.raises(ValueError):
+            b.output(*args)
 
 
 def _gate_scenario(kind: str, rate: float, step_by_step: bool = False):

@@ -1,8 +1,17 @@
 """docs/pipeline.md stage 4: rotation residual fed to the IK."""
 
+import numpy as np
 import pinocchio as pin
 
 from plateflow.blocks.core import Block, Param, Port, register
+
+
+def _difference_kernel(a, b, d):
+    """d = a - b (3 elements), compiled (numba): the subtract mode's theta_tar - theta_cur."""
+    if a.shape[0] != 3 or b.shape[0] != 3:
+        raise ValueError("theta_tar and Log(R) must have 3 elements")
+    for i in range(3):
+        d[i] = a[i] - b[i]
 
 
 @register("rotation_residual")
@@ -28,8 +37,20 @@ class RotationResidual(Block):
         if self.mode == "exact":
             self.output = self._output_exact
 
+    def configure(self):
+        if self.compiled and self.mode == "subtract":  # the difference compiled: no numpy ufunc a tick
+            from plateflow.blocks import jit
+
+            self._difference, self._f64c = jit.entry(_difference_kernel, jit.void(*[jit.F1] * 3)), jit.f64c
+            self.output = self._output_compiled
+
     def output(self, theta_tar, R_WP, R_ref):
         return theta_tar - pin.log3(R_WP.dot(R_ref.T))
+
+    def _output_compiled(self, theta_tar, R_WP, R_ref):
+        d = np.empty(3)
+        self._difference(self._f64c(theta_tar), self._f64c(pin.log3(R_WP.dot(R_ref.T))), d)
+        return d
 
     def _output_exact(self, theta_tar, R_WP, R_ref):
         return pin.log3(pin.exp3(theta_tar) @ R_ref @ R_WP.T)

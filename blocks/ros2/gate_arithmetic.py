@@ -34,6 +34,7 @@ from plateflow.blocks.models.urdf_from_dh import ALPHA
 ENVELOPE, STEP, ACCEL = 1, 2, 4  # bounded_step's flags: the bounds that cut this command
 DEVIATION, PATH, STALL, TILT_HELD = 1, 2, 3, 4  # tracking_fault's findings (0: none), and supervise's
 WITHIN, LEVELLED, BRAKED, HELD = 0, 1, 2, 3  # tilt_bound's outcomes
+CUTS = ("step", "accel", "tilt", "envelope")  # count_cuts' counts, in this order: the commands each bound cut
 _CA = tuple(math.cos(a) for a in ALPHA)
 _SA = tuple(math.sin(a) for a in ALPHA)
 
@@ -317,7 +318,7 @@ RAMP, MAX_STEP, MAX_SPEED, MAX_ACCEL, MAX_JERK, MAX_TILT, TILT_FAULT_S, MAX_DEVI
 
 
 def balance_tick(q, target, start, last, v0, a0, box, normals, p, t, x, ends, now, dt, t_ramp, tilted_since, new, work,
-                 found, out):
+                 found, out, counts):
     """One tick of a balancing gate, with fresh joint states and ball data and the arm normal:
     -1 (and nothing changed) if q or the target is not finite; else q joins the measurements
     and the supervision runs (supervise, on the commands' history and last, tilted_since and
@@ -330,11 +331,26 @@ def balance_tick(q, target, start, last, v0, a0, box, normals, p, t, x, ends, no
                      p[STALL_MOTION], tilted_since, p[TILT_FAULT_S], work, found)
     if kind != 0:
         return kind
-    ramp_step(target, start, last, v0, a0, box, normals, p, t, x, ends, now, dt, t_ramp, tilted_since, new, work, out)
+    ramp_step(target, start, last, v0, a0, box, normals, p, t, x, ends, now, dt, t_ramp, tilted_since, new, work, out,
+              counts)
     return 0
 
 
-def ramp_step(target, start, last, v0, a0, box, normals, p, t, x, ends, now, dt, t_ramp, tilted_since, new, work, out):
+def count_cuts(flags, bound, counts):
+    """One command counted against each bound that cut it (CUTS: counts[0] step, [1] accel,
+    [2] tilt, [3] envelope), from bounded_step's flags and tilt_bound's outcome (braked or held)."""
+    if flags & STEP:
+        counts[0] += 1
+    if flags & ACCEL:
+        counts[1] += 1
+    if bound == BRAKED or bound == HELD:
+        counts[2] += 1
+    if flags & ENVELOPE:
+        counts[3] += 1
+
+
+def ramp_step(target, start, last, v0, a0, box, normals, p, t, x, ends, now, dt, t_ramp, tilted_since, new, work, out,
+              counts):
     """The balancing command toward a finite target, `dt` s after the last command (last, sent
     at speed v0 and acceleration a0):
       goal   start + f (clamp(target, envelope) - start), f = min(1, t_ramp / ramp) after
@@ -346,7 +362,7 @@ def ramp_step(target, start, last, v0, a0, box, normals, p, t, x, ends, now, dt,
     acceleration); c joins the commands sent. box: the joint limits, the envelope's low and
     high ends (rows, rad); normals: the plate's normal on the flange and at home; p: the
     parameters (PARAMS); work: three rows of six floats; out = (t_ramp, bounded_step's flags,
-    tilt_bound's outcome)."""
+    tilt_bound's outcome), and the command counted in counts (count_cuts)."""
     t_ramp += dt
     ramp = p[RAMP]
     f = 1.0
@@ -380,3 +396,4 @@ def ramp_step(target, start, last, v0, a0, box, normals, p, t, x, ends, now, dt,
         acc[j] = (vel[j] - v0[j]) / dt
     history_add(t, x, ends, 0, now, c)
     out[0], out[1], out[2] = t_ramp, flags, bound
+    count_cuts(flags, bound, counts)

@@ -11,7 +11,7 @@ from plateflow.blocks.core import Block, Param, Port, State, register
 from plateflow.blocks.models.urdf_from_dh import PLATE_RPY
 
 from . import gate_arithmetic as ga
-from .gate_arithmetic import ACCEL, BRAKED, DEVIATION, ENVELOPE, HELD, LEVELLED, PATH, STALL, STEP, TILT_HELD, WITHIN, history_add
+from .gate_arithmetic import BRAKED, DEVIATION, HELD, LEVELLED, PATH, STALL, TILT_HELD, WITHIN, count_cuts, history_add
 from .ur_modes import arm_state_problem
 
 log = logging.getLogger("plateflow.safety")
@@ -183,8 +183,9 @@ class SafetyGate(Block):
             self._bounded_step = jit.entry(ga.bounded_step, i(*[F1] * 7, jit.boolean, f, f, f, f, F1, F1), (ga.toward_bound,))
             self._tilt_at = jit.entry(ga.tilt_at, f(F1, F1, F1), tilt[1:])
             self._tilt_bound_at = jit.entry(ga.tilt_bound, i(*[F1] * 6, f, f, f, jit.boolean, F1), tilt)
-            self._balance_tick = jit.entry(ga.balance_tick, i(*[F1] * 6, F2, F2, F1, F2, F3, I1, f, f, f, f, F2, F2, F1, F1),
-                                           (ga.supervise, ga.history_since, ga.tracking_fault, ("spans", ga.spans_loop),
+            self._balance_tick = jit.entry(ga.balance_tick, i(*[F1] * 6, F2, F2, F1, F2, F3, I1, f, f, f, f, F2, F2, F1, F1,
+                                                              I1),
+                                           (ga.supervise, ga.count_cuts, ga.history_since, ga.tracking_fault, ("spans", ga.spans_loop),
                                             ga.ramp_step, ga.history_add, ("compact", ga.compact_loop), ga.bounded_step,
                                             ga.toward_bound, ga.tilt_bound, *tilt))
             self._seq = jit.f64c
@@ -200,7 +201,7 @@ class SafetyGate(Block):
         self.t_ramp = self.t_path = 0.0
         self.stopped = 0.0
         self.message = ""
-        self.bounded = {"step": 0, "accel": 0, "tilt": 0, "envelope": 0}  # commands each bound cut, for the report
+        self._cuts = np.zeros(len(ga.CUTS), np.int64) if self.compiled else [0] * len(ga.CUTS)  # count_cuts
         self._why = "no joint states yet"
         self._finishing = False
         self._t_send = None  # the clock at the last command sent
@@ -307,7 +308,9 @@ class SafetyGate(Block):
             bound = self._tilt_bound_at(cmd, v, seq(self.last), seq(self.v), self._normals[0], self._normals[1],
                                         self.max_tilt, self.max_accel, dt, self._t_tilted is not None, braked)
             cmd = braked if bound == BRAKED else self.last.copy() if bound == HELD else cmd
-        self._count(cut, bound, now)
+        count_cuts(cut, bound, self._cuts)
+        if bound != WITHIN:
+            self._tilt_episode(bound, now)
         self._sent(cmd, dt, now)
         return self.last
 
@@ -316,33 +319,34 @@ class SafetyGate(Block):
         new, seq = np.empty((3, 6)), self._seq
         self._ramp_step(seq(q_target), seq(self.start), seq(self.last), seq(self.v), seq(self.a), self._box, self._normals,
                         self._p, self._t_hist, self._x_hist, self._ends, now, self._dt(now), self.t_ramp,
-                        self._tilted_since(), new, self._work, self._ramped)
+                        self._tilted_since(), new, self._work, self._ramped, self._cuts)
         return self._ramped_to(new, now)
 
     def _ramped_to(self, new, now):
-        """Bookkeeping for ramp_step's command `new` (with its speed and acceleration), sent now."""
-        t_ramp, cut, bound = _floats(self._ramped)
+        """Bookkeeping for ramp_step's command `new` (with its speed and acceleration), sent now
+        (ramp_step counted it)."""
+        t_ramp, _, bound = _floats(self._ramped)
         self.t_ramp = t_ramp
-        if cut or bound != WITHIN:  # else _count has nothing to count
-            self._count(int(cut), int(bound), now)
+        if bound != WITHIN:
+            self._tilt_episode(int(bound), now)
         self.last, self.v, self.a = new
         self._t_send = now
         return self.last
 
-    def _count(self, cut: int, bound: int, now: float) -> None:
-        """The bounds that cut a command (bounded_step's flags, tilt_bound's outcome), for the report;
-        an episode at the tilt bound starts (logged) or ends 0.01 rad inside (LEVELLED)."""
-        for flag, name in ((ENVELOPE, "envelope"), (STEP, "step"), (ACCEL, "accel")):
-            if cut & flag:
-                self.bounded[name] += 1
+    @property
+    def bounded(self) -> dict:
+        """How many commands each bound cut (gate_arithmetic.count_cuts), by name."""
+        return dict(zip(ga.CUTS, _floats(self._cuts)))
+
+    def _tilt_episode(self, bound: int, now: float) -> None:
+        """tilt_bound's outcome other than WITHIN: an episode at the tilt bound starts (logged) or
+        ends 0.01 rad inside (LEVELLED)."""
         if bound == LEVELLED:
             self._t_tilted = None
-        elif bound != WITHIN:
-            self.bounded["tilt"] += 1
-            if self._t_tilted is None:
-                self._t_tilted = now
-                log.warning("%s: the controller asks for more than max_tilt %.1f deg: braking, commands held there",
-                            self.name, math.degrees(self.max_tilt))
+        elif self._t_tilted is None:
+            self._t_tilted = now
+            log.warning("%s: the controller asks for more than max_tilt %.1f deg: braking, commands held there",
+                        self.name, math.degrees(self.max_tilt))
 
     def _sent(self, cmd, dt, now):
         """Bookkeeping for a command that goes out now: its speed and acceleration, the history."""
@@ -396,7 +400,7 @@ class SafetyGate(Block):
             kind = self._balance_tick(seq(q), seq(q_target), seq(self.start), seq(self.last), seq(self.v), seq(self.a),
                                       self._box, self._normals, self._p, self._t_hist, self._x_hist, self._ends, now,
                                       self._dt(now), self.t_ramp, self._tilted_since(), new, self._work, self._found,
-                                      self._ramped)
+                                      self._ramped, self._cuts)
             if kind == 0:
                 return self._ramped_to(new, now), 1.0, RUN
             if kind > 0:
