@@ -215,6 +215,25 @@ def test_reference_velocity_and_acceleration_are_the_derivatives_of_position():
             np.testing.assert_allclose(np.einsum("ij,ij->i", a[600:], r[600:, :2]), -0.08 * w * w * 0.08, rtol=1e-9)
 
 
+@pytest.mark.parametrize("centre", [[0.0, 0.0], [0.03, -0.02], [-0.0, -0.0]])
+def test_a_hold_reference_is_the_path_at_the_centre_every_tick(centre):
+    """kind hold gives, each tick, what the general output gives (the centre plus the path's
+    zeros, -0.0 + 0.0 = +0.0 included), as one pair of arrays it never changes, with its clock
+    running on (a block switched to another kind later starts from the same t)."""
+    ref = make("reference", 0.01, kind="hold", centre=centre, a_lead=0.1)
+    general = make("reference", 0.01, kind="hold", centre=centre, a_lead=0.1)
+    general.output = type(general).output.__get__(general)  # the general path, as for every other kind
+    outs = [ref.output() for _ in range(5)]
+    for r, a in outs:
+        r0, a0 = general.output()
+        np.testing.assert_array_equal(r, r0)
+        np.testing.assert_array_equal(np.signbit(r), np.signbit(r0))
+        np.testing.assert_array_equal(a, a0)
+    assert all(o[0] is outs[0][0] and o[1] is outs[0][1] for o in outs)
+    np.testing.assert_array_equal(outs[0][0], [centre[0] + 0.0, centre[1] + 0.0, 0.0, 0.0])
+    assert ref.t == general.t == pytest.approx(0.05)
+
+
 def test_smooth_step_peak_acceleration_and_duration_are_as_the_formula_says():
     """A quintic of amplitude A over T: peak acceleration 10 A / (sqrt(3) T^2) at t = T (3 - sqrt 3) / 6,
     so accel_max 0.8 m/s^2 on 0.10 m gives T = sqrt(10 * 0.1 / (sqrt(3) * 0.8)) = 0.8495 s."""

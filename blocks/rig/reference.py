@@ -49,6 +49,10 @@ loop works in. square: corners at +-A, each side in T/4, at constant speed 8A/T 
                              f"= {1.0 / self.period:g} Hz")
         self.T_step = math.sqrt(10.0 * self.amplitude / (math.sqrt(3.0) * self.accel_max))
         self._centre = [float(c) for c in self.centre]  # floats: numpy scalars cost more each tick
+        if self.kind == "hold":  # constant: the same two arrays every tick (an output is never mutated)
+            cx, cy = self._centre
+            self._held = (np.array([cx + 0.0, cy + 0.0, 0.0, 0.0]), np.zeros(2))  # + 0.0 as output() adds the path's 0
+            self.output = self._output_hold
 
     def reset(self):
         self.t = 0.0
@@ -61,6 +65,10 @@ loop works in. square: corners at +-A, each side in T/4, at constant speed 8A/T 
         if self.a_lead:
             ax, ay = self.path(t + self.a_lead)[4:]
         return np.array([cx + x, cy + y, vx, vy]), np.array([ax, ay])
+
+    def _output_hold(self):
+        self.t += self.dt
+        return self._held
 
     def path(self, t: float) -> tuple[float, ...]:
         """(x, y, xdot, ydot, xddot, yddot) at time t after the start, about the centre."""
