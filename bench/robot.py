@@ -48,6 +48,7 @@ import plateflow  # noqa: E402
 from plateflow.blocks.ros2 import dds  # noqa: E402
 from plateflow.blocks.ros2.messages import message  # noqa: E402
 from plateflow.blocks.ros2.robot_status import status_topics  # noqa: E402
+from plateflow.blocks.ros2.safety_gate import RUN, STOPPED, WAIT  # noqa: E402
 from plateflow.runners.clock import WallClock  # noqa: E402
 from plateflow.runners.realtime import hot_path, start_dds_threads, tune_process  # noqa: E402
 from plateflow.runners.run import run  # noqa: E402
@@ -59,7 +60,8 @@ PARTS = {"DDS read": ("dds.py", "joint_states.py", "ball.py", "robot_status.py",
 
 
 class BareLoop:
-    """The floor: per tick, take every joint state and ball sample, write one trajectory."""
+    """The floor: per tick, take every joint state, ball sample and status message, write one
+    trajectory."""
 
     def __init__(self, rate: float):
         self.js = dds.reader("/joint_states", "sensor_msgs/msg/JointState")
@@ -112,14 +114,15 @@ def interleaved(seconds: float, rate: float, spin: bool, compiled: bool = True, 
     running = [0]
 
     def command():  # what the gate sends, while it sends (running, holding, approaching, leaving safe)
-        return None if mode() in (0.0, 5.0) else q_cmd().tolist()
+        return None if mode() in (WAIT, STOPPED) else q_cmd().tolist()
 
     def after_tick(k):  # an observer: after the graph's tick k is timed
-        running[0] += mode() == 1.0
+        running[0] += mode() == RUN
         if bare is None:
             return
-        if k == 0:
-            bare_clock.start(clock.t0 - 0.5 * T)  # its deadlines: t0 + T/2, t0 + 3T/2, ...
+        # half a period after the graph's deadline, from it each tick: a deadline the graph skipped
+        # (missed) moves the floor's too, so its ticks stay between the graph's
+        bare_clock.start(clock.deadline - 0.5 * T)
         bare_clock.wait()
         q = command()
         t0 = time.perf_counter()
@@ -207,9 +210,10 @@ def main() -> None:
         w = int(2 * rate)  # ticks in a window
         windows = [np.nanmedian(o["graph"][i:i + w]) / np.nanmedian(o["bare"][i:i + w])
                    for o in outs for i in range(w, o["graph"].size - w + 1, w)]  # the first window left out: discovery
+        spread = f"{min(windows):.2f}-{max(windows):.2f}" if windows else "runs < 4 s"  # the first window left out
         peak = {x: np.nanmax([np.nanmax(o[x]) for o in outs]) * 1e6 for x in ("bare", "graph")}
         print(f"  {'jit' if loop == 'graph' else 'jit off':<8} {rate:5g} {'spin' if spin else 'sleep':<6} {b50:9.0f} {b99:6.0f} "
-              f"{g50:10.0f} {g99:6.0f} {g50 / b50:10.2f} {g99 / b99:5.2f} {min(windows):5.2f}-{max(windows):<6.2f} "
+              f"{g50:10.0f} {g99:6.0f} {g50 / b50:10.2f} {g99 / b99:5.2f} {spread:>12} "
               f"{'%d/%d' % late['bare']:>17} {'%d/%d' % late['graph']:>6} {peak['bare']:9.0f} {peak['graph']:6.0f} "
               f"{100 * min(o['running'] for o in outs):8.0f}%")
     parts = breakdown(prof)

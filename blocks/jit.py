@@ -6,8 +6,8 @@ The functions compiled are the blocks' own (the ball's advance(), the firmware's
 estimator's tick (its tilt's accelerations and the filter), the wrist IK's least-squares solve,
 the controller's small stages (tracking error, wiring, the residual's difference, clip, low-pass,
 integrator: the same float operations in the same order as their numpy forms, so the same
-results to the bit), the safety gate's balancing tick and the bounded step, supervision and tilt bound it calls), not
-copies. numba is imported here only; each function is compiled for one signature and cached on
+results to the bit), the safety gate's balancing tick and the bounded step, supervision and tilt
+bound it calls), not copies. numba is imported here only; each function is compiled for one signature and cached on
 disk, so a process pays about 0.2 s to import numba and 0.3 s to load them (9-11 s to compile
 them the first time after an install, 6 s of it the IK's).
 

@@ -58,6 +58,11 @@ class WallClock:
         self.t0 = time.perf_counter() if t0 is None else t0
         self._k = 0
 
+    @property
+    def deadline(self) -> float:
+        """The deadline of the tick last waited for (t0 before the first), skipped ones counted."""
+        return self.t0 + self._k * self.period
+
     def wait(self) -> None:
         """Block until the next deadline; record how late this tick starts."""
         self._k += 1

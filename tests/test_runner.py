@@ -90,8 +90,8 @@ def test_wall_clock_counts_missed_deadlines_and_lateness_exactly(monkeypatch):
 
 
 def test_two_wall_clocks_interleave_from_a_given_start(monkeypatch):
-    """bench/robot.py's floor ticks half a period after the graph: a clock started at t0 - T/2
-    of another's t0 has its deadlines at t0 + T/2, t0 + 3T/2, ... Waited for in turn, the two
+    """A clock started from a given time: at t0 - T/2 of another's t0, its deadlines are at
+    t0 + T/2, t0 + 3T/2, ... Waited for in turn, the two
     return alternately, T/2 apart, none late (period 4 ms on a fake clock)."""
     from plateflow.runners import clock as clock_module
 
@@ -109,6 +109,35 @@ def test_two_wall_clocks_interleave_from_a_given_start(monkeypatch):
         starts.append(fake.now - t0)
     np.testing.assert_allclose(starts, 0.002 * np.arange(1, 11), atol=1e-5)
     assert graph.late == floor.late == 0 and graph.missed == floor.missed == 0
+
+
+def test_a_clock_started_from_anothers_deadline_each_tick_stays_half_a_period_after_it(monkeypatch):
+    """As bench/robot.py drives its floor: each tick, the second clock starts T/2 before the
+    first's deadline and waits once. After the floor's tick 3 (at 3.5 T) the process stalls 2.5
+    periods: the graph's tick 4, due at 4 T, skips two deadlines (missed 2) and starts at 6 T,
+    on a deadline; the floor's next is due half a period after it, at 6.5 T, and from then on
+    the two alternate T/2 apart, none late. Started once, the floor would keep its own count of
+    deadlines, two behind the graph's: its next due at 4.5 T, it would skip one and be T/2 late
+    on every tick after the stall (period 4 ms on a fake clock)."""
+    from plateflow.runners import clock as clock_module
+
+    fake = FakeTime()
+    monkeypatch.setattr(clock_module, "time", fake)
+    T = 0.004
+    graph, floor = WallClock(T, spin=5e-4), WallClock(T, spin=5e-4)
+    graph.start()
+    t0 = graph.t0
+    starts = []
+    for k in range(10):
+        if k:
+            graph.wait()
+        floor.start(graph.deadline - 0.5 * T)
+        floor.wait()
+        starts.append(fake.now - t0)
+        if k == 3:
+            fake.now += 2.5 * T  # a stall after the floor's tick 3
+    np.testing.assert_allclose(starts, np.array([0.5, 1.5, 2.5, 3.5, 6.5, 7.5, 8.5, 9.5, 10.5, 11.5]) * T, atol=1e-5)
+    assert graph.missed == 2 and graph.late == 0 and floor.missed == 0 and floor.late == 0
 
 
 def test_a_wall_clock_run_reports_each_ticks_compute(write_graph, monkeypatch):

@@ -218,8 +218,8 @@ def test_reference_velocity_and_acceleration_are_the_derivatives_of_position():
 @pytest.mark.parametrize("centre", [[0.0, 0.0], [0.03, -0.02], [-0.0, -0.0]])
 def test_a_hold_reference_is_the_path_at_the_centre_every_tick(centre):
     """kind hold gives, each tick, what the general output gives (the centre plus the path's
-    zeros, -0.0 + 0.0 = +0.0 included), as one pair of arrays it never changes, with its clock
-    running on (a block switched to another kind later starts from the same t)."""
+    zeros, -0.0 + 0.0 = +0.0 included), as one pair of arrays it never changes, its clock running
+    on as the general path's does."""
     ref = make("reference", 0.01, kind="hold", centre=centre, a_lead=0.1)
     general = make("reference", 0.01, kind="hold", centre=centre, a_lead=0.1)
     general.output = type(general).output.__get__(general)  # the general path, as for every other kind

@@ -183,11 +183,11 @@ class SafetyGate(Block):
             self._bounded_step = jit.entry(ga.bounded_step, i(*[F1] * 7, jit.boolean, f, f, f, f, F1, F1), (ga.toward_bound,))
             self._tilt_at = jit.entry(ga.tilt_at, f(F1, F1, F1), tilt[1:])
             self._tilt_bound_at = jit.entry(ga.tilt_bound, i(*[F1] * 6, f, f, f, jit.boolean, F1), tilt)
-            self._balance_tick = jit.entry(ga.balance_tick, i(*[F1] * 6, F2, F2, F1, F2, F3, I1, f, f, f, f, F2, F2, F1, F1,
-                                                              I1),
-                                           (ga.supervise, ga.count_cuts, ga.history_since, ga.tracking_fault, ("spans", ga.spans_loop),
-                                            ga.ramp_step, ga.history_add, ("compact", ga.compact_loop), ga.bounded_step,
-                                            ga.toward_bound, ga.tilt_bound, *tilt))
+            self._balance_tick = jit.entry(ga.balance_tick,
+                                           i(*[F1] * 6, F2, F2, F1, F2, F3, I1, f, f, f, f, F2, F2, F1, F1, I1),
+                                           (ga.supervise, ga.history_since, ga.tracking_fault, ("spans", ga.spans_loop),
+                                            ga.ramp_step, ga.count_cuts, ga.history_add, ("compact", ga.compact_loop),
+                                            ga.bounded_step, ga.toward_bound, ga.tilt_bound, *tilt))
             self._seq = jit.f64c
             self._box, self._normals, self._p = np.array(self._box), np.array(self._normals), np.array(self._p)
             self._work, self._found, self._ramped = np.zeros((4, 6)), np.zeros(3), np.zeros(3)
