@@ -1,5 +1,6 @@
 """ROS 2 over DDS (loopback only, see conftest): wire format, the DDS blocks, the safety gate."""
 
+import re
 import time
 
 import numpy as np
@@ -334,6 +335,101 @@ def test_the_joint_state_decoder_learns_the_driver_s_layout_and_falls_back_on_an
                position=[0.0] * 6, velocity=[0.0] * 6, effort=[])
     got = decode(twice.serialize(use_version_2=False))
     assert type(got) is JS and list(got.name) == names[:5] + [names[0]]
+
+
+def test_joint_states_read_by_their_numbers_are_judged_as_the_binding_s_messages(monkeypatch):
+    """The joint-state source reads a sample of a layout it learnt from its bytes (no message
+    built). On a stream of good samples and of every fault it rejects (NaN, inf, a sum past
+    1e308, a jump, a stamp back or far ahead, no stamps, a nanosec past 1e9, no velocities or one to five,
+    fewer positions than names, a joint missing or named twice, the names in another order), in
+    takes of one to three, its verdicts, outputs and counts after each take are those of the
+    same block judging the binding's own deserialisation of the same bytes; and most samples
+    went by their numbers."""
+    from types import SimpleNamespace
+
+    from plateflow.blocks.ros2 import fastmsg
+    from plateflow.blocks.ros2.fastmsg import Decoder
+
+    monkeypatch.setattr(fastmsg, "MAX_LAYOUTS", 64)  # every fault's layout learnt, so read by its numbers
+    JS, H, T = message("sensor_msgs/msg/JointState"), message("std_msgs/msg/Header"), message("builtin_interfaces/msg/Time")
+    rng = np.random.default_rng(11)
+    rotated = list(UR_JOINTS[2:] + UR_JOINTS[:2])
+    t_wall, q = time.time() - 30.0, np.array(Q_HOME)
+    raws = []
+    for i in range(600):
+        t_wall += 0.002
+        q = q + rng.normal(0, 0.001, 6)
+        pos, vel, names, stamp = q.copy(), rng.normal(0, 0.1, 6), rotated, t_wall
+        fault = rng.choice(["none"] * 12 + ["nan", "inf", "huge", "jump", "back", "ahead", "unstamped", "nsec",
+                                            "novel", "partial", "fewer", "missing", "twice", "order"])
+        if fault == "nan":
+            pos[rng.integers(6)] = np.nan
+        elif fault == "inf":
+            vel[rng.integers(6)] = -np.inf
+        elif fault == "huge":
+            pos[:2] = 1.5e308
+        elif fault == "jump":
+            pos[rng.integers(6)] += 0.5
+        elif fault == "back":
+            stamp = t_wall - 0.01
+        elif fault == "ahead":
+            stamp = t_wall + 1000.0
+        elif fault == "order":
+            names = list(UR_JOINTS)
+            pos, vel = pos[[4, 5, 0, 1, 2, 3]], vel[[4, 5, 0, 1, 2, 3]]  # the same joints, listed from shoulder_pan
+        sec, nsec = (0, 0) if fault == "unstamped" else (int(stamp), int((stamp % 1.0) * 1e9))
+        if fault == "nsec":
+            sec, nsec = sec - 1, nsec + 1_000_000_000
+        pos, vel = pos.tolist(), vel.tolist()
+        if fault == "novel":
+            vel = []
+        elif fault == "partial":
+            vel = vel[:1 + i % 5]
+        elif fault == "fewer":
+            pos = pos[:5]
+        elif fault == "missing":
+            names, pos, vel = names[:5], pos[:5], vel[:5]
+        elif fault == "twice":
+            names = names[:5] + [names[0]]
+        raws.append(JS(header=H(stamp=T(sec=sec, nanosec=nsec), frame_id=""), name=names, position=pos, velocity=vel,
+                       effort=[]).serialize(use_version_2=False))
+
+    class Binding:  # the reference: every sample deserialised by cyclonedds-python, then judged
+        numbers = staticmethod(lambda raw: None)
+        __call__ = staticmethod(JS.deserialize)
+
+    def ahead(why):  # how far ahead of this machine's clock: read from the clock when judged, so not the same twice
+        return why and re.sub(r"stamp [0-9.]+ s ahead", "stamp ... s ahead", why)
+
+    fast, ref = make("ros2_joint_states", 0.002), make("ros2_joint_states", 0.002)
+    fast._decode, ref._decode = Decoder("sensor_msgs/msg/JointState", JS), Binding()
+    by_numbers = [0]
+    numbers = fast._decode.numbers
+    fast._decode.numbers = lambda raw: (got := numbers(raw)) and by_numbers.__setitem__(0, by_numbers[0] + 1) or got
+    take, arrived, k = [], [1000.0], 0
+    for b in (fast, ref):
+        b._reader = "a reader"
+        b._arrivals = SimpleNamespace(taken=lambda: arrived[0])
+    try:
+        dds_take_raw, dds.take_raw = dds.take_raw, lambda block, reader, n=16: take
+        while k < len(raws):
+            n = int(rng.integers(1, 4))
+            take[:] = raws[k:k + n]
+            k += n
+            arrived[0] += 0.002 * n
+            (q_f, qd_f, _), (q_r, qd_r, _) = fast.output(), ref.output()
+            np.testing.assert_array_equal(q_f, q_r)
+            np.testing.assert_array_equal(qd_f, qd_r)
+            for name in ("t_fresh", "received", "rejected", "_bad"):
+                assert getattr(fast, name) == getattr(ref, name), (k, name)
+            assert ahead(fast._why) == ahead(ref._why), k
+            assert (fast._prev is None) == (ref._prev is None)
+            if fast._prev is not None:
+                assert list(fast._prev[0]) == list(ref._prev[0]) and fast._prev[1:] == ref._prev[1:], k
+    finally:
+        dds.take_raw = dds_take_raw
+    assert 150 < ref.received < 600 and 50 < ref.rejected
+    assert by_numbers[0] > 400  # the learnt layouts' samples (the first of each went the binding's way)
 
 
 def _cpu_list(text: str) -> set[int]:

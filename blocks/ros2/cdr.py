@@ -54,7 +54,6 @@ class Layout:
             start = at + 8
         if start < self.size:
             spans.append((start, self.size, self.template[start:]))
-        self._constant_spans = spans
         self._floats = names[:n_floats]
         self._stamps = names[n_floats:]
         # one message by struct: runs of consecutive floats packed at once
@@ -68,6 +67,21 @@ class Layout:
         self._runs = runs
         self._stamp_at = offsets[n_floats:]
         self._stamp = struct.Struct("<iI")
+        # reading one message: a struct of the constant spans and one of the numbers, in byte order
+        self._constants = struct.Struct("<" + "".join(f"{a - b}x{c - a}s" for (a, c, _), b in
+                                                      zip(spans, [0] + [c for _, c, _ in spans])))
+        self._constant_bytes = tuple(constant for _, _, constant in spans)
+        fmt, end, order = "<", 0, sorted(range(len(offsets)), key=offsets.__getitem__)
+        for k in order:
+            fmt += f"{offsets[k] - end}x" + ("d" if k < n_floats else "iI")
+            end = offsets[k] + 8
+        self._numbers = struct.Struct(fmt)
+        place, at = {}, 0  # field k's index in the numbers (a stamp's sec; its nanosec the next one)
+        for k in order:
+            place[k] = at
+            at += 1 if k < n_floats else 2
+        self.float_at = [place[k] for k in range(n_floats)]
+        self.stamp_at = [place[k] for k in range(n_floats, len(offsets))]
 
     def encode(self, floats: np.ndarray, stamps_ns: np.ndarray | None = None) -> np.ndarray:
         """(m, size) uint8: m messages from floats (m, n_floats) and stamps_ns (m, n_stamps) or (m,) in ns."""
@@ -96,21 +110,18 @@ class Layout:
             self._stamp.pack_into(buf, at, sec, nsec)
         return bytes(buf)
 
+    def values(self, raw) -> tuple | None:
+        """The numbers of one message of this layout in the order of their bytes (float i at
+        float_at[i]; stamp j's sec at stamp_at[j], its nanosec after it), or None when the message
+        has another layout (its size or a constant byte differs). Two struct calls."""
+        if len(raw) != self.size or self._constants.unpack_from(raw) != self._constant_bytes:
+            return None
+        return self._numbers.unpack_from(raw)
+
     def decode(self, raw) -> tuple[list, list] | None:
         """(floats [n_floats], stamps in ns [n_stamps]) of one message of this layout, or None when
-        the message has another layout (its size or a constant byte differs). By struct: a few
-        microseconds a message."""
-        if len(raw) != self.size:
+        the message has another layout."""
+        v = self.values(raw)
+        if v is None:
             return None
-        raw = bytes(raw)
-        for a, b, constant in self._constant_spans:
-            if raw[a:b] != constant:
-                return None
-        floats = []
-        for at, packer, _, _ in self._runs:
-            floats += packer.unpack_from(raw, at)
-        stamps = []
-        for at in self._stamp_at:
-            sec, nsec = self._stamp.unpack_from(raw, at)
-            stamps.append(sec * 1_000_000_000 + nsec)
-        return floats, stamps
+        return [v[k] for k in self.float_at], [v[k] * 1_000_000_000 + v[k + 1] for k in self.stamp_at]

@@ -118,29 +118,48 @@ def close(entity) -> None:
         participant.cache_clear()
 
 
-def take(block, reader: DataReader | None, n: int = 16, decode=None) -> list:
-    """The samples waiting on a source block's reader (none before activate()), taken as CDR
-    bytes and decoded by `decode` (a fastmsg.Decoder), else by the binding's deserialiser (what
-    DataReader.take calls, without its per-call condition and state-mask work: 1.3 -> 0.5 us a
-    take that finds nothing). A sample that does not deserialise is garbage on the topic:
-    counted in block.rejected and logged, not raised. A writer that goes away leaves an invalid
-    sample (its instance's state, no data): skipped."""
+def take_raw(block, reader: DataReader | None, n: int = 16) -> list:
+    """The samples waiting on a source block's reader (none before activate()), as CDR bytes
+    (what DataReader.take deserialises, taken without its per-call condition and state-mask
+    work: 1.3 -> 0.5 us a take that finds nothing). A writer that goes away leaves an invalid
+    sample (its instance's state, no data): skipped. A take that fails is counted in
+    block.rejected and logged, not raised."""
     if reader is None:
         return []
     try:
         got = ddspy_take(reader._ref, ANY_STATE, n)
         if isinstance(got, int):
             raise DDSException(got, f"taking from {reader.topic.name}")
-        if not got:
-            return got
-        if decode is None:
-            decode = reader.topic.data_type.deserialize
-        return [decode(data) for data, info in got if info.valid_data]
+        return [data for data, info in got if info.valid_data]
     except Exception as e:
-        block.rejected += 1
-        logging.getLogger("plateflow.ros2").warning("%s: unreadable sample on %s (%s)", block.name,
-                                                    reader.topic.name, type(e).__name__)
+        _unreadable(block, reader, e)
         return []
+
+
+def take(block, reader: DataReader | None, n: int = 16, decode=None) -> list:
+    """take_raw's samples, decoded (decoded())."""
+    return decoded(block, reader, take_raw(block, reader, n), decode)
+
+
+def decoded(block, reader: DataReader, raws: list, decode=None) -> list:
+    """Raw samples decoded by `decode` (a fastmsg.Decoder), else by the binding's deserialiser.
+    Samples that do not deserialise are garbage on the topic: counted in block.rejected and
+    logged (all of `raws` dropped), not raised."""
+    if not raws:
+        return raws
+    if decode is None:
+        decode = reader.topic.data_type.deserialize
+    try:
+        return [decode(data) for data in raws]
+    except Exception as e:
+        _unreadable(block, reader, e)
+        return []
+
+
+def _unreadable(block, reader: DataReader, e: Exception) -> None:
+    block.rejected += 1
+    logging.getLogger("plateflow.ros2").warning("%s: unreadable sample on %s (%s)", block.name, reader.topic.name,
+                                                type(e).__name__)
 
 
 def write_raw(writer: DataWriter, data: bytes) -> None:

@@ -4,9 +4,10 @@ cyclonedds-python (de)serialises through its pure-Python IDL machinery, about 0.
 JointState here. The few message types the robot graph moves every tick keep one layout while a
 driver runs (the same joint names, the same array lengths): a `Decoder` learns that layout from
 the first sample the generic path deserialises, and decodes the next ones by their byte offsets
-into a light message (the attributes the blocks read). A sample of another layout (a driver that
-changes its names, a fault that names a joint twice) goes the generic way, so nothing a block
-checks is lost. An `Encoder` writes a JointTrajectory or a Float64MultiArray the same way. The
+into a light message (the attributes the blocks read), or hands a block that reads them itself
+their numbers (`Decoder.numbers`: the joint states, every tick of the robot loop). A sample of
+another layout (a driver that changes its names, a fault that names a joint twice) goes the
+generic way, so nothing a block checks is lost. An `Encoder` writes a JointTrajectory or a Float64MultiArray the same way. The
 bytes on the wire are rosbags' serialisation, which the wire tests hold equal to the binding's.
 """
 
@@ -32,7 +33,9 @@ def _stamped(frame: str, stamps) -> SimpleNamespace:
     return SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nsec), frame_id=frame)
 
 
-def learn_joint_state(msg) -> tuple[Layout, callable]:
+def learn_joint_state(msg) -> tuple[Layout, callable, SimpleNamespace]:
+    """The layout of JointStates like msg, its light message, and what the layout holds: the
+    names, and how many positions and velocities."""
     names = list(msg.name)
     n_p, n_v, n_e = len(msg.position), len(msg.velocity), len(msg.effort)
     store = rosbags_typestore()
@@ -48,10 +51,10 @@ def learn_joint_state(msg) -> tuple[Layout, callable]:
     def make(f, s):
         return SimpleNamespace(header=_stamped(frame, s), name=names, position=f[:n_p], velocity=f[n_p:n_p + n_v],
                                effort=f[n_p + n_v:])
-    return layout, make
+    return layout, make, SimpleNamespace(name=names, n_position=n_p, n_velocity=n_v)
 
 
-def learn_point_stamped(msg) -> tuple[Layout, callable]:
+def learn_point_stamped(msg) -> tuple[Layout, callable, None]:
     store = rosbags_typestore()
     T, frame = store.types, msg.header.frame_id
     header = _header(T, frame)
@@ -61,7 +64,7 @@ def learn_point_stamped(msg) -> tuple[Layout, callable]:
 
     def make(f, s):
         return SimpleNamespace(header=_stamped(frame, s), point=SimpleNamespace(x=float(f[0]), y=float(f[1]), z=float(f[2])))
-    return layout, make
+    return layout, make, None
 
 
 LEARN = {"sensor_msgs/msg/JointState": learn_joint_state, "geometry_msgs/msg/PointStamped": learn_point_stamped}
@@ -92,19 +95,28 @@ class Decoder:
         self._learn(data_type.deserialize(data_type.serialize(_example(msgtype))))
 
     def __call__(self, raw: bytes):
-        for layout, make in self._layouts.get(len(raw), ()):
+        for layout, make, _ in self._layouts.get(len(raw), ()):
             got = layout.decode(raw)
             if got is not None:
                 return make(*got)
         msg = self._type.deserialize(raw)
         if self._count < MAX_LAYOUTS:
             try:
-                layout, make = self._learn(msg)
+                learnt = self._learn(msg)
             except ValueError:  # a sample whose numbers cannot be told apart from its constants: generic
                 return msg
             self._count += 1
-            self._layouts.setdefault(layout.size, []).append((layout, make))
+            self._layouts.setdefault(learnt[0].size, []).append(learnt)
         return msg
+
+    def numbers(self, raw) -> tuple | None:
+        """(what the layout holds, the layout, Layout.values) of a raw sample of a learnt layout,
+        no message built; None for a sample of another layout (decode it)."""
+        for layout, _, holds in self._layouts.get(len(raw), ()):
+            values = layout.values(raw)
+            if values is not None:
+                return holds, layout, values
+        return None
 
 
 def _floats(x) -> list:

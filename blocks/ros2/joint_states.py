@@ -5,6 +5,7 @@ import logging
 import math
 import time
 from math import isfinite
+from operator import itemgetter
 
 import numpy as np
 
@@ -84,6 +85,7 @@ class JointStateSource(Block):
         self._bad = 0  # samples rejected in the current episode
         self._prev = None  # (q, stamp, arrival) of the previous well-formed sample, good or not
         self._names_seen, self._order_seen, self._names_list = None, None, None
+        self._holds, self._getters = None, None  # the layout last read by its numbers (_read)
         self._next_wait_line = -math.inf
 
     def activate(self):
@@ -115,6 +117,7 @@ class JointStateSource(Block):
         return self._order_seen
 
     def _parse(self, m, arrived):
+        """A decoded sample's q, qdot and stamp (_check), or why it is rejected."""
         order = self._order(m.name)
         if isinstance(order, str):
             return order
@@ -125,9 +128,48 @@ class JointStateSource(Block):
             return "fewer positions than names"
         n_v = len(vel)
         qd = [float(vel[i]) if i < n_v else 0.0 for i in order]
+        return self._check(q, qd, dds.stamp_s(m.header), arrived)
+
+    def _read(self, raw, arrived):
+        """_parse's verdict on a raw sample: by its numbers where it is of a layout the decoder
+        learnt (Decoder.numbers, then _getters_for's getters: no message built; at 30 Hz, where
+        every tick finds this code cold, the block went 120-130 -> 70-83 us), else decoded and
+        parsed; None for a sample that does not decode (counted)."""
+        known = self._decode.numbers(raw)
+        if known is None:
+            msgs = dds.decoded(self, self._reader, [raw], self._decode)
+            return self._parse(msgs[0], arrived) if msgs else None
+        holds, layout, v = known
+        if holds is not self._holds:
+            self._holds, self._getters = holds, self._getters_for(holds, layout)
+        if isinstance(self._getters, str):
+            return self._getters
+        get_q, get_qd, at = self._getters
+        return self._check(get_q(v), get_qd(v), v[at] + 1e-9 * v[at + 1], arrived)  # dds.stamp_s
+
+    def _getters_for(self, holds, layout):
+        """(q, qdot, the stamp's sec) from a layout's values, in `joints` order, as _parse reads
+        them from its message; or why its samples are rejected."""
+        order = self._order(holds.name)
+        if isinstance(order, str):
+            return order
+        if max(order) >= holds.n_position:
+            return "fewer positions than names"
+        at = layout.float_at
+        get_q = itemgetter(*[at[i] for i in order])
+        if max(order) < holds.n_velocity:
+            get_qd = itemgetter(*[at[holds.n_position + i] for i in order])
+        else:  # a missing velocity reads as 0
+            ks = [at[holds.n_position + i] if i < holds.n_velocity else None for i in order]
+
+            def get_qd(v):
+                return [0.0 if k is None else v[k] for k in ks]
+        return get_q, get_qd, layout.stamp_at[0]
+
+    def _check(self, q, qd, stamp, arrived):
+        """(q, qdot, stamp) of a sample of six joints in `joints` order, or why it is rejected."""
         if not isfinite(sum(q) + sum(qd)):  # a NaN or an inf makes the sum one (so does a sum past 1e308)
             return "non-finite value"
-        stamp = dds.stamp_s(m.header)
         bad = stamp_problem(stamp, self._prev[1] if self._prev is not None else 0.0, self.stamp_tolerance)
         if bad:
             return bad
@@ -146,8 +188,10 @@ class JointStateSource(Block):
 
     def output(self):
         arrived = self._arrivals.taken()
-        for m in dds.take(self, self._reader, decode=self._decode):
-            got = self._parse(m, arrived)
+        for raw in dds.take_raw(self, self._reader):
+            got = self._read(raw, arrived)
+            if got is None:
+                continue
             if isinstance(got, str):
                 self.rejected += 1
                 self._bad += 1
