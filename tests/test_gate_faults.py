@@ -331,19 +331,27 @@ def test_a_joint_state_stamped_in_the_future_is_rejected_and_poisons_nothing():
     assert isinstance(back, str) and "not increasing" in back
 
 
-def ball_msg(x, y, stamp, frame="plate"):
+def ball_msg(x, y, stamp, frame="plate") -> bytes:
+    """A PointStamped as the tracker's DDS writer sends it (CDR)."""
+    from plateflow.blocks.ros2.messages import message
+
     sec = int(stamp)
-    return SimpleNamespace(point=SimpleNamespace(x=x, y=y, z=0.0), header=SimpleNamespace(
-        frame_id=frame, stamp=SimpleNamespace(sec=sec, nanosec=int((stamp - sec) * 1e9))))
+    header = message("std_msgs/msg/Header")(stamp=message("builtin_interfaces/msg/Time")(
+        sec=sec, nanosec=int((stamp - sec) * 1e9)), frame_id=frame)
+    return message("geometry_msgs/msg/PointStamped")(header=header, point=message("geometry_msgs/msg/Point")(
+        x=x, y=y, z=0.0)).serialize(use_version_2=False)
 
 
 def test_ball_samples_off_the_plate_or_too_fast_are_rejected(monkeypatch):
     from plateflow.blocks.ros2 import ball, dds
+    from plateflow.blocks.ros2.fastmsg import Decoder
+    from plateflow.blocks.ros2.messages import message
 
     src = make_block("ros2_ball", "ball", 1 / 30)
+    src._decode = Decoder(ball.MSG, message(ball.MSG))
     now = time.time()
     feed = []
-    monkeypatch.setattr(dds, "take", lambda block, reader, **kw: feed)
+    monkeypatch.setattr(dds, "take_raw", lambda block, reader, n=16: feed)
     src._arrivals.last = time.monotonic()
     samples = [ball_msg(0.01, 0.02, now - 0.1), ball_msg(5.0, 0.0, now - 0.066),  # off the plate
                ball_msg(1e300, 0.0, now - 0.05), ball_msg(0.10, 0.02, now - 0.033),  # 90 mm in 67 ms: 1.35 m/s

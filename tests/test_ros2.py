@@ -432,6 +432,76 @@ def test_joint_states_read_by_their_numbers_are_judged_as_the_binding_s_messages
     assert by_numbers[0] > 400  # the learnt layouts' samples (the first of each went the binding's way)
 
 
+def test_ball_samples_read_by_their_numbers_are_judged_as_the_binding_s_messages(monkeypatch):
+    """The ball source reads a sample of a layout it learnt from its bytes. On a stream of good
+    samples and of every fault it rejects (another frame, NaN, off the plate, a jump, a stamp
+    back or far ahead, no stamps, a nanosec past 1e9), in takes of one to three, its outputs
+    and counts after each take are those of the same block judging the binding's own
+    deserialisation of the same bytes; and most samples went by their numbers."""
+    from types import SimpleNamespace
+
+    from plateflow.blocks.ros2 import fastmsg
+    from plateflow.blocks.ros2.fastmsg import Decoder
+
+    monkeypatch.setattr(fastmsg, "MAX_LAYOUTS", 64)
+    P, H, T = (message(n) for n in ("geometry_msgs/msg/PointStamped", "std_msgs/msg/Header", "builtin_interfaces/msg/Time"))
+    Point = message("geometry_msgs/msg/Point")
+    rng = np.random.default_rng(12)
+    t_wall, xy = time.time() - 30.0, np.zeros(2)
+    raws = []
+    for _ in range(500):
+        t_wall += 1 / 30
+        xy = np.clip(xy + rng.normal(0, 0.003, 2), -0.14, 0.14)
+        (x, y), frame, stamp = xy.tolist(), "plate", t_wall
+        fault = rng.choice(["none"] * 10 + ["frame", "nan", "off", "jump", "back", "ahead", "unstamped", "nsec"])
+        if fault == "frame":
+            frame = "base_link"
+        elif fault == "nan":
+            y = float("nan")
+        elif fault == "off":
+            x = 0.3
+        elif fault == "jump":
+            x = -x + 0.2 * np.sign(x)
+        elif fault == "back":
+            stamp = t_wall - 0.5
+        elif fault == "ahead":
+            stamp = t_wall + 1000.0
+        sec, nsec = (0, 0) if fault == "unstamped" else (int(stamp), int((stamp % 1.0) * 1e9))
+        if fault == "nsec":
+            sec, nsec = sec - 1, nsec + 1_000_000_000
+        raws.append(P(header=H(stamp=T(sec=sec, nanosec=nsec), frame_id=frame), point=Point(x=x, y=y, z=0.0))
+                    .serialize(use_version_2=False))
+
+    class Binding:  # the reference: every sample deserialised by cyclonedds-python, then judged
+        numbers = staticmethod(lambda raw: None)
+        __call__ = staticmethod(P.deserialize)
+
+    def ahead(why):  # read from this machine's clock when judged: not the same twice
+        return why and re.sub(r"stamp [0-9.]+ s ahead", "stamp ... s ahead", why)
+
+    fast, ref = make("ros2_ball", 1 / 30), make("ros2_ball", 1 / 30)
+    fast._decode, ref._decode = Decoder("geometry_msgs/msg/PointStamped", P), Binding()
+    by_numbers = [0]
+    numbers = fast._decode.numbers
+    fast._decode.numbers = lambda raw: (got := numbers(raw)) and by_numbers.__setitem__(0, by_numbers[0] + 1) or got
+    take, arrived, k = [], [1000.0], 0
+    for b in (fast, ref):
+        b._reader = "a reader"
+        b._arrivals = SimpleNamespace(taken=lambda: arrived[0])
+    monkeypatch.setattr(dds, "take_raw", lambda block, reader, n=16: take)
+    while k < len(raws):
+        n = int(rng.integers(1, 4))
+        take[:] = raws[k:k + n]
+        k += n
+        arrived[0] += n / 30
+        (m_f, c_f, _), (m_r, c_r, _) = fast.output(), ref.output()
+        np.testing.assert_array_equal(m_f, m_r)
+        assert (c_f, fast.rejected, fast.t_fresh, fast._good) == (c_r, ref.rejected, ref.t_fresh, ref._good), k
+        assert ahead(fast._why) == ahead(ref._why), k
+    assert 150 < ref.count < 500 and 50 < ref.rejected
+    assert by_numbers[0] > 400
+
+
 def _cpu_list(text: str) -> set[int]:
     """/proc's Cpus_allowed_list ("0-2,5") as a set of CPUs."""
     out = set()

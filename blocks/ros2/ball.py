@@ -83,12 +83,30 @@ class BallSource(Block):
             self._why = why
             log.warning("%s on %s: %s (sample rejected)", self.name, self.topic, why)
 
+    def _read(self, raw):
+        """(x, y, frame_id, stamp) of a raw sample: by its numbers where it is of a layout the
+        decoder learnt (Decoder.numbers: no message built), else from its decoded message; None
+        for a sample that does not decode (counted)."""
+        known = self._decode.numbers(raw)
+        if known is not None:
+            holds, layout, v = known
+            x, y, at = layout.float_at[0], layout.float_at[1], layout.stamp_at[0]
+            return v[x], v[y], holds.frame_id, v[at] + 1e-9 * v[at + 1]  # dds.stamp_s
+        msgs = dds.decoded(self, self._reader, [raw], self._decode)
+        if not msgs:
+            return None
+        m = msgs[0]
+        return m.point.x, m.point.y, m.header.frame_id, dds.stamp_s(m.header)
+
     def output(self):
         arrived = self._arrivals.taken()
-        for m in dds.take(self, self._reader, decode=self._decode):
-            x, y = m.point.x, m.point.y
-            if self.frame and m.header.frame_id != self.frame:
-                self._reject(f"frame_id {m.header.frame_id!r}, expected {self.frame!r}")
+        for raw in dds.take_raw(self, self._reader):
+            got = self._read(raw)
+            if got is None:
+                continue
+            x, y, frame_id, stamp = got
+            if self.frame and frame_id != self.frame:
+                self._reject(f"frame_id {frame_id!r}, expected {self.frame!r}")
                 continue
             if not (math.isfinite(x) and math.isfinite(y)):
                 self._reject("non-finite position")
@@ -96,7 +114,6 @@ class BallSource(Block):
             if abs(x) > self._edge or abs(y) > self._edge:
                 self._reject(f"({x:.3g}, {y:.3g}) m is off the plate (|x|, |y| <= {self._edge:g} m)")
                 continue
-            stamp = dds.stamp_s(m.header)
             bad = stamp_problem(stamp, self._good[2] if self._good is not None else 0.0, self.stamp_tolerance)
             if bad:
                 self._reject(bad)

@@ -5,7 +5,7 @@ JointState here. The few message types the robot graph moves every tick keep one
 driver runs (the same joint names, the same array lengths): a `Decoder` learns that layout from
 the first sample the generic path deserialises, and decodes the next ones by their byte offsets
 into a light message (the attributes the blocks read), or hands a block that reads them itself
-their numbers (`Decoder.numbers`: the joint states, every tick of the robot loop). A sample of
+their numbers (`Decoder.numbers`: the joint states and the ball, every tick of the robot loop). A sample of
 another layout (a driver that changes its names, a fault that names a joint twice) goes the
 generic way, so nothing a block checks is lost. An `Encoder` writes a JointTrajectory or a Float64MultiArray the same way. The
 bytes on the wire are rosbags' serialisation, which the wire tests hold equal to the binding's.
@@ -54,7 +54,8 @@ def learn_joint_state(msg) -> tuple[Layout, callable, SimpleNamespace]:
     return layout, make, SimpleNamespace(name=names, n_position=n_p, n_velocity=n_v)
 
 
-def learn_point_stamped(msg) -> tuple[Layout, callable, None]:
+def learn_point_stamped(msg) -> tuple[Layout, callable, SimpleNamespace]:
+    """The layout of PointStampeds like msg, its light message, and what the layout holds: the frame."""
     store = rosbags_typestore()
     T, frame = store.types, msg.header.frame_id
     header = _header(T, frame)
@@ -64,7 +65,7 @@ def learn_point_stamped(msg) -> tuple[Layout, callable, None]:
 
     def make(f, s):
         return SimpleNamespace(header=_stamped(frame, s), point=SimpleNamespace(x=float(f[0]), y=float(f[1]), z=float(f[2])))
-    return layout, make, None
+    return layout, make, SimpleNamespace(frame_id=frame)
 
 
 LEARN = {"sensor_msgs/msg/JointState": learn_joint_state, "geometry_msgs/msg/PointStamped": learn_point_stamped}
