@@ -329,7 +329,7 @@ class SafetyGate(Block):
         self.t_ramp = t_ramp
         if bound != WITHIN:
             self._tilt_episode(int(bound), now)
-        self.last, self.v, self.a = new
+        self.last, self.v, self.a = new[0], new[1], new[2]  # indexed: unpacking iterates, 10 us more cold
         self._t_send = now
         return self.last
 
