@@ -140,6 +140,43 @@ def test_a_clock_started_from_anothers_deadline_each_tick_stays_half_a_period_af
     assert graph.missed == 2 and graph.late == 0 and floor.missed == 0 and floor.late == 0
 
 
+def test_the_robot_bench_tells_late_ticks_of_a_busy_process_from_the_hosts(monkeypatch):
+    """bench/robot.py's LateTicks on its two interleaved clocks (T = 4 ms, fake time): the
+    floor's tick 2 computes 2.5 ms, past the graph's next deadline (12 ms) by 0.5 ms: the
+    graph's tick 3 is late with the process busy. After the graph's tick 5 ends (20 ms) the
+    process stalls 2.6 ms, idle: the floor's tick 5 (due 22 ms) is late, the host's. The
+    graph's tick 7 computes 6.1 ms: the floor's tick 7 (due 30 ms) skips a deadline, busy (it
+    starts 0.1 ms after the next one, 34 ms: on time for that one); the graph's tick 8 (due
+    32 ms) is late, busy."""
+    sys.path.insert(0, str(ROOT / "bench"))
+    from robot import LateTicks
+
+    from plateflow.runners import clock as clock_module
+
+    fake = FakeTime()
+    monkeypatch.setattr(clock_module, "time", fake)
+    T = 0.004
+    graph, floor = WallClock(T, spin=5e-4), WallClock(T, spin=5e-4)
+    g, f = LateTicks(graph), LateTicks(floor)
+    graph.start()
+    floor_end = -np.inf
+    for k in range(10):
+        if k:
+            graph.wait()
+        fake.now += 0.0061 if k == 7 else 0.0  # the graph's compute
+        graph_end = fake.now
+        g.look(floor_end)
+        if k == 5:
+            fake.now += 0.0026  # the process stalled, between its two loops' ticks
+        floor.start(graph.deadline - 0.5 * T)
+        floor.wait()
+        f.look(graph_end)
+        fake.now += 0.0025 if k == 2 else 0.0  # the floor's compute
+        floor_end = fake.now
+    assert (graph.late, graph.missed, g.busy) == (2, 0, 2)
+    assert (floor.late, floor.missed, f.busy) == (1, 1, 1)
+
+
 def test_a_wall_clock_run_reports_each_ticks_compute(write_graph, monkeypatch):
     """Tick k's work takes 1 + k % 3 ms on a fake clock: the run's compute is those, the first
     tick left out, and its p50 and p99 are theirs."""
