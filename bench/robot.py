@@ -20,9 +20,9 @@ Each row runs --runs times, a new graph each time, the rows in turn. Printed per
 tick p50 / p99 (us) over all its ticks, their ratios (b)/(a), the range of the p50 ratio over
 2 s windows (how much the machine moved under them), late and missed ticks, the longest compute
 (us: a late tick that no compute near the period explains is the host's, which stalls this VM
-for ms at times), how many of the late and missed ticks came while the process was still busy
-with the other loop's tick at their deadline ("busy": the rest found it idle there and woke
-late, the host's or the OS's doing, which loop they fall on is chance), the least share of the graph's ticks on which the gate was balancing (a gate
+for ms at times), how many of the late and missed ticks the loops' computes explain ("by
+compute", LateTicks: the rest are the host's or the OS's stalls, and which loop they fall on is
+chance), the least share of the graph's ticks on which the gate was balancing (a gate
 that holds, on data gone stale because the emulator is starved of CPU, does less: such a row
 flatters the graph); and, for the graph alone, a cProfile breakdown of a run by part (DDS read
 and deserialise, the blocks, the gate, serialise and write). Targets: p50 ratio <= 1.5, p99
@@ -103,28 +103,34 @@ class BareLoop:
 
 
 class LateTicks:
-    """A loop's late and missed ticks (its WallClock counts them) that came while this process
-    was still busy with the other loop's tick at their deadline. The rest came with the process
-    idle at the deadline: it woke late, which is the host's doing or the OS's, not a loop's."""
+    """A loop's late and missed ticks (its WallClock counts them) that the loops' computes
+    explain: on the timeline the computes alone would give, each tick starting at its deadline
+    or when the tick before it (the other loop's) ends there, whichever is later, the tick
+    before it ends past its deadline + 10 % of a period. The rest are the host's stalls or the
+    OS's (the process idle at the deadline, or started late and pushed on): which loop they fall
+    on is chance."""
 
     def __init__(self, clock: WallClock):
-        self.clock, self.seen, self.busy = clock, (0, 0), 0
+        self.clock, self.seen, self.by_compute = clock, (0, 0), 0
 
-    def look(self, other_end: float) -> None:
-        """After the clock's wait; other_end: when the other loop's last tick ended (perf_counter s)."""
+    def start(self, other_end: float) -> float:
+        """After the clock's wait: this tick's start on that timeline, from the other loop's last
+        tick's end on it (perf_counter s)."""
         c = self.clock
         late, missed = c.late - self.seen[0], c.missed - self.seen[1]
-        if late or missed:  # the deadline it was due at, before any it skipped
-            self.busy += other_end > c.deadline - missed * c.period + 0.1 * c.period
+        due = c.deadline - missed * c.period  # the deadline it was due at, before any it skipped
+        if (late or missed) and other_end > due + 0.1 * c.period:
+            self.by_compute += 1
         self.seen = (c.late, c.missed)
+        return max(due, other_end)
 
 
 def interleaved(seconds: float, rate: float, spin: bool, compiled: bool = True, profile: bool = False) -> dict:
     """The robot graph run (`plateflow run --realtime`'s loop) with the bare loop ticking half a
     period after each of its ticks, on a wall clock of its own (profile: the graph alone, under
     cProfile). Per loop: each tick's compute (s; the bare loop's ticks with no work left out),
-    its late and missed ticks and how many of them came with the process busy (LateTicks); the
-    share of ticks the gate was balancing."""
+    its late and missed ticks and how many of them the computes explain (LateTicks); the share
+    of ticks the gate was balancing."""
     g = plateflow.load_graph(ROOT / "graphs" / "robot_ros2.yaml", rate=rate, compiled=compiled)
     n, T = round(seconds * rate), 1.0 / rate
     clock, bare_clock = (WallClock(T, spin=T if spin else 5e-4) for _ in range(2))
@@ -132,27 +138,27 @@ def interleaved(seconds: float, rate: float, spin: bool, compiled: bool = True, 
     mode, q_cmd = g.reader("mode"), g.reader("q_cmd")
     bare_compute = np.full(n, np.nan)
     running = [0]
-    graph_late, bare_late, bare_end = LateTicks(clock), LateTicks(bare_clock), [-np.inf]
+    graph_late, bare_late, bare_end = LateTicks(clock), LateTicks(bare_clock), [-np.inf]  # on LateTicks' timeline
 
     def command():  # what the gate sends, while it sends (running, holding, approaching, leaving safe)
         return None if mode() in (WAIT, STOPPED) else q_cmd().tolist()
 
     def after_tick(k):  # an observer: after the graph's tick k is timed
-        graph_end = time.perf_counter()
+        ended = time.perf_counter()
         running[0] += mode() == RUN
         if bare is None:
             return
-        graph_late.look(bare_end[0])
+        graph_end = graph_late.start(bare_end[0]) + ended - clock.woke
         # half a period after the graph's deadline, from it each tick: a deadline the graph skipped
         # (missed) moves the floor's too, so its ticks stay between the graph's
         bare_clock.start(clock.deadline - 0.5 * T)
         bare_clock.wait()
-        bare_late.look(graph_end)
+        start = bare_late.start(graph_end)
         q = command()
         t0 = time.perf_counter()
         if bare.tick(q):
             bare_compute[k] = time.perf_counter() - t0
-        bare_end[0] = time.perf_counter()
+        bare_end[0] = start + time.perf_counter() - bare_clock.woke
 
     g.activate()  # the graph's readers and writer, and the bare loop's, open before the first tick
     time.sleep(0.5)  # discovery
@@ -167,7 +173,7 @@ def interleaved(seconds: float, rate: float, spin: bool, compiled: bool = True, 
         bare.close()
     graph_compute = np.concatenate([[np.nan], res.compute])  # tick k's compute at k (the first is not timed)
     return {"graph": graph_compute, "bare": bare_compute, "late": {"graph": (res.timing["late"], res.timing["missed"]),
-            "bare": (bare_clock.late, bare_clock.missed)}, "busy": {"graph": graph_late.busy, "bare": bare_late.busy},
+            "bare": (bare_clock.late, bare_clock.missed)}, "by compute": {"graph": graph_late.by_compute, "bare": bare_late.by_compute},
             "running": running[0] / n, "prof": prof}
 
 
@@ -228,13 +234,13 @@ def main() -> None:
     print("  graph: as `plateflow run --realtime` runs it, the blocks' compiled kernels (numba)"
           + ("; --jit off: every block in Python, the same arithmetic" if args.python else ""))
     print(f"  {'graph':<8} {'rate':>5} {'wait':<6} {'bare p50':>9} {'p99':>6} {'graph p50':>10} {'p99':>6} {'ratio p50':>10} "
-          f"{'p99':>5} {'2 s windows':>12} {'late/missed bare':>17} {'graph':>6} {'busy bare':>10} {'graph':>6} "
+          f"{'p99':>5} {'2 s windows':>12} {'late/missed bare':>17} {'graph':>6} {'by compute bare':>16} {'graph':>6} "
           f"{'max bare':>9} {'graph':>6} {'balancing':>9}")
     for (loop, rate, spin), outs in rows.items():
         (b50, b99), (g50, g99) = (np.nanpercentile(np.concatenate([o[x] for o in outs]), [50, 99]) * 1e6
                                   for x in ("bare", "graph"))
         late = {x: tuple(np.sum([o["late"][x] for o in outs], axis=0)) for x in ("bare", "graph")}
-        busy = {x: sum(o["busy"][x] for o in outs) for x in ("bare", "graph")}
+        explained = {x: sum(o["by compute"][x] for o in outs) for x in ("bare", "graph")}
         w = int(2 * rate)  # ticks in a window
         windows = [np.nanmedian(o["graph"][i:i + w]) / np.nanmedian(o["bare"][i:i + w])
                    for o in outs for i in range(w, o["graph"].size - w + 1, w)]  # the first window left out: discovery
@@ -242,7 +248,7 @@ def main() -> None:
         peak = {x: np.nanmax([np.nanmax(o[x]) for o in outs]) * 1e6 for x in ("bare", "graph")}
         print(f"  {'jit' if loop == 'graph' else 'jit off':<8} {rate:5g} {'spin' if spin else 'sleep':<6} {b50:9.0f} {b99:6.0f} "
               f"{g50:10.0f} {g99:6.0f} {g50 / b50:10.2f} {g99 / b99:5.2f} {spread:>12} "
-              f"{'%d/%d' % late['bare']:>17} {'%d/%d' % late['graph']:>6} {busy['bare']:10d} {busy['graph']:6d} "
+              f"{'%d/%d' % late['bare']:>17} {'%d/%d' % late['graph']:>6} {explained['bare']:16d} {explained['graph']:6d} "
               f"{peak['bare']:9.0f} {peak['graph']:6.0f} "
               f"{100 * min(o['running'] for o in outs):8.0f}%")
     parts = breakdown(prof)

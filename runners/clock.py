@@ -57,6 +57,7 @@ class WallClock:
         """Deadlines from t0 (time.perf_counter() s; now when None): t0 + T, t0 + 2 T, ..."""
         self.t0 = time.perf_counter() if t0 is None else t0
         self._k = 0
+        self.woke = self.t0  # when the last wait returned
 
     @property
     def deadline(self) -> float:
@@ -79,6 +80,7 @@ class WallClock:
         while (now := time.perf_counter()) < deadline:
             if deadline - now > YIELD_UNTIL_S:  # the GIL to a thread that waits for it, for long enough to take it
                 time.sleep(YIELD_S)
+        self.woke = now
         lateness = now - deadline
         self._lateness[self._n % self._lateness.size] = lateness
         self._n += 1

@@ -140,14 +140,17 @@ def test_a_clock_started_from_anothers_deadline_each_tick_stays_half_a_period_af
     assert graph.missed == 2 and graph.late == 0 and floor.missed == 0 and floor.late == 0
 
 
-def test_the_robot_bench_tells_late_ticks_of_a_busy_process_from_the_hosts(monkeypatch):
-    """bench/robot.py's LateTicks on its two interleaved clocks (T = 4 ms, fake time): the
-    floor's tick 2 computes 2.5 ms, past the graph's next deadline (12 ms) by 0.5 ms: the
-    graph's tick 3 is late with the process busy. After the graph's tick 5 ends (20 ms) the
-    process stalls 2.6 ms, idle: the floor's tick 5 (due 22 ms) is late, the host's. The
-    graph's tick 7 computes 6.1 ms: the floor's tick 7 (due 30 ms) skips a deadline, busy (it
-    starts 0.1 ms after the next one, 34 ms: on time for that one); the graph's tick 8 (due
-    32 ms) is late, busy."""
+def test_the_robot_bench_tells_late_ticks_its_loops_computes_explain_from_the_hosts(monkeypatch):
+    """bench/robot.py's LateTicks on its two interleaved clocks, as it drives them (T = 4 ms,
+    fake time). The floor's tick 2 computes 2.5 ms, past the graph's next deadline (12 ms) by
+    0.5 ms: the graph's tick 3 is late, by compute. After the graph's tick 5 ends (20 ms) the
+    process stalls 2.6 ms: the floor's tick 5 (due 22 ms) is late, the host's. The graph's
+    tick 7 computes 6.1 ms: the floor's tick 7 (due 30 ms) skips a deadline (it starts 0.1 ms
+    after the next one, on time for that), by compute, and the graph's tick 8 (due 32 ms) after
+    it is late, by compute too. A stall of 2.8 ms before the floor's tick 9 (due 38 ms) makes it
+    late (the host's), and its 1.8 ms of compute then ends past the graph's next deadline
+    (40 ms): the graph's tick 10 is late, the host's (from its deadline, the floor's tick
+    would have ended at 39.8 ms). A WallClock's `woke` is when its last wait returned."""
     sys.path.insert(0, str(ROOT / "bench"))
     from robot import LateTicks
 
@@ -160,21 +163,20 @@ def test_the_robot_bench_tells_late_ticks_of_a_busy_process_from_the_hosts(monke
     g, f = LateTicks(graph), LateTicks(floor)
     graph.start()
     floor_end = -np.inf
-    for k in range(10):
+    for k in range(12):
         if k:
             graph.wait()
+            assert graph.woke == fake.now
         fake.now += 0.0061 if k == 7 else 0.0  # the graph's compute
-        graph_end = fake.now
-        g.look(floor_end)
-        if k == 5:
-            fake.now += 0.0026  # the process stalled, between its two loops' ticks
+        graph_end = g.start(floor_end) + fake.now - graph.woke
+        fake.now += {5: 0.0026, 9: 0.0028}.get(k, 0.0)  # the process stalled, between its two loops' ticks
         floor.start(graph.deadline - 0.5 * T)
         floor.wait()
-        f.look(graph_end)
-        fake.now += 0.0025 if k == 2 else 0.0  # the floor's compute
-        floor_end = fake.now
-    assert (graph.late, graph.missed, g.busy) == (2, 0, 2)
-    assert (floor.late, floor.missed, f.busy) == (1, 1, 1)
+        start = f.start(graph_end)
+        fake.now += {2: 0.0025, 9: 0.0018}.get(k, 0.0)  # the floor's compute
+        floor_end = start + fake.now - floor.woke
+    assert (graph.late, graph.missed, g.by_compute) == (3, 0, 2)
+    assert (floor.late, floor.missed, f.by_compute) == (2, 1, 1)
 
 
 def test_a_wall_clock_run_reports_each_ticks_compute(write_graph, monkeypatch):
