@@ -103,15 +103,23 @@ class BareLoop:
 
 
 class LateTicks:
-    """A loop's late and missed ticks (its WallClock counts them) that the loops' computes
-    explain: on the timeline the computes alone would give, each tick starting at its deadline
-    or when the tick before it (the other loop's) ends there, whichever is later, the tick
-    before it ends past its deadline + 10 % of a period. The rest are the host's stalls or the
-    OS's (the process idle at the deadline, or started late and pushed on): which loop they fall
-    on is chance."""
+    """A loop's late and missed ticks, and how many of them the loops' computes explain: on the
+    timeline the computes alone would give, each tick starting at its deadline or when the tick
+    before it (the other loop's) ends there, whichever is later, the tick before it ends past
+    its deadline + 10 % of a period. The rest are the host's stalls or the OS's (the process
+    idle at the deadline, or started late and pushed on): which loop they fall on is chance.
+    leader: the clock this loop's clock starts from each tick (the floor's: the graph's). Its
+    own deadlines that fell among the leader's skipped ones passed in the same stall, before
+    its clock started again: they count as missed."""
 
-    def __init__(self, clock: WallClock):
-        self.clock, self.seen, self.by_compute = clock, (0, 0), 0
+    def __init__(self, clock: WallClock, leader: WallClock | None = None):
+        self.clock, self.leader = clock, leader
+        self.seen, self.by_compute, self.passed, self._led = (0, 0), 0, 0, 0
+
+    @property
+    def counts(self) -> tuple[int, int]:
+        """(late, missed)."""
+        return self.clock.late, self.clock.missed + self.passed
 
     def start(self, other_end: float) -> float:
         """After the clock's wait: this tick's start on that timeline, from the other loop's last
@@ -122,6 +130,9 @@ class LateTicks:
         if (late or missed) and other_end > due + 0.1 * c.period:
             self.by_compute += 1
         self.seen = (c.late, c.missed)
+        if self.leader is not None:
+            self.passed += self.leader.missed - self._led
+            self._led = self.leader.missed
         return max(due, other_end)
 
 
@@ -138,7 +149,7 @@ def interleaved(seconds: float, rate: float, spin: bool, compiled: bool = True, 
     mode, q_cmd = g.reader("mode"), g.reader("q_cmd")
     bare_compute = np.full(n, np.nan)
     running = [0]
-    graph_late, bare_late, bare_end = LateTicks(clock), LateTicks(bare_clock), [-np.inf]  # on LateTicks' timeline
+    graph_late, bare_late, bare_end = LateTicks(clock), LateTicks(bare_clock, clock), [-np.inf]  # on LateTicks' timeline
 
     def command():  # what the gate sends, while it sends (running, holding, approaching, leaving safe)
         return None if mode() in (WAIT, STOPPED) else q_cmd().tolist()
@@ -172,9 +183,9 @@ def interleaved(seconds: float, rate: float, spin: bool, compiled: bool = True, 
     if bare is not None:
         bare.close()
     graph_compute = np.concatenate([[np.nan], res.compute])  # tick k's compute at k (the first is not timed)
-    return {"graph": graph_compute, "bare": bare_compute, "late": {"graph": (res.timing["late"], res.timing["missed"]),
-            "bare": (bare_clock.late, bare_clock.missed)}, "by compute": {"graph": graph_late.by_compute, "bare": bare_late.by_compute},
-            "running": running[0] / n, "prof": prof}
+    return {"graph": graph_compute, "bare": bare_compute, "late": {"graph": graph_late.counts, "bare": bare_late.counts},
+            "by compute": {"graph": graph_late.by_compute, "bare": bare_late.by_compute}, "running": running[0] / n,
+            "prof": prof}
 
 
 def breakdown(prof: cProfile.Profile) -> dict:

@@ -150,7 +150,11 @@ def test_the_robot_bench_tells_late_ticks_its_loops_computes_explain_from_the_ho
     it is late, by compute too. A stall of 2.8 ms before the floor's tick 9 (due 38 ms) makes it
     late (the host's), and its 1.8 ms of compute then ends past the graph's next deadline
     (40 ms): the graph's tick 10 is late, the host's (from its deadline, the floor's tick
-    would have ended at 39.8 ms). A WallClock's `woke` is when its last wait returned."""
+    would have ended at 39.8 ms). Before the graph's tick 11 (due 44 ms) the process stalls
+    9.2 ms: the graph skips a deadline and is late (48 ms: 3.2 ms), the host's, and the floor's
+    deadline between (46 ms) passed in the same stall: missed, though its clock starts again
+    from the graph's; its tick 11 (due 50 ms) is late, the host's. A WallClock's `woke` is when
+    its last wait returned."""
     sys.path.insert(0, str(ROOT / "bench"))
     from robot import LateTicks
 
@@ -160,11 +164,12 @@ def test_the_robot_bench_tells_late_ticks_its_loops_computes_explain_from_the_ho
     monkeypatch.setattr(clock_module, "time", fake)
     T = 0.004
     graph, floor = WallClock(T, spin=5e-4), WallClock(T, spin=5e-4)
-    g, f = LateTicks(graph), LateTicks(floor)
+    g, f = LateTicks(graph), LateTicks(floor, graph)
     graph.start()
     floor_end = -np.inf
     for k in range(12):
         if k:
+            fake.now += 0.0092 if k == 11 else 0.0  # a stall in the graph's wait
             graph.wait()
             assert graph.woke == fake.now
         fake.now += 0.0061 if k == 7 else 0.0  # the graph's compute
@@ -175,8 +180,8 @@ def test_the_robot_bench_tells_late_ticks_its_loops_computes_explain_from_the_ho
         start = f.start(graph_end)
         fake.now += {2: 0.0025, 9: 0.0018}.get(k, 0.0)  # the floor's compute
         floor_end = start + fake.now - floor.woke
-    assert (graph.late, graph.missed, g.by_compute) == (3, 0, 2)
-    assert (floor.late, floor.missed, f.by_compute) == (2, 1, 1)
+    assert (g.counts, g.by_compute) == ((4, 1), 2)
+    assert (f.counts, f.by_compute, floor.missed) == ((3, 2), 1, 1)
 
 
 def test_a_wall_clock_run_reports_each_ticks_compute(write_graph, monkeypatch):
