@@ -110,11 +110,12 @@ class LateTicks:
     idle at the deadline, or started late and pushed on): which loop they fall on is chance.
     leader: the clock this loop's clock starts from each tick (the floor's: the graph's). Its
     own deadlines that fell among the leader's skipped ones passed in the same stall, before
-    its clock started again: they count as missed."""
+    its clock started again: they count as missed, unless this loop's last tick skipped
+    deadlines itself (the stall came in its wait, and its clock counted them)."""
 
     def __init__(self, clock: WallClock, leader: WallClock | None = None):
         self.clock, self.leader = clock, leader
-        self.seen, self.by_compute, self.passed, self._led = (0, 0), 0, 0, 0
+        self.seen, self.by_compute, self.passed, self._led, self._skipped = (0, 0), 0, 0, 0, False
 
     @property
     def counts(self) -> tuple[int, int]:
@@ -131,8 +132,9 @@ class LateTicks:
             self.by_compute += 1
         self.seen = (c.late, c.missed)
         if self.leader is not None:
-            self.passed += self.leader.missed - self._led
-            self._led = self.leader.missed
+            if not self._skipped:
+                self.passed += self.leader.missed - self._led
+            self._led, self._skipped = self.leader.missed, missed > 0
         return max(due, other_end)
 
 

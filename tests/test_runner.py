@@ -153,8 +153,11 @@ def test_the_robot_bench_tells_late_ticks_its_loops_computes_explain_from_the_ho
     would have ended at 39.8 ms). Before the graph's tick 11 (due 44 ms) the process stalls
     9.2 ms: the graph skips a deadline and is late (48 ms: 3.2 ms), the host's, and the floor's
     deadline between (46 ms) passed in the same stall: missed, though its clock starts again
-    from the graph's; its tick 11 (due 50 ms) is late, the host's. A WallClock's `woke` is when
-    its last wait returned."""
+    from the graph's; its tick 11 (due 50 ms) is late, the host's. Before the floor's tick 13
+    (due 58 ms) the process stalls 9.2 ms: the floor skips that deadline and is late (62 ms),
+    and the graph's tick 14 (due 60 ms) skips one and is late (64 ms), the host's; the floor's
+    deadline among the graph's skipped one is 62 ms, which its own clock counted: not again. A
+    WallClock's `woke` is when its last wait returned."""
     sys.path.insert(0, str(ROOT / "bench"))
     from robot import LateTicks
 
@@ -167,21 +170,21 @@ def test_the_robot_bench_tells_late_ticks_its_loops_computes_explain_from_the_ho
     g, f = LateTicks(graph), LateTicks(floor, graph)
     graph.start()
     floor_end = -np.inf
-    for k in range(12):
+    for k in range(15):
         if k:
             fake.now += 0.0092 if k == 11 else 0.0  # a stall in the graph's wait
             graph.wait()
             assert graph.woke == fake.now
         fake.now += 0.0061 if k == 7 else 0.0  # the graph's compute
         graph_end = g.start(floor_end) + fake.now - graph.woke
-        fake.now += {5: 0.0026, 9: 0.0028}.get(k, 0.0)  # the process stalled, between its two loops' ticks
+        fake.now += {5: 0.0026, 9: 0.0028, 13: 0.0092}.get(k, 0.0)  # the process stalled, between its two loops' ticks
         floor.start(graph.deadline - 0.5 * T)
         floor.wait()
         start = f.start(graph_end)
         fake.now += {2: 0.0025, 9: 0.0018}.get(k, 0.0)  # the floor's compute
         floor_end = start + fake.now - floor.woke
-    assert (g.counts, g.by_compute) == ((4, 1), 2)
-    assert (f.counts, f.by_compute, floor.missed) == ((3, 2), 1, 1)
+    assert (g.counts, g.by_compute) == ((5, 2), 2)
+    assert (f.counts, f.by_compute, floor.missed) == ((4, 3), 1, 2)
 
 
 def test_a_wall_clock_run_reports_each_ticks_compute(write_graph, monkeypatch):
