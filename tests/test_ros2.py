@@ -337,6 +337,42 @@ def test_the_joint_state_decoder_learns_the_driver_s_layout_and_falls_back_on_an
     assert type(got) is JS and list(got.name) == names[:5] + [names[0]]
 
 
+def _judged_both_ways(monkeypatch, block_type: str, dt: float, msgtype: str, raws: list, rng, by_numbers: list):
+    """Two source blocks of block_type fed the same raw samples, in takes of one to three (arrival
+    dt later a sample): `fast` decodes by a fastmsg.Decoder (by its numbers a sample of a layout
+    it learnt; by_numbers[0] counts those), `ref` by cyclonedds-python's own deserialiser. After
+    each take: (samples taken so far, fast, ref, fast's outputs, ref's outputs)."""
+    from types import SimpleNamespace
+
+    from plateflow.blocks.ros2.fastmsg import Decoder
+
+    class Binding:  # the reference: every sample deserialised by the binding, then judged
+        numbers = staticmethod(lambda raw: None)
+        __call__ = staticmethod(message(msgtype).deserialize)
+
+    fast, ref = make(block_type, dt), make(block_type, dt)
+    fast._decode, ref._decode = Decoder(msgtype, message(msgtype)), Binding()
+    numbers = fast._decode.numbers
+    fast._decode.numbers = lambda raw: (got := numbers(raw)) and by_numbers.__setitem__(0, by_numbers[0] + 1) or got
+    take, arrived, k = [], [1000.0], 0
+    for b in (fast, ref):
+        b._reader = "a reader"
+        b._arrivals = SimpleNamespace(taken=lambda: arrived[0])
+    monkeypatch.setattr(dds, "take_raw", lambda block, reader, n=16: take)
+    while k < len(raws):
+        n = int(rng.integers(1, 4))
+        take[:] = raws[k:k + n]
+        k += n
+        arrived[0] += dt * n
+        yield k, fast, ref, fast.output(), ref.output()
+
+
+def _clock_free(why):
+    """A rejection's line without how far ahead of this machine's clock a stamp was (read from
+    the clock when judged: not the same twice)."""
+    return why and re.sub(r"stamp [0-9.]+ s ahead", "stamp ... s ahead", why)
+
+
 def test_joint_states_read_by_their_numbers_are_judged_as_the_binding_s_messages(monkeypatch):
     """The joint-state source reads a sample of a layout it learnt from its bytes (no message
     built). On a stream of good samples and of every fault it rejects (NaN, inf, a sum past
@@ -345,10 +381,7 @@ def test_joint_states_read_by_their_numbers_are_judged_as_the_binding_s_messages
     takes of one to three, its verdicts, outputs and counts after each take are those of the
     same block judging the binding's own deserialisation of the same bytes; and most samples
     went by their numbers."""
-    from types import SimpleNamespace
-
     from plateflow.blocks.ros2 import fastmsg
-    from plateflow.blocks.ros2.fastmsg import Decoder
 
     monkeypatch.setattr(fastmsg, "MAX_LAYOUTS", 64)  # every fault's layout learnt, so read by its numbers
     JS, H, T = message("sensor_msgs/msg/JointState"), message("std_msgs/msg/Header"), message("builtin_interfaces/msg/Time")
@@ -394,40 +427,17 @@ def test_joint_states_read_by_their_numbers_are_judged_as_the_binding_s_messages
         raws.append(JS(header=H(stamp=T(sec=sec, nanosec=nsec), frame_id=""), name=names, position=pos, velocity=vel,
                        effort=[]).serialize(use_version_2=False))
 
-    class Binding:  # the reference: every sample deserialised by cyclonedds-python, then judged
-        numbers = staticmethod(lambda raw: None)
-        __call__ = staticmethod(JS.deserialize)
-
-    def ahead(why):  # how far ahead of this machine's clock: read from the clock when judged, so not the same twice
-        return why and re.sub(r"stamp [0-9.]+ s ahead", "stamp ... s ahead", why)
-
-    fast, ref = make("ros2_joint_states", 0.002), make("ros2_joint_states", 0.002)
-    fast._decode, ref._decode = Decoder("sensor_msgs/msg/JointState", JS), Binding()
     by_numbers = [0]
-    numbers = fast._decode.numbers
-    fast._decode.numbers = lambda raw: (got := numbers(raw)) and by_numbers.__setitem__(0, by_numbers[0] + 1) or got
-    take, arrived, k = [], [1000.0], 0
-    for b in (fast, ref):
-        b._reader = "a reader"
-        b._arrivals = SimpleNamespace(taken=lambda: arrived[0])
-    try:
-        dds_take_raw, dds.take_raw = dds.take_raw, lambda block, reader, n=16: take
-        while k < len(raws):
-            n = int(rng.integers(1, 4))
-            take[:] = raws[k:k + n]
-            k += n
-            arrived[0] += 0.002 * n
-            (q_f, qd_f, _), (q_r, qd_r, _) = fast.output(), ref.output()
-            np.testing.assert_array_equal(q_f, q_r)
-            np.testing.assert_array_equal(qd_f, qd_r)
-            for name in ("t_fresh", "received", "rejected", "_bad"):
-                assert getattr(fast, name) == getattr(ref, name), (k, name)
-            assert ahead(fast._why) == ahead(ref._why), k
-            assert (fast._prev is None) == (ref._prev is None)
-            if fast._prev is not None:
-                assert list(fast._prev[0]) == list(ref._prev[0]) and fast._prev[1:] == ref._prev[1:], k
-    finally:
-        dds.take_raw = dds_take_raw
+    for k, fast, ref, (q_f, qd_f, _), (q_r, qd_r, _) in _judged_both_ways(monkeypatch, "ros2_joint_states", 0.002,
+                                                                        "sensor_msgs/msg/JointState", raws, rng, by_numbers):
+        np.testing.assert_array_equal(q_f, q_r)
+        np.testing.assert_array_equal(qd_f, qd_r)
+        for name in ("t_fresh", "received", "rejected", "_bad"):
+            assert getattr(fast, name) == getattr(ref, name), (k, name)
+        assert _clock_free(fast._why) == _clock_free(ref._why), k
+        assert (fast._prev is None) == (ref._prev is None)
+        if fast._prev is not None:
+            assert list(fast._prev[0]) == list(ref._prev[0]) and fast._prev[1:] == ref._prev[1:], k
     assert 150 < ref.received < 600 and 50 < ref.rejected
     assert by_numbers[0] > 400  # the learnt layouts' samples (the first of each went the binding's way)
 
@@ -438,10 +448,7 @@ def test_ball_samples_read_by_their_numbers_are_judged_as_the_binding_s_messages
     back or far ahead, no stamps, a nanosec past 1e9), in takes of one to three, its outputs
     and counts after each take are those of the same block judging the binding's own
     deserialisation of the same bytes; and most samples went by their numbers."""
-    from types import SimpleNamespace
-
     from plateflow.blocks.ros2 import fastmsg
-    from plateflow.blocks.ros2.fastmsg import Decoder
 
     monkeypatch.setattr(fastmsg, "MAX_LAYOUTS", 64)
     P, H, T = (message(n) for n in ("geometry_msgs/msg/PointStamped", "std_msgs/msg/Header", "builtin_interfaces/msg/Time"))
@@ -472,32 +479,12 @@ def test_ball_samples_read_by_their_numbers_are_judged_as_the_binding_s_messages
         raws.append(P(header=H(stamp=T(sec=sec, nanosec=nsec), frame_id=frame), point=Point(x=x, y=y, z=0.0))
                     .serialize(use_version_2=False))
 
-    class Binding:  # the reference: every sample deserialised by cyclonedds-python, then judged
-        numbers = staticmethod(lambda raw: None)
-        __call__ = staticmethod(P.deserialize)
-
-    def ahead(why):  # read from this machine's clock when judged: not the same twice
-        return why and re.sub(r"stamp [0-9.]+ s ahead", "stamp ... s ahead", why)
-
-    fast, ref = make("ros2_ball", 1 / 30), make("ros2_ball", 1 / 30)
-    fast._decode, ref._decode = Decoder("geometry_msgs/msg/PointStamped", P), Binding()
     by_numbers = [0]
-    numbers = fast._decode.numbers
-    fast._decode.numbers = lambda raw: (got := numbers(raw)) and by_numbers.__setitem__(0, by_numbers[0] + 1) or got
-    take, arrived, k = [], [1000.0], 0
-    for b in (fast, ref):
-        b._reader = "a reader"
-        b._arrivals = SimpleNamespace(taken=lambda: arrived[0])
-    monkeypatch.setattr(dds, "take_raw", lambda block, reader, n=16: take)
-    while k < len(raws):
-        n = int(rng.integers(1, 4))
-        take[:] = raws[k:k + n]
-        k += n
-        arrived[0] += n / 30
-        (m_f, c_f, _), (m_r, c_r, _) = fast.output(), ref.output()
+    for k, fast, ref, (m_f, c_f, _), (m_r, c_r, _) in _judged_both_ways(monkeypatch, "ros2_ball", 1 / 30,
+                                                                      "geometry_msgs/msg/PointStamped", raws, rng, by_numbers):
         np.testing.assert_array_equal(m_f, m_r)
         assert (c_f, fast.rejected, fast.t_fresh, fast._good) == (c_r, ref.rejected, ref.t_fresh, ref._good), k
-        assert ahead(fast._why) == ahead(ref._why), k
+        assert _clock_free(fast._why) == _clock_free(ref._why), k
     assert 150 < ref.count < 500 and 50 < ref.rejected
     assert by_numbers[0] > 400
 
