@@ -18,6 +18,7 @@ BUILTIN: dict[str, str] = {
     "wiring": "control.wiring",
     "rotation_residual": "control.rotation_residual",
     "wrist_ik": "control.wrist_ik",
+    "plate_pose_ik": "control.plate_pose_ik",
     "clip": "control.clip",
     "lowpass": "control.lowpass",
     "integrator": "control.integrator",

@@ -7,7 +7,7 @@
 #                \--y[1]------------------------+                            |
 #   X, r --> error --e_p[1], e_v[1]--> pid_y --+--> sum_y --> tilt_y --u_y--+--> wiring --> residual --> ik
 #   q ---> kin --R_WP----------------------------------------^-----------------^                          |
-#            \--J_r-------------------------------------------------------------------------------------> ik
+#            \--J, p, p_home, (q)-----------------------------------------------------------------------> ik
 #   ik --dq--> clip --> lowpass --dq_f--> integrator (+ q) --> q_target
 name: ball_on_plate_ff
 doc: Ball-on-plate PID controller with reference acceleration feed-forward, one tick per camera-rate sample.
@@ -44,8 +44,8 @@ blocks:
   kin:        {type: kinematics, plate_offset: $plate_offset, plate_rpy: $plate_rpy}
   wiring:     {type: wiring}
   residual:   {type: rotation_residual, mode: subtract}
-  ik:         {type: wrist_ik, locked: [0, 1, 2], rcond: 1.0e-6}
-  clip:       {type: clip, n: 6, limit: 0.05}         # rad per tick
+  ik:         {type: plate_pose_ik, sigma_min: 0.05, damping: 0.05}   # all six joints: the plate's pose
+  clip:       {type: clip, n: 6, limit: 0.05, mode: scale}   # rad per tick, the step scaled whole: its direction kept
   lowpass:    {type: lowpass, n: 6, tau: 0.02}        # s
   integrator: {type: integrator}
 
@@ -71,7 +71,10 @@ connections:
   - kin.R_WP -> residual.R_WP
   - kin.R_home -> residual.R_ref
   - residual.delta_theta -> ik.delta_theta
-  - kin.J_r -> ik.J_r
+  - kin.J -> ik.J
+  - kin.p -> ik.p
+  - kin.p_home -> ik.p_ref
+  - q -> ik.q
   - ik.dq -> clip.u
   - clip.y -> lowpass.u
   - q -> integrator.q

@@ -34,9 +34,9 @@ blocks:
   kin:       {type: kinematics, plate_offset: $plate_offset, plate_rpy: $plate_rpy}
   estimator: {type: ball_estimator, latency: 0.033, noise: 0.001, q_acc: 0.0002, tilt_rate: true}
   reference: {type: reference, kind: hold}
-  ctl:       {include: ball_on_plate_pid.yaml, set: {plate_offset: $plate_offset, plate_rpy: $plate_rpy}}
+  ctl:       {include: ball_on_plate_pose.yaml, set: {plate_offset: $plate_offset, plate_rpy: $plate_rpy}}
   status:    {type: ros2_robot_status, namespace: /io_and_status_controller}
-  gate:      {type: safety_gate, plate_rpy: $plate_rpy, joint_timeout: 0.1, ball_timeout: 0.25, ramp: 1.0, hold: last,
+  gate:      {type: safety_gate, plate_rpy: $plate_rpy, plate_offset: $plate_offset, max_centre_shift: 0.05, joint_timeout: 0.1, ball_timeout: 0.25, ramp: 1.0, hold: last,
               max_step: 0.05, max_speed: 1.5, max_accel: 16.0, max_jerk: 10000.0, envelope: 0.5, max_tilt: 0.20,
               max_deviation: 0.25, path_tolerance: 0.03, path_lag: 0.15, stall_s: 0.5,
               start_tolerance: 0.25, start_tilt: 0.15, approach: false, approach_speed: 0.25,

@@ -1,4 +1,7 @@
-# Closed-loop simulation: graphs/ball_on_plate_pid.yaml, unchanged, between the plant and sensors.
+# Closed-loop simulation: graphs/ball_on_plate_pose.yaml, unchanged, between the plant and sensors.
+# The plant is the rig's: the joints carry the plate's centre (plate_motion's default, centre:
+# carried), and the pose IK keeps it at home. SPEC's own pipeline, the wrist alone, closes in
+# graphs/sim_closed_loop_seed.yaml, with the gains it needs on this plant.
 #
 #   reference --r--> ctl (controller) --q_target--> firmware --q, qdot, qddot--> motion --R, omega, alpha, a_O--> ball
 #        estimator --X--^        ^--q-- firmware                                                          |
@@ -29,7 +32,7 @@ outputs:
 
 blocks:
   reference: {type: reference, kind: step, amplitude: 0.10, t_start: 0.0, rate: 30}
-  ctl:       {include: ball_on_plate_pid.yaml, set: {plate_offset: $plate_offset, plate_rpy: $plate_rpy}}
+  ctl:       {include: ball_on_plate_pose.yaml, set: {plate_offset: $plate_offset, plate_rpy: $plate_rpy}}
   firmware:  {type: arm_firmware, lookahead: 0.0333333333333, rate: 500}
   motion:    {type: plate_motion, plate_offset: $plate_offset, plate_rpy: $plate_rpy, rate: 500}
   ball:      {type: ball_on_plate, inertia: solid, radius: 0.02, size: 0.30, step: 0.001, rate: 500}

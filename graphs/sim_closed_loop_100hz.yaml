@@ -21,7 +21,7 @@ outputs:
 
 blocks:
   reference: {type: reference, kind: step, amplitude: 0.10, t_start: 0.0, rate: 100}
-  ctl:       {include: ball_on_plate_pid.yaml, rate: 100, set: {plate_offset: $plate_offset, plate_rpy: $plate_rpy}}
+  ctl:       {include: ball_on_plate_pose.yaml, rate: 100, set: {plate_offset: $plate_offset, plate_rpy: $plate_rpy}}
   firmware:  {type: arm_firmware, lookahead: 0.01, rate: 500}
   motion:    {type: plate_motion, plate_offset: $plate_offset, plate_rpy: $plate_rpy, rate: 500}
   ball:      {type: ball_on_plate, inertia: solid, radius: 0.02, size: 0.30, step: 0.001, rate: 500}

@@ -34,7 +34,8 @@ if "ROS_DOMAIN_ID" not in os.environ:
     os.environ["ROS_DOMAIN_ID"] = str(_domain)
 
 Q_HOME = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, 0.0])
-CONTROLLER = ROOT / "graphs" / "ball_on_plate_pid.yaml"
+CONTROLLER = ROOT / "graphs" / "ball_on_plate_pid.yaml"  # SPEC's pipeline: the wrist IK
+POSE_CONTROLLER = ROOT / "graphs" / "ball_on_plate_pose.yaml"  # the shipped loops' controller: the plate-pose IK
 
 
 @pytest.fixture

@@ -1,8 +1,9 @@
 """The compiled controller graph against docs/pipeline.md fused by hand, and its run-time safe behaviour."""
 
 import numpy as np
+import pinocchio as pin
 import pytest
-from conftest import CONTROLLER, Q_HOME
+from conftest import CONTROLLER, POSE_CONTROLLER, Q_HOME, make_block
 from handfused import HandFused
 
 import plateflow
@@ -116,3 +117,107 @@ def test_every_inside_a_subsystem_run_at_another_rate_sets_its_blocks_period(wri
         ys.append(read_y())
     want = [1 - (1 - a) ** (k // 8 + 1) for k in range(40)]
     assert ys == pytest.approx(want, rel=1e-12)
+
+
+# --- the plate-pose controller (graphs/ball_on_plate_pose.yaml, docs/pipeline.md stage 5b) ------
+
+def pose_hand_for(graph):
+    p = graph.params
+    return HandFused(graph.dt, p["kp"], p["ki"], p["kd"], p["i_max"], p["u_max"], p["clip.limit"], p["lowpass.tau"],
+                     pose=True, q_home=Q_HOME)
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_pose_graph_equals_hand_fused_with_a_finite_difference_jacobian(compiled):
+    """The pose controller against the hand-fused pipeline whose stage 5b solves a Jacobian made
+    by central differences of the forward kinematics: the same targets to the differences'
+    error, with the integrator clamp, the tilt clip and the step's scaling all acting."""
+    g = plateflow.load_graph(POSE_CONTROLLER, {"kp": 3.0, "ki": 2.0, "i_max": 0.02, "u_max": 0.1, "clip.limit": 0.03},
+                             compiled=compiled)
+    hand = pose_hand_for(g)
+    rng = np.random.default_rng(11)
+    worst, scaled = 0.0, 0
+    X = np.zeros(4)
+    for k in range(300):
+        X = 0.9 * X + rng.normal(0, [0.03, 0.03, 0.1, 0.1])
+        r = rng.normal(0, 0.02, 4) if k % 50 < 25 else np.zeros(4)
+        q = Q_HOME + rng.normal(0, 0.1, 6)
+        out = g.step({"X": X, "r": r, "q": q})["q_target"]
+        worst = max(worst, np.abs(out - hand.step(X, r, q)).max())
+        scaled += np.isclose(np.abs(g.read("clip.y")).max(), 0.03, rtol=0, atol=1e-15)
+    assert worst <= 1e-7
+    assert scaled > 50  # the scaled step was exercised
+
+
+def test_the_pose_step_turns_the_plate_by_the_residual_about_its_centre():
+    """Steps of the IK from a pose off home (centre 2 cm away, plate tilted) toward a rotation
+    goal: each step solves J dq = e exactly, and since the residual is taken from the measured
+    pose each time (not summed), the steps are Newton's: the pose error falls quadratically,
+    from 2 cm to under 1 mm in one step and to under 1 um in two."""
+    kin = make_block("kinematics", "kin", 1 / 30)
+    ik = make_block("plate_pose_ik", "ik", 1 / 30)
+    q = Q_HOME + np.array([0.03, -0.02, 0.02, 0.01, -0.02, 0.01])
+    R, _, _, p, J, p_home = kin.output(q)
+    R_goal = pin.exp3(np.array([0.002, -0.003, 0.001])) @ R
+    errors = []
+    for _ in range(3):
+        R, _, _, p, J, p_home = kin.output(q)
+        d = pin.log3(R_goal @ R.T)
+        errors.append(np.linalg.norm(np.concatenate((p_home - p, d))))
+        dq = ik.output(d, J, p, p_home, q)
+        np.testing.assert_allclose(J @ dq, np.concatenate((p_home - p, d)), atol=1e-12)  # the exact solve
+        q = q + dq
+    assert errors[0] > 0.02 and errors[1] < 1e-3 and errors[2] < 1e-6
+
+
+def test_the_pose_ik_damps_at_the_wrist_singularity_and_is_exact_away_from_it():
+    """Below sigma_min the step is J^T (J J^T + lambda^2 I)^-1 e with lambda^2 = (1 - (s6 /
+    sigma_min)^2) damping^2 (computed here by numpy.linalg.solve, no SVD): finite and bounded at
+    wrist_2 = 0; above it lambda = 0 and J dq = e."""
+    kin = make_block("kinematics", "kin", 1 / 30)
+    ik = make_block("plate_pose_ik", "ik", 1 / 30, sigma_min=0.05, damping=0.05)
+    e_rot = np.array([0.01, 0.02, -0.01])
+    for wrist_2, singular in ((0.0, True), (0.004, True), (np.pi / 2, False)):
+        q = Q_HOME.copy()
+        q[4] = wrist_2
+        _, _, _, p, J, p_home = kin.output(q)
+        e = np.concatenate((p_home - p, e_rot))
+        s6 = np.linalg.svd(J, compute_uv=False)[-1]
+        assert (s6 < 0.05) == singular
+        lam2 = (1 - (s6 / 0.05) ** 2) * 0.05 ** 2 if singular else 0.0
+        want = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(6), e)
+        dq = ik.output(e_rot, J, p, p_home, q)
+        np.testing.assert_allclose(dq, want, atol=1e-10)
+        assert np.all(np.isfinite(dq)) and np.abs(dq).max() < 1.0
+
+
+def test_the_pose_ik_stops_a_joint_at_its_limit_margin_and_gives_zero_on_nan():
+    kin = make_block("kinematics", "kin", 1 / 30)
+    ik = make_block("plate_pose_ik", "ik", 1 / 30, margin=0.05)
+    q = Q_HOME.copy()
+    q[2] = np.pi - 0.06  # the elbow 0.01 rad inside its margin
+    _, _, _, p, J, p_home = kin.output(q)
+    free = ik.output(np.zeros(3), J, p + np.array([0.0, 0.0, 0.05]), p_home, q)  # asks the elbow to move
+    assert free[2] <= 0.01 + 1e-15
+    q[2] = np.pi - 0.01  # past the margin: not moved further out
+    _, _, _, p, J, p_home = kin.output(q)
+    dq = ik.output(np.zeros(3), J, p + np.array([0.0, 0.0, 0.05]), p_home, q)
+    assert dq[2] <= 0.0
+    assert not ik.output(np.array([np.nan, 0, 0]), J, p, p_home, q).any()
+
+
+def test_the_compiled_pose_ik_solves_as_the_python_one():
+    from test_kernels import pair
+
+    py, jit = pair("plate_pose_ik", 1 / 30)
+    kin = make_block("kinematics", "kin", 1 / 30)
+    rng = np.random.default_rng(5)
+    for k in range(200):
+        q = Q_HOME + rng.normal(0, 0.3, 6)
+        if k % 10 == 0:
+            q[4] = rng.normal(0, 0.02)  # near the wrist singularity: damped
+        _, _, _, p, J, p_home = kin.output(q)
+        d = rng.normal(0, 0.05, 3)
+        np.testing.assert_allclose(jit.output(d, J, p, p_home, q), py.output(d, J, p, p_home, q), atol=1e-12)
+    J = np.full((6, 6), np.nan)
+    assert not jit.output(np.zeros(3), J, p, p_home, q).any()

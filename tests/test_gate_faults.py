@@ -17,7 +17,7 @@ from conftest import Q_HOME, make_block
 from test_safety_gate import DT, NORMAL, follow, gate, tick, tilt_of
 
 from plateflow.blocks.ros2 import safety_gate
-from plateflow.blocks.ros2.gate_arithmetic import mount_normal, plate_normal
+from plateflow.blocks.ros2.gate_arithmetic import centre_shift, mount_normal, plate_centre, plate_normal
 
 NAN = float("nan")
 
@@ -29,6 +29,50 @@ def test_the_gates_own_kinematics_agree_with_pinocchio(rpy):
     rng = np.random.default_rng(1)
     for q in rng.uniform(-3.0, 3.0, (50, 6)):
         np.testing.assert_allclose(plate_normal(q, n6), kin.output(q)[0][:, 2], atol=1e-12)
+
+
+@pytest.mark.parametrize("offset", [[0.0, 0.0, 0.05], [0.02, -0.01, 0.08]])
+def test_the_gates_plate_centre_agrees_with_pinocchio(offset):
+    """The gate's DH position of the plate centre against the kinematics block's pinocchio p."""
+    kin = make_block("kinematics", "kin", DT, plate_offset=offset)
+    rng = np.random.default_rng(2)
+    for q in rng.uniform(-3.0, 3.0, (50, 6)):
+        np.testing.assert_allclose(plate_centre(q, offset), kin.output(q)[3], atol=1e-12)
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_a_command_that_would_carry_the_centre_past_max_centre_shift_is_braked_at_it(compiled):
+    """shoulder_pan turns the plate centre on a circle of radius r about the base axis (r its
+    horizontal distance, 0.51 m at home): a target 0.3 rad away asks for 15 cm; the commands
+    stop where the chord 2 r sin(dq / 2) reaches max_centre_shift 4 cm, and no command passes it."""
+    g, q = running(compiled, ramp=0.0, max_centre_shift=0.04, tilt_fault_s=100.0)
+    home = plate_centre(Q_HOME, [0.0, 0.0, 0.05])
+    r = math.hypot(home[0], home[1])
+    edge = 2 * math.asin(0.04 / (2 * r))  # the pan angle at which the chord is 4 cm
+    cmds = [c for c, _, _ in follow(g, Q_HOME + np.array([0.3, 0, 0, 0, 0, 0]), q, 200)]
+    shifts = [centre_shift(c, [0.0, 0.0, 0.05], home) for c in cmds]
+    assert max(shifts) <= 0.04 + 1e-12
+    assert cmds[-1][0] - Q_HOME[0] == pytest.approx(edge, abs=2e-3)  # braked onto the bound, within a step
+    assert g.traffic()["cut by tilt"] > 0 and g.mode_ == 1.0  # cut, still balancing
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_a_centre_measured_past_the_bound_is_a_fault(compiled):
+    """An arm whose upper joints are biased so the plate centre is 6.2 cm off (past 5 cm + 1 cm)
+    while the commands stay at home: the gate stops with the centre fault."""
+    g, q = running(compiled, max_deviation=1.0, path_tolerance=1.0)
+    bias = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    bias[0] = 2 * math.asin(0.062 / (2 * math.hypot(*plate_centre(Q_HOME, [0.0, 0.0, 0.05])[:2])))
+    _, send, mode = tick(g, Q_HOME, q + bias)
+    assert (send, mode) == (0.0, 5.0)
+    assert "plate centre measured 62.0 mm from home" in g.message
+
+
+def test_an_envelope_per_joint_caps_each_joint_at_its_own_width():
+    """envelope [0.1, 0.1, 0.1, 0.3, 0.3, 0.3]: a far target stops each joint at its own width."""
+    g, q = running(ramp=0.0, max_tilt=math.pi, max_centre_shift=10.0, envelope=[0.1, 0.1, 0.1, 0.3, 0.3, 0.3])
+    far = [c for c, _, _ in follow(g, Q_HOME + 1.0, q, 400)]
+    np.testing.assert_allclose(far[-1] - Q_HOME, [0.1, 0.1, 0.1, 0.3, 0.3, 0.3], atol=1e-12)
 
 
 def running(compiled: bool = False, **params):
@@ -279,7 +323,7 @@ def test_speed_is_bounded_on_the_actual_send_times(monkeypatch):
     the time since the last send (1.5 * 0.028 = 0.042 rad), not times the period (0.05)."""
     clock = [100.0]
     monkeypatch.setattr(safety_gate.time, "monotonic", lambda: clock[0])
-    g = make_block("safety_gate", "gate", 1 / 30, ramp=0.0, max_tilt=math.pi, max_accel=1e6, max_jerk=1e9,
+    g = make_block("safety_gate", "gate", 1 / 30, ramp=0.0, max_tilt=math.pi, max_centre_shift=10.0, max_accel=1e6, max_jerk=1e9,
                    path_tolerance=10.0, stall_motion=10.0)
     q = np.array(Q_HOME)
     cmds = []
@@ -296,7 +340,7 @@ def test_jerk_bounds_how_fast_the_acceleration_builds():
     """max_jerk 100 rad/s^3 at dt 0.01: the acceleration rises by at most J dt = 1 rad/s^2 a
     tick, so from rest it is 1, 2, 3, ... rad/s^2 until max_accel, and the command's third
     difference over dt^3 stays within J."""
-    g, q = running(ramp=0.0, max_jerk=100.0, max_tilt=math.pi)
+    g, q = running(ramp=0.0, max_jerk=100.0, max_tilt=math.pi, max_centre_shift=10.0)
     cmds = [q, q]  # at rest
     for c, _, _ in follow(g, Q_HOME + 0.3, q, 60):
         cmds.append(c)
@@ -367,8 +411,9 @@ def test_ball_samples_off_the_plate_or_too_fast_are_rejected(monkeypatch):
 
 def test_an_exit_longer_than_the_run_before_it_follows_the_closed_form_path():
     """Finished 0.5 s into the run, 0.3 rad from home on shoulder_pan (no tilt): the levelling
-    takes T = 1.875 * 0.3 / 0.25 = 2.25 s, longer than the run so far, on s(tau) throughout."""
-    g, q = running(ramp=0.0)
+    takes T = 1.875 * 0.3 / 0.25 = 2.25 s, longer than the run so far, on s(tau) throughout (the
+    centre's bound opened: the turn carries the plate 15 cm)."""
+    g, q = running(ramp=0.0, max_centre_shift=10.0)
     for c, _, _ in follow(g, Q_HOME + np.array([0.3, 0, 0, 0, 0, 0]), q, 48):
         q = c
     np.testing.assert_allclose(q[0], Q_HOME[0] + 0.3, atol=1e-9)
@@ -416,7 +461,7 @@ def test_a_stall_window_as_long_as_the_history_allows_still_faults():
 def test_an_exit_the_limiter_lags_behind_ends_only_at_home():
     """max_accel 0.5 rad/s^2 against a 0.56 s path home that asks for 5.5 rad/s^2: the command
     trails the path, and the levelling goes on until the command is home, past the path's end."""
-    g, q = running(ramp=0.0, max_accel=0.5, approach_speed=1.0)
+    g, q = running(ramp=0.0, max_accel=0.5, approach_speed=1.0, max_centre_shift=10.0)
     for c, _, _ in follow(g, Q_HOME + np.array([0.3, 0, 0, 0, 0, 0]), q, 300):
         q = c
     g.finish()

@@ -39,7 +39,7 @@ def test_urdf_flange_matches_dh_table(seed):
 
 def test_home_plate_is_level_ball_side_up():
     kin = block_class("kinematics")("kin", 0.01)
-    R, _, _ = kin.output(np.array(Q_HOME))
+    R, _, *_ = kin.output(np.array(Q_HOME))
     np.testing.assert_allclose(R, np.eye(3), atol=1e-12)  # so R_ref's default I is R_WP(q_home)
     T = dh_flange(Q_HOME)
     np.testing.assert_allclose(T[:3, 2], [0, 0, 1], atol=1e-12)  # flange normal up
@@ -58,8 +58,8 @@ def rot_fd_jacobian(kin, q, h=1e-6):
     for j in range(6):
         e = np.zeros(6)
         e[j] = h
-        Rp, _, _ = kin.output(q + e)
-        Rm, _, _ = kin.output(q - e)
+        Rp, _, *_ = kin.output(q + e)
+        Rm, _, *_ = kin.output(q - e)
         J[:, j] = pin.log3(Rp @ Rm.T) / (2 * h)
     return J
 
@@ -68,7 +68,7 @@ def rot_fd_jacobian(kin, q, h=1e-6):
 def test_rotational_jacobian_matches_finite_differences(seed):
     kin = block_class("kinematics")("kin", 0.01)
     q = np.array(Q_HOME) + np.random.default_rng(seed).normal(0, 0.3, 6)
-    _, J, _ = kin.output(q)
+    _, J, *_ = kin.output(q)
     np.testing.assert_allclose(J, rot_fd_jacobian(kin, q), atol=1e-8)
 
 
@@ -76,11 +76,11 @@ def test_ik_step_makes_the_requested_rotation():
     kin = block_class("kinematics")("kin", 0.01)
     ik = make_block("wrist_ik", "ik", 0.01)
     q = np.array(Q_HOME) + np.array([0, 0, 0, 0.1, -0.2, 0.3])
-    R0, J, _ = kin.output(q)
+    R0, J, *_ = kin.output(q)
     d = np.array([1e-4, -2e-4, 0.5e-4])
     dq = ik.output(d, J)
     assert np.all(dq[:3] == 0)
-    R1, _, _ = kin.output(q + dq)
+    R1, _, *_ = kin.output(q + dq)
     np.testing.assert_allclose(pin.log3(R1 @ R0.T), d, atol=1e-8)  # first order: error O(|d|^2)
 
 
@@ -88,7 +88,7 @@ def test_ik_with_a_free_shoulder_is_minimum_norm():
     kin = block_class("kinematics")("kin", 0.01)
     ik = make_block("wrist_ik", "ik", 0.01, locked=[1, 2])
     q = np.array(Q_HOME) + 0.1
-    _, J, _ = kin.output(q)
+    _, J, *_ = kin.output(q)
     d = np.array([0.01, 0.02, -0.01])
     dq = ik.output(d, J)
     free = [0, 3, 4, 5]
@@ -102,20 +102,20 @@ def test_singular_wrist_gives_a_finite_clipped_step():
     clip = block_class("clip")("clip", 0.01, n=6, limit=0.05)
     q = np.array(Q_HOME)
     q[4] = 0.0  # wrist_2 = 0: wrist_1 and wrist_3 axes line up
-    _, J, _ = kin.output(q)
+    _, J, *_ = kin.output(q)
     assert np.linalg.svd(J[:, 3:], compute_uv=False)[-1] < 1e-12
     for d in (np.array([0.1, 0.2, 0.3]), np.array([0.0, 0.0, 1.0]), np.array([1e-3, 0, 0])):
         dq = clip.output(ik.output(d, J))
         assert np.all(np.isfinite(dq)) and np.all(np.abs(dq) <= 0.05)
     # near (not at) the singularity the step is large but finite before the clip
     q[4] = 1e-7
-    _, J, _ = kin.output(q)
+    _, J, *_ = kin.output(q)
     dq = ik.output(np.array([0.1, 0.2, 0.3]), J)
     assert np.all(np.isfinite(dq))
 
 
 def test_ik_non_finite_residual_gives_zero_step():
     kin = block_class("kinematics")("kin", 0.01)
-    _, J, _ = kin.output(np.array(Q_HOME))
+    _, J, *_ = kin.output(np.array(Q_HOME))
     dq = make_block("wrist_ik", "ik", 0.01).output(np.array([np.nan, 0, 0]), J)
     assert np.all(dq == 0)

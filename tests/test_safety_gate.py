@@ -67,7 +67,7 @@ def test_waits_then_starts_from_the_measured_pose_and_ramps_within_the_bounds():
     # a far target (the tilt bound opened): the command speeds up at max_accel (16 rad/s^2: the
     # step grows by 16 DT^2 = 0.0016 rad a tick) to the step bound, the envelope (0.5 rad
     # around home) caps it; the arm follows (the measured pose one tick behind)
-    g = gate(ramp=0.0, max_tilt=math.pi)
+    g = gate(ramp=0.0, max_tilt=math.pi, max_centre_shift=10.0)
     tick(g, cmds[-1], cmds[-1])
     far = [c for c, _, _ in follow(g, Q_HOME + 3.0, cmds[-1], 120)]
     steps = np.abs(np.diff([cmds[-1]] + far, axis=0))
@@ -266,7 +266,7 @@ def test_joint_limits_per_joint_are_the_ur7e_ones():
     """With every other bound opened wide (a 1 s tick, the speed bound pi), a target far out is
     clipped to +-2 pi on every joint but the elbow's +-pi."""
     g = make_block("safety_gate", "gate", 1.0, max_step=100.0, max_speed=math.pi, envelope=100.0, max_accel=1e6,
-                   max_jerk=1e9, max_tilt=math.pi, max_deviation=100.0, start_tolerance=100.0, start_tilt=math.pi,
+                   max_jerk=1e9, max_tilt=math.pi, max_centre_shift=10.0, max_deviation=100.0, start_tolerance=100.0, start_tilt=math.pi,
                    ramp=0.0, send_clock="nominal", path_tolerance=100.0)
     q = np.array(Q_HOME)
     tick(g, q, q)

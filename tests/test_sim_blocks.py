@@ -66,7 +66,9 @@ def test_plate_motion_rates_match_finite_differences():
     wp = pm.output(q(h), v + a * h, a)[1]
     wm = pm.output(q(-h), v - a * h, a)[1]
     np.testing.assert_allclose(al0, (wp - wm) / (2 * h), atol=1e-6)
-    assert not pm.output(q(0), v, a)[3].any()  # centre: fixed, the plant of docs/pipeline.md
+    assert pm.output(q(0), v, a)[3].any()  # the default, centre: carried, moves the centre
+    fixed = make("plate_motion", 0.002, centre="fixed")
+    assert not fixed.output(q(0), v, a)[3].any()  # centre: fixed, SPEC's idealisation
 
 
 def test_a_carried_plate_centre_accelerates_as_its_position_s_second_difference():

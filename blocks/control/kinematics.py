@@ -1,4 +1,4 @@
-"""Plate orientation R_WP(q) and rotational Jacobian J_r(q) from a URDF, in one pinocchio pass."""
+"""Plate pose (R_WP(q), the centre's position p(q)) and the plate frame's Jacobian from a URDF, in one pinocchio pass."""
 
 from importlib import resources
 
@@ -46,9 +46,11 @@ class Kinematics(Block):
     """R_WP(q) (orientation of {P} in {W}) and J_r(q), the angular rows of the plate frame's
     Jacobian in world-aligned axes (pinocchio LOCAL_WORLD_ALIGNED): omega^W = J_r qdot; and
     R_home = R_WP(q_home), the level reference of the rotation residual, for this plate mount.
+    For the plate-pose IK: p(q), the plate centre O in {W} (m), J(q) = [J_p; J_r] the whole
+    6 x 6 Jacobian (v_O, omega) = J qdot, and p_home = p(q_home).
 
     One computeFrameJacobian pass (the forward kinematics to the plate frame included) serves
-    R_WP and J_r; R_home is computed once.
+    R_WP, p, J and J_r; R_home and p_home are computed once.
     """
 
     pure = True
@@ -58,8 +60,11 @@ class Kinematics(Block):
         Port("R_WP", (3, 3), "1", "plate orientation in {W}"),
         Port("J_r", (3, 6), "1", "rotational Jacobian, world-aligned (rad/s per rad/s)"),
         Port("R_home", (3, 3), "1", "plate orientation at q_home: the level reference"),
+        Port("p", (3,), "m", "plate centre position in {W}"),
+        Port("J", (6, 6), "1", "plate frame Jacobian [J_p; J_r], world-aligned (m/rad; rad/rad)"),
+        Port("p_home", (3,), "m", "plate centre position at q_home"),
     )
-    feedthrough = {"R_WP": ("q",), "J_r": ("q",), "R_home": ()}
+    feedthrough = {"R_WP": ("q",), "J_r": ("q",), "R_home": (), "p": ("q",), "J": ("q",), "p_home": ()}
     params = (
         Param("urdf", "str", UR7E_URDF, "URDF file of the arm"),
         Param("frame", "str", "plate", "frame of the plate centre"),
@@ -75,7 +80,9 @@ class Kinematics(Block):
         self._pose = self.data.oMf[self._fid]  # a live reference into data
         pin.framesForwardKinematics(self.model, self.data, np.asarray(self.q_home, float))
         self._R_home = self._pose.rotation.copy()  # never mutated: the same array every tick
+        self._p_home = self._pose.translation.copy()
 
     def output(self, q):
         J = pin.computeFrameJacobian(self.model, self.data, q, self._fid, LWA)  # and data.oMf[fid], the pose
-        return self._pose.rotation.copy(), J[3:], self._R_home  # rotation is a view into data: copy it
+        pose = self._pose  # views into data: copied
+        return pose.rotation.copy(), J[3:], self._R_home, pose.translation.copy(), J, self._p_home

@@ -9,7 +9,8 @@ from plateflow.blocks.core import Block, Param, Port, State, register
 def servo(q, qd, start, goal, f, ramp, w2, w1, dt, a, v, qn, qdn, qddn):
     """One period dt of the six joint servos (the class docstring's law): qn, qdn, qddn get the
     new positions, speeds and accelerations from q, qd and the set-point at progress f on the
-    segment start -> goal, moving at (goal - start) ramp. w2 = wn^2, w1 = 2 wn; a, v the limits.
+    segment start -> goal, moving at (goal - start) ramp. w2[j] = wn_j^2, w1[j] = 2 wn_j (each
+    joint's own bandwidth); a, v the limits.
     The sequences are lists here (Python floats: cheaper than numpy calls on 6-vectors) and
     float64 arrays in the compiled path: plateflow.blocks.jit compiles this same function."""
     for j in range(6):
@@ -17,7 +18,7 @@ def servo(q, qd, start, goal, f, ramp, w2, w1, dt, a, v, qn, qdn, qddn):
         if vj == 0.0 and s0 == s1 and s1 == qj:  # at rest on its set-point (a held joint): nothing moves
             qddn[j], qdn[j], qn[j] = 0.0, 0.0, qj
             continue
-        acc = w2 * (s0 + f * (s1 - s0) - qj) + w1 * ((s1 - s0) * ramp - vj)
+        acc = w2[j] * (s0 + f * (s1 - s0) - qj) + w1[j] * ((s1 - s0) * ramp - vj)
         acc = a if acc > a else -a if acc < -a else acc
         vn = vj + acc * dt
         vn = v if vn > v else -v if vn < -v else vn
@@ -38,7 +39,9 @@ class ArmFirmware(Block):
 
         qdd = clip(wn^2 (q_sp - q) + 2 wn (qd_sp - qd), +-a_max),  qd = clip(qd + qdd dt, +-v_max)
 
-    (critically damped, bandwidth wn), integrated semi-implicitly at the block's period. Outputs
+    (critically damped, bandwidth wn per joint: a UR's shoulder, upper arm and elbow drive far
+    more inertia than its wrist and follow slower; one number gives every joint the same),
+    integrated semi-implicitly at the block's period. Outputs
     depend on state only. UR publishes no joint acceleration limit (the joints are torque
     limited); the default a_max is 40 rad/s^2, the bound the ur_rtde client library enforces on
     joint-space moves.
@@ -56,7 +59,8 @@ class ArmFirmware(Block):
     params = (
         Param("lookahead", "float", 1.0 / 30.0, "time_from_start of each streamed target (s); 0: the streaming period",
               lo=0.0),
-        Param("bandwidth", "float", 60.0, "joint servo bandwidth wn (rad/s)", lo=0.0, open_lo=True),
+        Param("bandwidth", "vector", 60.0, "joint servo bandwidth wn (rad/s): one for every joint, or one per joint",
+              size=6, scalar_ok=True, lo=0.0, open_lo=True),
         Param("v_max", "float", np.pi, "joint speed limit (rad/s)", lo=0.0, open_lo=True),
         Param("a_max", "float", 40.0, "joint acceleration limit (rad/s^2)", lo=0.0, open_lo=True),
         Param("q0", "vector", list(Q_HOME), "initial joints (rad)", size=6),
@@ -71,10 +75,13 @@ class ArmFirmware(Block):
         if self.compiled:  # numba's compilation of servo(), the same arithmetic
             from plateflow.blocks import jit
 
-            arm_servo = jit.entry(servo, jit.void(jit.F1, jit.F1, jit.F1, jit.F1, *[jit.f] * 7, jit.F1, jit.F1, jit.F1))
+            arm_servo = jit.entry(servo, jit.void(*[jit.F1] * 4, jit.f, jit.f, jit.F1, jit.F1, *[jit.f] * 3,
+                                                  *[jit.F1] * 3))
 
             self._servo = arm_servo
-        self._gains = (self.bandwidth**2, 2.0 * self.bandwidth, self.dt, self.a_max, self.v_max)
+        wn = np.broadcast_to(np.asarray(self.bandwidth, float), (6,))
+        w2, w1 = wn * wn, 2.0 * wn
+        self._gains = ((w2, w1) if self.compiled else (w2.tolist(), w1.tolist())) + (self.dt, self.a_max, self.v_max)
 
     def reset(self):
         self.q = np.array(self.q0, float)

@@ -15,10 +15,12 @@ class PlateMotion(Block):
     second order. omega and alpha are those of the joint the plate is fixed to (a rigid body has
     one angular velocity, and the angular part of its spatial acceleration is d(omega)/dt at any
     point): pinocchio's joint velocity and acceleration, which it does not move to the frame
-    first. With `centre: carried`, a_O is the frame's classical acceleration: the spatial acceleration's linear part at O
-    plus omega x v_O, which the wrist's turn about axes away from O makes centimetres a second
-    squared per rad/s^2 (alpha x r with r the lever from the axis); with `centre: fixed` (the
-    default, the plant of docs/pipeline.md: the plate turns about its own centre) it is 0."""
+    first. With `centre: carried` (the default: the physics of the rig), a_O is the frame's
+    classical acceleration: the spatial acceleration's linear part at O plus omega x v_O, which
+    a wrist turning the plate about axes away from O makes centimetres a second squared per
+    rad/s^2 (alpha x r with r the lever from the axis); with `centre: fixed` (SPEC's
+    idealisation: the plate turns about its own centre, which stays put, whatever the joints do)
+    it is 0."""
 
     inputs = (
         Port("q", (6,), "rad"),
@@ -36,9 +38,9 @@ class PlateMotion(Block):
         Param("frame", "str", "plate", "frame of the plate centre"),
         Param("plate_offset", "vector", [0.0, 0.0, 0.05], "flange to plate centre, flange axes (m)", size=3),
         Param("plate_rpy", "vector", list(PLATE_RPY), "plate orientation on the flange (rad)", size=3),
-        Param("centre", "str", "fixed", "fixed: the plate turns about its centre, which stays put (a_O = 0, the "
-              "pipeline's plant); carried: the centre moves as the arm carries it, the wrist turning the plate about "
-              "axes below it (a_O its acceleration)", choices=("fixed", "carried")),
+        Param("centre", "str", "carried", "carried: the centre moves as the joints carry it (a_O its acceleration: "
+              "the rig's physics); fixed: SPEC's idealisation, the centre stays put whatever the joints do (a_O = 0)",
+              choices=("carried", "fixed")),
     )
 
     def setup(self):

@@ -23,16 +23,21 @@ and R_rpy = R_z(yaw) R_y(pitch) R_x(roll), the URDF convention of the plate moun
 between two poses is the angle between their normals, acos(n_a . n_b) (rad): a turn of the
 plate about its own normal (wrist_3) is no tilt. tests/test_safety_gate.py holds n against the
 kinematics block's R_WP[:, 2].
+
+The plate's centre, from the same table with its lengths: a point x in flange axes is, in {W},
+    p = T_1 (T_2 ( ... T_6 x)),   T_i x = R_z(q_i) (R_x(alpha_i) x + (a_i, 0, d_i))
+and the centre is p(plate_offset). Its shift is |p(q) - p(q_home)| (m). The gate's `normals`
+rows: the mount's normal in flange axes, the normal at home, the plate offset, the centre at home.
 """
 
 import math
 
 import numpy as np
 
-from plateflow.blocks.models.urdf_from_dh import ALPHA
+from plateflow.blocks.models.urdf_from_dh import ALPHA, A, D
 
 ENVELOPE, STEP, ACCEL = 1, 2, 4  # bounded_step's flags: the bounds that cut this command
-DEVIATION, PATH, STALL, TILT_HELD = 1, 2, 3, 4  # tracking_fault's findings (0: none), and supervise's
+DEVIATION, PATH, STALL, TILT_HELD, CENTRE = 1, 2, 3, 4, 5  # tracking_fault's findings (0: none), and supervise's
 WITHIN, LEVELLED, BRAKED, HELD = 0, 1, 2, 3  # tilt_bound's outcomes
 CUTS = ("step", "accel", "tilt", "envelope")  # count_cuts' counts, in this order: the commands each bound cut
 _CA = tuple(math.cos(a) for a in ALPHA)
@@ -206,25 +211,49 @@ def tilt(n, n_ref) -> float:
     return math.acos(max(-1.0, min(1.0, d)))
 
 
+def plate_centre(q, offset) -> tuple[float, float, float]:
+    """p(q): the point `offset` (flange axes, m) in {W} for joints q (rad), by the DH table."""
+    x, y, z = offset[0], offset[1], offset[2]
+    for i in range(5, -1, -1):  # T_i applied from the flange inwards
+        c, s = _CA[i], _SA[i]
+        y, z = c * y - s * z, s * y + c * z
+        x += A[i]
+        z += D[i]
+        cq, sq = math.cos(q[i]), math.sin(q[i])
+        x, y = cq * x - sq * y, sq * x + cq * y
+    return x, y, z
+
+
+def centre_shift(q, offset, home) -> float:
+    """|p(q) - home|: how far the plate centre is from its home position (m)."""
+    x, y, z = plate_centre(q, offset)
+    dx, dy, dz = x - home[0], y - home[1], z - home[2]
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
 def tilt_at(q, n6, n_ref) -> float:
     """tilt(plate_normal(q, n6), n_ref): the plate's tilt at joints q from the normal n_ref (rad)."""
     return tilt(plate_normal(q, n6), n_ref)
 
 
-def tilt_bound(cmd, v, last, v_last, n6, n_home, max_tilt, acc, dt, tilted, out):
-    """The tilt bound on a command cmd at speed v (rad, rad/s) after `last` at v_last: cmd's
-    stopping point cmd + v |v| / (2 acc) tilts the plate (plate_normal, normal n6 in flange
-    axes, n_home at home) within max_tilt, or no further than `last` does: WITHIN, or LEVELLED
-    if an episode at the bound was on (`tilted`) and cmd is 0.01 rad inside it. Else the last
-    command braked at acc, last + (v_last + clamp(-v_last / dt, +-acc) dt) dt, if that one is
-    within the bound or no further than `last` (BRAKED; out = it), else HELD (the last command)."""
+def tilt_bound(cmd, v, last, v_last, normals, max_tilt, max_shift, acc, dt, tilted, out):
+    """The tilt and centre bound on a command cmd at speed v (rad, rad/s) after `last` at
+    v_last: cmd's stopping point cmd + v |v| / (2 acc) tilts the plate (plate_normal; normals
+    as the module docstring says) within max_tilt, or no further than `last` does, and puts its
+    centre within max_shift of home (centre_shift, m), or no further than `last` does: WITHIN,
+    or LEVELLED if an episode at the bound was on (`tilted`) and cmd is 0.01 rad and 1 mm inside
+    both. Else the last command braked at acc, last + (v_last + clamp(-v_last / dt, +-acc) dt) dt,
+    if that one keeps both conditions (BRAKED; out = it), else HELD (the last command)."""
+    n6, n_home, offset, home = normals[0], normals[1], normals[2], normals[3]
     stop = [0.0] * 6
     for j in range(6):
         stop[j] = cmd[j] + v[j] * abs(v[j]) / (2 * acc)
-    t_stop = tilt_at(stop, n6, n_home)
-    t_last = tilt_at(last, n6, n_home) if not t_stop <= max_tilt else 0.0  # wanted past max_tilt only
-    if t_stop <= max_tilt or t_stop <= t_last:
-        if tilted and tilt_at(cmd, n6, n_home) < max_tilt - 0.01:
+    t_stop, c_stop = tilt_at(stop, n6, n_home), centre_shift(stop, offset, home)
+    t_last, c_last = 0.0, 0.0
+    if not (t_stop <= max_tilt and c_stop <= max_shift):  # wanted past a bound only
+        t_last, c_last = tilt_at(last, n6, n_home), centre_shift(last, offset, home)
+    if (t_stop <= max_tilt or t_stop <= t_last) and (c_stop <= max_shift or c_stop <= c_last):
+        if tilted and tilt_at(cmd, n6, n_home) < max_tilt - 0.01 and centre_shift(cmd, offset, home) < max_shift - 0.001:
             return LEVELLED
         return WITHIN
     for j in range(6):
@@ -233,8 +262,8 @@ def tilt_bound(cmd, v, last, v_last, n6, n_home, max_tilt, acc, dt, tilted, out)
         x = -acc if -acc > x else x  # min(max(-s / dt, -acc), acc)
         x = acc if acc < x else x
         out[j] = last[j] + (s + x * dt) * dt
-    t_braked = tilt_at(out, n6, n_home)
-    return BRAKED if t_braked <= max_tilt or t_braked <= t_last else HELD
+    t_b, c_b = tilt_at(out, n6, n_home), centre_shift(out, offset, home)
+    return BRAKED if (t_b <= max_tilt or t_b <= t_last) and (c_b <= max_shift or c_b <= c_last) else HELD
 
 
 # --- the histories ------------------------------------------------------------------------
@@ -285,13 +314,14 @@ def history_since(t, ends, h, when):
 
 
 def supervise(q, last, now, t, x, ends, path_lag, stall_s, max_deviation, path_tolerance, stall_motion,
-              tilted_since, tilt_fault_s, work, found):
+              tilted_since, tilt_fault_s, normals, shift_fault, work, found):
     """The tracking supervision on fresh joints q (rad) at `now` (s) against the last command
     and the histories: tracking_fault over the commands of the last path_lag s and the one
     before them (the arm may still be on its way from it), over a whole stall_s window of
-    commands and the joints measured over it; then TILT_HELD if the commands have been held at
-    max_tilt since `tilted_since` (NaN: not held) for more than tilt_fault_s. work: four rows of
-    six floats of work space; returns the finding (0: none; found as tracking_fault's)."""
+    commands and the joints measured over it; then CENTRE if the measured plate centre is more
+    than shift_fault from home (m; found = the shift), then TILT_HELD if the commands have been
+    held at max_tilt since `tilted_since` (NaN: not held) for more than tilt_fault_s. work: four
+    rows of six floats of work space; returns the finding (0: none; found as tracking_fault's)."""
     end = ends[0]
     first = end - ends[1]
     a = history_since(t, ends, 0, now - path_lag)
@@ -304,6 +334,10 @@ def supervise(q, last, now, t, x, ends, path_lag, stall_s, max_deviation, path_t
                           path_tolerance, stall_motion, work[0], work[1], work[2], work[3], found)
     if kind != 0:
         return kind
+    shift = centre_shift(q, normals[2], normals[3])
+    if not shift <= shift_fault:
+        found[0] = shift
+        return CENTRE
     if tilted_since == tilted_since and now - tilted_since > tilt_fault_s:
         return TILT_HELD
     return 0
@@ -312,9 +346,9 @@ def supervise(q, last, now, t, x, ends, path_lag, stall_s, max_deviation, path_t
 # --- a tick of balancing --------------------------------------------------------------------
 # p: the gate's parameters that balance_tick reads, as floats in this order
 PARAMS = ("ramp", "max_step", "max_speed", "max_accel", "max_jerk", "max_tilt", "tilt_fault_s", "max_deviation",
-          "path_tolerance", "path_lag", "stall_s", "stall_motion")
+          "path_tolerance", "path_lag", "stall_s", "stall_motion", "max_centre_shift", "centre_fault")
 RAMP, MAX_STEP, MAX_SPEED, MAX_ACCEL, MAX_JERK, MAX_TILT, TILT_FAULT_S, MAX_DEVIATION, PATH_TOLERANCE, PATH_LAG, \
-    STALL_S, STALL_MOTION = range(len(PARAMS))
+    STALL_S, STALL_MOTION, MAX_CENTRE_SHIFT, CENTRE_FAULT = range(len(PARAMS))
 
 
 def balance_tick(q, target, start, last, v0, a0, box, normals, p, t, x, ends, now, dt, t_ramp, tilted_since, new, work,
@@ -328,7 +362,8 @@ def balance_tick(q, target, start, last, v0, a0, box, normals, p, t, x, ends, no
             return -1
     history_add(t, x, ends, 1, now, q)
     kind = supervise(q, last, now, t, x, ends, p[PATH_LAG], p[STALL_S], p[MAX_DEVIATION], p[PATH_TOLERANCE],
-                     p[STALL_MOTION], tilted_since, p[TILT_FAULT_S], work, found)
+                     p[STALL_MOTION], tilted_since, p[TILT_FAULT_S], normals, p[MAX_CENTRE_SHIFT] + p[CENTRE_FAULT],
+                     work, found)
     if kind != 0:
         return kind
     ramp_step(target, start, last, v0, a0, box, normals, p, t, x, ends, now, dt, t_ramp, tilted_since, new, work, out,
@@ -360,7 +395,7 @@ def ramp_step(target, start, last, v0, a0, box, normals, p, t, x, ends, now, dt,
              (a non-finite goal sends the last command again);
     new[0] = c, new[1] = (c - last) / dt, new[2] = (new[1] - v0) / dt (the command, its speed and
     acceleration); c joins the commands sent. box: the joint limits, the envelope's low and
-    high ends (rows, rad); normals: the plate's normal on the flange and at home; p: the
+    high ends (rows, rad); normals: as the module docstring says; p: the
     parameters (PARAMS); work: three rows of six floats; out = (t_ramp, bounded_step's flags,
     tilt_bound's outcome), and the command counted in counts (count_cuts)."""
     t_ramp += dt
@@ -385,7 +420,7 @@ def ramp_step(target, start, last, v0, a0, box, normals, p, t, x, ends, now, dt,
         step = p[MAX_SPEED] * dt
         step = p[MAX_STEP] if not step < p[MAX_STEP] else step
         flags = bounded_step(goal, last, v0, a0, lim, env_lo, env_hi, True, dt, step, p[MAX_ACCEL], p[MAX_JERK], c, v)
-        bound = tilt_bound(c, v, last, v0, normals[0], normals[1], p[MAX_TILT], p[MAX_ACCEL], dt,
+        bound = tilt_bound(c, v, last, v0, normals, p[MAX_TILT], p[MAX_CENTRE_SHIFT], p[MAX_ACCEL], dt,
                            tilted_since == tilted_since, braked)
     for j in range(6):
         if not finite or bound == HELD:

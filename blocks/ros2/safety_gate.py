@@ -8,10 +8,11 @@ import numpy as np
 
 from plateflow.blocks.control.kinematics import Q_HOME, UR_JOINTS
 from plateflow.blocks.core import Block, Param, Port, State, register
-from plateflow.blocks.models.urdf_from_dh import PLATE_RPY
+from plateflow.blocks.models.urdf_from_dh import PLATE_OFFSET, PLATE_RPY
 
 from . import gate_arithmetic as ga
-from .gate_arithmetic import BRAKED, DEVIATION, HELD, LEVELLED, PATH, STALL, TILT_HELD, WITHIN, count_cuts, history_add
+from .gate_arithmetic import (BRAKED, CENTRE, DEVIATION, HELD, LEVELLED, PATH, STALL, TILT_HELD, WITHIN, count_cuts,
+                              history_add)
 from .ur_modes import arm_state_problem
 
 log = logging.getLogger("plateflow.safety")
@@ -45,10 +46,14 @@ class SafetyGate(Block):
       accel   |v[n] - v[n-1]| <= max_accel dt and jerk |a[n] - a[n-1]| <= max_jerk dt, with
               v[n] = (c[n] - c[n-1]) / dt[n] and a[n] = (v[n] - v[n-1]) / dt[n] (ros2_control's
               joint_limits names): the command's speed ramps up and down;
-      place   inside the joint limits (+-q_max) and, once balancing, within `envelope` of q_home;
+      place   inside the joint limits (+-q_max) and, once balancing, within `envelope` of q_home
+              (one value, or one per joint);
       tilt    the plate's tilt at the command, from the gate's own kinematics (DH, not the
-              controller's pinocchio), within `max_tilt` of its tilt at q_home; a command beyond
-              it is not sent (the last one is), and held there longer than `tilt_fault_s` is a fault.
+              controller's pinocchio), within `max_tilt` of its tilt at q_home, and the plate
+              centre's position at the command (the same DH table with its lengths, the mount's
+              `plate_offset`) within `max_centre_shift` of its home position: a command beyond
+              either is not sent (the last one is, braked), and held there longer than
+              `tilt_fault_s` is a fault.
     Start: the first command is the measured pose exactly; a pose outside the joint limits, a
       joint more than `start_tolerance` from q_home or the plate tilted more than `start_tilt`
       refuses (nothing is sent, exit status 3), unless `approach`: then the arm first moves to
@@ -69,6 +74,9 @@ class SafetyGate(Block):
                  run away: the arm then leads the command, which no healthy arm does);
       stall      over `stall_s`, a joint's commands span more than `stall_motion` while the
                  measured joint moves less than a fifth of that (a frozen arm);
+      centre     while balancing or holding, the plate centre measured more than max_centre_shift +
+                 centre_fault from home (every command then keeps it within max_centre_shift: the
+                 arm is not where it was told);
       tilt       held at max_tilt for longer than tilt_fault_s.
     Exit (finish): `on_exit: level` moves to q_home on a minimum-jerk path at approach_speed,
       faster (up to exit_speed) if that would take longer than `exit_limit`; where even
@@ -105,6 +113,8 @@ class SafetyGate(Block):
         Param("q_home", "vector", list(Q_HOME), "the graph's home pose: plate level, ball side up (rad)", size=6),
         Param("plate_rpy", "vector", list(PLATE_RPY), "the plate's orientation on the flange (rad), for the tilt",
               size=3),
+        Param("plate_offset", "vector", list(PLATE_OFFSET), "flange to plate centre, flange axes (m), for the centre",
+              size=3),
         Param("q_max", "vector", UR_Q_MAX, "joint limits, symmetric (rad)", size=6, lo=0.0),
         Param("max_step", "float", 0.05, "largest change of a joint's command in one tick (rad)", lo=0.0, open_lo=True),
         Param("max_speed", "float", 1.5, "largest joint speed a command may ask for (rad/s; the UR7e's limit is pi)",
@@ -112,11 +122,15 @@ class SafetyGate(Block):
         Param("max_accel", "float", 16.0, "largest change of a command's joint speed (rad/s^2)", lo=0.0, open_lo=True),
         Param("max_jerk", "float", 10000.0, "largest change of a command's joint acceleration (rad/s^3)", lo=0.0,
               open_lo=True),
-        Param("envelope", "float", 0.5, "while balancing, each joint's command stays within this of q_home (rad)",
-              lo=0.0, open_lo=True),
+        Param("envelope", "vector", 0.5, "while balancing, each joint's command stays within this of q_home (rad; one "
+              "value, or one per joint)", size=6, scalar_ok=True, lo=0.0, open_lo=True),
         Param("max_tilt", "float", 0.20, "no command tilts the plate more than this from its tilt at q_home (rad)",
               lo=0.0, open_lo=True),
-        Param("tilt_fault_s", "float", 0.5, "held at max_tilt this long: fault (s)", lo=0.0),
+        Param("max_centre_shift", "float", 0.05, "no command puts the plate centre farther than this from its home "
+              "position (m; the wrist alone, tilting 0.2 rad about its axes 0.15 m below, moves it 3 cm)", lo=0.0,
+              open_lo=True),
+        Param("centre_fault", "float", 0.01, "the centre measured this much beyond max_centre_shift: fault (m)", lo=0.0),
+        Param("tilt_fault_s", "float", 0.5, "held at max_tilt (or max_centre_shift) this long: fault (s)", lo=0.0),
         Param("max_deviation", "float", 0.25, "measured joints this far from the last command: fault (rad)",
               lo=0.0, open_lo=True),
         Param("path_tolerance", "float", 0.03, "a joint measured this far outside its recent commands: fault (rad)",
@@ -158,12 +172,14 @@ class SafetyGate(Block):
         self._env_hi = np.minimum(self._home + self.envelope, self._lim)
         self._n6 = ga.mount_normal(self.plate_rpy)
         self._n_home = ga.plate_normal(self._home, self._n6)
+        self._offset = tuple(float(x) for x in self.plate_offset)
+        self._p_home = ga.plate_centre(self._home, self._offset)
         # the arithmetic (gate_arithmetic) on lists of floats; compiled for float64 arrays in configure()
         self._bounded_step, self._tilt_at, self._tilt_bound_at = ga.bounded_step, ga.tilt_at, ga.tilt_bound
         self._supervise, self._balance_tick, self._ramp_step = ga.supervise, ga.balance_tick, ga.ramp_step
         self._seq = _floats  # what the functions take
         self._box = [self._lim.tolist(), self._env_lo.tolist(), self._env_hi.tolist()]
-        self._normals = [self._n6, self._n_home]
+        self._normals = [self._n6, self._n_home, self._offset, self._p_home]
         self._p = [float(getattr(self, name)) for name in ga.PARAMS]
         self._work, self._found, self._ramped = [[0.0] * 6 for _ in range(4)], [0.0] * 3, [0.0] * 3  # work space, outputs
         self._out = [[0.0] * 6 for _ in range(3)]  # bounded_step's and tilt_bound's commands (_toward)
@@ -179,10 +195,10 @@ class SafetyGate(Block):
             from plateflow.blocks import jit
 
             F1, F2, F3, I1, f, i = jit.F1, jit.F2, jit.F3, jit.I1, jit.f, jit.i
-            tilt = (ga.tilt_at, ga.plate_normal, ga.tilt)
+            tilt = (ga.tilt_at, ga.plate_normal, ga.tilt, ga.centre_shift, ga.plate_centre)
             self._bounded_step = jit.entry(ga.bounded_step, i(*[F1] * 7, jit.boolean, f, f, f, f, F1, F1), (ga.toward_bound,))
             self._tilt_at = jit.entry(ga.tilt_at, f(F1, F1, F1), tilt[1:])
-            self._tilt_bound_at = jit.entry(ga.tilt_bound, i(*[F1] * 6, f, f, f, jit.boolean, F1), tilt)
+            self._tilt_bound_at = jit.entry(ga.tilt_bound, i(*[F1] * 4, F2, f, f, f, f, jit.boolean, F1), tilt)
             self._balance_tick = jit.entry(ga.balance_tick,
                                            i(*[F1] * 6, F2, F2, F1, F2, F3, I1, f, f, f, f, F2, F2, F1, F1, I1),
                                            (ga.supervise, ga.history_since, ga.tracking_fault, ("spans", ga.spans_loop),
@@ -235,6 +251,10 @@ class SafetyGate(Block):
         t = self._tilt(q)
         if not t <= self.start_tilt:
             problems.append(f"the plate is tilted {math.degrees(t):.1f} deg from level")
+        shift = ga.centre_shift(self._seq(q), self._offset, self._p_home)
+        if not shift <= self.max_centre_shift:
+            problems.append(f"the plate centre is {shift * 1e3:.0f} mm from home (max_centre_shift "
+                            f"{self.max_centre_shift * 1e3:g} mm)")
         return problems
 
     def _stale(self, q_target, q, joint_age, ball_age):
@@ -253,10 +273,13 @@ class SafetyGate(Block):
 
     def _fault(self, q, now) -> str | None:
         """The tracking supervision on fresh joint states (gate_arithmetic.supervise): deviation,
-        path, stall, tilt held."""
+        path, stall, the centre (while balancing or holding: approach and exit paths are not
+        bounded by it), tilt held."""
+        balancing = self.mode_ in (RUN, HOLD)
+        shift_fault = self.max_centre_shift + self.centre_fault if balancing else math.inf
         kind = self._supervise(self._seq(q), self._seq(self.last), now, self._t_hist, self._x_hist, self._ends, self.path_lag,
                                self.stall_s, self.max_deviation, self.path_tolerance, self.stall_motion,
-                               self._tilted_since(), self.tilt_fault_s, self._work, self._found)
+                               self._tilted_since(), self.tilt_fault_s, self._normals, shift_fault, self._work, self._found)
         return self._fault_line(kind, now)
 
     def _fault_line(self, kind: int, now: float) -> str | None:
@@ -274,10 +297,14 @@ class SafetyGate(Block):
             return (f"fault: {JOINT[j]} commanded over {found[1]:.3f} rad in the last {self.stall_s:g} s but moved "
                     f"{found[2]:.4f} rad (stall_motion {self.stall_motion:g} rad): the arm is not following "
                     "(a protective stop or a frozen arm)")
+        if kind == CENTRE:
+            return (f"fault: the plate centre measured {found[0] * 1e3:.1f} mm from home (max_centre_shift "
+                    f"{self.max_centre_shift * 1e3:g} mm, centre_fault {self.centre_fault * 1e3:g} mm): the arm is "
+                    "where no command put it (a joint bias, a wrong plate_offset, or a collision)")
         if kind == TILT_HELD:
-            return (f"fault: the commands were held at max_tilt {math.degrees(self.max_tilt):.1f} deg for "
-                    f"{now - self._t_tilted:.2f} s (tilt_fault_s {self.tilt_fault_s:g} s): the controller keeps "
-                    "asking for more tilt")
+            return (f"fault: the commands were held at max_tilt {math.degrees(self.max_tilt):.1f} deg or "
+                    f"max_centre_shift {self.max_centre_shift * 1e3:g} mm for {now - self._t_tilted:.2f} s "
+                    f"(tilt_fault_s {self.tilt_fault_s:g} s): the controller keeps asking for more")
         return None
 
     def _stop(self, what: str):
@@ -305,8 +332,8 @@ class SafetyGate(Block):
                                  min(self.max_step, speed * dt), self.max_accel, self.max_jerk, cmd, v)
         bound = WITHIN
         if balancing:
-            bound = self._tilt_bound_at(cmd, v, seq(self.last), seq(self.v), self._normals[0], self._normals[1],
-                                        self.max_tilt, self.max_accel, dt, self._t_tilted is not None, braked)
+            bound = self._tilt_bound_at(cmd, v, seq(self.last), seq(self.v), self._normals, self.max_tilt,
+                                        self.max_centre_shift, self.max_accel, dt, self._t_tilted is not None, braked)
             cmd = braked if bound == BRAKED else self.last.copy() if bound == HELD else cmd
         count_cuts(cut, bound, self._cuts)
         if bound != WITHIN:
@@ -345,8 +372,8 @@ class SafetyGate(Block):
             self._t_tilted = None
         elif self._t_tilted is None:
             self._t_tilted = now
-            log.warning("%s: the controller asks for more than max_tilt %.1f deg: braking, commands held there",
-                        self.name, math.degrees(self.max_tilt))
+            log.warning("%s: the controller asks for more than max_tilt %.1f deg or max_centre_shift %g mm: braking, "
+                        "commands held there", self.name, math.degrees(self.max_tilt), self.max_centre_shift * 1e3)
 
     def _sent(self, cmd, dt, now):
         """Bookkeeping for a command that goes out now: its speed and acceleration, the history."""

@@ -35,6 +35,36 @@ def _pole_rows(s, n: int = 6) -> list[dict]:
                      "zeta": float(-p.real / wn) if wn else 1.0})
     return rows
 
+def _plant_zeros(op, loops) -> list:
+    """Each loop's plant zeros near its band (runners.analysis.zeros), None where it has none."""
+    import math
+
+    from plateflow.compile import load_scheduled
+    from plateflow.runners.analysis.zeros import plant_zeros
+
+    sched = load_scheduled(op.path, op.overrides)
+    return [plant_zeros(op, lp.signal, lp.w_gc, sched) if math.isfinite(lp.w_gc) else None for lp in loops]
+
+
+def _print_zeros(lp, pz) -> None:
+    import numpy as np
+
+    if pz is None:
+        print("    plant zeros            none found (no sensor on the loop at its rate)")
+        return
+    if not pz.s.size:
+        print(f"    plant zeros            none within a decade of the crossover (to {pz.sensor})")
+        return
+    print(f"    plant zeros            to {pz.sensor}, within a decade of the crossover:")
+    for z in pz.s:
+        side = "right half-plane" if z.real > 0 else "left half-plane"
+        im = f" {'+' if z.imag >= 0 else '-'} {abs(z.imag):.3f}j" if abs(z.imag) > 1e-6 * abs(z) else ""
+        print(f"      s = {z.real:8.3f}{im} rad/s   ({abs(z) / (2 * np.pi):.3f} Hz, {side})")
+    if np.isfinite(pz.cap_rad_s):
+        over = " (above it: the zero, not the tuning, limits this loop)" if lp.w_gc > pz.cap_rad_s else ""
+        print(f"    crossover cap          {pz.cap_rad_s / (2 * np.pi):.3g} Hz: half the right-half-plane zero{over}")
+
+
 def cmd_analyze(args) -> int:
     import json
 
@@ -48,6 +78,7 @@ def cmd_analyze(args) -> int:
         loops = [analysis.loop_at(op, sig) for sig in signals]
     except ValueError as e:
         raise UsageError(str(e)) from None
+    zeros = _plant_zeros(op, loops)
     cl = analysis.closed_loop(op, cut=loops[0].lifted)  # the loop model closed again: no second linearisation
     z, H, saturated = cl.z, cl.H, cl.saturated
     poles = _pole_rows(analysis.continuous_poles(z, H))
@@ -58,7 +89,8 @@ def cmd_analyze(args) -> int:
             for i, other in enumerate(signals):
                 if i != j:
                     coupling[f"{other} <- {signals[j]}"] = float(abs(M[i, j]) / abs(M[j, j]))
-    out = {"graph": str(args.graph), "operating_point": op.label, "loops": [lp.as_dict() for lp in loops],
+    out = {"graph": str(args.graph), "operating_point": op.label,
+           "loops": [{**lp.as_dict(), "plant_zeros": z.as_dict() if z else None} for lp, z in zip(loops, zeros)],
            "closed_loop_stable": cl.stable, "max_abs_z": float(np.max(np.abs(z))) if z.size else 0.0,
            "hyperperiod_s": H, "closed_loop_poles": poles, "neutral_modes": cl.neutral,
            "cross_coupling_at_crossover": coupling,
@@ -69,7 +101,7 @@ def cmd_analyze(args) -> int:
         kind = "single-rate model" if loops[0].lifted.single_rate else \
             f"periodic model over H = {H:g} s, fundamental response"
         print(f"{args.graph}: operating point {op.label} ({kind})")
-        for lp in loops:
+        for lp, pz in zip(loops, zeros):
             print(f"  loop at {lp.signal} ({lp.rate_hz:g} Hz samples)")
             if np.max(np.abs(lp.response)) < 1e-12:
                 print("    no feedback: nothing that the signal drives comes back to it (L = 0)")
@@ -80,6 +112,7 @@ def cmd_analyze(args) -> int:
             print(f"    delay margin           {lp.delay_margin_s * 1e3:.0f} ms")
             print(f"    peak sensitivity Ms    {lp.ms:.2f}")
             print(f"    closed-loop bandwidth  {lp.bandwidth_hz:.3g} Hz")
+            _print_zeros(lp, pz)
         for k, v in coupling.items():
             print(f"  cross-coupling |L {k}| / |L| at crossover: {v:.3g}")
         stable = "stable" if out["closed_loop_stable"] else "UNSTABLE"

@@ -69,7 +69,7 @@ def cmd_tune(args) -> int:
 
     from plateflow.runners.study.engine import close
     from plateflow.runners.study.spec import StudyError, load_study
-    from plateflow.runners.study.tune import load_tuning, robustness_table, shown, tune
+    from plateflow.runners.study.tune import load_tuning, robustness_table, shown, tune, violated
 
     try:
         study = load_study(args.study)
@@ -101,7 +101,11 @@ def cmd_tune(args) -> int:
         close(client)
     print(table)
     d, t = figures["defaults"]["objective"], figures["tuned"]["objective"]
-    if math.isfinite(d) and math.isfinite(t):
+    broken = violated(figures["defaults"], tuning)
+    if broken:
+        print("the defaults are infeasible on this set: " + "; ".join(broken)
+              + f"; tuned meets every constraint (worst {tuning.metric} {shown(t, tuning.metric)})")
+    elif math.isfinite(d) and math.isfinite(t):
         show = lambda v: shown(v, tuning.metric)  # noqa: E731
         verdict = "beats" if t < d else "matches" if t == d else "does not beat"
         print(f"tuned {verdict} the defaults: worst {tuning.metric} {show(t)} against {show(d)}{change_text(d, t)}")

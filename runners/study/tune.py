@@ -124,6 +124,22 @@ def evaluate(rows: list[dict], analyses: list[dict], tuning: Tuning) -> dict:
     return out
 
 
+def violated(res: dict, tuning: Tuning) -> list[str]:
+    """The constraints evaluate()'s figures `res` break, each with its worst value and bound."""
+    out = []
+    for name, v in res["violations"].items():
+        if not v > 0:
+            continue
+        op, bound = tuning.constraints[name]
+        if name == "on_plate":
+            out.append(f"on_plate: the ball left the plate in {res['failed']} of {res['runs']} runs")
+        elif f"worst_{name}" in res:
+            out.append(f"{name} {shown(res[f'worst_{name}'], name)} (must be {op} {bound:g})")
+        else:
+            out.append(f"{name} not computed in every run (must be {op} {bound:g})")
+    return out
+
+
 def _suggest(trial, tuning: Tuning) -> dict:
     return {name: trial.suggest_float(name, lo, hi, log=kind == "loguniform") for name, (kind, lo, hi) in tuning.params.items()}
 
@@ -156,9 +172,10 @@ def tune(study: Study, tuning: Tuning, client, seed: int = 0, log=print):
             value = res["objective"] if math.isfinite(res["objective"]) else 1e3
             ost.tell(t, value)
             done += 1
-            ok = all(c <= 0 for c in cons)
+            why = violated(res, tuning)
             log(f"trial {t.number:3d}: " + ", ".join(f"{k}={v:.4g}" for k, v in values.items())
-                + f"  worst {tuning.metric} {shown(res['objective'], tuning.metric)}" + ("" if ok else "  (infeasible)"))
+                + f"  worst {tuning.metric} {shown(res['objective'], tuning.metric)}"
+                + (f"  (infeasible: {'; '.join(why)})" if why else ""))
     feasible = [t for t in ost.trials if t.user_attrs.get("constraints") and all(c <= 0 for c in t.user_attrs["constraints"])]
     best = min(feasible, key=lambda t: t.value) if feasible else None
     return ost, best
