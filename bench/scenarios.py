@@ -1,7 +1,7 @@
-"""The closed-loop figures of the README: every shipped scenario on both loops, over camera seeds.
+"""The closed-loop figures of the README: every shipped scenario on every shipped loop, over camera seeds.
 
 Prints median / worst over the seeds of the scenario metrics (plateflow.runners.ballplate.scenario), as a
-Markdown table. About 70 s on one core here (67 s measured), the runs one after another. Run: python bench/scenarios.py [--seeds 5]
+Markdown table. About 90 s on one core here, the runs one after another. Run: python bench/scenarios.py [--seeds 5]
 """
 
 import argparse
@@ -15,7 +15,8 @@ from plateflow.runners.ballplate.scenario import simulate  # noqa: E402
 
 LOOPS = (("PID, 30 Hz controller and camera", "graphs/sim_closed_loop.yaml"),
          ("PID + feed-forward, 30 Hz, smooth step and square", "graphs/sim_closed_loop_ff.yaml"),
-         ("PID, 100 Hz controller, 60 Hz camera", "graphs/sim_closed_loop_100hz.yaml"))
+         ("PID, 100 Hz controller, 60 Hz camera", "graphs/sim_closed_loop_100hz.yaml"),
+         ("the pipeline as specified (wrist IK), kp 0.5, kd 0.4, 30 Hz", "graphs/sim_closed_loop_seed.yaml"))
 CIRCLE = {"reference.kind": "circle", "reference.amplitude": 0.08, "reference.period": 10.0}
 
 

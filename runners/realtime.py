@@ -63,34 +63,45 @@ def tune_process(cpu: int | None = None, priority: int | None = None) -> tuple[l
     return granted, warnings
 
 
+def _noted(signum, frame):
+    STOP.append(signal.Signals(signum).name)
+
+
 @contextlib.contextmanager
-def stop_on_signals():
+def stop_on_signals(keep: bool = False):
     """SIGINT and SIGTERM only record themselves in STOP, which the run loop checks after every
     tick (an exception raised from a handler could land inside a library call, half-way through
     writing a message): a simulated run and a wall-clock one end alike, with their report and
-    their log complete. The handlers are restored after."""
-    def stop(signum, frame):
-        STOP.append(signal.Signals(signum).name)
-
+    their log complete. The handlers are restored after; with `keep` they stay (the caller has
+    more to finish before a signal may act, and restores them itself)."""
     STOP.clear()
-    old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = {s: signal.signal(s, _noted) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        for s, h in old.items():
-            signal.signal(s, h)
+        if not keep:
+            for s, h in old.items():
+                signal.signal(s, h)
+
+
+def note_signals() -> None:
+    """From now on SIGINT and SIGTERM are noted in STOP, not raised: once a run has ended, a
+    second Ctrl-C while its logs close and its report prints (or while the process exits) must
+    not cut them short or change the exit status. The caller restores the handlers it had."""
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, _noted)
 
 
 @contextlib.contextmanager
-def hot_path():
-    """stop_on_signals(), and garbage collected now, what survives frozen, the collector off
+def hot_path(keep: bool = False):
+    """stop_on_signals(keep), and garbage collected now, what survives frozen, the collector off
     during the run (a wall-clock run must not stall in a collection). Restored after."""
     gc.collect()
     gc.freeze()
     was = gc.isenabled()
     gc.disable()
     try:
-        with stop_on_signals():
+        with stop_on_signals(keep):
             yield
     finally:
         if was:

@@ -1,4 +1,4 @@
-# Robustness of the shipped gains (graphs/ball_on_plate_pid.yaml, in the 30 Hz closed loop) to
+# Robustness of the shipped gains (graphs/ball_on_plate_pose.yaml, in the 30 Hz closed loop) to
 # what the rig may really be: a camera later than the estimator assumes, noisier, dropping
 # frames, and a hollow ball instead of a solid one. The estimator keeps its own assumptions
 # (33 ms, 1 mm, a solid ball): the controller does not know the truth.

@@ -1,4 +1,4 @@
-# Gain search: kp and kd of the controller (graphs/ball_on_plate_pid.yaml) for the best worst-case
+# Gain search: kp and kd of the controller (graphs/ball_on_plate_pose.yaml) for the best worst-case
 # circle over a camera one or two frames late (33 or 66 ms; the estimator assumes 33) and a solid
 # or hollow ball, under the margins and the step's overshoot. `plateflow tune` writes the winner
 # as an overrides file: plateflow run graphs/sim_closed_loop.yaml --set-file tuned.yaml

@@ -207,6 +207,8 @@ def test_the_pose_ik_stops_a_joint_at_its_limit_margin_and_gives_zero_on_nan():
 
 
 def test_the_compiled_pose_ik_solves_as_the_python_one():
+    """The same LAPACK dgesdd (scipy's, which numba calls too) and the same loops: the same step
+    to the bit, near the wrist singularity too; a replay in Python reproduces a compiled run."""
     from test_kernels import pair
 
     py, jit = pair("plate_pose_ik", 1 / 30)
@@ -218,6 +220,6 @@ def test_the_compiled_pose_ik_solves_as_the_python_one():
             q[4] = rng.normal(0, 0.02)  # near the wrist singularity: damped
         _, _, _, p, J, p_home = kin.output(q)
         d = rng.normal(0, 0.05, 3)
-        np.testing.assert_allclose(jit.output(d, J, p, p_home, q), py.output(d, J, p, p_home, q), atol=1e-12)
+        np.testing.assert_array_equal(jit.output(d, J, p, p_home, q), py.output(d, J, p, p_home, q))  # to the bit
     J = np.full((6, 6), np.nan)
     assert not jit.output(np.zeros(3), J, p, p_home, q).any()

@@ -215,11 +215,38 @@ def ticks_until_stopped_on_a_frozen_arm(g, q, n: int) -> int:
 
 def test_a_frozen_arm_is_a_stall_fault_after_stall_s():
     """Commands moving 0.02 rad over 0.4 s while the measured arm stays still: the stall check
-    (span > stall_motion 0.01, moved < a fifth of it) trips once the window holds stall_s."""
+    (span > stall_motion 0.002, moved < a fifth of it) trips once the window holds stall_s."""
     g, q = running(ramp=0.0, path_tolerance=1.0)
     k = ticks_until_stopped_on_a_frozen_arm(g, q, 100)
     assert g.stopped and "wrist_1 commanded over" in g.message and "moved 0.0000 rad" in g.message
     assert 0.5 - 3 * DT <= k * DT <= 0.5 + 2 * DT  # the window's history began 2 ticks before k = 0
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_a_frozen_arm_at_balancing_motion_without_status_topics_faults_within_stall_s(compiled):
+    """Balancing commands move millimetres (wrist_1 +-3 mrad at 1.3 Hz, the span the hold shows
+    under camera noise), the driver publishes no status (NaN): the arm, frozen from t = 0.3 s,
+    faults by the stall check within stall_s + 0.1 s of freezing. The same commands followed by
+    a healthy arm (one tick behind) run 10 s without a fault."""
+    nan = (NAN, NAN, NAN)
+    g, q = running(compiled, ramp=0.0)
+    frozen_at, k_fault, measured = 30, None, q.copy()
+    for k in range(300):
+        cmd, _, _ = tick(g, Q_HOME + np.array([0, 0, 0, 0.003 * math.sin(2 * math.pi * 1.3 * k * DT), 0, 0]),
+                         measured, status=nan)
+        if g.stopped:
+            k_fault = k
+            break
+        if k < frozen_at:
+            measured = cmd
+    assert k_fault is not None and "wrist_1 commanded over" in g.message and "the arm is not following" in g.message
+    assert (k_fault - frozen_at) * DT <= 0.5 + 0.1
+    g, q = running(compiled, ramp=0.0)
+    measured = q.copy()
+    for k in range(1000):
+        measured = tick(g, Q_HOME + np.array([0, 0, 0, 0.003 * math.sin(2 * math.pi * 1.3 * k * DT), 0, 0]), measured,
+                        status=nan)[0]
+    assert not g.stopped
 
 
 def test_a_protective_stop_sends_nothing_then_resumes_from_the_measured_pose(caplog):
@@ -230,19 +257,47 @@ def test_a_protective_stop_sends_nothing_then_resumes_from_the_measured_pose(cap
         cmd, send, mode = tick(g, q + 0.01, q, status=stop)
         assert send == 0.0 and mode == 2.0
     assert "hold: the arm reports safety mode PROTECTIVE_STOP, the robot program is not running" in caplog.text
-    moved = q + np.array([0, 0, 0, 0, 0, 0.1])  # pushed while stopped, within start_tolerance 0.25
-    cmd, send, mode = tick(g, q, moved)
+    settled = q + np.array([0, 0, 0, 0.004, 0, 0])  # settled 4 mrad while stopped, within resume_tolerance 5 mrad
+    cmd, send, mode = tick(g, q, settled)
     assert send == 1.0 and mode == 2.0
-    np.testing.assert_array_equal(cmd, moved)  # from where the arm is, not where it was told
+    np.testing.assert_array_equal(cmd, settled)  # from where the arm is, not where it was told
     assert "resuming from the measured pose" in caplog.text
 
 
-def test_after_a_stop_an_arm_moved_past_the_start_tolerance_refuses():
+@pytest.mark.parametrize("joint, moved", [(0, 0.1), (3, 0.1), (5, 0.006), (0, 0.3)])
+def test_after_a_stop_an_arm_moved_past_the_resume_tolerance_refuses(joint, moved):
+    """Pushed while stopped (freedrive, a collision): 6 mrad on wrist_3 to 0.3 rad on the base,
+    past resume_tolerance 5 mrad: refused, with the joint and how far it moved."""
     g, q = running()
     tick(g, q, q, status=(7.0, 5.0, 1.0))  # safeguard stop
-    cmd, send, mode = tick(g, q, q + np.array([0.3, 0, 0, 0, 0, 0]))
+    pushed = q.copy()
+    pushed[joint] += moved
+    cmd, send, mode = tick(g, q, pushed)
     assert (send, mode) == (0.0, 5.0) and g.stopped
-    assert "refusing to resume" in g.message and "shoulder_pan is +0.300 rad" in g.message
+    name = safety_gate.JOINT[joint]
+    assert "refusing to resume" in g.message and f"{name} moved +{moved:.3f} rad" in g.message
+
+
+def test_after_a_stop_a_plate_tilted_past_max_tilt_refuses_even_within_the_tolerance():
+    g, q = running(resume_tolerance=1.0)
+    tick(g, q, q, status=(7.0, 5.0, 1.0))
+    pushed = q + np.array([0, 0, 0, 0.24, 0, 0])  # wrist_1 0.24 rad: the plate at 13.8 deg, past 11.5
+    tick(g, q, pushed)
+    assert g.stopped and "the plate is tilted 13.8 deg (max_tilt 11.5 deg)" in g.message
+
+
+def test_with_approach_an_arm_moved_while_stopped_goes_home_first(caplog):
+    caplog.set_level(logging.WARNING, logger="plateflow.safety")
+    g, q = running(approach=True)
+    tick(g, q, q, status=(7.0, 5.0, 1.0))
+    pushed = q + np.array([0, 0, 0, 0.1, 0, 0])
+    cmd, send, mode = tick(g, q, pushed)
+    assert (send, mode) == (1.0, 3.0) and not g.stopped  # approaching home, from the measured pose
+    np.testing.assert_array_equal(cmd, pushed)
+    assert "approaching home first" in caplog.text
+    for _ in range(300):
+        cmd, send, mode = tick(g, q, cmd)
+    assert mode == 1.0 and np.abs(cmd - Q_HOME).max() < 1e-9  # home, then balancing again
 
 
 def test_an_arm_not_running_normally_refuses_to_start():

@@ -30,3 +30,15 @@ def test_the_documentation_site_builds_strictly(tmp_path):
     blocks = (tmp_path / "site" / "reference" / "blocks" / "index.html").read_text()
     assert "safety_gate" in blocks and "max_jerk" in blocks and "rad/s^3" in blocks
     assert "plateflow run" in (tmp_path / "site" / "reference" / "cli" / "index.html").read_text()
+
+
+def test_a_snippet_pose_marked_home_is_the_home_pose():
+    """A pose written in a snippet with `# home` is q_home (the plate level, ball side up), not
+    a pose that only looks like it (wrist_2 at -pi/2 turns the plate face down)."""
+    import numpy as np
+    from conftest import Q_HOME
+
+    poses = [m for _, code in SNIPPETS for m in re.findall(r"q = (\[[^\]]*\])\s*# home", code)]
+    assert poses, "the README's snippet marks its pose # home"
+    for pose in poses:
+        np.testing.assert_array_equal(np.array(eval(pose)), Q_HOME)

@@ -22,7 +22,7 @@ from plateflow.runners.cli import main
 from plateflow.runners.logs import read_log
 
 SIM = str(ROOT / "graphs" / "sim_closed_loop.yaml")
-CONTROLLER = str(ROOT / "graphs" / "ball_on_plate_pid.yaml")
+CONTROLLER = str(ROOT / "graphs" / "ball_on_plate_pose.yaml")  # the controller of the shipped closed loops
 SIGNALS = "X_true,r,q,q_target,on_plate,plate=motion.R_WP,ctl.pid_x.u,qdot=firmware.qdot"
 UR = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
 # the ROS 2 Humble definitions as the ROS 2 sources write them (sensor_msgs/msg/JointState.msg,

@@ -271,7 +271,7 @@ def test_a_session_logged_as_mcap_reads_back_and_replays_through_the_controller(
     emu.end()
     assert_mcap_equals_csv(tmp_path / "run.mcap", tmp_path / "run.csv", wall_clock=True)
     assert_mcap_equals_csv(tmp_path / "emu.mcap", tmp_path / "emu.csv", wall_clock=True)
-    replay = Proc("run", ROOT / "graphs" / "ball_on_plate_pid.yaml", "--inputs", tmp_path / "run.mcap",
+    replay = Proc("run", ROOT / "graphs" / "ball_on_plate_pose.yaml", "--inputs", tmp_path / "run.mcap",
                   "--map", "/joint_states=q,/X=X,/r=r", "--log", tmp_path / "replay.csv")
     assert replay.end(sig=None) == 0, replay.out
     live, again = read_log(tmp_path / "run.csv"), read_log(tmp_path / "replay.csv")

@@ -6,7 +6,9 @@ What the driver receives must be exactly what the gate sent (every command, in o
 bounds are checked on it at the gate's own send times, which the runner logs (t_send): the
 arrival times carry the loopback's and the test process's own scheduling, which says nothing
 about the commands. Step <= 0.05 rad, speed <= 1.5 rad/s, a speed change <= 16 rad/s^2 x the
-interval, the plate's tilt (pinocchio's R_WP, not the gate's DH) <= 0.20 rad.
+interval, the plate's tilt (pinocchio's R_WP, not the gate's DH) <= 0.20 rad, and its centre
+(pinocchio's p) within 0.05 m of home. The runner is graphs/robot_ros2.yaml: the plate-pose IK,
+which moves every joint.
 """
 
 import math
@@ -31,6 +33,13 @@ def plate_tilt(q) -> float:
 
         KIN = make_block("kinematics", "kin", 0.01)
     return math.acos(min(1.0, KIN.output(np.asarray(q, float))[0][2, 2]))
+
+
+def centre_shift(q) -> float:
+    """|p(q) - p(q_home)| by pinocchio (the gate computes it from its own DH table)."""
+    plate_tilt(Q_HOME)  # makes KIN
+    _, _, _, p, _, p_home = KIN.output(np.asarray(q, float))
+    return float(np.linalg.norm(p - p_home))
 
 
 class DriverSide:
@@ -110,6 +119,7 @@ class DriverSide:
         assert np.all(dv[moving] <= 16.0 * dt[1:][moving] * (1 + 1e-9) + 1e-12)
         tilts = [plate_tilt(x) for x in q]
         assert max(tilts) <= max_tilt + 1e-9
+        assert max(centre_shift(x) for x in q) <= 0.05 + 1e-9
         return t, q, tilts
 
 
@@ -135,8 +145,9 @@ def test_the_first_command_the_driver_gets_is_the_pose_it_reported(tmp_path, pro
     assert len(q) <= int(run.out.split("command out ")[1].split(";")[0].split()[0])
 
 
-@pytest.mark.parametrize("joint, bias", [(3, 0.05), (4, 0.2)])
+@pytest.mark.parametrize("joint, bias", [(1, 0.05), (2, 0.1), (3, 0.05), (4, 0.2)])
 def test_a_joint_bias_is_a_fault_before_the_plate_tilts(tmp_path, procs, driver, joint, bias):
+    """A bias on shoulder_lift, the elbow (which the plate-pose IK moves too) or a wrist joint."""
     procs.append(emu := emulator(tmp_path, "--fault", "joint-bias", "--set", f"states.fault_joint={joint}",
                                  "--set", f"states.fault_value={bias}"))
     procs.append(run := runner(tmp_path))

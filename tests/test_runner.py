@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import CONTROLLER, ROOT
+from conftest import CONTROLLER, POSE_CONTROLLER, ROOT
 from handfused import HandFused
 
 import plateflow
@@ -321,7 +321,8 @@ def test_check_json_and_draw(capsys):
 
 
 def test_replaying_a_closed_loop_recording_reproduces_the_controller_exactly(tmp_path):
-    """The controller file inside the simulation and on its own, fed the recorded inputs, agree."""
+    """The controller file inside the simulation (graphs/ball_on_plate_pose.yaml) and on its own,
+    fed the recorded inputs, agree."""
     rec = tmp_path / "rec.csv"
     assert main(["run", str(ROOT / "graphs" / "sim_closed_loop.yaml"), "--duration", "2", "--log", str(rec),
                  "--signals", "X=ctl.X,r=ctl.r,q=ctl.q,q_target=ctl.q_target", "--log-rate", "30"]) == 0
@@ -334,7 +335,7 @@ def test_replaying_a_closed_loop_recording_reproduces_the_controller_exactly(tmp
         for r in rows:
             w.writerow([r[c] for c in keep])
     out = tmp_path / "out.csv"
-    assert main(["run", str(CONTROLLER), "--inputs", str(src), "--log", str(out)]) == 0
+    assert main(["run", str(POSE_CONTROLLER), "--inputs", str(src), "--log", str(out)]) == 0
     replayed = list(csv.DictReader(open(out)))
     assert len(replayed) == len(rows) == 60
     assert float(rows[1]["X[0]"]) != 0.0 and float(rows[-1]["q[3]"]) != float(rows[0]["q[3]"])  # a live loop
@@ -380,6 +381,35 @@ def test_sigterm_ends_a_simulated_run_like_sigint(tmp_path):
         with open(log) as f:
             rows = list(csv.DictReader(f))
         assert len(rows) == -(-ticks // 15)  # one row per 15 base ticks (1500 Hz logged at 100 Hz), the last included
+
+
+def test_more_stop_signals_while_the_run_ends_keep_its_status_and_its_report(tmp_path):
+    """A first signal ends the run; then SIGINT and SIGTERM every 10 ms until the process has
+    gone, through the logs' closing, the report, the plot and the interpreter's exit: the status
+    is still 0, the report whole, no traceback (three runs, the first signal SIGINT or SIGTERM,
+    the others landing at other moments)."""
+    import signal as sig
+
+    for k, first in enumerate(("SIGINT", "SIGTERM", "SIGINT")):
+        log = tmp_path / f"{k}.mcap"
+        p = subprocess.Popen([sys.executable, "-m", "plateflow", "run", str(ROOT / "graphs" / "sim_closed_loop.yaml"),
+                              "--duration", "3000", "--log", str(log), "--plot", str(tmp_path / f"{k}.png")],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        while not (log.exists() and log.stat().st_size > 20_000):
+            assert p.poll() is None
+            time.sleep(0.02)
+        p.send_signal(getattr(sig, first))
+        n = 0
+        while p.poll() is None:
+            try:
+                p.send_signal(sig.SIGINT if n % 2 else sig.SIGTERM)
+            except ProcessLookupError:
+                break
+            n += 1
+            time.sleep(0.01)
+        out, err = p.communicate(timeout=60)
+        assert p.returncode == 0, (k, n, err[-2000:])
+        assert "(interrupted)" in out and "plot: " in out and "log: " in out and "Traceback" not in err, (k, out, err)
 
 
 COUNTING = """\

@@ -81,8 +81,10 @@ def test_stale_data_and_nan_targets_hold_then_a_ramp_resumes():
     g = gate(ramp=0.5)
     q = np.array(Q_HOME)
     tick(g, q, q)
-    for _ in range(60):
-        last = tick(g, q + 0.01, q)[0]
+    last = q
+    for _ in range(60):  # the arm follows, one tick behind
+        last = tick(g, q + 0.01, last)[0]
+    q = last
     for ages in ((0.2, 0.0), (0.0, 0.3), (np.nan, 0.0)):  # joints old, ball old, joint age NaN
         cmd, send, mode = tick(g, q + 0.04, q, *ages)
         assert (send, mode) == (1.0, 2.0)

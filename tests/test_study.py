@@ -261,6 +261,44 @@ tune:
     assert json.dumps(resolved).count(repr(values["ctl.kp"])) >= 2  # both axes' PIDs took it
 
 
+def test_an_infeasible_trial_names_the_constraints_it_breaks():
+    """violated() over evaluate()'s figures: each broken constraint with its worst value and bound."""
+    from plateflow.runners.study.tune import Tuning, evaluate, violated
+
+    tuning = Tuning(params={"ctl.kp": ("uniform", 1.0, 2.0)}, metric="rms_error_m", scenario="circle",
+                    constraints={"phase_margin_deg": (">=", 45.0), "overshoot_pct": ("<=", 10.0), "on_plate": ("always", 0)},
+                    trials=1, parallel=None)
+    rows = [{"scenario": "circle", "status": "ok", "rms_error_m": 0.003, "overshoot_pct": math.nan},
+            {"scenario": "step", "status": "left the plate at 3.000 s", "rms_error_m": math.nan, "overshoot_pct": 12.5}]
+    res = evaluate(rows, [{"phase_margin_deg": 13.2}, {"phase_margin_deg": 50.0}], tuning)
+    assert violated(res, tuning) == ["phase_margin_deg 13.2 (must be >= 45)", "overshoot_pct 12.5 (must be <= 10)",
+                                     "on_plate: the ball left the plate in 1 of 2 runs"]
+    res = evaluate(rows[:1], [{"phase_margin_deg": 50.0}], tuning)
+    assert violated(res, tuning) == []
+
+
+def test_tune_says_when_the_defaults_are_infeasible(tmp_path, capsys):
+    """The wrist-only loop on the rig's plant, its defaults (kp 0.5, kd 0.4: PM 56.2 deg) under a
+    60 deg constraint that lower gains meet: the defaults are named infeasible, with the
+    constraint, not compared as a worse objective."""
+    from plateflow.runners.cli import main
+
+    f = tmp_path / "s.yaml"
+    f.write_text(f"graph: {ROOT / 'graphs' / 'sim_closed_loop_seed.yaml'}\n" + """
+scenarios: {circle: {reference.kind: circle, reference.amplitude: 0.05, reference.period: 4.0, duration: 4}}
+margins: {open_at: ctl.pid_x.u}
+tune:
+  params: {ctl.kp: [0.25, 0.32], ctl.kd: [0.38, 0.42]}
+  objective: {metric: rms_error_m, scenario: circle}
+  constraints: {phase_margin_deg: ">= 60", on_plate: always}
+  trials: 2
+""")
+    assert main(["tune", str(f), "--workers", "1", "--no-dashboard", "--out", str(tmp_path / "t.yaml")]) == 0
+    text = capsys.readouterr().out
+    assert "the defaults are infeasible on this set: phase_margin_deg 56.2 (must be >= 60)" in text
+    assert "does not beat" not in text
+
+
 def test_a_study_logs_each_run_as_the_run_command_would(tmp_path, client):
     from plateflow.runners.cli import main
     from plateflow.runners.logs import read_log
@@ -351,8 +389,8 @@ def test_an_edited_study_reruns_exactly_the_changed_rows_and_says_why(tmp_path, 
 
     from plateflow.runners.study import report
 
-    shutil.copy(ROOT / "graphs" / "ball_on_plate_pid.yaml", tmp_path / "ctl.yaml")
-    (tmp_path / "loop.yaml").write_text(SIM.read_text().replace("include: ball_on_plate_pid.yaml", "include: ctl.yaml"))
+    shutil.copy(ROOT / "graphs" / "ball_on_plate_pose.yaml", tmp_path / "ctl.yaml")
+    (tmp_path / "loop.yaml").write_text(SIM.read_text().replace("include: ball_on_plate_pose.yaml", "include: ctl.yaml"))
     body = """graph: loop.yaml
 scenarios: {step: {reference.kind: step, reference.amplitude: 0.10, duration: 2}}
 vary: {camera.dropout: {values: [0, 0.2]}}
@@ -445,8 +483,8 @@ def test_a_task_that_kills_its_workers_every_time_is_an_error_row(tmp_path):
         "    def output(self, u):\n        os._exit(7)\n")
     loop = SIM.read_text().replace("blocks:\n", "imports: [killer.py]\nblocks:\n  k: {type: killer}\n", 1)
     loop = loop.replace("connections:\n", "connections:\n  - ball.on_plate -> k.u\n", 1)
-    (tmp_path / "loop.yaml").write_text(loop.replace("include: ball_on_plate_pid.yaml",
-                                                     f"include: {ROOT / 'graphs' / 'ball_on_plate_pid.yaml'}"))
+    (tmp_path / "loop.yaml").write_text(loop.replace("include: ball_on_plate_pose.yaml",
+                                                     f"include: {ROOT / 'graphs' / 'ball_on_plate_pose.yaml'}"))
     (tmp_path / "s.yaml").write_text("graph: loop.yaml\nscenarios: {step: {reference.kind: step, duration: 0.2}}\n")
     r = run_cli("study", tmp_path / "s.yaml", "--workers", "1", "--no-dashboard", "--out", tmp_path / "out",
                 timeout=600)
@@ -465,8 +503,8 @@ def test_workers_started_in_another_folder_run_a_study_of_a_local_graph(tmp_path
 
     mine, elsewhere = tmp_path / "mine", tmp_path / "elsewhere"
     mine.mkdir(), elsewhere.mkdir()
-    shutil.copy(ROOT / "graphs" / "ball_on_plate_pid.yaml", mine / "ctl.yaml")
-    (mine / "loop.yaml").write_text(SIM.read_text().replace("include: ball_on_plate_pid.yaml", "include: ctl.yaml"))
+    shutil.copy(ROOT / "graphs" / "ball_on_plate_pose.yaml", mine / "ctl.yaml")
+    (mine / "loop.yaml").write_text(SIM.read_text().replace("include: ball_on_plate_pose.yaml", "include: ctl.yaml"))
     (mine / "s.yaml").write_text("graph: loop.yaml\nscenarios: {step: {reference.kind: step, duration: 0.5}}\n"
                                  "vary: {ctl.kp: {values: [1.2, 1.5]}}\nmetrics: [max_tilt_rad]\n")
     with socket.socket() as so:

@@ -6,6 +6,7 @@ centre instead: each tick it solves for the joint step that makes the rotation r
 brings the centre back to its home position, both from the measured pose.
 """
 
+import math
 from math import isfinite
 
 import numpy as np
@@ -37,31 +38,39 @@ def limit_steps(q, dq, hi, margin):
         dq[j] = d
 
 
-def _pose_kernel(J, e, q, hi, margin, sigma_min, damping, dq):
-    """PlatePoseIK.output, compiled (numba): the same solve as the Python path, with loops for
-    the products (numba's LAPACK dgesdd for the SVD); dq stays zero when an input or the
-    solution is not finite."""
-    if not (np.isfinite(J).all() and np.isfinite(e).all() and np.isfinite(q).all()):
-        return
-    U, s, Vt = np.linalg.svd(J)
+def solve_svd(U, s, Vt, e, q, hi, margin, sigma_min, damping, dq):
+    """dq = sum_i s_i / (s_i^2 + lambda^2) (u_i . e) v_i from J = U diag(s) V^T, then the joint
+    limits (limit_steps); dq is left as it was when the solution is not finite. The Python and
+    the compiled path both end here, on the same LAPACK's SVD: the same step to the bit."""
     lam2 = damping_sq(s[5], sigma_min, damping)
-    c = np.zeros(6)
+    c = [0.0] * 6
     for i in range(6):
         acc = 0.0
         for k in range(6):
             acc += U[k, i] * e[k]
         c[i] = acc * s[i] / (s[i] * s[i] + lam2) if s[i] > 0.0 else 0.0
-    x = np.zeros(6)
+    x = [0.0] * 6
+    total = 0.0
     for j in range(6):
         acc = 0.0
         for i in range(6):
             acc += Vt[i, j] * c[i]
         x[j] = acc
-    if not np.isfinite(x).all():
+        total += acc
+    if not math.isfinite(total):
         return
     limit_steps(q, x, hi, margin)
     for j in range(6):
         dq[j] = x[j]
+
+
+def _pose_kernel(J, e, q, hi, margin, sigma_min, damping, dq):
+    """PlatePoseIK.output, compiled (numba): numba's SVD (LAPACK dgesdd from scipy, as the Python
+    path calls it) and solve_svd; dq stays zero when an input is not finite."""
+    if not (np.isfinite(J).all() and np.isfinite(e).all() and np.isfinite(q).all()):
+        return
+    U, s, Vt = np.linalg.svd(J)
+    solve_svd(U, s, Vt, e, q, hi, margin, sigma_min, damping, dq)
 
 
 @register("plate_pose_ik")
@@ -110,11 +119,15 @@ class PlatePoseIK(Block):
         self._hi_list = self._hi.tolist()
 
     def configure(self):
-        if self.compiled:  # numba: the same solve as loops, and its own LAPACK call
+        from scipy.linalg import lapack  # 0.15 s of import that `plateflow check` does not need
+
+        self._dgesdd = lapack.dgesdd
+        self._lwork = int(lapack.dgesdd_lwork(6, 6, compute_uv=1, full_matrices=1)[0])
+        if self.compiled:  # numba: the same LAPACK routine and the same loops, compiled
             from plateflow.blocks import jit
 
             self._kernel = jit.entry(_pose_kernel, jit.void(jit.F2, jit.F1, jit.F1, jit.F1, jit.f, jit.f, jit.f, jit.F1),
-                                     (damping_sq, limit_steps))
+                                     (damping_sq, limit_steps, solve_svd))
             self._f64c = jit.f64c
             self.output = self._output_compiled
 
@@ -132,18 +145,10 @@ class PlatePoseIK(Block):
 
     def output(self, delta_theta, J, p, p_ref, q):
         e = np.concatenate((p_ref - p, delta_theta))
+        dq = np.zeros(6)
         if not isfinite(sum(J.ravel().tolist()) + sum(e.tolist()) + sum(q.tolist())):  # a NaN or an inf
-            return np.zeros(6)
-        try:
-            U, s, Vt = np.linalg.svd(J)
-        except np.linalg.LinAlgError:
-            return np.zeros(6)
-        lam2 = damping_sq(float(s[5]), self.sigma_min, self.damping)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            gain = np.where(s > 0.0, s / (s * s + lam2), 0.0)
-        x = Vt.T @ (gain * (U.T @ e))
-        if not isfinite(sum(x.tolist())):
-            return np.zeros(6)
-        dq = x.tolist()
-        limit_steps(q.tolist(), dq, self._hi_list, self.margin)
-        return np.array(dq)
+            return dq
+        U, s, Vt, info = self._dgesdd(J, compute_uv=1, full_matrices=1, lwork=self._lwork)
+        if info == 0:  # else LAPACK did not converge: a zero step
+            solve_svd(U, s, Vt, e.tolist(), q.tolist(), self._hi_list, self.margin, self.sigma_min, self.damping, dq)
+        return dq

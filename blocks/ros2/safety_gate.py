@@ -63,8 +63,9 @@ class SafetyGate(Block):
       the joints are fresh): joint states older than joint_timeout - hold_margin, ball data
       older than ball_timeout, or a non-finite target. The arm's own state (robot mode,
       safety mode, program running from the UR driver): anything but running, normal and
-      running sends nothing until it is normal again, and resumes only with the arm within
-      start_tolerance of the last command (else it refuses as at start). NaN: not published.
+      running sends nothing until it is normal again, and resumes only with every joint within
+      resume_tolerance of the last command and the plate within max_tilt (else it refuses, or
+      with `approach` moves home first). NaN: not published.
       When fresh again the command ramps from where it was to the controller's target in `ramp` s.
     Faults (commands stop at once, the run ends with exit status 3), on fresh joint states:
       deviation  a joint measured more than max_deviation from the last command;
@@ -139,9 +140,11 @@ class SafetyGate(Block):
               hi=HISTORY_S, open_lo=True),
         Param("stall_s", "float", 0.5, "commands moving, the arm not, this long: fault (s)", lo=0.0, hi=HISTORY_S,
               open_lo=True),
-        Param("stall_motion", "float", 0.01, "the commands' span over stall_s that the arm must follow (rad)", lo=0.0,
-              open_lo=True),
+        Param("stall_motion", "float", 0.002, "the commands' span over stall_s that the arm must follow (rad; balancing "
+              "at rest under 1 mm of camera noise moves the wrist 6.6-12 mrad per 0.5 s)", lo=0.0, open_lo=True),
         Param("start_tolerance", "float", 0.25, "at the start, each joint within this of q_home (rad)", lo=0.0),
+        Param("resume_tolerance", "float", 0.005, "after the arm reported a stop, each joint within this of the last "
+              "command to resume (rad; else refuse, or approach home)", lo=0.0),
         Param("start_tilt", "float", 0.15, "at the start, the plate within this of level (rad)", lo=0.0),
         Param("approach", "bool", False, "outside the start tolerances, move to q_home first instead of refusing"),
         Param("approach_speed", "float", 0.25, "peak joint speed moving to q_home: approach, hold level, exit (rad/s)",
@@ -502,9 +505,12 @@ class SafetyGate(Block):
                               + f" (tolerances {self.start_tolerance:g} rad per joint, plate "
                                 f"{math.degrees(self.start_tilt):.1f} deg). Move the arm to home, or start with "
                                 f"--approach to move it there at {self.approach_speed:g} rad/s")
-        if all(math.isnan(x) for x in (robot_mode, safety_mode, program_running)):
-            log.warning("%s: the driver publishes no robot mode, safety mode or program state (an older driver?): "
-                        "a protective stop is seen only by the stall and path checks", self.name)
+        unseen = [name for name, x in (("robot mode", robot_mode), ("safety mode", safety_mode),
+                                       ("program state", program_running)) if math.isnan(x)]
+        if unseen:
+            names = unseen[0] if len(unseen) == 1 else ", ".join(unseen[:-1]) + " or " + unseen[-1]
+            log.warning("%s: the driver publishes no %s (an older driver?): %s seen only by the stall and path checks",
+                        self.name, names, "a protective stop is" if len(unseen) == 3 else "what it would say is")
         self._clear_history()
         self._sent(np.array(q, float), self.dt, now)  # the first command is the measured pose, exactly
         self.v, self.a = np.zeros(6), np.zeros(6)
@@ -518,8 +524,10 @@ class SafetyGate(Block):
 
     def _arm_state(self, arm, q, joints_fresh, now):
         """While the arm reports a state other than normal and running: nothing is sent. When it
-        is normal again: resume from the measured pose (this tick's command) if the arm is within
-        start_tolerance of the last command, else refuse."""
+        is normal again: resume from the measured pose (this tick's command) if every joint is within
+        resume_tolerance of the last command and the plate within max_tilt; else refuse, or with
+        `approach` move home from the measured pose first (an arm moved while it was stopped, in
+        freedrive say, is not one to balance on from where it stands)."""
         if arm is not None:
             if arm != self._arm:
                 log.warning("%s: hold: %s: sending nothing until it is normal again", self.name, arm)
@@ -532,15 +540,27 @@ class SafetyGate(Block):
             return self.last, 0.0, HOLD
         off = np.abs(q - self.last)
         j = int(np.argmax(off))
-        if off[j] > self.start_tolerance:
-            return self._stop(f"refusing to resume: the arm reports normal again, but {JOINT[j]} is "
-                              f"{q[j] - self.last[j]:+.3f} rad from the last command (start_tolerance "
-                              f"{self.start_tolerance:g} rad)")
-        log.warning("%s: the arm reports normal and running again: resuming from the measured pose", self.name)
+        moved = []
+        if off[j] > self.resume_tolerance:
+            moved.append(f"{JOINT[j]} moved {q[j] - self.last[j]:+.3f} rad from the last command while it was "
+                         f"stopped (resume_tolerance {self.resume_tolerance:g} rad)")
+        tilt = self._tilt(q)
+        if not tilt <= self.max_tilt:
+            moved.append(f"the plate is tilted {math.degrees(tilt):.1f} deg (max_tilt {math.degrees(self.max_tilt):.1f} deg)")
         self._arm = None
         self._clear_history()
+        inside = all(abs(q[k]) <= self._lim[k] for k in range(6))
+        if moved and not (self.approach and inside and self.mode_ in (RUN, HOLD, APPROACH)):
+            return self._stop("refusing to resume: the arm reports normal again, but " + "; ".join(moved)
+                              + ". Move it back, or run with --approach to move it home from where it is")
         self._sent(np.array(q, float), self.dt, now)  # this tick's command is the measured pose, exactly
         self.v, self.a = np.zeros(6), np.zeros(6)
+        if moved:
+            log.warning("%s: the arm reports normal again, but %s: approaching home first, at most %g rad/s", self.name,
+                        "; ".join(moved), self.approach_speed)
+            self.start, self.t_path, self.mode_ = self.last.copy(), 0.0, APPROACH
+            return self.last, 1.0, APPROACH
+        log.warning("%s: the arm reports normal and running again: resuming from the measured pose", self.name)
         if self.mode_ in (RUN, HOLD):
             self.mode_, self._why = HOLD, "the arm's state"
         return self.last, 1.0, self.mode_

@@ -33,7 +33,7 @@ single-rate graph it is the ordinary transfer function.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -220,6 +220,16 @@ class Lifted:
         if not self.B.size:
             return self.A
         return self.A + self.B @ np.linalg.solve(np.eye(self.D.shape[0]) - self.D, self.C)
+
+    def split(self, first: str) -> tuple["Lifted", "Lifted"]:
+        """Two models of the same linearisation: to the measured signal `first` (it leads the
+        measured list), and to the others (their rows of C and D)."""
+        if self.measure[0] != first:
+            raise ValueError(f"{first} is not the first measured signal")
+        n = len(self.times[first]) * self.sizes[first]
+        cut = replace(self, C=self.C[:n], D=self.D[:n], measure=[first])
+        rest = replace(self, C=self.C[n:], D=self.D[n:], measure=self.measure[1:])
+        return cut, rest
 
     @property
     def ss(self) -> control.StateSpace:

@@ -45,6 +45,7 @@ class LoopReport:
     bandwidth_hz: float
     saturated: list = field(default_factory=list)
     lifted: Lifted | None = None
+    also: Lifted | None = None  # loop_at's `also`: the model from the signal to another one
 
     def at(self, omega: float) -> complex:
         """L at omega (rad/s), from the linear model itself (no interpolation)."""
@@ -65,9 +66,11 @@ def _grid(rate_hz: float) -> np.ndarray:
     return np.logspace(-2, math.log10(math.pi * rate_hz * 0.999), GRID)
 
 
-def loop_at(op: OperatingPoint, signal: str) -> LoopReport:
-    """The loop transfer at `signal` (a scalar block output) and its figures."""
-    lin = linearize(op, drive=[signal], measure=[signal])
+def loop_at(op: OperatingPoint, signal: str, also: str | None = None) -> LoopReport:
+    """The loop transfer at `signal` (a scalar block output) and its figures. `also`: a signal
+    measured in the same linearisation (report.also: the model from `signal` to it)."""
+    lin = linearize(op, drive=[signal], measure=[signal] + ([also] if also and also != signal else []))
+    lin, extra = lin.split(signal) if also and also != signal else (lin, None)
     if lin.sizes[signal] != 1:
         raise ValueError(f"{signal}: a loop is opened at a scalar signal (this one has {lin.sizes[signal]} elements)")
     t = lin.times[signal]
@@ -81,7 +84,7 @@ def loop_at(op: OperatingPoint, signal: str) -> LoopReport:
         resp = -lin.response(omega)[0, 0]
         L = control.frd(resp, omega)
     report = LoopReport(signal, op.label, rate, L, omega, resp, math.inf, math.nan, math.inf, math.nan, math.nan,
-                        math.nan, math.nan, lin.saturated, lin)
+                        math.nan, math.nan, lin.saturated, lin, extra)
     # python-control picks the crossovers on the grid; each is then solved on the model itself
     grid = L if isinstance(L, control.FrequencyResponseData) else control.frd(resp, omega)
     _, _, _, wpc, wgc, _ = control.stability_margins(grid)

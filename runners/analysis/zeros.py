@@ -29,7 +29,7 @@ import networkx as nx
 import numpy as np
 import scipy.linalg
 
-from .linearize import OperatingPoint, linearize
+from .linearize import Lifted
 
 
 @dataclass
@@ -74,13 +74,11 @@ def sensor_of(sched, signal: str) -> str | None:
     return min(found)[2] if found else None
 
 
-def plant_zeros(op: OperatingPoint, signal: str, w_gc: float, sched) -> PlantZeros | None:
-    """The zeros of the plant from `signal` to its sensor with |s| within a decade of the
-    crossover w_gc (rad/s); None when the loop has no sensor at the cut's rate."""
-    sensor = sensor_of(sched, signal)
-    if sensor is None:
-        return None
-    lin = linearize(op, drive=[signal], measure=[sensor])
+def plant_zeros(lin: Lifted, signal: str, w_gc: float) -> PlantZeros | None:
+    """The zeros of the plant `lin` (the lifted model from `signal` to its sensor, the one signal
+    it measures: loop_at's `also`) with |s| within a decade of the crossover w_gc (rad/s); None
+    when the sensor is not sampled as the signal is."""
+    sensor = lin.measure[0]
     n, N, size = lin.A.shape[0], len(lin.times[sensor]), lin.sizes[sensor]
     if len(lin.times[signal]) != N or lin.sizes[signal] != 1:
         return None
@@ -94,8 +92,8 @@ def plant_zeros(op: OperatingPoint, signal: str, w_gc: float, sched) -> PlantZer
     z = scipy.linalg.eigvals(M, E)
     z = z[np.isfinite(z) & (np.abs(z) > 1e-9)]
     poles = np.linalg.eigvals(lin.A) if n else np.zeros(0)
-    if poles.size:
-        z = z[[np.min(np.abs(poles - x)) > 1e-6 * max(1.0, abs(x)) for x in z]] if z.size else z
+    if poles.size and z.size:
+        z = z[[np.min(np.abs(poles - x)) > 1e-6 * max(1.0, abs(x)) for x in z]]
     s = np.log(z.astype(complex)) / lin.dt
     s = s[(np.abs(s) >= w_gc / 10) & (np.abs(s) <= 10 * w_gc) & (s.imag >= -1e-9)]
     s = s[np.argsort(np.abs(s))]

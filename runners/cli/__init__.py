@@ -77,6 +77,24 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """The `plateflow` command. Called as the process's own command (argv None), it ignores stop
+    signals once the command has ended: a second Ctrl-C while the process exits does not change
+    its status (a run notes them from the end of its loop: realtime.note_signals)."""
+    import signal
+
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return _main(argv)
+    finally:
+        if argv is None:  # the process exits next; its teardown resets Python's handlers, not an ignore
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        else:  # called in a process of the caller's: its handlers back
+            for s, h in saved.items():
+                signal.signal(s, h)
+
+
+def _main(argv) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if not argv:
         print(_overview(), end="")

@@ -35,15 +35,13 @@ def _pole_rows(s, n: int = 6) -> list[dict]:
                      "zeta": float(-p.real / wn) if wn else 1.0})
     return rows
 
-def _plant_zeros(op, loops) -> list:
-    """Each loop's plant zeros near its band (runners.analysis.zeros), None where it has none."""
-    import math
-
+def _sensors(op, signals) -> list:
+    """Each cut's sensor signal (runners.analysis.zeros.sensor_of), None where there is none."""
     from plateflow.compile import load_scheduled
-    from plateflow.runners.analysis.zeros import plant_zeros
+    from plateflow.runners.analysis.zeros import sensor_of
 
     sched = load_scheduled(op.path, op.overrides)
-    return [plant_zeros(op, lp.signal, lp.w_gc, sched) if math.isfinite(lp.w_gc) else None for lp in loops]
+    return [sensor_of(sched, sig) for sig in signals]
 
 
 def _print_zeros(lp, pz) -> None:
@@ -71,14 +69,17 @@ def cmd_analyze(args) -> int:
     import numpy as np
 
     from plateflow.runners.analysis import loop as analysis
+    from plateflow.runners.analysis.zeros import plant_zeros
 
     op = _op(args)
     signals = [x.strip() for x in args.open_at.split(",") if x.strip()]
+    sensors = _sensors(op, signals)
     try:
-        loops = [analysis.loop_at(op, sig) for sig in signals]
+        loops = [analysis.loop_at(op, sig, also=sensor) for sig, sensor in zip(signals, sensors)]
     except ValueError as e:
         raise UsageError(str(e)) from None
-    zeros = _plant_zeros(op, loops)
+    zeros = [plant_zeros(lp.also, lp.signal, lp.w_gc) if lp.also is not None and math.isfinite(lp.w_gc) else None
+             for lp in loops]
     cl = analysis.closed_loop(op, cut=loops[0].lifted)  # the loop model closed again: no second linearisation
     z, H, saturated = cl.z, cl.H, cl.saturated
     poles = _pole_rows(analysis.continuous_poles(z, H))

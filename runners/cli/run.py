@@ -92,6 +92,9 @@ def _progress_bar(k: int, ticks: int, wall: float) -> None:
 LIVE_HZ = 30.0  # the --live view's publishing rate (the nearest divisor of the base rate)
 
 def cmd_run(args) -> int:
+    """`plateflow run`: the run, then its report. A stop signal after the run loop has ended is
+    noted, not obeyed (realtime.note_signals); plateflow.runners.cli.main restores the handlers
+    for a caller in the same process."""
     import logging
     import time
 
@@ -201,12 +204,13 @@ def cmd_run(args) -> int:
             until = "until Ctrl-C or SIGTERM" if ticks >= UNTIL_STOPPED else f"for {ticks / graph.rate:g} s"
             print(f"plateflow: running {graph.name} at {graph.rate:g} Hz on the wall clock {until}",
                   file=sys.stderr, flush=True)
-            with realtime.hot_path():
+            with realtime.hot_path(keep=True):  # the signal handlers stay: the report is still to come
                 res = run(graph, ticks, clock, replay, observers, progress)
         else:
-            with realtime.stop_on_signals():
+            with realtime.stop_on_signals(keep=True):
                 res = run(graph, ticks, clock, replay, observers, progress)
     finally:
+        realtime.note_signals()  # the run is over: what follows finishes whatever signals come
         failed = _close_logs(logs)
         if live is not None:
             live.close()
