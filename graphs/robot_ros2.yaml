@@ -41,7 +41,7 @@ blocks:
               max_deviation: 0.25, path_tolerance: 0.03, path_lag: 0.15, stall_s: 0.5,
               start_tolerance: 0.25, start_tilt: 0.15, approach: false, approach_speed: 0.25,
               on_exit: level, exit_limit: 8.0, exit_speed: 0.5}
-  command:   {type: ros2_joint_command, kind: trajectory}
+  command:   {type: ros2_joint_command, kind: trajectory, time_from_start: input}   # each point's time: the gate's interval
 
 connections:
   - joints.q -> ctl.q
@@ -63,6 +63,7 @@ connections:
   - command.ready -> gate.link
   - gate.q_cmd -> command.q
   - gate.send -> command.send
+  - gate.interval -> command.interval
   - joints.q -> q
   - gate.q_cmd -> q_cmd
   - estimator.X -> X_est

@@ -374,21 +374,25 @@ def test_finish_then_stale_joints_holds_the_last_command_and_ends():
 
 
 def test_speed_is_bounded_on_the_actual_send_times(monkeypatch):
-    """At 30 Hz (period 33.3 ms) commands sent every 28 ms: the step bound is max_speed times
-    the time since the last send (1.5 * 0.028 = 0.042 rad), not times the period (0.05)."""
+    """At 30 Hz (period 33.3 ms) commands sent every 28 ms: the step bound is max_speed, less
+    the default 5 % margin, times the time since the last send (0.95 * 1.5 * 0.028 = 0.0399
+    rad), not times the period (0.05); each command's interval is those 28 ms."""
     clock = [100.0]
     monkeypatch.setattr(safety_gate.time, "monotonic", lambda: clock[0])
     g = make_block("safety_gate", "gate", 1 / 30, ramp=0.0, max_tilt=math.pi, max_centre_shift=10.0, max_accel=1e6, max_jerk=1e9,
                    path_tolerance=10.0, stall_motion=10.0)
     q = np.array(Q_HOME)
     cmds = []
+    intervals = []
     for k in range(12):
-        cmd, send, mode, _ = g.output(Q_HOME + 0.4, q, 0.0, 0.0, *NORMAL, 1.0)
+        cmd, send, mode, _, interval = g.output(Q_HOME + 0.4, q, 0.0, 0.0, *NORMAL, 1.0)
         cmds.append(cmd.copy())
+        intervals.append(interval)
         q = cmd
         clock[0] += 0.028
     steps = np.abs(np.diff(cmds, axis=0)).max(axis=1)
-    np.testing.assert_allclose(steps[2:8], 1.5 * 0.028, rtol=1e-9)
+    np.testing.assert_allclose(steps[2:8], 0.95 * 1.5 * 0.028, rtol=1e-9)
+    np.testing.assert_allclose(intervals[1:], 0.028, rtol=1e-9)
 
 
 def test_jerk_bounds_how_fast_the_acceleration_builds():

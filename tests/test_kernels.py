@@ -262,7 +262,7 @@ def _gate_scenario(kind: str, rate: float, step_by_step: bool = False):
             if kind == "exit" and k == n // 2:
                 g.finish()
             joint_age = 0.5 if kind == "stale" and 1.5 < t < 2.5 else 0.002
-            cmd, send, mode, _ = g.output(target, q, joint_age, 0.01, 7.0, 1.0, 1.0, 1.0)
+            cmd, send, mode, *_ = g.output(target, q, joint_age, 0.01, 7.0, 1.0, 1.0, 1.0)
             o.append(np.r_[cmd, send, mode])
     return np.array(out[0]), np.array(out[1]), py, jit
 

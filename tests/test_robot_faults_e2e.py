@@ -7,7 +7,8 @@ bounds are checked on it at the gate's own send times, which the runner logs (t_
 arrival times carry the loopback's and the test process's own scheduling, which says nothing
 about the commands. Step <= 0.05 rad, speed <= 1.5 rad/s, a speed change <= 16 rad/s^2 x the
 interval, the plate's tilt (pinocchio's R_WP, not the gate's DH) <= 0.20 rad, and its centre
-(pinocchio's p) within 0.05 m of home. The runner is graphs/robot_ros2.yaml: the plate-pose IK,
+(pinocchio's p) within 0.05 m of home; and what the driver is asked to do, each point's step over
+its time_from_start, within 0.95 x 1.5 rad/s and 0.95 x 16 rad/s^2. The runner is graphs/robot_ros2.yaml: the plate-pose IK,
 which moves every joint.
 """
 
@@ -52,7 +53,7 @@ class DriverSide:
 
         from plateflow.blocks.ros2 import dds
 
-        self.commands: list[tuple[float, np.ndarray]] = []
+        self.commands: list[tuple[float, np.ndarray, float]] = []  # arrival, positions, time_from_start
         self.states: list[float] = []
         self._lock = threading.Lock()
 
@@ -62,8 +63,9 @@ class DriverSide:
                 if not isinstance(m, InvalidSample) and m.points:
                     index = {n: i for i, n in enumerate(m.joint_names)}
                     q = np.array([m.points[-1].positions[index[n]] for n in UR_JOINTS])
+                    tfs = m.points[-1].time_from_start
                     with self._lock:
-                        self.commands.append((t, q))
+                        self.commands.append((t, q, tfs.sec + 1e-9 * tfs.nanosec))
 
         def on_state(reader):
             t = time.monotonic()
@@ -90,7 +92,16 @@ class DriverSide:
 
     def received(self) -> tuple[np.ndarray, np.ndarray]:
         with self._lock:
-            return np.array([t for t, _ in self.commands]), np.array([q for _, q in self.commands])
+            return np.array([t for t, _, _ in self.commands]), np.array([q for _, q, _ in self.commands])
+
+    def asked(self) -> tuple[np.ndarray, np.ndarray]:
+        """What the driver is asked to do: each command's joint speeds (its step from the one
+        before over its time_from_start, rad/s) and the changes of those speeds over it (rad/s^2)."""
+        with self._lock:
+            q = np.array([q for _, q, _ in self.commands])
+            tfs = np.array([d for _, _, d in self.commands])
+        v = np.diff(q, axis=0) / tfs[1:, None]
+        return v, np.diff(v, axis=0) / tfs[2:, None]
 
     def assert_bounded(self, run_csv, max_tilt=0.20):
         """What arrived is exactly what the gate sent (every command, in order, to the bit), and
@@ -120,6 +131,12 @@ class DriverSide:
         tilts = [plate_tilt(x) for x in q]
         assert max(tilts) <= max_tilt + 1e-9
         assert max(centre_shift(x) for x in q) <= 0.05 + 1e-9
+        # what the driver is asked to do, on each point's time_from_start (the gate's interval):
+        # within max_speed and max_accel less the gate's 5 % margin, holds excepted (a hold stops at once)
+        v_asked, a_asked = self.asked()
+        assert np.abs(v_asked).max() <= 0.95 * 1.5 * (1 + 1e-6)
+        going = (np.abs(v_asked[1:]).max(axis=1) > 0) & (np.abs(v_asked[:-1]).max(axis=1) > 0)
+        assert np.abs(a_asked[going]).max(initial=0.0) <= 0.95 * 16.0 * (1 + 1e-6)
         return t, q, tilts
 
 
@@ -168,13 +185,16 @@ def test_a_drift_is_a_fault_and_no_command_tilts_past_max_tilt(tmp_path, procs, 
 
 
 def test_with_the_path_check_opened_a_bias_runs_the_command_into_max_tilt_and_faults(tmp_path, procs, driver):
-    """The runaway the path check prevents, let happen: the tilt bound alone holds it."""
+    """The runaway the path check prevents, let happen: the tilt and centre bounds hold it. The
+    plate-pose IK's runaway moves the upper arm too, so the measured plate centre (the biased
+    reading's) may pass max_centre_shift + centre_fault before the commands have sat at the
+    bound for tilt_fault_s: either fault ends it."""
     procs.append(emu := emulator(tmp_path, "--fault", "joint-bias"))
     procs.append(run := runner(tmp_path, "--set", "gate.path_tolerance=10", "--set", "gate.max_deviation=10",
                                "--set", "gate.stall_motion=10"))
     assert run.end(sig=None, timeout=60) == 3, run.out
     emu.end()
-    assert "held at max_tilt 11.5 deg" in run.out
+    assert "held at max_tilt 11.5 deg" in run.out or "fault: the plate centre measured" in run.out, run.out
     t, q, tilts = driver.assert_bounded(tmp_path / "run.csv")
     assert max(tilts) > 0.15  # it did run into the bound
 

@@ -218,7 +218,7 @@ def test_joint_state_timeout_counts_from_the_earliest_arrival_and_fires_within_o
     try:
         while time.monotonic() < next_tick + 5.0 and t_hold is None:
             got_q, _, age = src.output()
-            _, _, mode, _ = gate.output(got_q, got_q, age, 0.0, 7.0, 1.0, 1.0, 1.0)
+            _, _, mode, *_ = gate.output(got_q, got_q, age, 0.0, 7.0, 1.0, 1.0, 1.0)
             if t_stop and mode == 2.0 and age > timeout - margin:
                 t_hold = time.monotonic()
             next_tick += period

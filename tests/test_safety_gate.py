@@ -7,6 +7,7 @@ per-tick bound min(0.05, 1.5 * 0.01) = 0.015 rad; approach_speed 0.25 rad/s give
 
 import logging
 import math
+import time
 
 import numpy as np
 import pytest
@@ -32,11 +33,13 @@ NORMAL = (7.0, 1.0, 1.0)  # robot mode RUNNING, safety mode NORMAL, program runn
 
 
 def gate(**params):
-    return make_block("safety_gate", "gate", DT, **{"send_clock": "nominal", **params})
+    """A gate on the nominal clock, its rate bounds at their values (margin 0: the hand maths of
+    these tests; test_the_rate_bounds_keep_their_margin holds the margin)."""
+    return make_block("safety_gate", "gate", DT, **{"send_clock": "nominal", "margin": 0.0, **params})
 
 
 def tick(g, target, q, joint_age=0.0, ball_age=0.0, status=NORMAL, link=1.0):
-    cmd, send, mode, _ = g.output(np.asarray(target, float), np.asarray(q, float), joint_age, ball_age, *status, link)
+    cmd, send, mode, *_ = g.output(np.asarray(target, float), np.asarray(q, float), joint_age, ball_age, *status, link)
     return cmd.copy(), send, mode
 
 
@@ -385,3 +388,37 @@ def test_the_run_end_says_what_it_does(caplog, on_exit, line):
     tick(g, q, q)
     g.finish()
     assert line in caplog.text
+
+
+def test_the_rate_bounds_keep_their_margin_and_each_command_says_its_interval():
+    """margin 0.05: a far target's command speeds up at 0.95 max_accel to 0.95 max_speed (the
+    step bound opened), and `interval` is the time each step was sized on, so step / interval,
+    the speed the driver is asked for, stays within 0.95 max_speed. On the monotonic clock a
+    late tick (3 periods) gives a bigger step and an interval to match: the speed it asks for is
+    no higher."""
+    g = make_block("safety_gate", "gate", DT, send_clock="nominal", ramp=0.0, max_step=1.0, max_tilt=math.pi,
+                   max_centre_shift=10.0)
+    q = np.array(Q_HOME)
+    tick(g, q, q)
+    cmds, intervals = [], []
+    for _ in range(200):
+        cmd, send, mode, t_send, interval = g.output(Q_HOME + 0.4, q, 0.0, 0.0, *NORMAL, 1.0)
+        cmds.append(cmd.copy())
+        intervals.append(interval)
+        q = cmd.copy()
+    v = np.abs(np.diff([Q_HOME] + cmds, axis=0)) / np.array(intervals)[:, None]
+    assert intervals[5] == pytest.approx(DT, rel=1e-12) and v.max() == pytest.approx(0.95 * 1.5, rel=1e-9)
+    a = np.abs(np.diff(v, axis=0))[:10] / DT
+    assert a.max() == pytest.approx(0.95 * 16.0, rel=1e-9)
+    g = make_block("safety_gate", "gate", DT, ramp=0.0, max_step=1.0, max_tilt=math.pi, max_centre_shift=10.0)
+    q = np.array(Q_HOME)
+    g.output(q, q, 0.0, 0.0, *NORMAL, 1.0)
+    t0 = time.monotonic()
+    last, asked = q, []
+    for k in range(40):
+        while time.monotonic() < t0 + (k + 1) * DT + (0.02 if k >= 20 else 0.0):  # tick 20 late by two periods
+            time.sleep(0.0005)
+        cmd, send, mode, t_send, interval = g.output(Q_HOME + 0.4, last, 0.0, 0.0, *NORMAL, 1.0)
+        asked.append(np.abs(cmd - last).max() / interval)
+        last = cmd.copy()
+    assert max(asked) <= 0.95 * 1.5 * (1 + 1e-12)

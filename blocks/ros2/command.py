@@ -28,9 +28,11 @@ class CommandSink(Block):
     tick whose command this block then publishes (in update(), after every output).
 
     kind trajectory: one JointTrajectory point, positions q, time_from_start = lookahead (0: one
-    tick of this block), header stamp 0 (= now for the driver), the UR joint names; with
-    `velocities`, the point also carries (q - previous q) / lookahead, which the controller
-    joins with cubic splines. kind forward: Float64MultiArray data = q, in joint order.
+    tick of this block), or with `time_from_start: input` the `interval` input (the safety gate's:
+    the time it sized this command's step on, so that the driver moves the step at the speed the
+    gate bounded even after a late tick), header stamp 0 (= now for the driver), the UR joint
+    names; with `velocities`, the point also carries (q - previous q) / that time, which the
+    controller joins with cubic splines. kind forward: Float64MultiArray data = q, in joint order.
     What goes out when the run ends is the safety gate's to decide (its on_exit), not the sink's.
     """
 
@@ -43,6 +45,8 @@ class CommandSink(Block):
         Param("joints", "str", ",".join(UR_JOINTS), "joint names, comma-separated, in the order of q"),
         Param("lookahead", "float", 0.0, "time_from_start (s); 0: this block's period", lo=0.0),
         Param("velocities", "bool", False, "trajectory points carry velocities"),
+        Param("time_from_start", "str", "lookahead", "each point's time_from_start: `lookahead`, or the `interval` "
+              "input (the safety gate's)", choices=("lookahead", "input")),
     )
     state = (State("sent", (), "1", abstract=True),)
 
@@ -50,6 +54,9 @@ class CommandSink(Block):
         self._names = [n.strip() for n in self.joints.split(",")]
         self._topic = self.topic or TOPICS[self.kind]
         self._la = self.lookahead or self.dt
+        if self.time_from_start == "input":
+            self.inputs = (*type(self).inputs, Port("interval", (), "s", "time_from_start of this command"))
+            self.update = self._update_timed
         self._writer = None
         self._encode = ArrayEncoder(6) if self.kind == "forward" else TrajectoryEncoder(self._names)
 
@@ -66,12 +73,12 @@ class CommandSink(Block):
         dds.close(self._writer)
         self._writer = None
 
-    def _publish(self, q):
+    def _publish(self, q, la):
         if self.kind == "forward":
             data = self._encode(q)
         else:
-            vel = (q - self._last) / self._la if self.velocities and self._last is not None else None
-            data = self._encode(q, self._la, vel)
+            vel = (q - self._last) / la if self.velocities and self._last is not None else None
+            data = self._encode(q, la, vel)
         dds.write_raw(self._writer, data)
         self.sent += 1
 
@@ -83,11 +90,17 @@ class CommandSink(Block):
         return 1.0 if self._ready else 0.0
 
     def update(self, q, send):
+        self._send(q, send, self._la)
+
+    def _update_timed(self, q, send, interval):
+        self._send(q, send, interval if interval > 0.0 and math.isfinite(interval) else self._la)
+
+    def _send(self, q, send, la):
         if send and self._writer is not None:
             if not all(map(math.isfinite, q.tolist())):  # the gate never lets one through; a last guard all the same
                 log.error("%s: non-finite target withheld", self.name)
                 return
-            self._publish(q)
+            self._publish(q, la)
             self._last = q
 
     def traffic(self):

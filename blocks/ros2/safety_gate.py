@@ -54,6 +54,11 @@ class SafetyGate(Block):
               `plate_offset`) within `max_centre_shift` of its home position: a command beyond
               either is not sent (the last one is, braked), and held there longer than
               `tilt_fault_s` is a fault.
+    The rate bounds (speed, acceleration, jerk, the approach and exit speeds) are kept `margin`
+      inside their values: a command is written, and arrives, a little after the gate decided it,
+      and its arrival times must keep them too. `interval` is the time a command's step was sized
+      on; the command sink sends it as the command's time_from_start, so the driver moves at the
+      speed the gate bounded, whatever a late tick did to the period.
     Start: the first command is the measured pose exactly; a pose outside the joint limits, a
       joint more than `start_tolerance` from q_home or the plate tilted more than `start_tilt`
       refuses (nothing is sent, exit status 3), unless `approach`: then the arm first moves to
@@ -102,6 +107,7 @@ class SafetyGate(Block):
         Port("send", (), "1", "1: publish q_cmd"),
         Port("mode", (), "1", "0 waiting, 1 running, 2 holding, 3 approaching, 4 leaving safe, 5 stopped"),
         Port("t_send", (), "s", "the clock the bounds were evaluated on, at this command (NaN: nothing sent)"),
+        Port("interval", (), "s", "the time this command's step was sized on: its time_from_start (NaN: nothing sent)"),
     )
     params = (
         Param("joint_timeout", "float", 0.1, "joint states older than this hold the arm, at the arm (s)", lo=0.0,
@@ -157,6 +163,9 @@ class SafetyGate(Block):
               lo=0.0, open_lo=True),
         Param("link_timeout", "float", 10.0, "joint states in, but no reader of the commands this long: refuse (s)",
               lo=0.0, open_lo=True),
+        Param("margin", "float", 0.05, "the speed, acceleration and jerk bounds (max_speed, max_accel, max_jerk, "
+              "approach_speed, exit_speed) are kept this fraction inside their values: room for when a command is "
+              "written and arrives", lo=0.0, hi=0.5),
         Param("send_clock", "str", "monotonic", "the send times the bounds are evaluated on: measured (monotonic), "
               "or the tick period (nominal)", choices=("monotonic", "nominal")),
     )
@@ -183,7 +192,9 @@ class SafetyGate(Block):
         self._seq = _floats  # what the functions take
         self._box = [self._lim.tolist(), self._env_lo.tolist(), self._env_hi.tolist()]
         self._normals = [self._n6, self._n_home, self._offset, self._p_home]
-        self._p = [float(getattr(self, name)) for name in ga.PARAMS]
+        self._k = 1.0 - self.margin  # the rate bounds, this far inside their values
+        inside = ("max_speed", "max_accel", "max_jerk")
+        self._p = [float(getattr(self, name)) * (self._k if name in inside else 1.0) for name in ga.PARAMS]
         self._work, self._found, self._ramped = [[0.0] * 6 for _ in range(4)], [0.0] * 3, [0.0] * 3  # work space, outputs
         self._out = [[0.0] * 6 for _ in range(3)]  # bounded_step's and tilt_bound's commands (_toward)
         # the histories hold the longest window and the entries just before it: the wall clock skips
@@ -224,6 +235,7 @@ class SafetyGate(Block):
         self._why = "no joint states yet"
         self._finishing = False
         self._t_send = None  # the clock at the last command sent
+        self._interval = self.dt  # the time the last command's step was sized on
         self._clock = 0.0  # the nominal clock (send_clock: nominal), s
         # the commands sent (0) and the measured joints (1), with their times (gate_arithmetic.history_add)
         self._t_hist, self._x_hist = np.zeros((2, 2 * self._ring)), np.zeros((2, 6, 2 * self._ring))
@@ -332,11 +344,13 @@ class SafetyGate(Block):
         seq, (cmd, v, braked) = self._seq, self._out  # written by the step and the tilt bound, copied by _sent
         lim, lo, hi = self._box
         cut = self._bounded_step(seq(goal), seq(self.last), seq(self.v), seq(self.a), lim, lo, hi, balancing, dt,
-                                 min(self.max_step, speed * dt), self.max_accel, self.max_jerk, cmd, v)
+                                 min(self.max_step, speed * self._k * dt), self.max_accel * self._k, self.max_jerk * self._k,
+                                 cmd, v)
         bound = WITHIN
         if balancing:
             bound = self._tilt_bound_at(cmd, v, seq(self.last), seq(self.v), self._normals, self.max_tilt,
-                                        self.max_centre_shift, self.max_accel, dt, self._t_tilted is not None, braked)
+                                        self.max_centre_shift, self.max_accel * self._k, dt, self._t_tilted is not None,
+                                        braked)
             cmd = braked if bound == BRAKED else self.last.copy() if bound == HELD else cmd
         count_cuts(cut, bound, self._cuts)
         if bound != WITHIN:
@@ -360,6 +374,7 @@ class SafetyGate(Block):
         if bound != WITHIN:
             self._tilt_episode(int(bound), now)
         self.last, self.v, self.a = new[0], new[1], new[2]  # indexed: unpacking iterates, 10 us more cold
+        self._interval = self._dt(now)
         self._t_send = now
         return self.last
 
@@ -385,6 +400,7 @@ class SafetyGate(Block):
         self.a = (v - self.v) / dt if self._t_send is not None else np.zeros(6)
         self.v = v if self._t_send is not None else np.zeros(6)
         self.last = cmd
+        self._interval = dt
         self._t_send = now
         history_add(self._t_hist, self._x_hist, self._ends, 0, now, cmd)
 
@@ -410,12 +426,14 @@ class SafetyGate(Block):
         return start + (tau ** 3 * (10 - 15 * tau + 6 * tau * tau)) * (goal - start), tau >= 1.0
 
     def _approach_time(self) -> float:
-        return 1.875 * float(np.abs(self._home - self.start).max()) / self.approach_speed
+        return 1.875 * float(np.abs(self._home - self.start).max()) / (self.approach_speed * self._k)
 
     # --- one tick ---------------------------------------------------------------------------
     def output(self, q_target, q, joint_age, ball_age, robot_mode, safety_mode, program_running, link):
         cmd, send, mode = self._decide(q_target, q, joint_age, ball_age, robot_mode, safety_mode, program_running, link)
-        return cmd, send, mode, self._t_send if send and self._t_send is not None else math.nan
+        if send and self._t_send is not None:
+            return cmd, send, mode, self._t_send, self._interval
+        return cmd, send, mode, math.nan, math.nan
 
     def _decide(self, q_target, q, joint_age, ball_age, robot_mode, safety_mode, program_running, link):
         now = self._now()
@@ -592,9 +610,9 @@ class SafetyGate(Block):
             log.warning("%s: run ended: holding the last command", self.name)
             return
         d = float(np.abs(self._home - self.last).max())
-        T = 1.875 * d / self.approach_speed
+        T = 1.875 * d / (self.approach_speed * self._k)
         if T > self.exit_limit:
-            T = 1.875 * d / self.exit_speed
+            T = 1.875 * d / (self.exit_speed * self._k)
             if T > self.exit_limit:
                 log.warning("%s: run ended: levelling would take %.1f s at exit_speed %g rad/s, more than exit_limit "
                             "%g s: holding where it is", self.name, T, self.exit_speed, self.exit_limit)
