@@ -282,3 +282,31 @@ print("ok")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert r.stdout == "ok\n" and r.stderr == ""
+
+
+@pytest.mark.parametrize("flag", ["--log", "--plot"])
+def test_an_output_path_that_cannot_be_written_is_refused_before_the_run(tmp_path, capsys, flag):
+    """/proc takes no new file, whatever the access bits say to root: refused at once (exit 2,
+    one line naming the flag and the path), before a tick of a run that would write it last."""
+    from plateflow.runners.cli import main
+
+    path = "/proc/x.csv" if flag == "--log" else "/proc/x.png"
+    assert main(["run", str(ROOT / "graphs" / "sim_closed_loop.yaml"), "--duration", "600", flag, path]) == 2
+    out, err = capsys.readouterr()
+    assert f"{flag} {path}: cannot write there" in err and "Traceback" not in err
+    assert "ticks" not in out  # no run report: nothing was simulated first
+
+
+def test_plot_names_a_missing_log_and_names_its_figure_after_the_log(tmp_path, capsys, monkeypatch):
+    """`plateflow plot nosuch.mcap`: one line, no errno; `plot sess.csv` writes sess.png (a
+    second log's plot does not overwrite the first's)."""
+    from plateflow.runners.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["plot", "nosuch.mcap"]) == 2
+    err = capsys.readouterr().err
+    assert "nosuch.mcap: no such file" in err and "Errno" not in err
+    for name in ("first", "second"):
+        assert main(["run", str(ROOT / "graphs" / "sim_closed_loop.yaml"), "--duration", "0.5", "--log", f"{name}.csv"]) == 0
+        assert main(["plot", f"{name}.csv"]) == 0
+        assert f"plot: {name}.png" in capsys.readouterr().out and (tmp_path / f"{name}.png").exists()

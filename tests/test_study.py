@@ -273,19 +273,22 @@ def test_an_infeasible_trial_names_the_constraints_it_breaks():
     res = evaluate(rows, [{"phase_margin_deg": 13.2}, {"phase_margin_deg": 50.0}], tuning)
     assert violated(res, tuning) == ["phase_margin_deg 13.2 (must be >= 45)", "overshoot_pct 12.5 (must be <= 10)",
                                      "on_plate: the ball left the plate in 1 of 2 runs"]
-    res = evaluate(rows[:1], [{"phase_margin_deg": 50.0}], tuning)
+    rows[1].update(status="ok", overshoot_pct=4.0)
+    res = evaluate(rows, [{"phase_margin_deg": 50.0}], tuning)
     assert violated(res, tuning) == []
+    res = evaluate(rows[:1], [{"phase_margin_deg": 50.0}], tuning)  # no step run: no overshoot to judge
+    assert violated(res, tuning) == ["overshoot_pct not computed in every run (must be <= 10)"]
 
 
 def test_tune_says_when_the_defaults_are_infeasible(tmp_path, capsys):
-    """The wrist-only loop on the rig's plant, its defaults (kp 0.5, kd 0.4: PM 56.2 deg) under a
+    """The wrist-only loop on the rig's plant, its defaults (kp 0.5, kd 0.4: PM 56.16 deg) under a
     60 deg constraint that lower gains meet: the defaults are named infeasible, with the
     constraint, not compared as a worse objective."""
     from plateflow.runners.cli import main
 
     f = tmp_path / "s.yaml"
     f.write_text(f"graph: {ROOT / 'graphs' / 'sim_closed_loop_seed.yaml'}\n" + """
-scenarios: {circle: {reference.kind: circle, reference.amplitude: 0.05, reference.period: 4.0, duration: 4}}
+scenarios: {circle: {reference.kind: circle, reference.amplitude: 0.05, reference.period: 2.0, duration: 4}}
 margins: {open_at: ctl.pid_x.u}
 tune:
   params: {ctl.kp: [0.25, 0.32], ctl.kd: [0.38, 0.42]}
@@ -295,7 +298,7 @@ tune:
 """)
     assert main(["tune", str(f), "--workers", "1", "--no-dashboard", "--out", str(tmp_path / "t.yaml")]) == 0
     text = capsys.readouterr().out
-    assert "the defaults are infeasible on this set: phase_margin_deg 56.2 (must be >= 60)" in text
+    assert "the defaults are infeasible on this set: phase_margin_deg 56.16 (must be >= 60)" in text
     assert "does not beat" not in text
 
 

@@ -11,8 +11,7 @@ from plateflow.blocks.core import Block, Param, Port, State, register
 from plateflow.blocks.models.urdf_from_dh import PLATE_OFFSET, PLATE_RPY
 
 from . import gate_arithmetic as ga
-from .gate_arithmetic import (BRAKED, CENTRE, DEVIATION, HELD, LEVELLED, PATH, STALL, TILT_HELD, WITHIN, count_cuts,
-                              history_add)
+from .gate_arithmetic import BRAKED, CENTRE, DEVIATION, HELD, LEVELLED, PATH, STALL, TILT_HELD, WITHIN, count_cuts, history_add
 from .ur_modes import arm_state_problem
 
 log = logging.getLogger("plateflow.safety")

@@ -74,6 +74,14 @@ def _writable(path, flag: str) -> None:
         raise UsageError(f"{flag} {path}: cannot write there (No such file or directory: {folder})")
     if os.path.isdir(path) or not os.access(folder, os.W_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
         raise UsageError(f"{flag} {path}: cannot write there (permission denied, or a folder)")
+    existed = os.path.lexists(path)
+    try:  # the access bits do not tell everything (root, /proc, a read-only mount): open it
+        with open(path, "ab"):
+            pass
+    except OSError as e:
+        raise UsageError(f"{flag} {path}: cannot write there ({e.strerror})") from None
+    if not existed:
+        os.remove(path)
 
 def _every(graph: Graph, hz: float | None, what: str) -> int:
     if hz is None:

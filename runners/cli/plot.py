@@ -8,8 +8,14 @@ from .options import UsageError, _writable
 
 
 def cmd_plot(args) -> int:
+    import os
+
     from plateflow.runners.logs import plot_log, read_log
 
+    if not os.path.exists(args.log):
+        raise UsageError(f"{args.log}: no such file (a log written by plateflow run --log OUT.csv or OUT.mcap)")
+    if args.output is None:  # named after its log, beside the current folder's other outputs
+        args.output = os.path.splitext(os.path.basename(os.path.normpath(args.log)))[0] + ".png"
     _writable(args.output, "--output")
     names = [n.strip() for n in args.signals.split(",")] if args.signals else None
     try:
@@ -39,5 +45,6 @@ def add(command, graph_cmd) -> None:
     p = command("plot", ["plateflow plot run.mcap", "plateflow plot out.csv --signals q_target,X_est -o targets.png"])
     p.add_argument("log", help="a run log written by plateflow run --log (OUT.csv or OUT.mcap)")
     p.add_argument("--signals", metavar="A,B", help="the signals to draw (default: all; a ball run's path first)")
-    p.add_argument("--output", "-o", metavar="FILE.png", default="run.png", help="the PNG to write (default: run.png)")
+    p.add_argument("--output", "-o", metavar="FILE.png", help="the PNG to write (default: the log's name, LOG.png, "
+                                                                "in the current folder)")
     p.set_defaults(fn=cmd_plot)
