@@ -246,6 +246,10 @@ class Block:
                 raise ValueError(f"{spec.name} would have {size} elements, more than the {MAX_ELEMENTS} a signal "
                                  "or a state may have")
         self.reset()
+        unset = [s.name for s in self.state if not hasattr(self, s.name)]
+        if unset:
+            raise ValueError(f"state {', '.join(unset)} declared but not set by reset() (a block sets its initial "
+                             "state there, each run)")
 
     # --- what a subclass writes -------------------------------------------------------
     def setup(self) -> None:

@@ -34,6 +34,11 @@ class GraphError(Exception):
         super().__init__("\n".join(map(str, self.problems)))
 
 
+class BlockFailed(RuntimeError):
+    """A block's own code raised during a run: one line naming the block, its type, the file and
+    line in the block's own source where it raised, and the tick (the traceback stays chained)."""
+
+
 class Problems(list):
     """A list of Problem with a shorthand to add one and to raise them all."""
 

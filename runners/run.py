@@ -22,6 +22,7 @@ from typing import Callable
 import numpy as np
 
 from plateflow.graph import Graph
+from plateflow.problems import BlockFailed
 
 from .clock import SimClock, WallClock
 from .csvio import Replay
@@ -130,6 +131,11 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
         k = _finish(graph, k, k0, clock, observers, int(finish_limit * graph.rate))
     except KeyboardInterrupt:
         interrupted = True
+    except Exception as e:  # a block's own code: one line naming it (the logs close in the caller's finally)
+        failed = _failure(e, graph, k)
+        if failed is None:
+            raise
+        raise failed from e
     finally:
         graph.deactivate()
     graph.k = k0 + k
@@ -143,6 +149,31 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
     return RunResult(k, k * graph.dt, wall, dict(graph.rejected), timing, interrupted,
                      stopped.name if stopped is not None else None, stopped.message if stopped is not None else "",
                      graph.traffic(), c)
+
+
+def _failure(e: Exception, graph: Graph, k: int) -> BlockFailed | None:
+    """The block whose output() or update() raised e, from e's traceback: the outermost frame
+    whose `self` is one of the graph's blocks; the line is the innermost frame in its class's
+    file. None when no block of the graph is on the traceback (an observer, a log writer)."""
+    import inspect
+
+    blocks = {id(b): b for b in graph.blocks.values()}
+    block, where, tb = None, None, e.__traceback__
+    while tb is not None:
+        me = tb.tb_frame.f_locals.get("self")
+        if block is None and id(me) in blocks:
+            block = blocks[id(me)]
+            try:
+                source = inspect.getsourcefile(type(block))
+            except TypeError:
+                source = None
+        if block is not None and tb.tb_frame.f_code.co_filename == source:
+            where = f"{source}:{tb.tb_lineno}"
+        tb = tb.tb_next
+    if block is None:
+        return None
+    return BlockFailed(f"block {block.name} ({block.type_name}{', ' + where if where else ''}) raised "
+                       f"{type(e).__name__}: {e} at tick {k} (t = {k * graph.dt:.6g} s)")
 
 
 def _finish(graph: Graph, k: int, k0: int, clock, observers, limit: int) -> int:

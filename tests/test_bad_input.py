@@ -310,3 +310,52 @@ def test_plot_names_a_missing_log_and_names_its_figure_after_the_log(tmp_path, c
         assert main(["run", str(ROOT / "graphs" / "sim_closed_loop.yaml"), "--duration", "0.5", "--log", f"{name}.csv"]) == 0
         assert main(["plot", f"{name}.csv"]) == 0
         assert f"plot: {name}.png" in capsys.readouterr().out and (tmp_path / f"{name}.png").exists()
+
+
+RATE_LIMIT = '''import plateflow
+
+
+@plateflow.register("rate_limit_{tag}")
+class RateLimit(plateflow.Block):
+    """y moves toward u by at most r dt a tick."""
+    inputs = (plateflow.Port("u", (), "*"),)
+    outputs = (plateflow.Port("y", (), "*"),)
+    params = (plateflow.Param("r", "float", 1.0, "rate"),)
+{state}
+    def output(self, u):
+        step = max(-self.r * self.dt, min(self.r * self.dt, u - self.y_prev))
+        self.y_prev += step
+        return self.y_prev
+'''
+
+
+def _loop_with(tmp_path, tag, state=""):
+    (tmp_path / "ratelimit.py").write_text(RATE_LIMIT.format(tag=tag, state=state))
+    loop = (ROOT / "graphs" / "sim_closed_loop.yaml").read_text()
+    loop = loop.replace("blocks:\n", f"imports: [ratelimit.py]\nblocks:\n  rl: {{type: rate_limit_{tag}}}\n", 1)
+    loop = loop.replace("connections:\n", "connections:\n  - ball.on_plate -> rl.u\n", 1)
+    loop = loop.replace("include: ball_on_plate_pose.yaml", f"include: {ROOT / 'graphs' / 'ball_on_plate_pose.yaml'}")
+    (tmp_path / "loop.yaml").write_text(loop)
+    return tmp_path / "loop.yaml"
+
+
+def test_an_exception_inside_a_users_block_is_one_line_naming_the_block_its_line_and_the_tick(tmp_path, capsys):
+    """A stateful block whose author forgot reset(): `run` ends at the first tick with one line
+    (the block, its type, its file and line, the tick), exit 1, no traceback; the log is closed."""
+    from plateflow.runners.cli import main
+
+    loop = _loop_with(tmp_path, "forgot")
+    assert main(["run", str(loop), "--log", str(tmp_path / "out.csv")]) == 1
+    err = capsys.readouterr().err
+    assert (f"error: block rl (rate_limit_forgot, {tmp_path / 'ratelimit.py'}:12) raised AttributeError: "
+            "'RateLimit' object has no attribute 'y_prev' at tick 0 (t = 0 s)") in err and "Traceback" not in err
+    assert (tmp_path / "out.csv").read_text().startswith("t,")
+
+
+def test_a_declared_state_that_reset_does_not_set_is_a_load_error(tmp_path, capsys):
+    from plateflow.runners.cli import main
+
+    loop = _loop_with(tmp_path, "declared", '    state = (plateflow.State("y_prev"),)\n')
+    assert main(["check", str(loop)]) == 2
+    err = capsys.readouterr().err
+    assert "rl" in err and "state y_prev declared but not set by reset()" in err and "Traceback" not in err

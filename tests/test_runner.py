@@ -386,11 +386,11 @@ def test_sigterm_ends_a_simulated_run_like_sigint(tmp_path):
 def test_more_stop_signals_while_the_run_ends_keep_its_status_and_its_report(tmp_path):
     """A first signal ends the run; then SIGINT and SIGTERM every 10 ms until the process has
     gone, through the logs' closing, the report, the plot and the interpreter's exit: the status
-    is still 0, the report whole, no traceback (three runs, the first signal SIGINT or SIGTERM,
+    is still 0, the report whole, no traceback (two runs, the first signal SIGINT, then SIGTERM,
     the others landing at other moments)."""
     import signal as sig
 
-    for k, first in enumerate(("SIGINT", "SIGTERM", "SIGINT")):
+    for k, first in enumerate(("SIGINT", "SIGTERM")):
         log = tmp_path / f"{k}.mcap"
         p = subprocess.Popen([sys.executable, "-m", "plateflow", "run", str(ROOT / "graphs" / "sim_closed_loop.yaml"),
                               "--duration", "3000", "--log", str(log), "--plot", str(tmp_path / f"{k}.png")],

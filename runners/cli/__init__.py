@@ -13,7 +13,7 @@ import os
 import sys
 
 from plateflow import __version__
-from plateflow.problems import GraphError
+from plateflow.problems import BlockFailed, GraphError
 
 from . import check, emulate, identify, library, loop_analysis, plot, run, studies
 from .options import UsageError, _set_file, change_text, speed_text
@@ -120,6 +120,9 @@ def _main(argv) -> int:
     except GraphError as e:
         print(str(e), file=sys.stderr)
         return 2
+    except BlockFailed as e:  # a block's own code raised during a run: one line, the logs kept
+        print(f"error: {e}", file=sys.stderr)
+        return 1
     except UsageError as e:
         print(f"plateflow: {e}", file=sys.stderr)
         return 2
