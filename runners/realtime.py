@@ -84,14 +84,6 @@ def stop_on_signals(keep: bool = False):
                 signal.signal(s, h)
 
 
-def note_signals() -> None:
-    """From now on SIGINT and SIGTERM are noted in STOP, not raised: once a run has ended, a
-    second Ctrl-C while its logs close and its report prints (or while the process exits) must
-    not cut them short or change the exit status. The caller restores the handlers it had."""
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, _noted)
-
-
 @contextlib.contextmanager
 def hot_path(keep: bool = False):
     """stop_on_signals(keep), and garbage collected now, what survives frozen, the collector off

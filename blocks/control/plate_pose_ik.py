@@ -12,8 +12,9 @@ from math import isfinite
 import numpy as np
 
 from plateflow.blocks.core import Block, Param, Port, register
+from plateflow.blocks.models.urdf_from_dh import POSITION_LIMITS
 
-UR_Q_MAX = (2 * np.pi, 2 * np.pi, np.pi, 2 * np.pi, 2 * np.pi, 2 * np.pi)  # rad, the vendor's limits (elbow +-pi)
+UR_Q_MAX = tuple(hi for _, hi in POSITION_LIMITS)  # rad, the vendor's limits (elbow +-pi), as the URDF has them
 
 
 def damping_sq(s_min, sigma_min, damping):

@@ -343,13 +343,12 @@ class SafetyGate(Block):
         seq, (cmd, v, braked) = self._seq, self._out  # written by the step and the tilt bound, copied by _sent
         lim, lo, hi = self._box
         cut = self._bounded_step(seq(goal), seq(self.last), seq(self.v), seq(self.a), lim, lo, hi, balancing, dt,
-                                 min(self.max_step, speed * self._k * dt), self.max_accel * self._k, self.max_jerk * self._k,
-                                 cmd, v)
+                                 min(self.max_step, speed * self._k * dt), self._p[ga.MAX_ACCEL], self._p[ga.MAX_JERK], cmd,
+                                 v)
         bound = WITHIN
         if balancing:
             bound = self._tilt_bound_at(cmd, v, seq(self.last), seq(self.v), self._normals, self.max_tilt,
-                                        self.max_centre_shift, self.max_accel * self._k, dt, self._t_tilted is not None,
-                                        braked)
+                                        self.max_centre_shift, self._p[ga.MAX_ACCEL], dt, self._t_tilted is not None, braked)
             cmd = braked if bound == BRAKED else self.last.copy() if bound == HELD else cmd
         count_cuts(cut, bound, self._cuts)
         if bound != WITHIN:

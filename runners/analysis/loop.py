@@ -69,8 +69,9 @@ def _grid(rate_hz: float) -> np.ndarray:
 def loop_at(op: OperatingPoint, signal: str, also: str | None = None) -> LoopReport:
     """The loop transfer at `signal` (a scalar block output) and its figures. `also`: a signal
     measured in the same linearisation (report.also: the model from `signal` to it)."""
-    lin = linearize(op, drive=[signal], measure=[signal] + ([also] if also and also != signal else []))
-    lin, extra = lin.split(signal) if also and also != signal else (lin, None)
+    also = also if also != signal else None
+    lin = linearize(op, drive=[signal], measure=[signal] + ([also] if also else []))
+    lin, extra = lin.split(signal) if also else (lin, None)
     if lin.sizes[signal] != 1:
         raise ValueError(f"{signal}: a loop is opened at a scalar signal (this one has {lin.sizes[signal]} elements)")
     t = lin.times[signal]

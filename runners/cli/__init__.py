@@ -79,7 +79,7 @@ def parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     """The `plateflow` command. Called as the process's own command (argv None), it ignores stop
     signals once the command has ended: a second Ctrl-C while the process exits does not change
-    its status (a run notes them from the end of its loop: realtime.note_signals)."""
+    its status (a run notes them from the end of its loop: realtime.stop_on_signals(keep=True))."""
     import signal
 
     saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}

@@ -93,8 +93,8 @@ LIVE_HZ = 30.0  # the --live view's publishing rate (the nearest divisor of the 
 
 def cmd_run(args) -> int:
     """`plateflow run`: the run, then its report. A stop signal after the run loop has ended is
-    noted, not obeyed (realtime.note_signals); plateflow.runners.cli.main restores the handlers
-    for a caller in the same process."""
+    noted, not obeyed (the loop's stop_on_signals(keep=True) leaves its handlers in place);
+    plateflow.runners.cli.main restores the handlers for a caller in the same process."""
     import logging
     import time
 
@@ -210,7 +210,6 @@ def cmd_run(args) -> int:
             with realtime.stop_on_signals(keep=True):
                 res = run(graph, ticks, clock, replay, observers, progress)
     finally:
-        realtime.note_signals()  # the run is over: what follows finishes whatever signals come
         failed = _close_logs(logs)
         if live is not None:
             live.close()
