@@ -20,6 +20,7 @@ and inputs pass through f64c.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from functools import cache
 
 import numba
@@ -45,6 +46,37 @@ def _over(fn, compiled: dict):
     return type(fn)(fn.__code__, glob, fn.__name__, fn.__defaults__, fn.__closure__), glob
 
 
+class NotCompiled(Exception):
+    """entry() under only_cached() met a kernel that numba's cache does not hold (the first run
+    after an install, or after the kernel's file changed): it would compile for seconds."""
+
+
+_only_cached = [False]
+
+
+@contextmanager
+def only_cached():
+    """entry() inside this loads kernels from numba's cache and raises NotCompiled for one it
+    would have to compile (a real-time run that must start now runs its blocks in Python instead)."""
+    _only_cached[0] = True
+    try:
+        yield
+    finally:
+        _only_cached[0] = False
+
+
+def cached(dispatcher, signature) -> bool | None:
+    """Whether numba's on-disk cache holds `dispatcher` (njit(cache=True), not yet compiled) for
+    `signature`, current for its source file: the index entry dispatcher.compile(signature) would
+    load. None where numba's cache is not laid out as 0.5x-0.6x lay it (then assume it does)."""
+    try:
+        cache_ = dispatcher._cache
+        key = cache_._index_key(signature, dispatcher.targetctx.codegen())
+        return key in cache_._cache_file._load_index()
+    except Exception:  # numba's internals moved: say nothing rather than guess
+        return None
+
+
 @cache
 def entry(fn, signature, calls: tuple = ()):
     """The compiled entry point of fn for `signature` (compiled, or loaded from the cache), once
@@ -63,5 +95,9 @@ def entry(fn, signature, calls: tuple = ()):
         for glob in globs:
             glob.update(compiled)
         fn, _ = _over(fn, compiled)
-    kernel = numba.njit(signature, cache=True)(fn)
+    kernel = numba.njit(cache=True)(fn)
+    if _only_cached[0] and cached(kernel, signature) is False:
+        raise NotCompiled(f"{fn.__module__}.{fn.__qualname__}")
+    kernel.compile(signature)
+    kernel.disable_compile()
     return kernel.overloads[kernel.signatures[0]].entry_point

@@ -8,6 +8,7 @@ block declares it), so a loop through a block's state is never a false alarm.
 
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -86,8 +87,10 @@ def _instantiate(flat: FlatGraph, P: Problems, params_out, where_out) -> dict[st
             P.add(spec.type_where, name, f"block type {spec.type}: {e}")
             continue
         if cls is None:
-            P.add(spec.type_where, name, f"unknown block type {spec.type!r} (known: {', '.join(registry.known_types())}; "
-                                         "a type of your own: name its module under `imports:`)")
+            known = registry.known_types()
+            near = difflib.get_close_matches(spec.type, known, n=1, cutoff=0.75)
+            P.add(spec.type_where, name, f"unknown block type {spec.type!r}" + (f": did you mean {near[0]!r}?" if near else "")
+                  + f" (known: {', '.join(known)}; a type of your own: name its module under `imports:`)")
             continue
         values, ok = {}, True
         declared = {p.name: p for p in cls.params}

@@ -8,10 +8,12 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).parent))
 
-# DDS in tests: loopback only (no multicast, no other interface), and a domain of this run's own
-# so that concurrent runs on one machine do not hear each other. Subprocesses inherit both. A
-# caller's ROS_DOMAIN_ID stands; otherwise the first domain from 100 to 199 that no other test
-# run holds is taken, held by a lock on a file for as long as this process lives.
+# DDS in tests: loopback only (no multicast, no other interface), and a domain of this process's
+# own so that concurrent runs on one machine, and the workers of one run (pytest -n), do not hear
+# each other. Subprocesses inherit both. A caller's ROS_DOMAIN_ID stands; otherwise the first
+# domain from 100 to 199 that no other test process holds is taken, held by a lock on a file for
+# as long as this process lives (PLATEFLOW_TEST_DOMAIN marks it as taken here: a pytest-xdist
+# worker, which inherits it from the controller, takes one of its own).
 os.environ["CYCLONEDDS_URI"] = (Path(__file__).parent / "cyclonedds-loopback.xml").as_uri()
 
 
@@ -29,9 +31,9 @@ def _free_domain() -> tuple[int, object]:
     raise RuntimeError("every DDS domain from 100 to 199 is taken by another test run")
 
 
-if "ROS_DOMAIN_ID" not in os.environ:
+if "ROS_DOMAIN_ID" not in os.environ or os.environ["ROS_DOMAIN_ID"] == os.environ.get("PLATEFLOW_TEST_DOMAIN"):
     _domain, _domain_lock = _free_domain()  # the lock is released when the process ends
-    os.environ["ROS_DOMAIN_ID"] = str(_domain)
+    os.environ["ROS_DOMAIN_ID"] = os.environ["PLATEFLOW_TEST_DOMAIN"] = str(_domain)
 
 Q_HOME = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, 0.0])
 CONTROLLER = ROOT / "graphs" / "ball_on_plate_pid.yaml"  # SPEC's pipeline: the wrist IK

@@ -175,3 +175,16 @@ def test_peak_sensitivity_against_the_hand_derived_loop(write_graph):
     best = minimize_scalar(lambda x: -abs(1 / (1 + L(x))), bounds=(lo, hi), method="bounded",
                            options={"xatol": 1e-12})
     assert loop.ms == pytest.approx(-best.fun, rel=1e-6)
+
+
+def test_the_bode_plot_is_titled_with_the_graph_file_s_name_not_its_path(tmp_path, monkeypatch):
+    """A graph found by its shipped name resolves to a path in site-packages; the figure's title
+    names the file only (a path ran off both sides of the plot)."""
+    from plateflow.runners.analysis import plots
+    from plateflow.runners.cli import main
+
+    titles = []
+    monkeypatch.setattr(plots, "plot_bode", lambda loop, path, title, *a: titles.append(title))
+    graph = str(ROOT / "graphs" / "sim_closed_loop.yaml")
+    assert main(["analyze", graph, "--open-at", "ctl.pid_x.u", "--bode", str(tmp_path / "b.png")]) == 0
+    assert titles and titles[0].startswith("sim_closed_loop.yaml: loop at ctl.pid_x.u") and str(ROOT) not in titles[0]

@@ -379,7 +379,7 @@ def test_speed_is_bounded_on_the_actual_send_times(monkeypatch):
     rad), not times the period (0.05); each command's interval is those 28 ms."""
     clock = [100.0]
     monkeypatch.setattr(safety_gate.time, "monotonic", lambda: clock[0])
-    g = make_block("safety_gate", "gate", 1 / 30, ramp=0.0, max_tilt=math.pi, max_centre_shift=10.0, max_accel=1e6, max_jerk=1e9,
+    g = make_block("safety_gate", "gate", 1 / 30, settle=0.0, ramp=0.0, max_tilt=math.pi, max_centre_shift=10.0, max_accel=1e6, max_jerk=1e9,
                    path_tolerance=10.0, stall_motion=10.0)
     q = np.array(Q_HOME)
     cmds = []

@@ -309,3 +309,33 @@ def test_a_run_whose_kernels_took_long_to_compile_says_so_once_built(jit, says, 
     monkeypatch.setattr(run, "SLOW_COMPILE_S", 0.0)
     assert main(["run", str(ROOT / "graphs" / "sim_closed_loop.yaml"), "--duration", "0.1", "--jit", jit]) == 0
     assert ("compiled the blocks' kernels in" in capsys.readouterr().err) == says
+
+
+def test_only_cached_refuses_a_kernel_numba_would_compile_and_loads_one_it_compiled(tmp_path):
+    """jit.only_cached(): in a process whose numba cache (NUMBA_CACHE_DIR, a new folder) lacks
+    a kernel, entry() raises NotCompiled before compiling anything; once a process compiled it,
+    the next one loads it under only_cached(); editing the kernel's file makes it stale again
+    (numba's own rule: the file's time stamp and size)."""
+    import os
+    import subprocess
+    import sys
+
+    (tmp_path / "kern.py").write_text("def twice(x):\n    return 2.0 * x\n")
+    probe = ("import sys; sys.path.insert(0, {d!r}); import kern; from plateflow.blocks import jit\n"
+             "try:\n"
+             "    with jit.only_cached():\n"
+             "        f = jit.entry(kern.twice, jit.f(jit.f))\n"
+             "    print('loaded')\n"
+             "except jit.NotCompiled as e:\n"
+             "    print('not compiled', e)\n"
+             "    f = jit.entry(kern.twice, jit.f(jit.f))\n"
+             "print(f(1.5))\n").format(d=str(tmp_path))
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+
+    def run():
+        return subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, timeout=300).stdout
+
+    assert run() == "not compiled kern.twice\n3.0\n"
+    assert run() == "loaded\n3.0\n"
+    (tmp_path / "kern.py").write_text("def twice(x):\n    return 2.0 * x  # edited\n")
+    assert run().startswith("not compiled")

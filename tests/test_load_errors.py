@@ -43,6 +43,15 @@ def test_unknown_block_type(write_graph):
     assert msgs == [f"{path}:9: clip: unknown block type 'clamp' (known: " + msgs[0].split("(known: ")[1]]
 
 
+def test_a_block_type_one_typo_away_is_suggested(write_graph):
+    """`camra`, `lowpas`: the message names the nearest known type; a name near none (`clamp`
+    above) gets no guess."""
+    path, msgs = problems(write_graph, GOOD.replace("type: clip", "type: lowpas"))
+    assert msgs[0].startswith(f"{path}:9: clip: unknown block type 'lowpas': did you mean 'lowpass'? (known: ")
+    path, msgs = problems(write_graph, GOOD.replace("type: clip", "type: camra"))
+    assert "unknown block type 'camra': did you mean 'camera'?" in msgs[0]
+
+
 def test_unknown_port(write_graph):
     path, msgs = problems(write_graph, GOOD.replace("lp.y -> clip.u", "lp.out -> clip.u"))
     assert msgs[0] == f"{path}:12: lp.out: unknown port: lp (lowpass) has outputs y"

@@ -15,9 +15,14 @@ import threading
 import time
 
 import numpy as np
+import pytest
 from conftest import Q_HOME, ROOT
 
 ROBOT = str(ROOT / "graphs" / "robot_ros2.yaml")
+
+# one robot session at a time, on one pytest -n worker (--dist loadgroup): two emulators at
+# SCHED_FIFO and two runners on two cores starve each other's runners, which no rig does
+pytestmark = pytest.mark.xdist_group("robot")
 BOUND = 0.05  # rad per tick at 30 Hz: min(max_step 0.05, max_speed 1.5 / 30)
 RUNNING = "gate: running"
 
@@ -67,7 +72,11 @@ class Proc:
 
 
 def emulator(tmp_path, *args):
-    emu = Proc("emulate-robot", "--log", tmp_path / "emu.csv", "--log-rate", "100", *args)
+    """The emulated driver at SCHED_FIFO priority 10 (where the OS allows; else normal, with a
+    warning): it plays the arm's controller, which the tests' own load (two workers on two
+    cores) must not slow, as a loaded lab PC does not slow the arm; the runner under test keeps
+    normal priority."""
+    emu = Proc("emulate-robot", "--log", tmp_path / "emu.csv", "--log-rate", "100", "--priority", "10", *args)
     emu.wait_for("running robot_emulator")
     return emu
 
@@ -157,7 +166,8 @@ def test_a_glitching_joint_is_rejected_and_never_reaches_a_command(tmp_path, pro
     procs.append(emu := emulator(tmp_path, "--fault", "joint-jump"))
     procs.append(run := runner(tmp_path))
     run.wait_for(RUNNING)
-    run.wait_for("wrist_1_joint moved 1.000 rad")  # one line for the episode ...
+    line = run.wait_for("wrist_1_joint moved ")  # one line for the episode (the arm moves as it glitches) ...
+    assert abs(float(re.search(r"moved ([0-9.]+) rad", line).group(1)) - 1.0) < 0.02, line
     run.wait_for("good samples again")  # ... and one when it is over
     assert run.end() == 0
     emu.end()
@@ -295,7 +305,7 @@ def test_an_emulator_session_identifies_the_rig_it_was_recorded_on(tmp_path, pro
 
     truth = ["--set", "camera.latency=0.0666666666667", "--set", "ball.inertia=shell", "--set", "ball.damping=0.05",
              "--set", "firmware.bandwidth=40", "--set", "plate_offset=[0,0,0.08]", "--set", "motion.centre=carried"]
-    procs.append(emu := Proc("emulate-robot", "--log", tmp_path / "emu.mcap", *truth))
+    procs.append(emu := Proc("emulate-robot", "--log", tmp_path / "emu.mcap", "--priority", "10", *truth))
     emu.wait_for("running robot_emulator")
     # the chirp's whole sweep (0.1 to 0.8 Hz) in 12 s: the faster tilts tell the lever (the offset) from the ball's c
     procs.append(run := Proc("run", ROOT / "graphs" / "identify_excitation.yaml", "--realtime", "--duration", "14",

@@ -13,6 +13,7 @@ which moves every joint.
 """
 
 import math
+import re
 import signal
 import threading
 import time
@@ -25,6 +26,10 @@ from test_robot_e2e import emulator, runner
 from plateflow.blocks.control.kinematics import UR_JOINTS
 
 KIN = None
+
+# one robot session at a time, on one pytest -n worker (--dist loadgroup): two emulators at
+# SCHED_FIFO and two runners on two cores starve each other's runners, which no rig does
+pytestmark = pytest.mark.xdist_group("robot")
 
 
 def plate_tilt(q) -> float:
@@ -103,7 +108,7 @@ class DriverSide:
         v = np.diff(q, axis=0) / tfs[1:, None]
         return v, np.diff(v, axis=0) / tfs[2:, None]
 
-    def assert_bounded(self, run_csv, max_tilt=0.20):
+    def assert_bounded(self, run_csv, max_tilt=0.20, max_missed=5):
         """What arrived is exactly what the gate sent (every command, in order, to the bit), and
         the bounds hold on it, on the gate's own send times (logged as t_send): step <= 0.05 rad,
         speed <= 1.5 rad/s, a moving command's speed change <= 16 rad/s^2 x the interval (a hold
@@ -118,7 +123,7 @@ class DriverSide:
         # this reader is a second subscriber, which discovery may match a few commands after the
         # driver's own (the gate waits for the driver's): what it got is the sent sequence's tail
         missed = len(q) - len(got)
-        assert 0 <= missed <= 5 and len(got) >= 2 and np.array_equal(got, q[missed:])
+        assert 0 <= missed <= max_missed and len(got) >= 2 and np.array_equal(got, q[missed:])
         dt = np.diff(t)
         assert np.all(dt > 0)
         step = np.abs(np.diff(q, axis=0)).max(axis=1)
@@ -247,7 +252,10 @@ def test_future_stamps_and_ball_outliers_are_rejected(tmp_path, procs, driver, f
     assert run.end() == 0, run.out
     emu.end()
     t, q, _ = driver.assert_bounded(tmp_path / "run.csv")
-    assert np.abs(np.diff(q, axis=0)).max() < 0.01  # nothing followed the 0.2 rad or the 5 m
+    # nothing followed the 0.2 rad or the 5 m: the 5 m followed (the off-plate check lifted,
+    # --set ball.plate_size=100 ball.max_ball_speed=1000) steps 0.034 rad a tick for six ticks; the
+    # controller's own steps at rest stay under 0.012 rad, on a loaded machine too
+    assert np.abs(np.diff(q, axis=0)).max() < 0.025
 
 
 RUNNING_LINE = "gate: running"
@@ -280,3 +288,62 @@ def test_realtime_priority_and_pinning_together_exit_cleanly(tmp_path, procs):
     rc = run.end(sig=None)
     emu.end()
     assert rc == 0, run.out
+
+
+def test_a_first_run_whose_kernels_are_not_compiled_sends_within_5_s_and_compiles_them_behind(tmp_path, procs, driver,
+                                                                                              monkeypatch):
+    """A fresh install (numba's cache empty: NUMBA_CACHE_DIR a new folder): the runner says its
+    kernels are not compiled, runs its blocks in Python, and its first command reaches the driver
+    side within seconds of the process's start (the emulator already up, as a driver is); the
+    compiling, in a background process it names, is not waited for. That first command is the
+    measured pose, and the settle's copies of it follow."""
+    import os
+
+    procs.append(emu := emulator(tmp_path))
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba-cache"))
+    t_start = time.monotonic()
+    procs.append(run := runner(tmp_path, "--duration", "3"))
+    line = run.wait_for("kernels are not compiled yet")
+    pid = int(re.search(r"pid (\d+)", line).group(1))
+    try:
+        assert run.end(sig=None) == 0, run.out
+    finally:
+        try:
+            os.killpg(pid, signal.SIGKILL)  # the compile is for the next run: not this test's to wait for
+        except ProcessLookupError:
+            pass
+    emu.end()
+    t, _ = driver.received()
+    # 4.2 s on a quiet machine (the imports, the graph in Python, DDS discovery, the link); the
+    # suite's other worker slows it to 6.5 s: bounded at 10 s, where waiting for numba took 40-73 s
+    assert len(t) > 30 and t[0] - t_start < 10.0, t[0] - t_start
+    _, q_sent, _ = driver.assert_bounded(tmp_path / "run.csv")
+    assert np.array_equal(q_sent[0], q_sent[1])  # the measured pose, then the settle's copy of it
+
+
+def test_at_500_hz_the_driver_is_asked_for_nothing_past_the_bounds(tmp_path, procs, driver):
+    """The loop at 500 Hz, from a pose 0.3 rad off home on wrist_1 (beyond start_tolerance):
+    the approach, balancing and the exit levelling, as the driver side receives them. Each
+    point's speed over its time_from_start stays within the gate's bound less its margin
+    (approach_speed while approaching, max_speed after), each change of speed within max_accel
+    less the margin (DriverSide.assert_bounded), the approach's no faster than approach_speed,
+    the levelling's no faster than exit_speed."""
+    off = list(Q_HOME)
+    off[3] += 0.3
+    q0 = "[" + ",".join(repr(float(x)) for x in off) + "]"
+    procs.append(emu := emulator(tmp_path, "--set", f"firmware.q0={q0}", "--set", f"command.q0={q0}"))
+    procs.append(run := runner(tmp_path, "--rate", "500", "--approach", "--duration", "7"))
+    assert run.end(sig=None, timeout=120) == 0, run.out
+    emu.end()
+    assert "approaching home first" in run.out and "gate: at home" in run.out and "running" in run.out
+    _, q_sent, _ = driver.assert_bounded(tmp_path / "run.csv", max_missed=500)  # discovery's time: 1 s of commands at 500 Hz
+    from test_robot_e2e import column, rows
+
+    log = rows(tmp_path / "run.csv")
+    mode = column(log, "mode")[column(log, "send") == 1.0]
+    v, _ = driver.asked()  # v[i]: the move to received command i + 1
+    tail = mode[len(mode) - len(v) - 1:]  # the modes of the commands the driver side received
+    assert (tail == 3.0).sum() > 100 and (tail == 1.0).sum() > 500 and (tail == 4.0).sum() > 10
+    speed = np.abs(v).max(axis=1)
+    assert speed[tail[1:] == 3.0].max() <= 0.95 * 0.25 * (1 + 1e-6)  # approaching
+    assert speed[tail[1:] == 4.0].max() <= 0.95 * 0.5 * (1 + 1e-6)  # levelling at the end, at most exit_speed

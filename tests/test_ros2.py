@@ -1,5 +1,7 @@
 """ROS 2 over DDS (loopback only, see conftest): wire format, the DDS blocks, the safety gate."""
 
+import math
+import os
 import re
 import time
 
@@ -435,11 +437,46 @@ def test_joint_states_read_by_their_numbers_are_judged_as_the_binding_s_messages
         for name in ("t_fresh", "received", "rejected", "_bad"):
             assert getattr(fast, name) == getattr(ref, name), (k, name)
         assert _clock_free(fast._why) == _clock_free(ref._why), k
-        assert (fast._prev is None) == (ref._prev is None)
-        if fast._prev is not None:
-            assert list(fast._prev[0]) == list(ref._prev[0]) and fast._prev[1:] == ref._prev[1:], k
+        assert fast._stamp == ref._stamp, k
+        assert (fast._good is None) == (ref._good is None)
+        if fast._good is not None:
+            assert list(fast._good[0]) == list(ref._good[0]) and fast._good[1:] == ref._good[1:], k
     assert 150 < ref.received < 600 and 50 < ref.rejected
     assert by_numbers[0] > 400  # the learnt layouts' samples (the first of each went the binding's way)
+
+
+def test_a_glitch_of_several_samples_is_rejected_whole_and_an_offset_that_stays_is_let_through_late(monkeypatch):
+    """A driver at 500 Hz; wrist_1 reads 1 rad off for 10 samples (20 ms), then right again, then
+    1 rad off for good. Plausibility is judged against the last accepted sample: all 10 glitch
+    samples are rejected (judged against the one before, the second would pass) and q never
+    shows the glitch; the offset that stays is let through at the first sample stamped at least
+    1 rad / plausible_speed after the last accepted one (the gate holds on age meanwhile, then
+    faults on the deviation)."""
+    JS, H, T = message("sensor_msgs/msg/JointState"), message("std_msgs/msg/Header"), message("builtin_interfaces/msg/Time")
+    dt, t0 = 0.002, time.time() - 30.0
+    glitch, offset = range(100, 110), 200
+    stamps, raws = [], []
+    for i in range(400):
+        q = list(Q_HOME)
+        if i in glitch or i >= offset:
+            q[3] += 1.0
+        stamps.append(t0 + dt * i)
+        raws.append(JS(header=H(stamp=T(sec=int(stamps[i]), nanosec=int(stamps[i] % 1.0 * 1e9)), frame_id=""),
+                       name=list(UR_JOINTS), position=q, velocity=[0.0] * 6, effort=[]).serialize(use_version_2=False))
+    rng = np.random.default_rng(3)
+    seen = []
+    for k, fast, ref, (q_f, _, _), _ in _judged_both_ways(monkeypatch, "ros2_joint_states", dt,
+                                                        "sensor_msgs/msg/JointState", raws, rng, [0]):
+        seen.append((k, q_f[3] - Q_HOME[3], fast.received, fast.rejected))
+    during = [s for s in seen if s[0] < offset]
+    assert max(abs(s[1]) for s in during) < 1e-12  # the glitch never reached q
+    assert during[-1][3] == len(glitch)  # every glitch sample rejected, nothing else
+    # the offset: rejected until its stamp is 1 rad / plausible_speed past the last good sample's
+    speed = 1.5 * math.pi
+    first_ok = next(i for i in range(offset, 400) if stamps[i] - stamps[offset - 1] >= 1.0 / speed)
+    k_in = next(s[0] for s in seen if abs(s[1] - 1.0) < 1e-9)
+    assert first_ok < k_in <= first_ok + 3  # the take holding sample first_ok (takes of 1 to 3)
+    assert seen[-1][3] == len(glitch) + (first_ok - offset)
 
 
 def test_ball_samples_read_by_their_numbers_are_judged_as_the_binding_s_messages(monkeypatch):
@@ -548,3 +585,86 @@ for task in glob.glob("/proc/self/task/*"):
         assert not pinned and all(_cpu_list(c) == set(cpus[:-1]) for c in cyclone), rows
     else:
         assert {"recv", "tev"} <= set(pinned), rows
+
+
+_DRIVER_FIRSTS = """
+import sys, time
+from plateflow.blocks.ros2 import dds
+from plateflow.blocks.control.kinematics import UR_JOINTS
+for k in range(int(sys.argv[1])):
+    r = dds.reader(f"/first{k}/joint_trajectory", "trajectory_msgs/msg/JointTrajectory", dds.COMMAND_QOS)
+    print("reader", k, flush=True)
+    end, first = time.monotonic() + 10.0, None
+    while first is None and time.monotonic() < end:
+        for m in r.take(16):
+            if getattr(m, "points", None):
+                index = {n: i for i, n in enumerate(m.joint_names)}
+                first = [m.points[0].positions[index[n]] for n in UR_JOINTS]
+                break
+        time.sleep(0.0005)
+    print("first", k, repr(first), flush=True)
+    dds.close(r)
+"""
+
+
+def test_the_first_command_a_just_matched_driver_takes_is_the_measured_pose_100_times_in_100():
+    """A driver in another process (its own DDS participant) opens a command reader, then this
+    process a gate and a command sink at 500 Hz on that topic, as a run starting against a driver
+    that is up: the writer can match the reader before the reader knows the writer (discovery is
+    asymmetric), and a command sent then is dropped. Whatever the driver takes first must be the
+    measured pose: the gate sends its first command again for `settle`, so it is, 100 runs in 100.
+    With settle 0 here, 43 of 100 first takes were a later command (dropped before the reader
+    matched, or replaced in its one-deep history before the driver took it)."""
+    import ast
+    import subprocess
+    import sys
+
+    settle, runs = 0.1, 100
+
+    child = subprocess.Popen([sys.executable, "-c", _DRIVER_FIRSTS, str(runs)], stdout=subprocess.PIPE, text=True)
+    rng = np.random.default_rng(5)
+    firsts, measured = [], []
+    try:
+        for k in range(runs):
+            assert child.stdout.readline().split() == ["reader", str(k)]
+            q = np.array(Q_HOME) + rng.normal(0, 1e-3, 6)  # the measured pose
+            target = q + 0.02  # a target the ramp moves toward at once
+            sink = make("ros2_joint_command", dt=0.002, topic=f"/first{k}/joint_trajectory")
+            gate = make("safety_gate", dt=0.002, settle=settle)
+            sink.activate()
+            t_next, sent_until = time.monotonic(), None
+            while sent_until is None or time.monotonic() < sent_until:
+                link = sink.output()
+                cmd, send, *_ = gate.output(target, q, 0.0, 0.0, 7.0, 1.0, 1.0, link)
+                sink.update(cmd, send)
+                if send and sent_until is None:
+                    sent_until = time.monotonic() + 0.2
+                t_next += 0.002
+                time.sleep(max(0.0, t_next - time.monotonic()))
+            line = child.stdout.readline().split(maxsplit=2)
+            assert line[:2] == ["first", str(k)]
+            firsts.append(ast.literal_eval(line[2]))
+            measured.append(q)
+            sink.deactivate()
+    finally:
+        child.kill()
+        child.wait()
+    got = [f is not None and np.array_equal(np.array(f), m) for f, m in zip(firsts, measured)]
+    assert sum(got) == runs, f"{runs - sum(got)} of {runs} lost: {[i for i, ok in enumerate(got) if not ok]}"
+
+
+def test_each_test_process_has_a_dds_domain_of_its_own():
+    """A process started from a test process, with its environment (as pytest -n starts its
+    workers), that loads the tests' conftest takes a DDS domain of its own, not the inherited
+    one: two emulators in one domain steer each other's runners."""
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    if os.environ.get("PLATEFLOW_TEST_DOMAIN") != os.environ["ROS_DOMAIN_ID"]:
+        pytest.skip("ROS_DOMAIN_ID set by the caller")
+    code = "import os, sys; sys.path.insert(0, sys.argv[1]); import conftest; print(os.environ['ROS_DOMAIN_ID'])"
+    out = subprocess.run([sys.executable, "-c", code, str(ROOT / "tests")], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert 100 <= int(out.stdout) < 200 and out.stdout.strip() != os.environ["ROS_DOMAIN_ID"]

@@ -2,6 +2,7 @@
 
 import csv
 import itertools
+import os
 import re
 import subprocess
 import sys
@@ -477,3 +478,36 @@ def test_the_robot_graph_computes_the_plate_kinematics_once_a_tick():
     for name in ("kin", "ctl.kin"):
         np.testing.assert_array_equal(g.read(f"{name}.R_WP"), own.data.oMf[own._fid].rotation)
         np.testing.assert_array_equal(g.read(f"{name}.J_r"), J[3:])
+
+
+def test_a_run_of_a_million_seconds_keeps_its_memory_bounded_and_shows_progress():
+    """`--duration 1000000` (1.5e9 base ticks): the recorder of the metrics and plot keeps at most
+    MAX_RECORD samples (one every 1 s of the run here, not 10^8 at 100 Hz: 20 GB), so the
+    process stays under 1 GB; without a terminal a progress line comes every 10 s, and SIGINT ends it with the
+    report. Memory is read from the process's own peak (VmHWM) after the first line."""
+    import select
+    import signal as sig
+
+    from plateflow.runners.ballplate.scenario import MAX_RECORD, BallRun
+
+    g = plateflow.load_graph(ROOT / "graphs" / "sim_closed_loop.yaml")
+    rec = BallRun.find(g, 1_000_000 * 1500)
+    assert rec.t.size <= MAX_RECORD + 2 and rec.every == 1500  # 3 base ticks a plant tick x ceil(1.5e9 / 3 / 10^6)
+    p = subprocess.Popen([sys.executable, "-m", "plateflow", "run", str(ROOT / "graphs" / "sim_closed_loop.yaml"),
+                          "--duration", "1000000"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        end = time.monotonic() + 120
+        status = f"/proc/{p.pid}/status"
+        buf = ""
+        while "s to go" not in buf:  # no terminal: a progress line every 10 s ("  0.0 % in 10 s, about ... s to go")
+            assert p.poll() is None and time.monotonic() < end
+            if select.select([p.stderr], [], [], 1.0)[0]:
+                buf += os.read(p.stderr.fileno(), 4096).decode()
+        with open(status) as f:
+            peak_kb = int(next(line for line in f if line.startswith("VmHWM")).split()[1])
+        p.send_signal(sig.SIGINT)
+        out, _ = p.communicate(timeout=60)
+    finally:
+        p.kill()
+    assert p.returncode == 0 and "(interrupted)" in out
+    assert peak_kb < 1_000_000, peak_kb

@@ -34,8 +34,10 @@ NORMAL = (7.0, 1.0, 1.0)  # robot mode RUNNING, safety mode NORMAL, program runn
 
 def gate(**params):
     """A gate on the nominal clock, its rate bounds at their values (margin 0: the hand maths of
-    these tests; test_the_rate_bounds_keep_their_margin holds the margin)."""
-    return make_block("safety_gate", "gate", DT, **{"send_clock": "nominal", "margin": 0.0, **params})
+    these tests; test_the_rate_bounds_keep_their_margin holds the margin), its first command not
+    repeated (settle 0: these tests count ticks from it; test_the_first_command_is_sent_again_for_settle
+    holds the settle)."""
+    return make_block("safety_gate", "gate", DT, **{"send_clock": "nominal", "margin": 0.0, "settle": 0.0, **params})
 
 
 def tick(g, target, q, joint_age=0.0, ball_age=0.0, status=NORMAL, link=1.0):
@@ -270,7 +272,7 @@ def tilt_of(q):
 def test_joint_limits_per_joint_are_the_ur7e_ones():
     """With every other bound opened wide (a 1 s tick, the speed bound pi), a target far out is
     clipped to +-2 pi on every joint but the elbow's +-pi."""
-    g = make_block("safety_gate", "gate", 1.0, max_step=100.0, max_speed=math.pi, envelope=100.0, max_accel=1e6,
+    g = make_block("safety_gate", "gate", 1.0, settle=0.0, max_step=100.0, max_speed=math.pi, envelope=100.0, max_accel=1e6,
                    max_jerk=1e9, max_tilt=math.pi, max_centre_shift=10.0, max_deviation=100.0, start_tolerance=100.0, start_tilt=math.pi,
                    ramp=0.0, send_clock="nominal", path_tolerance=100.0)
     q = np.array(Q_HOME)
@@ -396,7 +398,7 @@ def test_the_rate_bounds_keep_their_margin_and_each_command_says_its_interval():
     the speed the driver is asked for, stays within 0.95 max_speed. On the monotonic clock a
     late tick (3 periods) gives a bigger step and an interval to match: the speed it asks for is
     no higher."""
-    g = make_block("safety_gate", "gate", DT, send_clock="nominal", ramp=0.0, max_step=1.0, max_tilt=math.pi,
+    g = make_block("safety_gate", "gate", DT, settle=0.0, send_clock="nominal", ramp=0.0, max_step=1.0, max_tilt=math.pi,
                    max_centre_shift=10.0)
     q = np.array(Q_HOME)
     tick(g, q, q)
@@ -410,7 +412,7 @@ def test_the_rate_bounds_keep_their_margin_and_each_command_says_its_interval():
     assert intervals[5] == pytest.approx(DT, rel=1e-12) and v.max() == pytest.approx(0.95 * 1.5, rel=1e-9)
     a = np.abs(np.diff(v, axis=0))[:10] / DT
     assert a.max() == pytest.approx(0.95 * 16.0, rel=1e-9)
-    g = make_block("safety_gate", "gate", DT, ramp=0.0, max_step=1.0, max_tilt=math.pi, max_centre_shift=10.0)
+    g = make_block("safety_gate", "gate", DT, settle=0.0, ramp=0.0, max_step=1.0, max_tilt=math.pi, max_centre_shift=10.0)
     q = np.array(Q_HOME)
     g.output(q, q, 0.0, 0.0, *NORMAL, 1.0)
     t0 = time.monotonic()
@@ -422,3 +424,26 @@ def test_the_rate_bounds_keep_their_margin_and_each_command_says_its_interval():
         asked.append(np.abs(cmd - last).max() / interval)
         last = cmd.copy()
     assert max(asked) <= 0.95 * 1.5 * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("rate", [30.0, 500.0])
+def test_the_first_command_is_sent_again_for_settle_then_the_ramp_begins(rate):
+    """settle 0.1 s (the default): the first command, the measured pose, goes out again unchanged
+    on every tick of the first 0.1 s after it (nominal clock: ticks 1 .. ceil(0.1 rate) - 1),
+    whatever the target and however the measured joints move within the noise; on the next tick
+    the ramp toward the target begins. A driver whose reader dropped the very first command (DDS
+    discovery is asymmetric) still takes the measured pose first."""
+    dt = 1.0 / rate
+    g = make_block("safety_gate", "gate", dt, send_clock="nominal", margin=0.0)
+    rng = np.random.default_rng(0)
+    q0 = np.array(Q_HOME) + rng.normal(0, 1e-4, 6)
+    target = np.array(Q_HOME) + 0.05
+    first, send, _ = tick(g, target, q0)
+    assert send == 1.0 and np.array_equal(first, q0)
+    n_settle = math.ceil(0.1 * rate - 1e-9)  # ticks k with k dt < 0.1
+    for k in range(1, n_settle):
+        cmd, send, _ = tick(g, target, q0 + rng.normal(0, 1e-4, 6))
+        assert send == 1.0 and np.array_equal(cmd, q0), k
+    cmd, send, mode = tick(g, target, q0)
+    assert send == 1.0 and mode == 1.0 and not np.array_equal(cmd, q0)  # ramping
+    assert np.all(np.sign(cmd - q0) == np.sign(target - q0))

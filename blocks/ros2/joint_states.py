@@ -42,8 +42,10 @@ class JointStateSource(Block):
     twice, has a non-finite value, is stamped more than `stamp_tolerance` ahead of this
     machine's clock or not after the last sample's stamp (such a sample is then not used for
     anything, staleness and plausibility included), or is implausible: some joint moved faster
-    than `plausible_speed` since the previous sample (by header stamps; by arrival where the
-    driver does not stamp). A missing velocity reads as 0. `age` counts from the arrival of
+    than `plausible_speed` since the last accepted sample (by header stamps; by arrival where
+    the driver does not stamp). A glitch of several samples is rejected whole; an offset that
+    stays becomes plausible once plausible_speed x the time since the last accepted sample
+    covers it, and the gate (holding meanwhile on the samples' age) then faults on it. A missing velocity reads as 0. `age` counts from the arrival of
     the last valid sample (monotonic; the earliest it can have arrived, dds.Arrivals: never
     understated, at most a tick over), or with `age_from: stamp` from its header
     stamp (the driver's and this machine's clocks synchronised); inf before the first. Until
@@ -83,7 +85,8 @@ class JointStateSource(Block):
         self.received = self.rejected = 0.0
         self._why = None
         self._bad = 0  # samples rejected in the current episode
-        self._prev = None  # (q, stamp, arrival) of the previous well-formed sample, good or not
+        self._good = None  # (q, stamp, arrival) of the last accepted sample: plausibility's reference
+        self._stamp = 0.0  # the stamp of the last sample whose stamp was believed, accepted or not
         self._names_seen, self._order_seen, self._names_list = None, None, None
         self._holds, self._getters = None, None  # the layout last read by its numbers (_read)
         self._next_wait_line = -math.inf
@@ -170,10 +173,11 @@ class JointStateSource(Block):
         """(q, qdot, stamp) of a sample of six joints in `joints` order, or why it is rejected."""
         if not isfinite(sum(q) + sum(qd)):  # a NaN or an inf makes the sum one (so does a sum past 1e308)
             return "non-finite value"
-        bad = stamp_problem(stamp, self._prev[1] if self._prev is not None else 0.0, self.stamp_tolerance)
+        bad = stamp_problem(stamp, self._stamp, self.stamp_tolerance)
         if bad:
             return bad
-        prev, self._prev = self._prev, (q, stamp, arrived)
+        self._stamp = stamp
+        prev = self._good
         if prev is not None:
             if stamp > 0.0 and prev[1] > 0.0:
                 dt = stamp - prev[1]
@@ -184,6 +188,7 @@ class JointStateSource(Block):
                 j = step.index(max(step))
                 return (f"{self._names[j]} moved {step[j]:.3f} rad in {dt * 1e3:.1f} ms "
                         f"({step[j] / dt:.0f} rad/s > plausible {self.plausible_speed:.2f} rad/s)")
+        self._good = (q, stamp, arrived)
         return np.array(q), np.array(qd), stamp
 
     def output(self):

@@ -62,7 +62,10 @@ class SafetyGate(Block):
       joint more than `start_tolerance` from q_home or the plate tilted more than `start_tilt`
       refuses (nothing is sent, exit status 3), unless `approach`: then the arm first moves to
       q_home on a minimum-jerk path at `approach_speed`. Nothing is sent before `link` says the
-      command writer has matched the driver.
+      command writer has matched the driver, and the first command is sent again, unchanged, for
+      `settle` s: DDS discovery is asymmetric (the writer can match the driver's reader before
+      that reader knows the writer, and a sample sent then is dropped), so the first command the
+      driver takes is the measured pose even when the very first is lost.
     Hold (the last command is sent again; `hold: level` moves to q_home at approach_speed while
       the joints are fresh): joint states older than joint_timeout - hold_margin, ball data
       older than ball_timeout, or a non-finite target. The arm's own state (robot mode,
@@ -160,6 +163,8 @@ class SafetyGate(Block):
               lo=0.0, open_lo=True),
         Param("exit_speed", "float", 0.5, "the levelling's peak joint speed may rise to this to end in time (rad/s)",
               lo=0.0, open_lo=True),
+        Param("settle", "float", 0.1, "after the first command, the same command again this long before any other "
+              "(s): a first command a just-matched driver dropped is followed by the same pose", lo=0.0, hi=1.0),
         Param("link_timeout", "float", 10.0, "joint states in, but no reader of the commands this long: refuse (s)",
               lo=0.0, open_lo=True),
         Param("margin", "float", 0.05, "the speed, acceleration and jerk bounds (max_speed, max_accel, max_jerk, "
@@ -234,6 +239,7 @@ class SafetyGate(Block):
         self._why = "no joint states yet"
         self._finishing = False
         self._t_send = None  # the clock at the last command sent
+        self._t_first = -math.inf  # the clock at the first command sent (settle; none yet: -inf)
         self._interval = self.dt  # the time the last command's step was sized on
         self._clock = 0.0  # the nominal clock (send_clock: nominal), s
         # the commands sent (0) and the measured joints (1), with their times (gate_arithmetic.history_add)
@@ -466,6 +472,8 @@ class SafetyGate(Block):
                 return self._stop(why + "; commands stopped")
         if mode == EXIT:
             return self._exit_tick(joints_fresh, now)
+        if now - self._t_first < self.settle:  # the first command once more (settle)
+            return self._resend(now), 1.0, mode
         if mode == APPROACH:
             if not joints_fresh:
                 return self._resend(now), 1.0, APPROACH  # paused: the path resumes from where it stopped
@@ -529,6 +537,7 @@ class SafetyGate(Block):
                         self.name, names, "a protective stop is" if len(unseen) == 3 else "what it would say is")
         self._clear_history()
         self._sent(np.array(q, float), self.dt, now)  # the first command is the measured pose, exactly
+        self._t_first = now
         self.v, self.a = np.zeros(6), np.zeros(6)
         if problems:
             log.warning("%s: approaching home first (%s), at most %g rad/s", self.name, "; ".join(problems),

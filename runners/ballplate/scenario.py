@@ -29,6 +29,7 @@ from . import metrics
 
 PERIODIC = ("circle", "figure8", "square")
 RECORD_HZ = 100.0
+MAX_RECORD = 1_000_000  # samples a run keeps for its metrics and plots (25 floats each: 200 MB); a longer run records less often
 
 
 def _wired(graph: Graph, block: str, port: str):
@@ -40,11 +41,14 @@ def _wired(graph: Graph, block: str, port: str):
 
 class BallRun:
     def __init__(self, graph: Graph, ticks: int, ball: str, reference: str, firmware: str | None,
-                 wiring: str | None):
+                 wiring: str | None, until_stopped: bool = False):
         self.graph, self.ball, self.reference = graph, ball, reference
         plant = graph.sched.every[ball]
-        self.every = plant * max(1, math.ceil(graph.rate / plant / RECORD_HZ))  # the plant's ticks, <= 100 Hz
-        n = ticks // self.every + 2
+        # the plant's ticks, at most 100 Hz, and a run of known length in at most MAX_RECORD samples (a
+        # run until stopped records its first MAX_RECORD)
+        self.every = plant * max(1, math.ceil(graph.rate / plant / RECORD_HZ),
+                                 1 if until_stopped else math.ceil(ticks / plant / MAX_RECORD))
+        n = min(ticks // self.every + 2, MAX_RECORD + 2)
         self.t = np.full(n, np.nan)
         self.X = np.full((n, 4), np.nan)
         self.r = np.full((n, 4), np.nan)
@@ -68,7 +72,7 @@ class BallRun:
         self.centre = p[f"{reference}.centre"]
 
     @classmethod
-    def find(cls, graph: Graph, ticks: int) -> BallRun | None:
+    def find(cls, graph: Graph, ticks: int, until_stopped: bool = False) -> BallRun | None:
         """The recorder for this graph, or None if it is not a ball-on-plate closed loop."""
         by_type: dict[str, list[str]] = {}
         for b in graph.sched.blocks:
@@ -77,13 +81,15 @@ class BallRun:
         if len(balls) != 1 or len(refs) != 1:
             return None
         first = lambda kind: by_type[kind][0] if len(by_type.get(kind, [])) == 1 else None  # noqa: E731
-        return cls(graph, ticks, balls[0], refs[0], first("arm_firmware"), first("wiring"))
+        return cls(graph, ticks, balls[0], refs[0], first("arm_firmware"), first("wiring"), until_stopped)
 
     def observer(self):
         return self.every, self.sample
 
     def sample(self, k: int) -> None:
         i = self.n
+        if i == self.t.size:  # full: a run until stopped keeps its first MAX_RECORD samples
+            return
         self.t[i] = k * self.graph.dt
         self.X[i] = self._X()
         self.r[i] = self._r()

@@ -41,7 +41,7 @@ EXAMPLES = """examples:
   plateflow run graphs/sim_closed_loop.yaml --plot step.png       the closed loop, simulated
   plateflow check graphs/ball_on_plate_pid.yaml                   is the graph well formed?
   plateflow analyze graphs/sim_closed_loop.yaml --open-at ctl.pid_x.u
-  python -m pytest -q                                             the tests (from a clone)
+  python -m pytest -q -n 2                                        the tests (from a clone, on 2 cores)
 """
 
 def _overview() -> str:

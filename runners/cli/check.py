@@ -34,6 +34,16 @@ def cmd_check(args) -> int:
     from plateflow.compile import load_scheduled
 
     sched = load_scheduled(args.graph, _overrides(args.set))
+    if args.compile:
+        import time
+
+        from plateflow.graph import Graph
+
+        t0 = time.perf_counter()
+        Graph(sched, compiled=True)
+        print(f"{sched.flat.file}: the blocks' kernels compiled (or found in numba's cache) in "
+              f"{time.perf_counter() - t0:.1f} s")
+        return 0
     if args.json:
         print(json.dumps(_resolved(sched), indent=2))
         return 0
@@ -53,6 +63,10 @@ def cmd_check(args) -> int:
 def add(command, graph_cmd) -> None:
     """This module's subcommands and their options on the `plateflow` parser."""
     p = graph_cmd("check", ["plateflow check graphs/ball_on_plate_pid.yaml",
-                            "plateflow check graphs/sim_closed_loop.yaml --set ctl.kp=1.0 --json"])
+                            "plateflow check graphs/sim_closed_loop.yaml --set ctl.kp=1.0 --json",
+                            "plateflow check graphs/robot_ros2.yaml --compile"])
     p.add_argument("--json", action="store_true", help="print the resolved graph (blocks, parameters, wires) as JSON")
+    p.add_argument("--compile", action="store_true",
+                   help="compile the blocks' numba kernels into numba's cache, ahead of a real-time run (once after an "
+                        "install: a real-time run whose kernels are not compiled yet runs its blocks in Python)")
     p.set_defaults(fn=cmd_check)

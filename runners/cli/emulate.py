@@ -55,7 +55,7 @@ def cmd_emulate(args) -> int:
     ns = argparse.Namespace(graph=args.graph, set=sets, duration=args.duration, realtime=True, inputs=None, spin=False,
                             replay="causal",
                             log=args.log, signals=None, log_rate=args.log_rate, map=None, live=False, seed=None, plot=None, rate=None,
-                            cpu=None, priority=None)
+                            cpu=args.cpu, priority=args.priority)
     return cmd_run(ns)
 
 
@@ -71,6 +71,10 @@ def add(command, graph_cmd) -> None:
                    help="log the emulator's outputs (true ball state, joints, the targets received, the "
                         "camera's measurements), as CSV or MCAP; repeatable")
     p.add_argument("--log-rate", type=float, metavar="HZ", help="log at this rate, a divisor of the base rate")
+    p.add_argument("--cpu", type=int, help="pin the emulator to this CPU (Linux): keep it off the runner's")
+    p.add_argument("--priority", type=int,
+                   help="SCHED_FIFO priority 1-99, where the OS allows (Linux): the emulator plays the arm's controller, "
+                        "which a loaded lab PC does not slow; at normal priority a starved emulator's clock falls behind")
     p.add_argument("--fault", choices=list(FAULTS), default="none",
                    help="play a fault for the runner's safety checks: " + "; ".join(f"{k}: {d}" for k, d in FAULT_DOCS.items()))
     p.set_defaults(fn=cmd_emulate)

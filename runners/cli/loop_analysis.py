@@ -4,6 +4,7 @@ graph, and its frequency response measured with sines in the simulation."""
 from __future__ import annotations
 
 import math
+import os
 import sys
 from typing import TYPE_CHECKING
 
@@ -129,7 +130,7 @@ def cmd_analyze(args) -> int:
         from plateflow.runners.analysis.plots import plot_bode, plot_nyquist
 
         lp = loops[0]
-        title = f"{args.graph}: loop at {lp.signal}, operating point {op.label}"
+        title = f"{os.path.basename(args.graph)}: loop at {lp.signal}, operating point {op.label}"  # a path would not fit
         if args.bode:
             plot_bode(lp, args.bode, title)
             print(f"bode: {args.bode}", file=sys.stderr if args.json else sys.stdout)
@@ -187,7 +188,7 @@ def cmd_sweep(args) -> int:
     if args.bode:
         from plateflow.runners.analysis.plots import plot_bode
 
-        plot_bode(loop, args.bode, f"{args.graph}: loop at {args.inject}, operating point {op.label}", points)
+        plot_bode(loop, args.bode, f"{os.path.basename(args.graph)}: loop at {args.inject}, operating point {op.label}", points)
         print(f"bode: {args.bode}", file=sys.stderr if args.json else sys.stdout)
     return 0
 

@@ -49,6 +49,16 @@ def _load_for_run(args):
     if implied:
         sched = load_scheduled(args.graph, {**implied, **overrides}, args.rate)
     compiled, t0 = _compiled(args), time.perf_counter()
+    if compiled and args.realtime and getattr(args, "jit", "off") == "auto":  # start now, compiled or not
+        from plateflow.runners.kernels_ahead import start_now
+
+        graph, child = start_now(sched, args.graph, list(args.set or []), getattr(args, "cpu", None))
+        if child is not None:
+            print(f"plateflow: the blocks' kernels are not compiled yet (the first run after an install, or a kernel's "
+                  f"file changed): this run starts now and runs every block in Python; a background process (pid "
+                  f"{child.pid}, nice 19) compiles them for the next run (plateflow check GRAPH --compile does it "
+                  "ahead; --jit on waits for them)", file=sys.stderr)
+        return graph
     graph = Graph(sched, compiled)
     if compiled and (took := time.perf_counter() - t0) > SLOW_COMPILE_S:  # numba compiling, once after an install
         print(f"plateflow: compiled the blocks' kernels in {took:.1f} s, once: they are cached, and later runs load "
@@ -88,6 +98,22 @@ def _progress_bar(k: int, ticks: int, wall: float) -> None:
     bar = "#" * int(30 * frac)
     eta = wall * (1 - frac) / max(frac, 1e-9)
     print(f"\r  [{bar:<30}] {100 * frac:5.1f} %  {wall:5.1f} s, {eta:5.1f} s to go", end="", file=sys.stderr, flush=True)
+
+PROGRESS_LINE_S = 10.0  # without a terminal, a long run's progress: a line this often
+
+
+def _progress_lines():
+    """A run's progress where stderr is no terminal (a script, a CI log): a line every
+    PROGRESS_LINE_S s of wall time, from the first PROGRESS_LINE_S on."""
+    due = [PROGRESS_LINE_S]
+
+    def progress(k: int, ticks: int, wall: float) -> None:
+        if wall >= due[0]:
+            due[0] = wall + PROGRESS_LINE_S
+            frac = k / max(ticks, 1)
+            print(f"  {100 * frac:.1f} % in {wall:.0f} s, about {wall * (1 - frac) / max(frac, 1e-9):.0f} s to go",
+                  file=sys.stderr, flush=True)
+    return progress
 
 LIVE_HZ = 30.0  # the --live view's publishing rate (the nearest divisor of the base rate)
 
@@ -179,7 +205,7 @@ def cmd_run(args) -> int:
         observers.append(live.observer(max(1, round(graph.rate / LIVE_HZ))))
         print(f"live: ws://127.0.0.1:{live.port} (Foxglove: open connection, Foxglove WebSocket)"
               + ("" if args.realtime else "; the simulation is paced to real time"), file=sys.stderr, flush=True)
-    rec = BallRun.find(graph, ticks)
+    rec = BallRun.find(graph, ticks, until_stopped=ticks >= UNTIL_STOPPED)
     if rec is not None:
         observers.append(rec.observer())
     elif args.plot:
@@ -192,7 +218,7 @@ def cmd_run(args) -> int:
     if not args.realtime and any(b.type_name.startswith("ros2_") for b in graph.sched.blocks):
         print(f"note: {args.graph} talks to ROS 2 over DDS; without --realtime it runs on the simulated clock, "
               "as fast as it can", file=sys.stderr)
-    progress = _progress_bar if sys.stderr.isatty() and not paced else None
+    progress = None if paced else _progress_bar if sys.stderr.isatty() else _progress_lines()
     logging.basicConfig(format="%(asctime)s %(name)s: %(message)s", level=logging.INFO if args.realtime else logging.WARNING)
     granted = []
     try:
@@ -213,7 +239,7 @@ def cmd_run(args) -> int:
         failed = _close_logs(logs)
         if live is not None:
             live.close()
-    if progress is not None and res.wall_time >= 2.0:
+    if progress is _progress_bar and res.wall_time >= 2.0:
         print(file=sys.stderr)
     print(f"{graph.name}: {res.ticks} ticks, {res.sim_time:.3f} s simulated in {res.wall_time:.3f} s wall"
           + (f" ({speed_text(res.sim_time, res.wall_time)} real time: the run loop alone; loading and compiling the graph "
