@@ -5,6 +5,7 @@ bounded). One row a case; CASES lists them by class.
 """
 
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -17,7 +18,8 @@ from conftest import ROOT
 
 CTL = str(ROOT / "graphs" / "ball_on_plate_pid.yaml")
 SIM = str(ROOT / "graphs" / "sim_closed_loop.yaml")
-TIME_LIMIT = 20.0  # s for a whole process (a rejection itself is well under a second; imports are not)
+TIME_LIMIT = 60.0  # s for a whole process: a hang, not a speed (a rejection is well under a second; the imports and a
+# sweep case took 26 s on a slow 2-core host beside the other test worker)
 MEMORY_LIMIT_MB = 600  # peak resident memory of the process
 SMALL = """\
 name: small
@@ -228,7 +230,7 @@ def measured(case: Case, d):
             break
         chunks.append(chunk)
         if time.monotonic() - t0 > TIME_LIMIT:
-            p.kill()
+            os.kill(p.pid, signal.SIGKILL)  # not p.kill(): its poll() could reap the child before wait4 reads its usage
     _, status, usage = os.wait4(p.pid, 0)
     p.returncode = os.waitstatus_to_exitcode(status)
     return p.returncode, b"".join(chunks).decode(errors="replace"), time.monotonic() - t0, usage.ru_maxrss / 1024

@@ -329,14 +329,14 @@ def test_at_500_hz_the_driver_is_asked_for_nothing_past_the_bounds(tmp_path, pro
     less the margin (DriverSide.assert_bounded), the approach's no faster than approach_speed,
     the levelling's no faster than exit_speed."""
     off = list(Q_HOME)
-    off[3] += 0.3
+    off[3] += 0.27
     q0 = "[" + ",".join(repr(float(x)) for x in off) + "]"
     procs.append(emu := emulator(tmp_path, "--set", f"firmware.q0={q0}", "--set", f"command.q0={q0}"))
     procs.append(run := runner(tmp_path, "--rate", "500", "--approach", "--duration", "7"))
     assert run.end(sig=None, timeout=120) == 0, run.out
     emu.end()
     assert "approaching home first" in run.out and "gate: at home" in run.out and "running" in run.out
-    _, q_sent, _ = driver.assert_bounded(tmp_path / "run.csv", max_missed=500)  # discovery's time: 1 s of commands at 500 Hz
+    _, q_sent, _ = driver.assert_bounded(tmp_path / "run.csv", max_tilt=0.28, max_missed=500)  # from a 0.27 rad tilt; discovery: 1 s of commands
     from test_robot_e2e import column, rows
 
     log = rows(tmp_path / "run.csv")

@@ -479,7 +479,7 @@ class SafetyGate(Block):
                 return self._resend(now), 1.0, APPROACH  # paused: the path resumes from where it stopped
             self.t_path += self._dt(now)
             goal, done = self._min_jerk(self.start, self._home, self._approach_time(), self.t_path)
-            self._toward(goal, self.max_speed, now, balancing=False)
+            self._toward(goal, self.approach_speed, now, balancing=False)  # a command behind its path catches up no faster
             if done and np.abs(self.last - self._home).max() <= 1e-9 and not self.start_problems(q):
                 log.warning("%s: at home", self.name)
                 self.mode_ = HOLD
@@ -596,7 +596,8 @@ class SafetyGate(Block):
             return self._resend(now), 1.0, EXIT
         start, T = self._exit_path
         goal, done = self._min_jerk(start, self._home, T, now - self._exit_t0)
-        self._toward(goal, self.exit_speed, now, balancing=False)
+        peak = 1.875 * float(np.abs(self._home - start).max()) / (T * self._k) if T > 0.0 else self.exit_speed
+        self._toward(goal, min(peak, self.exit_speed), now, balancing=False)  # the path's own speed, catching up too
         if done and np.abs(self.last - self._home).max() <= 1e-9:
             log.warning("%s: plate level at home", self.name)
             self._finishing = False
