@@ -6,6 +6,8 @@ strict: true
 theme:
   name: material
   features: [navigation.sections, navigation.top, content.code.copy]
+exclude_docs: |
+  hooks.py
 hooks:
   - docs/hooks.py
 markdown_extensions:

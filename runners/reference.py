@@ -22,6 +22,11 @@ def _cell(v) -> str:
     return str(v).replace("|", "\\|").replace("\n", " ")
 
 
+def _unit(u) -> str:
+    """A port's unit as the table prints it: one per element where it has several (m, m, m/s, m/s)."""
+    return _cell(", ".join(u) if isinstance(u, (list, tuple)) else u)
+
+
 def blocks_page() -> str:
     from plateflow.registry import all_types, origin
 
@@ -36,7 +41,7 @@ def blocks_page() -> str:
             if ports:
                 out += [f"**{title}**", "", "| port | shape | unit | |", "|---|---|---|---|"]
                 out += [f"| `{p.name}` | {_cell(list(p.shape)) if not isinstance(p.shape, str) else _cell(p.shape)} | "
-                        f"{_cell(p.unit)} | {_cell(p.doc)} |" for p in ports]
+                        f"{_unit(p.unit)} | {_cell(p.doc)} |" for p in ports]
                 out.append("")
         if cls.params:
             out += ["**Parameters**", "", "| name | kind | default | allowed | |", "|---|---|---|---|---|"]
@@ -47,7 +52,7 @@ def blocks_page() -> str:
                 out.append(f"| `{p.name}` | {p.kind} | `{_cell(p.default)}` | {_cell(allowed)} | {_cell(p.doc)} |")
             out.append("")
         if cls.state:
-            out += ["**State**: " + ", ".join(f"`{s.name}` ({_cell(s.unit)})" for s in cls.state), ""]
+            out += ["**State**: " + ", ".join(f"`{s.name}` ({_unit(s.unit)})" for s in cls.state), ""]
     if problems:
         out += ["## Types that did not load", ""] + [f"- {_cell(p)}" for p in problems] + [""]
     return "\n".join(out)

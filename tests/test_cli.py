@@ -89,3 +89,20 @@ def test_speed_and_change_texts():
     assert speed_text(0.4, 1.0) == "0.4x" and speed_text(3.42, 1.0) == "3.4x" and speed_text(212.3, 1.0) == "212x"
     assert change_text(5.02, 3.64) == " (-27.5 %)" and change_text(2.0, 3.0) == " (+50.0 %)"
     assert change_text(0.0, 0.0) == ""
+
+
+def test_check_names_each_wire_from_a_faster_block(tmp_path, capsys):
+    """A camera at 60 Hz into an estimator at 30 Hz: check lists that wire, 1 in 2 frames seen
+    (the margins do not change, so nothing else would say so); at 30 Hz into 30 Hz it is not listed."""
+    from conftest import ROOT
+
+    from plateflow.runners.cli import main
+
+    text = (ROOT / "graphs" / "sim_closed_loop.yaml").read_text()
+    g = tmp_path / "fast_camera.yaml"
+    g.write_text(text.replace("dropout: 0.0, seed: 0, rate: 30}", "dropout: 0.0, seed: 0, rate: 60}"))
+    assert main(["check", str(g)]) == 0
+    out = capsys.readouterr().out
+    assert "camera.meas (60 Hz) -> estimator.meas (30 Hz): 1 in 2" in out
+    assert main(["check", str(ROOT / "graphs" / "sim_closed_loop.yaml")]) == 0
+    assert "camera.meas" not in capsys.readouterr().out.split("rate changes")[1]

@@ -30,6 +30,9 @@ def test_the_documentation_site_builds_strictly(tmp_path):
     blocks = (tmp_path / "site" / "reference" / "blocks" / "index.html").read_text()
     assert "safety_gate" in blocks and "max_jerk" in blocks and "rad/s^3" in blocks
     assert "plateflow run" in (tmp_path / "site" / "reference" / "cli" / "index.html").read_text()
+    assert "(&#39;m&#39;" not in blocks and "('m'" not in blocks  # a port's units per element, not a Python tuple
+    assert "m, m, m/s, m/s" in blocks
+    assert not (tmp_path / "site" / "hooks.py").exists()  # the build's hook is not published
 
 
 def test_a_snippet_pose_marked_home_is_the_home_pose():

@@ -57,7 +57,27 @@ def cmd_check(args) -> int:
         print(f"  {i:3d}  {b.name:<{width}}  {b.type_name:<18} every {e:<4d} {flat.rate / e:g} Hz")
     for kind, ios in (("inputs", flat.inputs), ("outputs", flat.outputs)):
         print(f"{kind}: " + (", ".join(f"{n} {list(io.shape)}" for n, io in ios.items()) or "none"))
+    faster = _faster_sources(sched)
+    if faster:
+        print("rate changes (a block reads the latest value of a faster one: of every N values it sees one):")
+        for src, dst, n in faster:
+            print(f"  {src} ({flat.rate / sched.every[src.rsplit('.', 1)[0]]:g} Hz) -> {dst} "
+                  f"({flat.rate / sched.every[dst.rsplit('.', 1)[0]]:g} Hz): 1 in {n:.3g}")
     return 0
+
+
+def _faster_sources(sched) -> list[tuple[str, str, float]]:
+    """(signal, input, N) for each wire whose source block runs N > 1 times as often as the block
+    reading it: a camera at 60 Hz into an estimator at 30 Hz drops every other frame."""
+    out = []
+    for (block, port), w in sched.wires.items():
+        src = w.signal.block
+        if src is None or block not in sched.every or src.name not in sched.every:
+            continue
+        n = sched.every[block] / sched.every[src.name]
+        if n > 1:
+            out.append((str(w.signal.name), f"{block}.{port}", n))
+    return out
 
 
 def add(command, graph_cmd) -> None:

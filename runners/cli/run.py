@@ -345,5 +345,6 @@ def add(command, graph_cmd) -> None:
     p.add_argument("--jit", choices=("auto", "on", "off"), default="auto",
                    help="run the blocks' numba kernels: the rig's, the estimator's, the wrist IK's and the safety gate's "
                         "(same results, about 2x the simulated speed; 0.55 s to load, more the first time); auto: on "
-                        "for --realtime and for simulated runs of 100 s or more")
+                        "for --realtime (where numba's cache lacks them, that run goes in Python while a background "
+                        "process compiles them) and for simulated runs of 100 s or more")
     p.set_defaults(fn=cmd_run)
