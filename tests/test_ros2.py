@@ -668,3 +668,40 @@ def test_each_test_process_has_a_dds_domain_of_its_own():
     out = subprocess.run([sys.executable, "-c", code, str(ROOT / "tests")], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert 100 <= int(out.stdout) < 200 and out.stdout.strip() != os.environ["ROS_DOMAIN_ID"]
+
+
+def test_a_joint_state_stamped_as_the_one_before_is_rejected(monkeypatch):
+    """A driver resending its sample (the same header stamp, the joints moved a hair): rejected,
+    q holds the first; a stamp 1 ns later is taken."""
+    JS, H, T = message("sensor_msgs/msg/JointState"), message("std_msgs/msg/Header"), message("builtin_interfaces/msg/Time")
+    sec = int(time.time()) - 30
+
+    def sample(nsec, dq):
+        q = list(Q_HOME)
+        q[0] += dq
+        return JS(header=H(stamp=T(sec=sec, nanosec=nsec), frame_id=""), name=list(UR_JOINTS), position=q,
+                  velocity=[0.0] * 6, effort=[]).serialize(use_version_2=False)
+
+    raws = [sample(1000, 0.0), sample(1000, 1e-4), sample(2000001, 2e-4)]
+    rng = type("One", (), {"integers": staticmethod(lambda lo, hi: 1)})()  # takes of one sample
+    seen = [(q[0] - Q_HOME[0], fast.rejected, fast._why) for _, fast, _, (q, _, _), _ in
+            _judged_both_ways(monkeypatch, "ros2_joint_states", 0.002, "sensor_msgs/msg/JointState", raws, rng, [0])]
+    assert seen[0][:2] == (0.0, 0.0)
+    assert seen[1][:2] == (0.0, 1.0) and "from the previous sample's (not increasing)" in seen[1][2]
+    assert seen[2][0] == pytest.approx(2e-4, abs=1e-12) and seen[2][1] == 1.0
+
+
+@pytest.mark.parametrize("x, taken", [(0.17 - 1e-6, True), (0.17 + 1e-6, False)])
+def test_a_ball_sample_is_taken_up_to_the_plate_s_edge_plus_its_margin_and_not_past(monkeypatch, x, taken):
+    """plate_size 0.30 m, plate_margin 0.02 m: |x| <= 0.17 m is taken, a micrometre past is not."""
+    P, H, T = (message(n) for n in ("geometry_msgs/msg/PointStamped", "std_msgs/msg/Header", "builtin_interfaces/msg/Time"))
+    Point = message("geometry_msgs/msg/Point")
+    sec = int(time.time()) - 30
+    raws = [P(header=H(stamp=T(sec=sec, nanosec=0), frame_id="plate"), point=Point(x=0.169, y=0.0, z=0.0)),
+            P(header=H(stamp=T(sec=sec, nanosec=100_000_000), frame_id="plate"), point=Point(x=x, y=0.0, z=0.0))]
+    raws = [m.serialize(use_version_2=False) for m in raws]
+    rng = type("One", (), {"integers": staticmethod(lambda lo, hi: 1)})()
+    *_, last = _judged_both_ways(monkeypatch, "ros2_ball", 1 / 30, "geometry_msgs/msg/PointStamped", raws, rng, [0])
+    _, fast, _, out, _ = last
+    assert fast.rejected == (0.0 if taken else 1.0)
+    assert (out[0][0] == x) == taken
