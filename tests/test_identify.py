@@ -5,6 +5,7 @@ import math
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import yaml
 from conftest import ROOT
@@ -190,3 +191,36 @@ def test_bad_recording_and_window_options_are_one_line(args, message, capsys):
     assert main(["identify", "graphs/examples/identify.yaml", *args]) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+def test_a_camera_s_held_frames_are_left_out_of_the_cost(monkeypatch):
+    """A tracker that drops a frame sends the last one again: a sample equal to the one before is
+    no measurement. Every fifth camera sample of the shipped recording made a copy of the one
+    before it: exactly those ticks leave the compared camera samples (the recording has one of its
+    own: the camera's first frames, before its latency has passed, repeat its initial value), the
+    joints keep all theirs, and the session counts them."""
+    from plateflow.runners import bagreplay
+    from plateflow.runners.identify.fit import Session
+
+    clean = Session(load_ident(EXAMPLE))
+    real = bagreplay.read_recording
+    injected = set()
+
+    def held_every_fifth(*a, **k):
+        replay = real(*a, **k)
+        seq, rec = replay.values["_seq_meas"], replay.values["_rec_meas"]
+        ticks = np.flatnonzero(np.diff(np.concatenate([[0.0], seq])) > 0)
+        for i in range(5, ticks.size, 5):  # the value held from the sample before, up to the next sample
+            end = ticks[i + 1] if i + 1 < ticks.size else rec.shape[0]
+            rec[ticks[i]:end] = rec[ticks[i - 1]]
+            injected.add(int(ticks[i]))
+        return replay
+
+    monkeypatch.setattr(bagreplay, "read_recording", held_every_fifth)
+    held = Session(load_ident(EXAMPLE))
+    (c0, _, t_clean, _), (c1, _, t_held, _) = clean.compared[0], held.compared[0]
+    assert c0.output == c1.output == "meas" and clean.held["meas"] == 1
+    left = [t for t in t_clean if int(t) not in injected]
+    np.testing.assert_array_equal(t_held, left)
+    assert held.held["meas"] == 1 + (t_clean.size - len(left))
+    assert held.compared[1][2].size == clean.compared[1][2].size  # the joints: all theirs

@@ -58,7 +58,9 @@ def cmd_identify(args) -> int:
     except IdentError as e:
         raise UsageError(str(e)) from None
     print(f"identify: {len(ident.parameters)} parameters of {ident.model.name} from {ident.recording.name}: "
-          f"{session.n} ticks, {session.samples} samples of {', '.join(c.output for c in ident.compare)}", file=sys.stderr)
+          f"{session.n} ticks, {session.samples} samples of {', '.join(c.output for c in ident.compare)}"
+          + "".join(f"; {n}: {k} held frames (a dropped frame sent again) left out" for n, k in session.held.items() if k),
+          file=sys.stderr)
     result = fit(session, progress=(lambda line: print(f"  {line}", file=sys.stderr)) if args.verbose else None)
     print(f"{ident.path.name}: {result.evaluations} simulations in {result.seconds:.1f} s")
     print(table(result))

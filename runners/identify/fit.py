@@ -2,7 +2,9 @@
 
 The recording is put on the model's tick grid by the replay's causal rule (runners.bagreplay):
 the model's inputs take the recorded topics' samples as a live graph would, and each compared
-topic's samples are the ticks where its sample count grows. A simulation of the model with
+topic's samples are the ticks where its sample count grows (a camera's held frames, a sample
+equal to the one before it, which a tracker sends again for a frame it dropped, left out: they
+are no measurement). A simulation of the model with
 parameters p gives its outputs at those ticks (each output as its block last computed it), and
 the error is
 
@@ -123,17 +125,24 @@ class Session:
         self.dt = g.dt
         self.inputs = {n: replay.values[n] for n in ident.inputs}
         self.compared = []  # (compare, its producer period, sample ticks, recorded values there)
+        self.held = {}  # compared camera signal -> its held frames left out
         for c in ident.compare:
             seq = replay.values[f"_seq_{c.output}"]
             ticks = np.flatnonzero(np.diff(np.concatenate([[0.0], seq])) > 0)
+            sig = g.sched.outputs[c.output].signal
+            held = np.zeros(ticks.size, bool)
+            if sig.block is not None and sig.block.type_name == "camera":  # a dropped frame is sent again, held: no news
+                rec = replay.values[f"_rec_{c.output}"][ticks].reshape(ticks.size, -1)
+                held[1:] = np.all(rec[1:] == rec[:-1], axis=1)
             t = ticks * g.dt
             inside = np.ones(ticks.size, bool) if not ident.windows else np.any(
                 [(t >= a) & (t <= b) for a, b in ident.windows], axis=0)
-            ticks = ticks[inside]
+            if sig.block is not None and sig.block.type_name == "camera":
+                self.held[c.output] = int((held & inside).sum())
+            ticks = ticks[inside & ~held]
             if ticks.size == 0:
                 raise IdentError(f"{ident.path}:{ident.lines.get(f'compare.{c.output}') or 0}: compare.{c.output}: no "
                                  f"sample of {c.topic} inside the windows")
-            sig = g.sched.outputs[c.output].signal
             every = g.sched.every[sig.block.name] if sig.block is not None else 1
             self.compared.append((c, every, ticks, replay.values[f"_rec_{c.output}"][ticks].reshape(ticks.size, -1)))
         self.samples = sum(r.size for *_, r in self.compared)
