@@ -224,3 +224,30 @@ def test_a_camera_s_held_frames_are_left_out_of_the_cost(monkeypatch):
     np.testing.assert_array_equal(t_held, left)
     assert held.held["meas"] == 1 + (t_clean.size - len(left))
     assert held.compared[1][2].size == clean.compared[1][2].size  # the joints: all theirs
+
+
+@pytest.mark.parametrize("damage, said", [
+    ("flip", "cannot be read (ReaderError: Chunk checksum mismatch.): a corrupt or truncated recording"),
+    ("cut", "identify.yaml:20: windows[0] [0, 20]: ends past the end of cut.mcap, which holds 3.06 s"),
+    ("--window 30,40", "--window 30,40: starts past the end of identify_session.mcap, which holds 20.00 s"),
+    ("--window 10,25", "--window 10,25: ends past the end of identify_session.mcap"),
+])
+def test_a_damaged_recording_or_a_window_past_its_end_is_one_line_and_exit_2(tmp_path, capsys, damage, said):
+    """Bytes flipped inside a chunk, a file cut at 200 kB, a window after the end or running past
+    it: one line naming the file (or the --window, or the file's windows line) and what it holds,
+    exit 2, no fit; never a traceback, never a fit of less than was asked."""
+    data = bytearray((EXAMPLE.parent / "identify_session.mcap").read_bytes())
+    argv = ["identify", str(EXAMPLE)]
+    if damage == "flip":
+        for i in range(len(data) // 2, len(data) // 2 + 64):
+            data[i] ^= 0xFF
+        (tmp_path / "flip.mcap").write_bytes(data)
+        argv += ["--recording", str(tmp_path / "flip.mcap")]
+    elif damage == "cut":
+        (tmp_path / "cut.mcap").write_bytes(data[:200_000])
+        argv += ["--recording", str(tmp_path / "cut.mcap")]
+    else:
+        argv += damage.split()
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert said in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err

@@ -43,6 +43,7 @@ from .spec import Ident, IdentError, Parameter
 MAX_CORRELATION = 0.95
 STEP_SEARCH = 2  # a stepped parameter's values tried each way from its current one
 Z95 = 1.959963984540054
+WINDOW_SLACK_S = 0.1  # a window may end this far past the recording's last sample (a 20 s session's is at 19.999 s)
 MIN_SCALE = 1e-9  # a signal's error RMS (weighted units) is taken as at least this: an exact fit stays finite
 
 
@@ -121,6 +122,17 @@ class Session:
             replay = read_recording(ident.recording, spec, shapes, defaults, g.dt)
         except ValueError as e:
             raise IdentError(f"{ident.path}:{ident.lines.get('recording') or 0}: recording: {e}") from None
+        except Exception as e:  # the decoders' own (a corrupt chunk: zstd, lz4, struct): the file, not this code
+            raise IdentError(f"{ident.recording}: cannot be read ({type(e).__name__}: {str(e).splitlines()[0] if str(e) else 'no detail'}): "
+                             "a corrupt or truncated recording") from None
+        length = replay.t.size * g.dt  # s of recording on the model's grid
+        for i, (a, b) in enumerate(ident.windows):
+            if b > length + WINDOW_SLACK_S:
+                where = (f"--window {a:g},{b:g}" if ident.windows_given else
+                         f"{ident.path}:{ident.lines.get(f'windows[{i}]') or 0}: windows[{i}] [{a:g}, {b:g}]")
+                raise IdentError(f"{where}: {'starts' if a >= length else 'ends'} past the end of {ident.recording.name}, "
+                                 f"which holds {length:.2f} s (a shorter session, or a file cut short): fit a window "
+                                 f"inside it")
         self.n = replay.t.size
         self.dt = g.dt
         self.inputs = {n: replay.values[n] for n in ident.inputs}

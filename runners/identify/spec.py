@@ -74,6 +74,7 @@ class Ident:
     seed: int = 0
     export: dict = field(default_factory=dict)  # `with:`
     lines: dict = field(default_factory=dict)
+    windows_given: bool = False  # the windows are --window's, not the file's
 
 
 def _fail(path, key: str, message: str, line: int | None):
@@ -215,6 +216,8 @@ def load_ident(path, recording: str | None = None, windows: list | None = None) 
     lines.update({f"compare.{c.output}": _line(comp, c.output) for c in compare})
     lines.update({f"inputs.{n}": _line(inputs, n) for n in inputs})
     lines.update(model=_line(doc, "model"), recording=_line(doc, "recording"), set=_line(doc, "set"))
+    lines.update({f"windows[{i}]": (wdoc.line_of(i) if hasattr(wdoc, "line_of") else _line(doc, "windows"))
+                  for i in range(len(wdoc))})
     plain = lambda d: json.loads(json.dumps(d))  # noqa: E731  (the loader's marked containers as plain ones)
     return Ident(path, recording, model, dict(inputs), compare, plain(overrides), params, windows, starts=starts, seed=seed,
-                 lines=lines, export=plain(export))
+                 lines=lines, export=plain(export), windows_given=given is not None)
