@@ -251,3 +251,23 @@ def test_a_damaged_recording_or_a_window_past_its_end_is_one_line_and_exit_2(tmp
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert said in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+
+
+def test_a_fit_left_far_above_the_stated_noise_says_it_did_not_converge_and_writes_nothing(tmp_path, capsys):
+    """The example's first 2 s with every parameter at its truth but the damping, whose bounds
+    [0.5, 1] leave out its truth (0.05): the estimate sits at the bound (reported so, not as
+    identified) and the camera's residual stays far above its stated 1 mm, so identify says the fit
+    did not converge, exits 1 and writes no overrides file."""
+    doc = yaml.safe_load(EXAMPLE.read_text())
+    doc.update(recording=str(EXAMPLE.parent / "identify_session.mcap"), model=str(ROOT / "graphs" / "identify_rig.yaml"),
+               windows=[[0, 2]], starts=1)
+    doc["set"] = {**doc["set"], "camera.latency": TRUTH["camera.latency"], "ball.c": TRUTH["ball.c"],
+                  "firmware.bandwidth": TRUTH["firmware.bandwidth"], "motion.plate_offset": [0, 0, 0.08]}
+    doc["parameters"] = {"ball.damping": {"start": 0.8, "bounds": [0.5, 1.0]}}
+    path = tmp_path / "wrong_bounds.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    out = tmp_path / "o.yaml"
+    assert main(["identify", str(path), "--out", str(out)]) == 1
+    said = capsys.readouterr()
+    assert "the fit did not converge: meas's residual RMS" in said.err and "over 2 x its stated noise 0.001" in said.err
+    assert "at its bound (0.5)" in said.out and not out.exists()

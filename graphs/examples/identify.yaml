@@ -7,7 +7,7 @@ recording: identify_session.mcap
 model: ../identify_rig.yaml
 inputs: {q_cmd: /q_cmd}                        # the joint targets streamed to the arm
 compare:
-  meas: {topic: /meas, weight: 1000}           # the camera's ball positions: errors in mm
+  meas: {topic: /meas, weight: 1000, noise: 0.001}   # the camera's ball positions (errors in mm), its noise 1 mm RMS
   q: {topic: /joint_states, weight: 1000}      # the measured joints: in mrad
 set: {ball.x0: [0, 0, 0, 0]}                   # the ball at rest at the centre when the recording starts
 with: {ball.inertia: custom, motion.centre: carried}   # what makes ball.c and the offset apply in the other graphs

@@ -10,7 +10,7 @@ recording: emu.mcap
 model: ../identify_rig.yaml
 inputs: {q_cmd: /q_target}                     # the joint targets as the driver received them
 compare:
-  meas: {topic: /meas, weight: 1000}           # the tracker's ball positions: errors in mm
+  meas: {topic: /meas, weight: 1000, noise: 0.001}   # the tracker's ball positions (errors in mm), its noise 1 mm RMS
   q: {topic: /joint_states, weight: 1000}      # the measured joints: in mrad
 set: {ball.x0: [0, 0, 0, 0], firmware.lookahead: 0}   # the ball at rest at the centre; the emulator's servo
 with: {ball.inertia: custom, motion.centre: carried}   # the model the estimates belong to, for the other graphs

@@ -64,6 +64,11 @@ def cmd_identify(args) -> int:
     result = fit(session, progress=(lambda line: print(f"  {line}", file=sys.stderr)) if args.verbose else None)
     print(f"{ident.path.name}: {result.evaluations} simulations in {result.seconds:.1f} s")
     print(table(result))
+    if result.failed:
+        for why in result.failed:
+            print(f"identify: the fit did not converge: {why}; nothing written (try other starts:, or check the "
+                  "model's set: against how the recording began)", file=sys.stderr)
+        return 1
     out = Path(args.out or f"{ident.path.stem}.identified.yaml")  # in the current folder: a shipped file's may not be writable
     overrides = result.overrides(session)
     out.write_text(f"# plateflow identify {ident.path.name}: the identified parameters (not identified: at their starts)\n"

@@ -41,6 +41,8 @@ import numpy as np
 from .spec import Ident, IdentError, Parameter
 
 MAX_CORRELATION = 0.95
+AT_BOUND = 1e-6  # of the bounds' width: an estimate this close to a bound is at it
+NOISE_FACTOR = 2.0  # a signal's residual RMS above this x its stated noise: the fit did not converge
 STEP_SEARCH = 2  # a stepped parameter's values tried each way from its current one
 Z95 = 1.959963984540054
 WINDOW_SLACK_S = 0.1  # a window may end this far past the recording's last sample (a 20 s session's is at 19.999 s)
@@ -68,6 +70,7 @@ class Fit:
     evaluations: int
     seconds: float
     traces: dict = field(default_factory=dict)  # signal -> (t, recorded, simulated) at the fit, for plots
+    failed: list = field(default_factory=list)  # why the fit did not converge (a residual far above its stated noise)
 
     def overrides(self, session) -> dict:
         """{graph parameter: value} for --set-file: the identification file's `with:`, then the
@@ -133,9 +136,11 @@ class Session:
                 raise IdentError(f"{where}: {'starts' if a >= length else 'ends'} past the end of {ident.recording.name}, "
                                  f"which holds {length:.2f} s (a shorter session, or a file cut short): fit a window "
                                  f"inside it")
-        self.n = replay.t.size
+        # the model is simulated up to the last window's end, not past it: a fit of the first 6 s of a
+        # 20 s session costs 6 s of simulation an evaluation
+        self.n = replay.t.size if not ident.windows else min(replay.t.size, int(max(b for _, b in ident.windows) / g.dt) + 2)
         self.dt = g.dt
-        self.inputs = {n: replay.values[n] for n in ident.inputs}
+        self.inputs = {n: replay.values[n][:self.n] for n in ident.inputs}
         self.compared = []  # (compare, its producer period, sample ticks, recorded values there)
         self.held = {}  # compared camera signal -> its held frames left out
         for c in ident.compare:
@@ -328,7 +333,13 @@ def fit(session: Session, progress=None) -> Fit:
     estimates = []
     for i, p in enumerate(cont):
         e = Estimate(p, float(x[i]), float(Z95 * sd[i]))
-        if not e.half_width <= (p.hi - p.lo) / 2:
+        edge = AT_BOUND * (p.hi - p.lo)
+        if e.value <= p.lo + edge or e.value >= p.hi - edge:
+            e.identified, e.reason = False, (f"at its bound ({p.lo if e.value <= p.lo + edge else p.hi:g}): the fit "
+                                             "stopped there, or the truth lies beyond it")
+        elif not e.half_width > 0.0:
+            e.identified, e.reason = False, "a zero-width interval: the error does not change with it near the fit"
+        elif not e.half_width <= (p.hi - p.lo) / 2:
             e.identified, e.reason = False, (f"its 95 % interval (+-{e.half_width:.3g}) is wider than its bounds "
                                              f"[{p.lo:g}, {p.hi:g}]: the recording does not excite it")
         else:
@@ -349,7 +360,12 @@ def fit(session: Session, progress=None) -> Fit:
     final = values(x, fixed)
     sims = session.simulate(final)
     rms, traces = {}, {}
+    failed = []
     for y, (c, _, ticks, rec) in zip(sims, session.compared):
         rms[c.output] = float(np.sqrt(np.nanmean((y - rec) ** 2)))
         traces[c.output] = (ticks * session.dt, rec, y)
-    return Fit(estimates, corr, [p.name for p in cont], rms, cost, m, session.evaluations, time.perf_counter() - t0, traces)
+        if c.noise is not None and not rms[c.output] <= NOISE_FACTOR * c.noise:
+            failed.append(f"{c.output}'s residual RMS {rms[c.output]:.3g} is over {NOISE_FACTOR:g} x its stated noise "
+                          f"{c.noise:g}: a local minimum, or a model that cannot make this recording")
+    return Fit(estimates, corr, [p.name for p in cont], rms, cost, m, session.evaluations, time.perf_counter() - t0, traces,
+               failed)

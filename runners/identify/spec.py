@@ -58,6 +58,7 @@ class Compare:
     output: str
     topic: str
     weight: float
+    noise: float | None = None  # the sensor's noise RMS, in the signal's units: a fit whose residual is far above it failed
 
 
 @dataclass
@@ -144,14 +145,20 @@ def load_ident(path, recording: str | None = None, windows: list | None = None) 
         _fail(path, "compare", "expected a mapping of model outputs to {topic, weight}", _line(doc, "compare"))
     for name, spec in comp.items():
         where, line = f"compare.{name}", _line(comp, name)
-        if not isinstance(spec, dict) or set(spec) - {"topic", "weight"} or "topic" not in spec:
-            _fail(path, where, "expected {topic: /TOPIC, weight: NUMBER}", line)
+        if not isinstance(spec, dict) or set(spec) - {"topic", "weight", "noise"} or "topic" not in spec:
+            _fail(path, where, "expected {topic: /TOPIC, weight: NUMBER, noise: NUMBER (optional)}", line)
         if not isinstance(spec["topic"], str) or not TOPIC.match(spec["topic"]):
             _fail(path, f"{where}.topic", f"expected a ROS topic, got {spec['topic']!r}", _line(spec, "topic") or line)
         weight = _number(path, f"{where}.weight", spec.get("weight", 1.0), _line(spec, "weight") or line)
         if weight <= 0:
             _fail(path, f"{where}.weight", "must be above 0", _line(spec, "weight") or line)
-        compare.append(Compare(name, spec["topic"], weight))
+        noise = None
+        if "noise" in spec:
+            noise = _number(path, f"{where}.noise", spec["noise"], _line(spec, "noise") or line)
+            if noise <= 0:
+                _fail(path, f"{where}.noise", "must be above 0 (the sensor's noise RMS, in the signal's units)",
+                      _line(spec, "noise") or line)
+        compare.append(Compare(name, spec["topic"], weight, noise))
 
     overrides = doc.get("set") or {}
     if not isinstance(overrides, dict):
