@@ -20,10 +20,10 @@ from conftest import Q_HOME, ROOT
 
 ROBOT = str(ROOT / "graphs" / "robot_ros2.yaml")
 
-# the heaviest sessions (xdist_group "heavy": 500 Hz, the Python path and its compile, 14 s of
-# excitation, two `yes` beside it) one at a time on one pytest -n worker (--dist loadgroup); the
-# others anywhere, each worker on a DDS domain of its own
-HEAVY = pytest.mark.xdist_group("heavy")
+# one robot session at a time, on one pytest -n worker (--dist loadgroup): two sessions at once
+# (two emulators at SCHED_FIFO, two runners) beside the other worker's tests failed in CI on
+# this 2-core host, where one at a time passes
+pytestmark = pytest.mark.xdist_group("robot")
 BOUND = 0.05  # rad per tick at 30 Hz: min(max_step 0.05, max_speed 1.5 / 30)
 RUNNING = "gate: running"
 
@@ -257,7 +257,6 @@ def test_silence_is_reported_every_second_and_nothing_is_sent(tmp_path, procs):
     assert traffic(run.out, "command", "out") == 0 and traffic(run.out, "joints", "in") == 0
 
 
-@HEAVY
 def test_a_session_logged_as_mcap_reads_back_and_replays_through_the_controller(tmp_path, procs):
     """Both sides of an emulated session log CSV and MCAP from one run; the MCAPs hold the CSVs'
     values through two readers; the runner's recording replayed through the controller graph on its
@@ -292,7 +291,6 @@ def test_a_session_logged_as_mcap_reads_back_and_replays_through_the_controller(
     assert np.ptp(live.signals["q_target"][:, 3]) > 1e-3  # the controller was at work
 
 
-@HEAVY
 def test_an_emulator_session_identifies_the_rig_it_was_recorded_on(tmp_path, procs):
     """The excitation graph run against the emulated driver, whose simulator has the issue's true
     values (camera 2 frames late, a shell ball, damping 0.05 1/s, servos at 40 rad/s, the plate

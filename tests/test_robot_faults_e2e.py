@@ -27,10 +27,10 @@ from plateflow.blocks.control.kinematics import UR_JOINTS
 
 KIN = None
 
-# the heaviest sessions (xdist_group "heavy": 500 Hz, the Python path and its compile, 14 s of
-# excitation, two `yes` beside it) one at a time on one pytest -n worker (--dist loadgroup); the
-# others anywhere, each worker on a DDS domain of its own
-HEAVY = pytest.mark.xdist_group("heavy")
+# one robot session at a time, on one pytest -n worker (--dist loadgroup): two sessions at once
+# (two emulators at SCHED_FIFO, two runners) beside the other worker's tests failed in CI on
+# this 2-core host, where one at a time passes
+pytestmark = pytest.mark.xdist_group("robot")
 
 
 def plate_tilt(q) -> float:
@@ -291,7 +291,6 @@ def test_realtime_priority_and_pinning_together_exit_cleanly(tmp_path, procs):
     assert rc == 0, run.out
 
 
-@HEAVY
 def test_a_first_run_whose_kernels_are_not_compiled_sends_within_5_s_and_compiles_them_behind(tmp_path, procs, driver,
                                                                                               monkeypatch):
     """A fresh install (numba's cache empty: NUMBA_CACHE_DIR a new folder): the runner says its
@@ -323,7 +322,6 @@ def test_a_first_run_whose_kernels_are_not_compiled_sends_within_5_s_and_compile
     assert np.array_equal(q_sent[0], q_sent[1])  # the measured pose, then the settle's copy of it
 
 
-@HEAVY
 def test_at_500_hz_the_driver_is_asked_for_nothing_past_the_bounds(tmp_path, procs, driver):
     """The loop at 500 Hz, from a pose 0.3 rad off home on wrist_1 (beyond start_tolerance):
     the approach, balancing and the exit levelling, as the driver side receives them. Each
