@@ -494,9 +494,10 @@ def test_a_run_of_a_million_seconds_keeps_its_memory_bounded_and_shows_progress(
     rec = BallRun.find(g, 1_000_000 * 1500)
     assert rec.t.size <= MAX_RECORD + 2 and rec.every == 1500  # 3 base ticks a plant tick x ceil(1.5e9 / 3 / 10^6)
     p = subprocess.Popen([sys.executable, "-m", "plateflow", "run", str(ROOT / "graphs" / "sim_closed_loop.yaml"),
-                          "--duration", "1000000"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                          "--duration", "1000000", "--jit", "off"],  # not waiting on numba: the memory is the point
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        end = time.monotonic() + 120
+        end = time.monotonic() + 180
         status = f"/proc/{p.pid}/status"
         buf = ""
         while "s to go" not in buf:  # no terminal: a progress line every 10 s ("  0.0 % in 10 s, about ... s to go")
