@@ -78,3 +78,16 @@ DOC_FILES = [ROOT / "README.md"] + sorted((ROOT / "docs").rglob("*.md"))
 
 def doc_text() -> str:
     return "\n".join(f.read_text() for f in DOC_FILES)
+
+
+@pytest.fixture(scope="module")
+def robot_kernels():
+    """The robot graph's kernels compiled before a module's robot sessions, as the README's
+    set-up does once after an install (plateflow check graphs/robot_ros2.yaml --compile): a
+    session's runner then loads them, instead of starting in Python beside a background compile
+    (tests/test_robot_faults_e2e.py tests that start, on a cache of its own)."""
+    import subprocess
+
+    r = subprocess.run([sys.executable, "-m", "plateflow", "check", str(ROOT / "graphs" / "robot_ros2.yaml"), "--compile"],
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr

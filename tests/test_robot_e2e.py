@@ -23,7 +23,7 @@ ROBOT = str(ROOT / "graphs" / "robot_ros2.yaml")
 # one robot session at a time, on one pytest -n worker (--dist loadgroup): two sessions at once
 # (two emulators at SCHED_FIFO, two runners) beside the other worker's tests failed in CI on
 # this 2-core host, where one at a time passes
-pytestmark = pytest.mark.xdist_group("robot")
+pytestmark = [pytest.mark.xdist_group("robot"), pytest.mark.usefixtures("robot_kernels")]
 BOUND = 0.05  # rad per tick at 30 Hz: min(max_step 0.05, max_speed 1.5 / 30)
 RUNNING = "gate: running"
 

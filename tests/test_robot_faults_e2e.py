@@ -30,7 +30,7 @@ KIN = None
 # one robot session at a time, on one pytest -n worker (--dist loadgroup): two sessions at once
 # (two emulators at SCHED_FIFO, two runners) beside the other worker's tests failed in CI on
 # this 2-core host, where one at a time passes
-pytestmark = pytest.mark.xdist_group("robot")
+pytestmark = [pytest.mark.xdist_group("robot"), pytest.mark.usefixtures("robot_kernels")]
 
 
 def plate_tilt(q) -> float:
