@@ -334,14 +334,14 @@ def fit(session: Session, progress=None) -> Fit:
     for i, p in enumerate(cont):
         e = Estimate(p, float(x[i]), float(Z95 * sd[i]))
         edge = AT_BOUND * (p.hi - p.lo)
-        if e.value <= p.lo + edge or e.value >= p.hi - edge:
+        if not e.half_width <= (p.hi - p.lo) / 2:
+            e.identified, e.reason = False, (f"its 95 % interval (+-{e.half_width:.3g}) is wider than its bounds "
+                                             f"[{p.lo:g}, {p.hi:g}]: the recording does not excite it")
+        elif e.value <= p.lo + edge or e.value >= p.hi - edge:
             e.identified, e.reason = False, (f"at its bound ({p.lo if e.value <= p.lo + edge else p.hi:g}): the fit "
                                              "stopped there, or the truth lies beyond it")
         elif not e.half_width > 0.0:
             e.identified, e.reason = False, "a zero-width interval: the error does not change with it near the fit"
-        elif not e.half_width <= (p.hi - p.lo) / 2:
-            e.identified, e.reason = False, (f"its 95 % interval (+-{e.half_width:.3g}) is wider than its bounds "
-                                             f"[{p.lo:g}, {p.hi:g}]: the recording does not excite it")
         else:
             worst = max((j for j in range(n) if j != i), key=lambda j: abs(corr[i, j]), default=None)
             if worst is not None and abs(corr[i, worst]) > MAX_CORRELATION:
