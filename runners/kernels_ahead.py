@@ -4,7 +4,8 @@ Python for this run while a background process compiles them for the next.
 
 Compiling takes 10-50 s (the machine's speed decides); a driver, an emulator session or a lab's
 supervisor that expects the first command within seconds gives up before then. The Python path
-runs the same blocks, a few times slower a tick (docs/guides/robot.md gives the figures)."""
+runs the same blocks, slower a tick (the robot graph at 30 Hz: compute p50 2.6 ms of its 33 ms
+period on the slow 2-core development host)."""
 
 from __future__ import annotations
 

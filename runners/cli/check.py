@@ -60,23 +60,22 @@ def cmd_check(args) -> int:
     faster = _faster_sources(sched)
     if faster:
         print("rate changes (a block reads the latest value of a faster one: of every N values it sees one):")
-        for src, dst, n in faster:
-            print(f"  {src} ({flat.rate / sched.every[src.rsplit('.', 1)[0]]:g} Hz) -> {dst} "
-                  f"({flat.rate / sched.every[dst.rsplit('.', 1)[0]]:g} Hz): 1 in {n:.3g}")
+        for src, src_hz, dst, dst_hz in faster:
+            print(f"  {src} ({src_hz:g} Hz) -> {dst} ({dst_hz:g} Hz): 1 in {src_hz / dst_hz:.3g}")
     return 0
 
 
-def _faster_sources(sched) -> list[tuple[str, str, float]]:
-    """(signal, input, N) for each wire whose source block runs N > 1 times as often as the block
-    reading it: a camera at 60 Hz into an estimator at 30 Hz drops every other frame."""
-    out = []
+def _faster_sources(sched) -> list[tuple[str, float, str, float]]:
+    """(signal, its block's rate, input, the reading block's rate) for each wire whose source runs
+    faster than the block reading it: a camera at 60 Hz into an estimator at 30 Hz drops every
+    other frame."""
+    rate, out = sched.flat.rate, []
     for (block, port), w in sched.wires.items():
         src = w.signal.block
         if src is None or block not in sched.every or src.name not in sched.every:
             continue
-        n = sched.every[block] / sched.every[src.name]
-        if n > 1:
-            out.append((str(w.signal.name), f"{block}.{port}", n))
+        if sched.every[block] > sched.every[src.name]:
+            out.append((str(w.signal.name), rate / sched.every[src.name], f"{block}.{port}", rate / sched.every[block]))
     return out
 
 
