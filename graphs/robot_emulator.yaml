@@ -2,7 +2,8 @@
 # targets in, /joint_states out at 500 Hz, joints in a rotated order) and the ball tracker
 # (PointStamped at 30 Hz), driven by the simulator's firmware, plate-motion, ball and camera
 # blocks, and the driver's status topics (robot mode, safety mode, program running). Run: plateflow emulate-robot [--log emu.csv --log-rate 100]. The firmware interpolates
-# each target over the period the targets arrive at (lookahead: 0), at 30 Hz or 500 Hz alike.
+# each target over its message's time_from_start, as the driver's trajectory controller does
+# (a client that leaves it 0: over the period the targets arrive at), at 30 Hz or 500 Hz alike.
 # `plateflow emulate-robot --fault NAME` plays a faulty driver or tracker (--help lists them).
 name: robot_emulator
 doc: UR7e driver and ball tracker emulated over DDS by the simulator's blocks.
@@ -21,7 +22,7 @@ outputs:
 
 blocks:
   command:   {type: ros2_joint_command_source, kind: trajectory, rate: 500}
-  firmware:  {type: arm_firmware, lookahead: 0, rate: 500}
+  firmware:  {type: arm_firmware, lookahead: 0, time_from_start: input, rate: 500}
   motion:    {type: plate_motion, plate_offset: $plate_offset, plate_rpy: $plate_rpy, rate: 500}
   ball:      {type: ball_on_plate, inertia: solid, radius: 0.02, size: 0.30, step: 0.001, rate: 500}
   camera:    {type: camera, latency: 0.033, noise: 0.001, dropout: 0.0, seed: 0, rate: 30}
@@ -31,6 +32,7 @@ blocks:
 
 connections:
   - command.q_target -> firmware.q_target
+  - command.time_from_start -> firmware.time_from_start
   - firmware.q -> motion.q
   - firmware.qdot -> motion.qdot
   - firmware.qddot -> motion.qddot

@@ -7,7 +7,11 @@ Python from a thread of its own) takes it then, where a bare spin would make it 
 interpreter's 5 ms switch interval (a sleep(0) lets go of the GIL, but takes it
 back before a thread woken on another CPU can). A tick that starts after its deadline is late
 by the difference; a tick whose deadline passed by a whole period or more is missed (its
-deadline is skipped, the loop does not try to catch up in a burst). Lateness samples live in a
+deadline is skipped, the loop does not try to catch up in a burst), unless the clock is made
+with `catch_up` C: then a tick up to C s behind runs at once, back to back with the ticks
+behind it, and only further behind are deadlines skipped. A controller must not catch up (a
+burst of commands is no control); a simulated plant must (the arm it plays does not slow
+when the PC is loaded: its time is the wall's). Lateness samples live in a
 fixed-size ring, so a run of any length uses bounded memory; count and max are exact.
 """
 
@@ -44,9 +48,10 @@ YIELD_UNTIL_S = 1e-4
 class WallClock:
     realtime = True
 
-    def __init__(self, period: float, spin: float = 5e-4, ring: int = 1 << 20):
+    def __init__(self, period: float, spin: float = 5e-4, ring: int = 1 << 20, catch_up: float = 0.0):
         self.period = period
         self.spin = spin
+        self.behind_limit = max(period, catch_up)  # s behind a deadline at which deadlines are skipped
         self._lateness = np.zeros(ring)
         self._n = 0
         self.max_lateness = 0.0
@@ -70,7 +75,7 @@ class WallClock:
         period = self.period
         deadline = self.t0 + self._k * period
         now = time.perf_counter()
-        if now >= deadline + period:
+        if now >= deadline + self.behind_limit:
             skip = int((now - deadline) // period)
             self.missed += skip
             self._k += skip

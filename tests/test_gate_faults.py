@@ -175,6 +175,32 @@ def test_a_non_finite_goal_inside_the_bound_resends_the_last_command():
     assert np.all(np.isfinite(g.last)) and np.all(np.isfinite(g.v))
 
 
+@pytest.mark.parametrize("compiled", [False, True])
+@pytest.mark.parametrize("age, fault", [(0.0, True), (0.08, False)])
+def test_the_path_window_ends_where_the_sample_was_taken(compiled, age, fault):
+    """A command moving shoulder_pan at 0.5 rad/s (0.005 rad a tick from tick 1); a healthy arm
+    whose reading shows the command of 25 ticks (0.25 s) ago, home until then. Arrived at once
+    (age 0), the window is the last 0.15 s and the command before it: 16 ticks back, 0.005 (k - 16)
+    rad above home at tick k, so the reading at home leaves it by more than path_tolerance 0.03
+    first at k = 23, by 0.035 rad: a fault. The same readings 0.08 s old (fresh: under
+    joint_timeout 0.1 - hold_margin 0.015) are checked against the window ending at the sample,
+    24 ticks back: at most 0.005 rad outside it, no fault."""
+    g, q = running(compiled, ramp=0.0, max_deviation=1.0, max_tilt=math.pi, max_centre_shift=10.0)
+    sent = [q.copy()]
+    for k in range(1, 60):
+        target = Q_HOME + np.array([0.005 * k, 0, 0, 0, 0, 0])
+        cmd, send, mode = tick(g, target, sent[max(0, len(sent) - 25)], joint_age=age)
+        if g.stopped:
+            break
+        sent.append(cmd)
+    assert np.diff(np.array(sent)[-20:, 0]) == pytest.approx(0.005)  # the command kept its 0.5 rad/s
+    if fault:
+        assert g.stopped and "shoulder_pan measured 0.035 rad outside the commands of the 0.15 s before" in g.message
+        assert len(sent) == 23
+    else:
+        assert not g.stopped and len(sent) == 60
+
+
 def test_a_reading_within_the_path_tolerance_is_no_fault():
     g, q = running()
     off = np.array([0, 0, 0, 0.02, 0, 0])  # 0.02 < path_tolerance 0.03

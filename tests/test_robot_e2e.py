@@ -234,8 +234,12 @@ def test_upside_down_start_is_refused_naming_the_joints(tmp_path, procs):
 
 
 def test_upside_down_with_approach_moves_home_slowly_then_balances(tmp_path, procs):
+    """At 0.75 rad/s (3x the default, to keep the test short): at 1.5 rad/s, on a loaded machine
+    whose runner writes some commands 20-30 ms late, the emulated servo (a_max 40 rad/s^2)
+    catching up overshot its last command by 0.03-0.055 rad, past path_tolerance, and the gate
+    faulted, rightly: the arm was where no command put it."""
     procs.append(emu := emulator(tmp_path, "--fault", "upside-down"))
-    procs.append(run := runner(tmp_path, "--approach", "--set", "gate.approach_speed=1.5"))
+    procs.append(run := runner(tmp_path, "--approach", "--set", "gate.approach_speed=0.75"))
     run.wait_for("gate: approaching home first (wrist_2 is -3.14 rad from home")
     run.wait_for("gate: at home")
     run.wait_for(RUNNING)

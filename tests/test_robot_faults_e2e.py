@@ -176,7 +176,7 @@ def test_a_joint_bias_is_a_fault_before_the_plate_tilts(tmp_path, procs, driver,
     procs.append(run := runner(tmp_path))
     assert run.end(sig=None, timeout=60) == 3, run.out
     emu.end()
-    assert "outside the commands of the last 0.15 s" in run.out and "commands stopped" in run.out
+    assert "outside the commands of the 0.15 s before the sample" in run.out and "commands stopped" in run.out
     t, q, tilts = driver.assert_bounded(tmp_path / "run.csv")
     assert max(tilts) < 0.05  # the fault came before any runaway
 

@@ -54,6 +54,38 @@ def test_firmware_lookahead_zero_follows_the_streaming_period():
     np.testing.assert_allclose(fw.output()[0], targets[4], atol=2e-5)
 
 
+def test_firmware_with_time_from_start_input_moves_a_late_target_at_its_senders_speed():
+    """Targets 0.001 rad apart sent every 10 ms with time_from_start 10 ms, the fourth arriving
+    9 ms late (at 29 ms, 1 ms before the fifth). On the message's time_from_start the fourth
+    segment runs from 0.0029 rad (the third's 90 %) over 10 ms, so the set-point is at 0.00301
+    rad when the fifth comes, whose segment then moves at (0.005 - 0.00301) / 0.01 = 0.199 rad/s
+    and ends at 40 ms. On the arrival period (none in the message: the fallback) the fourth
+    lasts 9 ms (0.0029 + 0.0011 / 9 at 30 ms) and the fifth is asked in 1 ms, at 1.98 rad/s.
+    The servo (bandwidth 2000 rad/s, speed fed forward) follows the set-point closely."""
+    def play(tfs):
+        fw = make("arm_firmware", 1e-4, lookahead=0.0, bandwidth=2000.0, a_max=1e6, v_max=100.0,
+                  time_from_start="input")
+        targets = [np.array(Q_HOME) + 0.001 * k for k in range(1, 6)]
+        arrive = [0, 100, 200, 290, 300]  # ticks of 0.1 ms
+        reached = None
+        for k in range(600):
+            i = max(n for n, a in enumerate(arrive) if a <= k)
+            fw.update(targets[i], tfs)
+            q, qd, _ = fw.output()
+            if k == 349:
+                mid = qd[0]
+            if reached is None and q[0] - Q_HOME[0] >= 0.005 - 2e-5:
+                reached = (k + 1) * 1e-4
+        return fw, mid, reached
+
+    fw, speed, reached = play(0.01)
+    assert fw.la == pytest.approx(0.01) and fw.start[0] - Q_HOME[0] == pytest.approx(0.00301)
+    assert speed == pytest.approx(0.199, rel=1e-3) and reached == pytest.approx(0.040, abs=5e-4)
+    fw, speed, reached = play(float("nan"))
+    assert fw.la == pytest.approx(0.001) and fw.start[0] - Q_HOME[0] == pytest.approx(0.0029 + 0.0011 / 9)
+    assert reached < 0.0315  # at 1.98 rad/s: there within 1.5 ms of the fifth's arrival, not 10
+
+
 def test_plate_motion_rates_match_finite_differences():
     pm = make("plate_motion", 0.002)
     q0, v, a = np.array(Q_HOME) + 0.1, np.array([0.1, -0.2, 0.3, 0.5, -0.4, 0.6]), np.array([1.0, 0.5, -0.3, 2.0, 1.0, -1.5])

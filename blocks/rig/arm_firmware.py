@@ -1,5 +1,7 @@
 """Plant: the UR joint firmware, interpolating streamed targets and servoing the joints."""
 
+import math
+
 import numpy as np
 
 from plateflow.blocks.control.kinematics import Q_HOME
@@ -34,7 +36,10 @@ class ArmFirmware(Block):
     A target that differs from the last one starts a new segment, as a new JointTrajectory
     message replaces the running one: the set-point moves linearly from where it is to the
     target over `lookahead` s, then holds (`lookahead: 0`: over the time since the previous new
-    target, what a client streaming with time_from_start = its period asks for). A joint servo
+    target, what a client streaming with time_from_start = its period asks for; with
+    `time_from_start: input`, over the message's own time_from_start, the `time_from_start`
+    input, as the driver's trajectory controller does: a target that arrived late, right after
+    the one before, still moves at the speed its sender asked for). Segments last dt to 1 s. A joint servo
     tracks the set-point,
 
         qdd = clip(wn^2 (q_sp - q) + 2 wn (qd_sp - qd), +-a_max),  qd = clip(qd + qdd dt, +-v_max)
@@ -64,11 +69,19 @@ class ArmFirmware(Block):
         Param("v_max", "float", np.pi, "joint speed limit (rad/s)", lo=0.0, open_lo=True),
         Param("a_max", "float", 40.0, "joint acceleration limit (rad/s^2)", lo=0.0, open_lo=True),
         Param("q0", "vector", list(Q_HOME), "initial joints (rad)", size=6),
+        Param("time_from_start", "str", "lookahead", "each segment's time: `lookahead`, or the `time_from_start` "
+              "input (the streamed message's own)", choices=("lookahead", "input")),
     )
     state = (State("q", (6,), "rad"), State("qd", (6,), "rad/s"), State("qdd", (6,), "rad/s^2"),
              State("start", (6,), "rad"), State("goal", (6,), "rad"), State("t_seg", (), "s", abstract=True),
              State("la", (), "s", abstract=True))
     feedthrough = {"q": (), "qdot": (), "qddot": ()}
+
+    def setup(self):
+        if self.time_from_start == "input":
+            self.inputs = (*type(self).inputs, Port("time_from_start", (), "s", "the target's time_from_start "
+                                                    "(not finite or <= 0: the period the targets arrive at)"))
+            self.update = self._update_timed
 
     def configure(self):
         self._servo = servo
@@ -96,20 +109,29 @@ class ArmFirmware(Block):
     def output(self):
         return self.q, self.qd, self.qdd
 
-    def _new_segment(self, q_target):
-        """A new target: the segment restarts from where the set-point is now."""
+    def _new_segment(self, q_target, duration):
+        """A new target: the segment restarts from where the set-point is now and lasts
+        `duration` s (0: the period the targets arrive at), from one tick to 1 s."""
         f = min(1.0, self.t_seg / self.la)  # progress on the running segment
         self.start = self.start + f * (self.goal - self.start)
         self.goal = np.array(q_target, float)
-        if not self.lookahead:  # auto: the period the targets arrive at (from 1 tick to 1 s)
+        if duration > 0.0:
+            self.la = min(1.0, max(self.dt, duration))
+        elif not self.lookahead:  # auto: the period the targets arrive at
             self.la = min(1.0, max(self.dt, self.t_seg))
         self.t_seg = 0.0
 
     def update(self, q_target):
+        self._step(q_target, 0.0)
+
+    def _update_timed(self, q_target, time_from_start):
+        self._step(q_target, time_from_start if math.isfinite(time_from_start) else 0.0)
+
+    def _step(self, q_target, duration):
         if q_target is not self._seen:  # a new sample (the controller streams a new array per tick)
             self._seen = q_target
             if (q_target != self.goal).any() and np.isfinite(q_target).all():
-                self._new_segment(q_target)
+                self._new_segment(q_target, duration)
         self.t_seg += self.dt
         f = min(1.0, self.t_seg / self.la)
         ramp = 1.0 / self.la if f < 1.0 else 0.0

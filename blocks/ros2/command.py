@@ -110,10 +110,12 @@ class CommandSink(Block):
 @register("ros2_joint_command_source")
 class CommandSource(Block):
     """The emulator's controller side: the newest target on the trajectory or forward topic as
-    q_target (joints matched by name for a trajectory), q0 until the first one. A target that
+    q_target (joints matched by name for a trajectory), q0 until the first one, and its
+    point's time_from_start (s; NaN for a forward command or before the first). A target that
     names an unknown joint, lacks one, or is not finite is rejected."""
 
-    outputs = (Port("q_target", (6,), "rad"), Port("received", (), "1", "valid commands received so far"))
+    outputs = (Port("q_target", (6,), "rad"), Port("received", (), "1", "valid commands received so far"),
+               Port("time_from_start", (), "s", "the newest target's time_from_start (NaN: none)"))
     params = (
         Param("kind", "str", "trajectory", "trajectory or forward", choices=("trajectory", "forward")),
         Param("topic", "str", "", "ROS topic (default: the UR driver's topic for the kind)"),
@@ -130,6 +132,7 @@ class CommandSource(Block):
     def reset(self):
         self.q = np.array(self.q0, float)
         self.received = self.rejected = 0.0
+        self.tfs = math.nan
 
     def activate(self):
         if self._reader is None:
@@ -140,6 +143,8 @@ class CommandSource(Block):
         self._reader = None
 
     def _target(self, m):
+        """(q, time_from_start s) of a message, or None."""
+        tfs = math.nan
         if self.kind == "forward":
             q = np.array(m.data, float)
         else:
@@ -148,19 +153,21 @@ class CommandSource(Block):
             index = {n: i for i, n in enumerate(m.joint_names)}
             if any(n not in index for n in self._names):
                 return None
-            pos = m.points[-1].positions
+            point = m.points[-1]
+            pos = point.positions
             q = np.array([pos[index[n]] for n in self._names], float) if len(pos) == len(m.joint_names) else None
-        return q if q is not None and q.shape == (6,) and np.all(np.isfinite(q)) else None
+            tfs = point.time_from_start.sec + 1e-9 * point.time_from_start.nanosec
+        return (q, tfs) if q is not None and q.shape == (6,) and np.all(np.isfinite(q)) else None
 
     def output(self):
         for m in dds.take(self, self._reader):
-            q = self._target(m)
-            if q is None:
+            got = self._target(m)
+            if got is None:
                 self.rejected += 1
                 continue
-            self.q = q
+            self.q, self.tfs = got
             self.received += 1
-        return self.q, self.received
+        return self.q, self.received, self.tfs
 
     def traffic(self):
         return {"in": int(self.received), "rejected": int(self.rejected)}

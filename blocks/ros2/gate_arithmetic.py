@@ -313,18 +313,20 @@ def history_since(t, ends, h, when):
     return first + np.searchsorted(t[h, first:end], when)
 
 
-def supervise(q, last, now, t, x, ends, path_lag, stall_s, max_deviation, path_tolerance, stall_motion,
+def supervise(q, last, now, age, t, x, ends, path_lag, stall_s, max_deviation, path_tolerance, stall_motion,
               tilted_since, tilt_fault_s, normals, shift_fault, work, found):
-    """The tracking supervision on fresh joints q (rad) at `now` (s) against the last command
-    and the histories: tracking_fault over the commands of the last path_lag s and the one
-    before them (the arm may still be on its way from it), over a whole stall_s window of
+    """The tracking supervision on fresh joints q (rad), measured `age` s before `now` (s),
+    against the last command and the histories: tracking_fault over the commands of the
+    path_lag s before the measurement (now - age - path_lag on: a sample that waited in a
+    loaded PC shows the arm following older commands) and the one before them (the arm may
+    still be on its way from it), over a whole stall_s window of
     commands and the joints measured over it; then CENTRE if the measured plate centre is more
     than shift_fault from home (m; found = the shift), then TILT_HELD if the commands have been
     held at max_tilt since `tilted_since` (NaN: not held) for more than tilt_fault_s. work: four
     rows of six floats of work space; returns the finding (0: none; found as tracking_fault's)."""
     end = ends[0]
     first = end - ends[1]
-    a = history_since(t, ends, 0, now - path_lag)
+    a = history_since(t, ends, 0, now - age - path_lag)
     path_from = (a - 1 if a - 1 > first else first) if a < end else -1
     a = history_since(t, ends, 0, now - stall_s)
     stall_from = a if end - a >= 2 and a > first else -1
@@ -351,9 +353,9 @@ RAMP, MAX_STEP, MAX_SPEED, MAX_ACCEL, MAX_JERK, MAX_TILT, TILT_FAULT_S, MAX_DEVI
     STALL_S, STALL_MOTION, MAX_CENTRE_SHIFT, CENTRE_FAULT = range(len(PARAMS))
 
 
-def balance_tick(q, target, start, last, v0, a0, box, normals, p, t, x, ends, now, dt, t_ramp, tilted_since, new, work,
-                 found, out, counts):
-    """One tick of a balancing gate, with fresh joint states and ball data and the arm normal:
+def balance_tick(q, target, start, last, v0, a0, box, normals, p, t, x, ends, now, age, dt, t_ramp, tilted_since, new,
+                 work, found, out, counts):
+    """One tick of a balancing gate, with fresh joint states q (`age` s old) and ball data and the arm normal:
     -1 (and nothing changed) if q or the target is not finite; else q joins the measurements
     and the supervision runs (supervise, on the commands' history and last, tilted_since and
     work; its finding, > 0, ends the tick); else the command (ramp_step). Returns 0 then."""
@@ -361,7 +363,7 @@ def balance_tick(q, target, start, last, v0, a0, box, normals, p, t, x, ends, no
         if not (math.isfinite(q[j]) and math.isfinite(target[j])):
             return -1
     history_add(t, x, ends, 1, now, q)
-    kind = supervise(q, last, now, t, x, ends, p[PATH_LAG], p[STALL_S], p[MAX_DEVIATION], p[PATH_TOLERANCE],
+    kind = supervise(q, last, now, age, t, x, ends, p[PATH_LAG], p[STALL_S], p[MAX_DEVIATION], p[PATH_TOLERANCE],
                      p[STALL_MOTION], tilted_since, p[TILT_FAULT_S], normals, p[MAX_CENTRE_SHIFT] + p[CENTRE_FAULT],
                      work, found)
     if kind != 0:

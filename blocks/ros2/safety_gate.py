@@ -76,8 +76,9 @@ class SafetyGate(Block):
       When fresh again the command ramps from where it was to the controller's target in `ramp` s.
     Faults (commands stop at once, the run ends with exit status 3), on fresh joint states:
       deviation  a joint measured more than max_deviation from the last command;
-      path       a joint measured outside the span of the commands sent over the last
-                 `path_lag` s (and the one before), widened by `path_tolerance`: the arm is
+      path       a joint measured outside the span of the commands sent over the `path_lag` s
+                 before the sample (its joint_age before now; and the command before them),
+                 widened by `path_tolerance`: the arm is
                  where no recent command put it (a joint bias makes the controller's command
                  run away: the arm then leads the command, which no healthy arm does);
       stall      over `stall_s`, a joint's commands span more than `stall_motion` while the
@@ -203,7 +204,7 @@ class SafetyGate(Block):
         self._out = [[0.0] * 6 for _ in range(3)]  # bounded_step's and tilt_bound's commands (_toward)
         # the histories hold the longest window and the entries just before it: the wall clock skips
         # missed deadlines, so a window of W s holds at most W / dt + 1 ticks
-        self._ring = math.ceil(max(self.path_lag, self.stall_s) / self.dt) + 4
+        self._ring = math.ceil(max(self.path_lag + self.joint_timeout, self.stall_s) / self.dt) + 4
 
     def configure(self):
         """The arithmetic (gate_arithmetic) compiled for float64 arrays in a compiled graph: the
@@ -218,7 +219,7 @@ class SafetyGate(Block):
             self._tilt_at = jit.entry(ga.tilt_at, f(F1, F1, F1), tilt[1:])
             self._tilt_bound_at = jit.entry(ga.tilt_bound, i(*[F1] * 4, F2, f, f, f, f, jit.boolean, F1), tilt)
             self._balance_tick = jit.entry(ga.balance_tick,
-                                           i(*[F1] * 6, F2, F2, F1, F2, F3, I1, f, f, f, f, F2, F2, F1, F1, I1),
+                                           i(*[F1] * 6, F2, F2, F1, F2, F3, I1, f, f, f, f, f, F2, F2, F1, F1, I1),
                                            (ga.supervise, ga.history_since, ga.tracking_fault, ("spans", ga.spans_loop),
                                             ga.ramp_step, ga.count_cuts, ga.history_add, ("compact", ga.compact_loop),
                                             ga.bounded_step, ga.toward_bound, ga.tilt_bound, *tilt))
@@ -291,13 +292,13 @@ class SafetyGate(Block):
     def _tilted_since(self) -> float:
         return math.nan if self._t_tilted is None else self._t_tilted
 
-    def _fault(self, q, now) -> str | None:
-        """The tracking supervision on fresh joint states (gate_arithmetic.supervise): deviation,
+    def _fault(self, q, age, now) -> str | None:
+        """The tracking supervision on fresh joint states `age` s old (gate_arithmetic.supervise): deviation,
         path, stall, the centre (while balancing or holding: approach and exit paths are not
         bounded by it), tilt held."""
         balancing = self.mode_ in (RUN, HOLD)
         shift_fault = self.max_centre_shift + self.centre_fault if balancing else math.inf
-        kind = self._supervise(self._seq(q), self._seq(self.last), now, self._t_hist, self._x_hist, self._ends, self.path_lag,
+        kind = self._supervise(self._seq(q), self._seq(self.last), now, age, self._t_hist, self._x_hist, self._ends, self.path_lag,
                                self.stall_s, self.max_deviation, self.path_tolerance, self.stall_motion,
                                self._tilted_since(), self.tilt_fault_s, self._normals, shift_fault, self._work, self._found)
         return self._fault_line(kind, now)
@@ -310,8 +311,8 @@ class SafetyGate(Block):
             return (f"fault: {JOINT[j]} measured {found[1]:+.3f} rad from the last command "
                     f"(max_deviation {self.max_deviation:g} rad): a protective stop, a collision or a wrong driver")
         if kind == PATH:
-            return (f"fault: {JOINT[j]} measured {found[1]:.3f} rad outside the commands of the last "
-                    f"{self.path_lag:g} s (path_tolerance {self.path_tolerance:g} rad): a joint bias or a drift "
+            return (f"fault: {JOINT[j]} measured {found[1]:.3f} rad outside the commands of the "
+                    f"{self.path_lag:g} s before the sample (path_tolerance {self.path_tolerance:g} rad): a joint bias or a drift "
                     "(the arm is where no command put it)")
         if kind == STALL:
             return (f"fault: {JOINT[j]} commanded over {found[1]:.3f} rad in the last {self.stall_s:g} s but moved "
@@ -451,7 +452,7 @@ class SafetyGate(Block):
             new, seq = np.empty((3, 6)), self._seq
             kind = self._balance_tick(seq(q), seq(q_target), seq(self.start), seq(self.last), seq(self.v), seq(self.a),
                                       self._box, self._normals, self._p, self._t_hist, self._x_hist, self._ends, now,
-                                      self._dt(now), self.t_ramp, self._tilted_since(), new, self._work, self._found,
+                                      joint_age, self._dt(now), self.t_ramp, self._tilted_since(), new, self._work, self._found,
                                       self._ramped, self._cuts)
             if kind == 0:
                 return self._ramped_to(new, now), 1.0, RUN
@@ -467,7 +468,7 @@ class SafetyGate(Block):
         if arm is not None or self._arm is not None:
             return self._arm_state(arm, q, joints_fresh, now)
         if joints_fresh:
-            why = self._fault(q, now)
+            why = self._fault(q, joint_age, now)
             if why is not None:
                 return self._stop(why + "; commands stopped")
         if mode == EXIT:

@@ -4,14 +4,11 @@ simulator's blocks, with the faults the runner's safety checks are tested agains
 from __future__ import annotations
 
 import argparse
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    pass
 
 from .run import cmd_run
 
 FAULT_AFTER = 2.0  # s into the emulation: the runner is balancing by then
+CATCH_UP_S = 0.1  # a tick this far behind its deadline still runs (back to back): the arm's time is the wall's
 
 FAULTS = {
     "none": [],
@@ -50,12 +47,18 @@ FAULT_DOCS = {
 }
 
 def cmd_emulate(args) -> int:
-    """`plateflow run EMULATOR --realtime`, for as long as it is let run."""
+    """`plateflow run EMULATOR --realtime`, for as long as it is let run, catching up late ticks
+    (up to CATCH_UP_S): the arm and the ball it plays go on moving while its process waits for a
+    core, as a real one does; a controller's run skips them instead. Its DDS threads are made
+    after --priority is taken, so they have it too: the driver they play takes its commands at
+    its controller's priority, where threads at normal priority on a loaded PC took them up to
+    0.1 s late and the arm fell behind the commands it was sent."""
     sets = [f"{k}={v}" for k, v in FAULTS[args.fault]] + list(args.set or [])  # the user's --set win
     ns = argparse.Namespace(graph=args.graph, set=sets, duration=args.duration, realtime=True, inputs=None, spin=False,
                             replay="causal",
                             log=args.log, signals=None, log_rate=args.log_rate, map=None, live=False, seed=None, plot=None, rate=None,
-                            cpu=args.cpu, priority=args.priority)
+                            cpu=args.cpu, priority=args.priority, catch_up=CATCH_UP_S,
+                            dds_at_priority=True)
     return cmd_run(ns)
 
 

@@ -214,7 +214,8 @@ def cmd_run(args) -> int:
     if spin and not args.realtime:
         raise UsageError("--spin goes with --realtime")
     paced = args.realtime or live is not None
-    clock = WallClock(graph.dt, spin=graph.dt if spin else 5e-4) if paced else SimClock(graph.dt)
+    catch_up = getattr(args, "catch_up", 0.0)  # emulate-robot's: the plant's time is the wall's
+    clock = WallClock(graph.dt, spin=graph.dt if spin else 5e-4, catch_up=catch_up) if paced else SimClock(graph.dt)
     if not args.realtime and any(b.type_name.startswith("ros2_") for b in graph.sched.blocks):
         print(f"note: {args.graph} talks to ROS 2 over DDS; without --realtime it runs on the simulated clock, "
               "as fast as it can", file=sys.stderr)
@@ -223,7 +224,8 @@ def cmd_run(args) -> int:
     granted = []
     try:
         if args.realtime:
-            realtime.start_dds_threads(graph, args.cpu)
+            if not getattr(args, "dds_at_priority", False):  # emulate-robot's threads all play the driver
+                realtime.start_dds_threads(graph, args.cpu)
             granted, warnings = realtime.tune_process(args.cpu, args.priority)
             for warning in warnings:
                 print(f"warning: {warning}", file=sys.stderr)
