@@ -44,7 +44,9 @@ def register(type_name: str):
     """Class decorator: make a block available in YAML as `type: <type_name>`.
 
     A type name is taken once: a second class under the same name, from any module, is a
-    RegistrationError that names both origins (importing the same module again is not)."""
+    RegistrationError that names both origins (importing the same module again is not), but
+    for a new version of the same local file (the same `imports:` entry, edited: its module is
+    named by its content), whose class replaces the old one's."""
 
     def deco(cls):
         from . import (
@@ -63,7 +65,9 @@ def register(type_name: str):
             raise RegistrationError(f"block type {type_name!r} registered twice: by plateflow "
                                     f"({__package__}.{builtin}) and by {origin}")
         old = REGISTRY.get(type_name)
-        if old is not None and (old.__module__, old.__qualname__) != (cls.__module__, cls.__qualname__):
+        new_version = origin.startswith("file ") and ORIGIN.get(type_name) == origin
+        if old is not None and (old.__module__, old.__qualname__) != (cls.__module__, cls.__qualname__) \
+                and not new_version:
             raise RegistrationError(f"block type {type_name!r} registered twice: by {ORIGIN[type_name]} "
                                     f"and by {origin}")
         cls.type_name = type_name

@@ -18,10 +18,9 @@ from importlib import metadata
 from pathlib import Path
 
 from .blocks import BUILTIN
-from .blocks.core import ORIGIN, REGISTRY, Block, RegistrationError, _origins
+from .blocks.core import ORIGIN, REGISTRY, Block, RegistrationError, _origins, register
 
 ENTRY_POINT_GROUP = "plateflow.blocks"
-_files: dict[Path, str] = {}  # a local .py file imported once per process: resolved path -> module name
 
 
 class ImportFailed(Exception):
@@ -53,11 +52,20 @@ def import_module(item: str, base: Path) -> str:
     (the graph file's folder). Returns the module's name; raises ImportFailed."""
     path = local_file(item, base)
     if path is not None:
-        if not path.is_file():
-            raise ImportFailed(f"no such file: {path}")
-        if path in _files:
-            return _files[path]
-        name = f"plateflow_local.{path.stem}_{hashlib.sha1(str(path).encode()).hexdigest()[:8]}"
+        try:
+            source = path.read_bytes()
+        except OSError:
+            raise ImportFailed(f"no such file: {path}") from None
+        # a module per content: the same file (or a copy of it, a study task's) is one module
+        # however often it is imported; an edited one is a new module, whose classes replace the
+        # old version's (blocks.core.register)
+        name = f"plateflow_local.{path.stem}_{hashlib.sha1(source).hexdigest()[:12]}"
+        if name in sys.modules:  # imported before: its types are this graph's again (another version may have them)
+            module = sys.modules[name]
+            again = [c for c in vars(module).values()
+                     if isinstance(c, type) and issubclass(c, Block) and c.__module__ == name and "type_name" in vars(c)]
+            _under(f"file {item}", lambda: [register(c.type_name)(c) for c in again])
+            return name
         spec = importlib.util.spec_from_file_location(name, path)
 
         def load():
@@ -71,7 +79,6 @@ def import_module(item: str, base: Path) -> str:
             return module
 
         _under(f"file {item}", load)
-        _files[path] = name
         return name
     if item in sys.modules:
         return item

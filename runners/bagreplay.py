@@ -16,9 +16,9 @@ Time: the time stamp of a sample is its header stamp where the message has one (
 first sample of any mapped topic). Causal (the default): tick k gets the latest sample stamped
 at or before it (within STAMP_SLACK_NS, the rounding of stamps written on the tick grid), as a
 live graph would have had it; `nearest` (`--replay nearest`) takes the sample nearest the tick
-instead, up to half a tick from the future. A sample is held until the next one; before a
-topic's first sample its input keeps the graph's default, its age is NEVER s and its count 0.
-The run ends at the tick of the last sample. The stamps may span at most MAX_TICKS ticks: more
+instead (the earlier of two as near), one from the future only if less than half a tick ahead.
+A sample is held until the next one; before a topic's first sample its input keeps the graph's
+default, its age is NEVER s and its count 0. The run ends at the tick of the last sample. The stamps may span at most MAX_TICKS ticks: more
 is a recording on two clocks (a topic on sim time beside one on wall time), said so.
 """
 
@@ -167,6 +167,22 @@ def _ticks(stamps_ns: np.ndarray, t0: int, dt: float, rule: str) -> np.ndarray:
     return np.ceil(k - STAMP_SLACK_NS / 1e9 / dt).astype(np.int64)
 
 
+def _sample_at(stamps_ns: np.ndarray, t0: int, dt: float, n: int, rule: str) -> np.ndarray:
+    """Per tick 0..n-1 the index of the sample it takes (-1: none yet), by the rule (the module
+    docstring): causal the latest stamped at or before the tick (within STAMP_SLACK_NS); nearest
+    the nearer of that one and the next, the next only if less than half a tick ahead."""
+    at = np.arange(n) * dt * 1e9  # the ticks' times after t0, ns
+    since = (stamps_ns - t0).astype(float)  # exact: whole ns, < 2^53
+    before = np.searchsorted(since, at + STAMP_SLACK_NS, side="right") - 1
+    if rule != "nearest":
+        return before
+    after = np.minimum(before + 1, len(stamps_ns) - 1)
+    ahead = since[after] - at
+    behind = np.where(before >= 0, at - since[np.maximum(before, 0)], np.inf)
+    take = (after > before) & (ahead < 0.5 * dt * 1e9) & (ahead < behind)
+    return np.where(take, after, before)
+
+
 def read_recording(path, spec: str | None, inputs: dict[str, tuple], defaults: dict[str, np.ndarray],
                    dt: float, rule: str = "causal") -> Replay:
     """Per-tick values of the graph inputs from a recording; ValueError names the file, the
@@ -276,10 +292,9 @@ def read_recording(path, spec: str | None, inputs: dict[str, tuple], defaults: d
             else:
                 vals = [_value(m, conn_type, src, shape, f"{path}: {src.topic} sample {i + 1}")
                         for i, (_, m) in enumerate(rows)]
-            col[:ticks[0]] = defaults[src.input]
-            for i, v in enumerate(vals):
-                end = ticks[i + 1] if i + 1 < len(vals) else n
-                col[ticks[i]:end] = v
+            idx = _sample_at(np.array([s for s, _ in rows], dtype=np.int64), t0, dt, n, rule)
+            table = np.array([np.broadcast_to(defaults[src.input], shape)] + vals, float)
+            col[:] = table[idx + 1]
         values[src.input] = col
     notes = [f"{path}: {len(samples[t])} samples on {t}" for t in topics if t not in paired] + (
         [recovered] if recovered else [])

@@ -105,6 +105,25 @@ def test_importing_the_same_file_twice_registers_once(tmp_path):
     assert type(g1.blocks["slew"]) is type(g2.blocks["slew"])
 
 
+def test_an_edited_block_file_in_a_new_folder_is_a_new_version_and_an_unchanged_copy_the_same_class(tmp_path):
+    """What a long-lived study worker sees: each task's graph in a new temporary folder. The same
+    ./trim.py copied unchanged is the same class; edited (factor 2 -> 3) it loads as a new
+    version whose class the graph then runs (3 * 1.5 = 4.5); the first copy again: factor 2."""
+    def folder(name, factor):
+        d = tmp_path / name
+        _block_file(d / "trim.py", "pf_trim_versions", factor)
+        (d / "g.yaml").write_text("rate: 10\nimports: [./trim.py]\ninputs: {u: {unit: m}}\noutputs: {y: {unit: m}}\n"
+                                  "blocks:\n  t: {type: pf_trim_versions}\nconnections: [u -> t.u, t.y -> y]\n")
+        return d / "g.yaml"
+
+    one, same, edited = folder("one", 2.0), folder("same", 2.0), folder("edited", 3.0)
+    g1, g2 = plateflow.load_graph(one), plateflow.load_graph(same)
+    assert type(g1.blocks["t"]) is type(g2.blocks["t"]) and g2.step({"u": 1.5})["y"] == 3.0
+    g3 = plateflow.load_graph(edited)
+    assert type(g3.blocks["t"]) is not type(g1.blocks["t"]) and g3.step({"u": 1.5})["y"] == 4.5
+    assert plateflow.load_graph(one).step({"u": 1.5})["y"] == 3.0
+
+
 # --- clashes and failures -----------------------------------------------------------------------
 
 def test_a_type_registered_twice_names_both_origins(write_graph, tmp_path):

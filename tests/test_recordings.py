@@ -308,6 +308,21 @@ def test_a_rosbag2_folder_replays_on_its_stamps_joints_matched_by_name(tmp_path,
     assert NEVER > 1e6
 
 
+def test_nearest_takes_the_sample_nearest_each_tick_not_the_last_within_half_a_tick(tmp_path):
+    """Joint states at 500 Hz from t0 (0, 2, ..., 32 ms), replayed at 30 Hz: tick 0 is nearest the
+    sample at 0 ms, tick 1 (33.3 ms) the one at 34 ms (0.67 ms ahead, under half a tick) over the
+    one at 32 ms (1.33 ms behind). The old rule gave tick 0 the sample
+    at 16 ms, the last that rounds to it."""
+    from plateflow.runners.bagreplay import read_recording
+
+    t0, dt = 1_700_000_000 * 10**9, 1 / 30
+    stamps = [t0 + i * 2_000_000 for i in range(18)]  # 0 ... 34 ms
+    write_bag(tmp_path / "rec", "mcap", UR, stamps)
+    rep = read_recording(tmp_path / "rec", "/joint_states=q", {"q": (6,)}, {"q": np.zeros(6)}, dt, rule="nearest")
+    assert rep.t.size == 2
+    assert rep.values["q"][0][0] == 0.0 and rep.values["q"][1][0] == pytest.approx(0.17)  # samples 0 and 17
+
+
 def test_causal_replay_never_feeds_a_tick_a_later_sample_and_nearest_does(tmp_path):
     """Joint states stamped 10 ms after their 30 Hz tick (less than half a tick): causal, each
     arrives at the next tick (and tick 0, the first sample's, keeps it); nearest, at its own."""

@@ -497,7 +497,9 @@ def test_a_task_that_kills_its_workers_every_time_is_an_error_row(tmp_path):
 
 def test_workers_started_in_another_folder_run_a_study_of_a_local_graph(tmp_path):
     """`dask scheduler` and a `dask worker` started in an empty folder of their own; the study's
-    graph is a file beside the study (including another), which the worker never sees on disk."""
+    graph is a file beside the study (including another), which the worker never sees on disk,
+    and the study named by a path relative to the client's folder (the README's way). The study
+    folder then copied elsewhere and run on the same store: no file changed, every row stands."""
     import shutil
     import socket
     import subprocess
@@ -524,13 +526,17 @@ def test_workers_started_in_another_folder_run_a_study_of_a_local_graph(tmp_path
     try:
         r = None
         for _ in range(30):  # the scheduler up, and a worker with it
-            r = run_cli("study", mine / "s.yaml", "--scheduler", address, "--out", tmp_path / "out", cwd=tmp_path)
+            r = run_cli("study", "mine/s.yaml", "--scheduler", address, "--out", "out", cwd=tmp_path)
             if r.returncode == 0 or "cannot connect" not in r.stderr:
                 break
             time.sleep(1)
         assert r.returncode == 0, r.stdout + r.stderr
         rows = rows_of(tmp_path / "out")
         assert len(rows) == 2 and {x["status"] for x in rows} == {"ok"}
+        shutil.copytree(mine, tmp_path / "copied")
+        r = run_cli("study", "copied/s.yaml", "--scheduler", address, "--out", "out", cwd=tmp_path)
+        assert r.returncode == 0 and "2 already in out" in r.stdout, r.stdout + r.stderr
+        assert len(rows_of(tmp_path / "out")) == 2
     finally:
         for p in (worker, sched):
             p.terminate()
@@ -581,20 +587,39 @@ metrics: [max_tilt_rad]
     run_study(study, tmp_path / "out", client, progress=False)
     text = report.summary(study, tmp_path / "out")
     tilts = np.degrees([r["max_tilt_rad"] for r in rows_of(tmp_path / "out")])
-    p5, p50, p95 = np.percentile(tilts, [5, 50, 95])
+    p5, p50, p95 = np.percentile(tilts, [5, 50, 95], method="inverted_cdf")  # each a run's own value
     assert f"max_tilt (deg): p5 {p5:.3g}, p50 {p50:.3g}, p95 {p95:.3g}" in text
     assert "failure rate 0/6 = 0.0 % (Wilson 95 %: 0.0 - 39.0 %)" in text
 
 
+def test_pooled_percentiles_count_the_runs_that_never_settled():
+    """40 runs, 21 of which never settled (inf) and 19 settled at 1.01 ... 1.19 s, one NaN (a
+    scenario without the metric): the percentiles are runs' own values (inverted CDF) over the
+    40 runs that have the metric: p5 is the 2nd smallest (ceil(0.05 * 40) = 2), 1.02 s; p50 the
+    20th, past the 19 settled: never; p95 never; and the count is printed."""
+    from types import SimpleNamespace
+
+    from plateflow.runners.study.report import _pooled
+
+    settle = [1.0 + 0.01 * k for k in range(1, 20)] + [math.inf] * 21 + [math.nan]
+    cols = {"status": np.array(["ok"] * 41, dtype=object), "settling_s": np.array(settle, dtype=object)}
+    study = SimpleNamespace(cells=[{}] * 41, seeds=1)
+    lines = _pooled(study, cols, np.ones(41, bool), ["settling_s"])
+    assert lines[1] == "  settling_s: p5 1.02, p50 never, p95 never (21 of 40 runs never)"
+
+
 def test_a_metric_of_ones_own_is_computed_on_the_worker_and_stored(tmp_path, client):
     """custom_metrics: my_metrics.py:score, a function of the run's Recording; its number is
-    a column like the built-in ones, equal to the same function on the run made here."""
+    a column like the built-in ones, equal to the same function on the run made here. A
+    built-in metric a scenario does not compute (overshoot of a circle) stays NaN, the run ok."""
     (tmp_path / "my_metrics.py").write_text(
         "import numpy as np\n\n\ndef score(run):\n"
         "    late = run.t >= 0.5\n"
         "    return {'mean_abs_x_m': float(np.mean(np.abs(run.X[late, 0]))), 'samples': float(run.t.size)}\n")
     f = study_file(tmp_path, """
-scenarios: {step: {reference.kind: step, reference.amplitude: 0.05, duration: 1}}
+scenarios:
+  step: {reference.kind: step, reference.amplitude: 0.05, duration: 1}
+  circle: {reference.kind: circle, duration: 1}
 vary: {ctl.kp: {values: [1.2, 1.5]}}
 custom_metrics: my_metrics.py:score
 metrics: [overshoot_pct, mean_abs_x_m]
@@ -604,7 +629,9 @@ metrics: [overshoot_pct, mean_abs_x_m]
     from plateflow.runners.study.report import summary
     from plateflow.runners.study.runs import Recording
 
-    rows = {r["ctl.kp"]: r for r in rows_of(tmp_path / "out")}
+    circles = [r for r in rows_of(tmp_path / "out") if r["scenario"] == "circle"]
+    assert len(circles) == 2 and all(r["status"] == "ok" and math.isnan(r["overshoot_pct"]) for r in circles)
+    rows = {r["ctl.kp"]: r for r in rows_of(tmp_path / "out") if r["scenario"] == "step"}
     for kp in (1.2, 1.5):
         g, rec, _ = simulate(SIM, 1.0, {"reference.kind": "step", "reference.amplitude": 0.05, "ctl.kp": kp})
         run = Recording.of(rec, "step")

@@ -92,10 +92,10 @@ class Study:
         """The digests of what makes a run of this cell and scenario (study.provenance)."""
         from plateflow import __version__
 
-        from .provenance import digest, run_digest
+        from .provenance import digest, graph_digest, run_digest
 
         custom = None if self.custom is None else [self.custom["function"], self.custom["text"]]
-        return {"prov_graph": digest(sorted(self.files.items())), "prov_run": run_digest(self.overrides(cell, scenario),
+        return {"prov_graph": graph_digest(self.files, self.graph), "prov_run": run_digest(self.overrides(cell, scenario),
                 scenario.duration), "prov_metrics": digest([sorted(self.metrics), custom]), "prov_version": __version__}
 
     def margins_provenance(self, cell: dict) -> str:

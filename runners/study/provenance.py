@@ -2,7 +2,8 @@
 graph files that travel with every task, so that a worker needs no shared folder.
 
 A row carries one digest per input (16 hex digits of SHA-1 over canonical JSON):
-  prov_graph    the graph file, every file it includes and every local .py file it imports
+  prov_graph    the graph file, every file it includes and every local .py file it imports, by
+                content and by place relative to the graph (not by absolute path)
   prov_run      the run's overrides (the study's set:, the scenario's, the cell's) and its duration
   prov_metrics  the metric set (and the custom metrics' function and source)
   prov_version  plateflow's version
@@ -36,6 +37,14 @@ def graph_files(graph_path: str) -> dict[str, str]:
     flat = flatten(graph_path, None, P)
     P.raise_if_any()
     return {f: Path(f).read_text() for f in flat.files}
+
+
+def graph_digest(files: dict[str, str], graph_path: str) -> str:
+    """The digest of the graph's files by content and by their places relative to the graph's
+    folder: a study folder copied or moved with its results (or the same graph installed
+    elsewhere) keeps its digest, so its rows stand."""
+    base = Path(graph_path).resolve().parent
+    return digest(sorted((os.path.relpath(f, base), text) for f, text in files.items()))
 
 
 def run_digest(overrides: dict, duration: float) -> str:

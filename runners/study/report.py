@@ -94,11 +94,17 @@ def _pooled(study: Study, cols: dict, sel, metrics) -> list[str]:
     for m in metrics:
         scale, unit, short = _scaled(m)
         v = np.array(cols[m][sel], float) * scale
-        v = v[np.isfinite(v)]
+        v = v[~np.isnan(v)]  # a step that never settled stays in, infinite: it is the worst run, not a missing one
         if v.size:
-            p5, p50, p95 = np.percentile(v, [5, 50, 95])
-            out.append(f"  {short}{' (' + unit + ')' if unit else ''}: p5 {p5:.3g}, p50 {p50:.3g}, p95 {p95:.3g}")
+            p5, p50, p95 = np.percentile(v, [5, 50, 95], method="inverted_cdf")
+            never = int(np.isinf(v).sum())
+            out.append(f"  {short}{' (' + unit + ')' if unit else ''}: p5 {_value(p5)}, p50 {_value(p50)}, p95 {_value(p95)}"
+                       + (f" ({never} of {v.size} runs never)" if never else ""))
     return out
+
+
+def _value(x: float) -> str:
+    return "never" if math.isinf(x) else f"{x:.3g}"
 
 
 def _failures(cols: dict) -> list[str]:
@@ -125,10 +131,10 @@ def summary(study: Study, out) -> str:
     ok = cols["status"] == "ok"
     from plateflow import __version__
 
-    from .provenance import digest
+    from .provenance import graph_digest
 
     lines.append(f"{study.path}: {n_rows} runs of {study.runs} in {out} ({int(ok.sum())} ok)")
-    lines.append(f"provenance: graph {digest(sorted(study.files.items()))} ({', '.join(Path(f).name for f in study.files)}), "
+    lines.append(f"provenance: graph {graph_digest(study.files, study.graph)} ({', '.join(Path(f).name for f in study.files)}), "
                  f"plateflow {__version__}" + (f"; {cols['_stale']} stored rows of earlier inputs left out"
                                                if cols["_stale"] else ""))
     if not ok.all():
@@ -157,7 +163,7 @@ def summary(study: Study, out) -> str:
                 v = np.array(cols[m][sel], float) * k
                 v = v[~np.isnan(v)]
                 row.append("-" if not v.size else " / ".join(
-                    "never" if math.isinf(x) else f"{x:.3g}" for x in (v.mean(), np.percentile(v, 95, method="inverted_cdf"), v.max())))
+                    _value(x) for x in (v.mean(), np.percentile(v, 95, method="inverted_cdf"), v.max())))
             for m in margins:
                 row.append(f"{float(cols[m][sel][0]):.3g}")
             rows.append(row)

@@ -95,6 +95,8 @@ def run_unit(graph_path: str, overrides: dict, duration: float, seeds: list[int]
     from plateflow.runners.clock import SimClock
     from plateflow.runners.run import run
 
+    from .model import METRICS
+
     try:
         g = load_graph(graph_path, overrides, compiled=compiled)
         seeded = [b for b in g.sched.blocks if b.param("seed") is not None]
@@ -126,7 +128,8 @@ def run_unit(graph_path: str, overrides: dict, duration: float, seeds: list[int]
             scores = rec.scores()
             if custom is not None:
                 got = custom_function(custom)(Recording.of(rec, scenario))
-                missing = [m for m in metrics if m not in scores and m not in got]
+                # a built-in metric this scenario does not compute stays NaN, with or without custom metrics
+                missing = [m for m in metrics if m not in METRICS and m not in got]
                 if missing:
                     raise ValueError(f"{custom['file']}:{custom['function']} returned no {', '.join(missing)} "
                                      f"(it returned {', '.join(map(str, got)) or 'nothing'})")

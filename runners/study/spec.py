@@ -151,6 +151,7 @@ def load_study(path, check: bool = True) -> Study:
         _fail(path, "graph", "expected the graph file to study", _line(doc, "graph"))
     g = Path(graph)
     graph_path = g if g.is_absolute() else (path.parent / g if (path.parent / g).exists() else shipped(graph))
+    graph_path = Path(graph_path).resolve()  # absolute: a task names it for a worker in another folder
     base = doc.get("set") or {}
     if not isinstance(base, dict):
         _fail(path, "set", "expected a mapping of dotted names to values", _line(doc, "set"))
