@@ -734,3 +734,21 @@ metrics: [max_tilt_rad]
     why = {}
     units = units_to_do(study, Store(tmp_path / "out"), why)
     assert sum(len(u[5]) for u in units) == 2 and why == {"it has no provenance (an older store)": 2}
+
+
+def test_study_set_file_overrides_the_files_set_and_the_cells_still_win(tmp_path):
+    """--set-file (identify's or tune's overrides) goes over the study file's set:, under the
+    scenario's and the varied values; a file that is not there is one line, exit 2."""
+    f = study_file(tmp_path, """
+set: {ctl.kp: 1.5, camera.noise: 0.002}
+scenarios: {step: {reference.kind: step, duration: 0.5, camera.latency: 0.05}}
+vary: {ctl.kd: {values: [0.4, 0.5]}}
+metrics: [max_tilt_rad]
+""")
+    study = load_study(f, set_file={"ctl.kp": 1.2, "camera.latency": 0.1, "ctl.kd": 0.9})
+    for cell in study.cells:
+        over = study.overrides(cell, study.scenarios[0])
+        assert over["ctl.kp"] == 1.2 and over["camera.noise"] == 0.002  # the file over set:, set: kept
+        assert over["camera.latency"] == 0.05 and over["ctl.kd"] == cell["ctl.kd"]  # the scenario's, the cell's
+    r = run_cli("study", f, "--set-file", tmp_path / "none.yaml", cwd=tmp_path)
+    assert r.returncode == 2 and "--set-file" in r.stderr and "cannot read" in r.stderr and "Traceback" not in r.stderr

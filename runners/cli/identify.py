@@ -73,7 +73,7 @@ def cmd_identify(args) -> int:
     overrides = result.overrides(session)
     out.write_text(f"# plateflow identify {ident.path.name}: the identified parameters (not identified: at their starts)\n"
                    + yaml.safe_dump(overrides, default_flow_style=None, sort_keys=False))
-    print(f"overrides: {out} (plateflow run / analyze / study GRAPH --set-file {out.name})")
+    print(f"overrides: {out} (plateflow run GRAPH, analyze GRAPH or study STUDY --set-file {out.name})")
     if args.plot:
         from plateflow.runners.identify.plot import plot_fit
 

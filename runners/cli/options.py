@@ -42,6 +42,14 @@ def _set_file(path: str) -> list[str]:
     """NAME=VALUE texts from a YAML mapping of overrides."""
     import yaml
 
+    doc = set_file_mapping(path)
+    return [f"{k}={yaml.safe_dump(v, default_flow_style=True).strip().removesuffix('...').strip()}" for k, v in doc.items()]
+
+
+def set_file_mapping(path: str) -> dict:
+    """The overrides of a YAML mapping NAME: VALUE (as tune and identify write), checked."""
+    import yaml
+
     try:
         doc = yaml.safe_load(open(path))
     except OSError as e:
@@ -50,7 +58,7 @@ def _set_file(path: str) -> list[str]:
         raise UsageError(f"--set-file {path}: not YAML: {e}") from None
     if not isinstance(doc, dict) or not all(isinstance(k, str) for k in doc):
         raise UsageError(f"--set-file {path}: expected a mapping of parameter names to values")
-    return [f"{k}={yaml.safe_dump(v, default_flow_style=True).strip().removesuffix('...').strip()}" for k, v in doc.items()]
+    return doc
 
 def _jsonable(v):
     import numpy as np

@@ -5,12 +5,7 @@ from __future__ import annotations
 import math
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    pass
-
-from .options import UsageError, _writable, change_text
+from .options import UsageError, _writable, change_text, set_file_mapping
 
 
 def _study_client(args, study):
@@ -34,7 +29,7 @@ def cmd_study(args) -> int:
     from plateflow.runners.study.spec import StudyError, load_study
 
     try:
-        study = load_study(args.study)
+        study = load_study(args.study, set_file=set_file_mapping(args.set_file) if args.set_file else None)
     except StudyError as e:
         raise UsageError(str(e)) from None
     out = args.out or f"{Path(args.study).stem}.results"
@@ -120,8 +115,12 @@ def add(command, graph_cmd) -> None:
     """This module's subcommands and their options on the `plateflow` parser."""
     p = command("study", ["plateflow study studies/robustness.yaml", "plateflow study studies/gains.yaml --plot plots/",
                           "plateflow study studies/gains.yaml --summary",
+                          "plateflow study studies/robustness.yaml --set-file identified.yaml",
                           "plateflow study studies/robustness.yaml --scheduler tcp://10.0.0.5:8786"])
     p.add_argument("study", help="a study file (studies/*.yaml: graph, scenarios, vary, seeds, metrics)")
+    p.add_argument("--set-file", metavar="FILE.yaml",
+                   help="overrides from a YAML mapping NAME: VALUE (as plateflow identify and tune write) over the "
+                        "study file's set:; the scenarios' and the varied values still win")
     p.add_argument("--out", metavar="DIR", help="the results folder of Parquet files (default: STUDY.results); a rerun "
                                                 "does only the runs not yet there")
     p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask cluster (tcp://host:8786; default: the study "

@@ -134,9 +134,11 @@ def _custom_metrics(path: Path, spec, line) -> dict | None:
     return {"file": str(source), "function": function, "text": text}
 
 
-def load_study(path, check: bool = True) -> Study:
+def load_study(path, check: bool = True, set_file: dict | None = None) -> Study:
     """Parse and check a study file, draw its cells and (`check`) load the graph with every
-    cell's overrides (check_against_graph); StudyError on anything wrong."""
+    cell's overrides (check_against_graph); StudyError on anything wrong. `set_file` (the
+    command's --set-file) overrides the file's set: (the scenarios' and the cells' own values
+    still go on top)."""
     from plateflow.loader import shipped
 
     path = shipped(path)
@@ -155,6 +157,7 @@ def load_study(path, check: bool = True) -> Study:
     base = doc.get("set") or {}
     if not isinstance(base, dict):
         _fail(path, "set", "expected a mapping of dotted names to values", _line(doc, "set"))
+    base = {**base, **(set_file or {})}
     raw = doc.get("scenarios") or {"default": {}}
     if not isinstance(raw, dict):
         _fail(path, "scenarios", "expected a mapping: name -> overrides (and duration:)", _line(doc, "scenarios"))
