@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import sys
 from pathlib import Path
+
 from .options import UsageError, _writable, change_text, set_file_mapping
 
 
