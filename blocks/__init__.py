@@ -20,6 +20,7 @@ BUILTIN: dict[str, str] = {
     "wrist_ik": "control.wrist_ik",
     "plate_pose_ik": "control.plate_pose_ik",
     "clip": "control.clip",
+    "deadband": "control.deadband",
     "lowpass": "control.lowpass",
     "integrator": "control.integrator",
     "kinematics": "control.kinematics",
@@ -27,6 +28,7 @@ BUILTIN: dict[str, str] = {
     "gain": "control.gain",
     "sum": "control.summing",
     "lti": "control.lti",
+    "transfer_function": "control.transfer_function",
     "stop": "control.stop",
     # the rig
     "ball_on_plate": "rig.ball_on_plate",

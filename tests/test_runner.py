@@ -362,8 +362,9 @@ def test_the_shipped_replay_example_is_what_its_recipe_makes(tmp_path):
 
 
 def test_sigterm_ends_a_simulated_run_like_sigint(tmp_path):
-    """Both signals end a simulated run after the tick they arrive in: exit 0, the report
-    printed, every tick up to there in the log. The test waits for the log to grow, not a time."""
+    """Both signals end a simulated run after the tick they arrive in: exit 130 (cut short: a
+    script can tell), the report printed, every tick up to there in the log. The test waits for
+    the log to grow, not a time."""
     import signal as sig
 
     for s in (sig.SIGTERM, sig.SIGINT):
@@ -376,7 +377,7 @@ def test_sigterm_ends_a_simulated_run_like_sigint(tmp_path):
             time.sleep(0.05)
         p.send_signal(s)
         out, err = p.communicate(timeout=60)
-        assert p.returncode == 0, err
+        assert p.returncode == 130, err
         assert "(interrupted)" in out and "Traceback" not in err
         ticks = int(re.search(r"(\d+) ticks", out).group(1))
         with open(log) as f:
@@ -387,8 +388,8 @@ def test_sigterm_ends_a_simulated_run_like_sigint(tmp_path):
 def test_more_stop_signals_while_the_run_ends_keep_its_status_and_its_report(tmp_path):
     """A first signal ends the run; then SIGINT and SIGTERM every 10 ms until the process has
     gone, through the logs' closing, the report, the plot and the interpreter's exit: the status
-    is still 0, the report whole, no traceback (two runs, the first signal SIGINT, then SIGTERM,
-    the others landing at other moments)."""
+    is still the run's, the report whole, no traceback (two runs, the first signal SIGINT, then SIGTERM,
+    the others landing at other moments). The status is 130: the run was cut short."""
     import signal as sig
 
     for k, first in enumerate(("SIGINT", "SIGTERM")):
@@ -409,7 +410,7 @@ def test_more_stop_signals_while_the_run_ends_keep_its_status_and_its_report(tmp
             n += 1
             time.sleep(0.01)
         out, err = p.communicate(timeout=60)
-        assert p.returncode == 0, (k, n, err[-2000:])
+        assert p.returncode == 130, (k, n, err[-2000:])
         assert "(interrupted)" in out and "plot: " in out and "log: " in out and "Traceback" not in err, (k, out, err)
 
 
@@ -510,5 +511,5 @@ def test_a_run_of_a_million_seconds_keeps_its_memory_bounded_and_shows_progress(
         out, _ = p.communicate(timeout=60)
     finally:
         p.kill()
-    assert p.returncode == 0 and "(interrupted)" in out
+    assert p.returncode == 130 and "(interrupted)" in out
     assert peak_kb < 1_000_000, peak_kb

@@ -107,6 +107,8 @@ def cmd_analyze(args) -> int:
             print(f"  loop at {lp.signal} ({lp.rate_hz:g} Hz samples)")
             if np.max(np.abs(lp.response)) < 1e-12:
                 print("    no feedback: nothing that the signal drives comes back to it (L = 0)")
+                for b, why in saturated:  # a block of slope 0 at the operating point passes nothing on
+                    print(f"    cut at the operating point by {b}: {why}")
                 continue
             gm = "infinite" if not np.isfinite(lp.gm_db) else f"{lp.gm_db:.2f} dB at {lp.w_pc / (2 * np.pi):.3g} Hz"
             print(f"    gain margin            {gm}")

@@ -288,7 +288,11 @@ def cmd_run(args) -> int:
         print(f"error: {line}", file=sys.stderr)
     if failed:
         return 1
-    return graph.blocks[res.stopped_by].exit_status if res.stopped_by else 0
+    if res.stopped_by:
+        return graph.blocks[res.stopped_by].exit_status
+    # a run cut short by a signal is 130, as a shell reports SIGINT, so that a script can tell;
+    # a wall-clock run without --duration runs until stopped: its signal is its normal end
+    return 130 if res.interrupted and ticks < UNTIL_STOPPED else 0
 
 
 def _close_logs(logs) -> dict[str, str]:

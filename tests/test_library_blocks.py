@@ -1,0 +1,186 @@
+"""The library blocks added beside the pipeline's: transfer_function against scipy.signal's
+discretisation and simulation (an implementation apart from python-control's sample_system, which
+the block uses) and the defining properties of prewarped Tustin and the matched map; deadband by
+hand, and named by `analyze` where it cuts the loop."""
+
+import math
+
+import numpy as np
+import pytest
+import scipy.signal as sig
+from conftest import make_block
+
+import plateflow
+from plateflow.problems import GraphError
+
+DT = 0.01
+
+
+def response(b, u):
+    """y over the input sequence u, ticked as a graph ticks the block: output, then update."""
+    y = []
+    b.reset()
+    for v in u:
+        y.append(b.output(v) if b.feedthrough["y"] else b.output())
+        if b.update is not None:
+            b.update(v)
+    return np.array(y)
+
+
+def compiled(type_name, **params):
+    b = make_block(type_name, "tf", DT, **params)
+    b.compiled = True
+    b.configure()
+    return b
+
+
+SECOND_ORDER = {"num": [400.0], "den": [1.0, 8.0, 400.0]}  # wn 20 rad/s, zeta 0.2
+LEAD = {"num": [0.1, 1.0], "den": [0.01, 1.0]}  # (0.1 s + 1) / (0.01 s + 1): proper, feeds through
+
+
+@pytest.mark.parametrize("G, method, scipy_method", [(SECOND_ORDER, "zoh", "zoh"), (SECOND_ORDER, "tustin", "bilinear"),
+                                                     (LEAD, "zoh", "zoh"), (LEAD, "tustin", "bilinear")])
+def test_the_step_response_is_scipys_discretisation_simulated(G, method, scipy_method):
+    """200 ticks of a unit step (and of a random input) through the block and through
+    scipy.signal.cont2discrete + dlsim of the same G(s): equal to 1e-12."""
+    b = make_block("transfer_function", "tf", DT, method=method, **G)
+    numd, dend, _ = sig.cont2discrete((G["num"], G["den"]), DT, method=scipy_method)
+    rng = np.random.default_rng(0)
+    for u in (np.ones(200), rng.normal(size=200)):
+        _, want = sig.dlsim((np.trim_zeros(np.ravel(numd), "f"), dend, DT), u)  # zoh leads with a 0
+        np.testing.assert_allclose(response(b, u), np.ravel(want), rtol=0, atol=1e-12)
+    assert b.feedthrough["y"] == (() if method == "zoh" and G is SECOND_ORDER else ("u",))
+
+
+def test_prewarped_tustin_matches_the_continuous_response_at_the_prewarp_frequency():
+    """A notch s^2 + w0^2 over s^2 + (w0 / Q) s + w0^2 at 12 Hz, Q 2, at 100 Hz: prewarped at 12 Hz,
+    G(e^(j w0 dt)) = G(j w0) = 0 exactly; plain Tustin moves the notch (at 12 Hz it is not 0)."""
+    w0 = 2 * math.pi * 12.0
+    G = {"num": [1.0, 0.0, w0 * w0], "den": [1.0, w0 / 2.0, w0 * w0]}
+    z = np.exp(1j * w0 * DT)
+    warped = make_block("transfer_function", "tf", DT, method="tustin", prewarp=12.0, **G)
+    plain = make_block("transfer_function", "tf", DT, method="tustin", **G)
+    at = lambda b: np.polyval(b.numd, z) / np.polyval(b.dend, z)  # noqa: E731
+    assert abs(at(warped)) < 1e-12 and abs(at(plain)) > 0.05
+    f = 3.0  # elsewhere the prewarped map is s = (w0 / tan(w0 dt / 2)) (z - 1) / (z + 1), by hand
+    zf = np.exp(2j * math.pi * f * DT)
+    s = w0 / math.tan(w0 * DT / 2) * (zf - 1) / (zf + 1)
+    want = np.polyval(G["num"], s) / np.polyval(G["den"], s)
+    assert np.polyval(warped.numd, zf) / np.polyval(warped.dend, zf) == pytest.approx(want, abs=1e-12)
+
+
+def test_matched_maps_poles_and_zeros_by_the_exponential_and_keeps_the_dc_gain():
+    """(s + 5) / ((s + 2)(s + 30)), matched: zeros and poles at e^(p dt), G(1) = G(0) = 5 / 60."""
+    b = make_block("transfer_function", "tf", DT, num=[1.0, 5.0], den=[1.0, 32.0, 60.0], method="matched")
+    np.testing.assert_allclose(np.sort(np.roots(b.dend)), np.sort(np.exp(np.array([-30.0, -2.0]) * DT)), atol=1e-14)
+    assert np.abs(np.roots(b.numd) - np.exp(-5.0 * DT)).min() < 1e-14
+    assert np.polyval(b.numd, 1.0) / np.polyval(b.dend, 1.0) == pytest.approx(5.0 / 60.0, rel=1e-12)
+
+
+def test_a_z_domain_filter_is_taken_as_given_and_runs_on_each_element():
+    """A moving average (z + 1) / (2 z) on 3 elements: y_k = (u_k + u_(k-1)) / 2 for each."""
+    b = make_block("transfer_function", "tf", DT, num=[0.5, 0.5], den=[1.0, 0.0], domain="z", n=3)
+    u = np.arange(12.0).reshape(4, 3)
+    b.reset()
+    out = []
+    for v in u:
+        out.append(b.output(v).copy())
+        b.update(v)
+    np.testing.assert_allclose(out, np.vstack([u[:1] / 2, (u[1:] + u[:-1]) / 2]), atol=1e-15)
+
+
+@pytest.mark.parametrize("G", [SECOND_ORDER, LEAD])
+def test_compiled_equals_python(G):
+    """The compiled update sums A x in its own order: equal to rounding (1e-13 over 300 ticks)."""
+    rng = np.random.default_rng(1)
+    u = rng.normal(size=300)
+    np.testing.assert_allclose(response(compiled("transfer_function", **G), u),
+                               response(make_block("transfer_function", "tf", DT, **G), u), rtol=0, atol=1e-13)
+
+
+@pytest.mark.parametrize("params, said", [
+    ({"num": [1.0, 0.0, 0.0], "den": [1.0, 1.0]}, "not proper"),
+    ({"num": [1.0], "den": [0.0, 1.0]}, "non-zero leading coefficient"),
+    ({"num": [1.0], "den": [1.0, 1.0], "prewarp": 5.0}, "prewarp goes with domain: s and method: tustin"),
+    ({"num": [1.0], "den": [1.0, 1.0], "method": "tustin", "prewarp": 60.0}, "Nyquist"),
+])
+def test_a_filter_that_cannot_be_is_a_load_error_naming_the_block(tmp_path, params, said):
+    g = tmp_path / "g.yaml"
+    spec = ", ".join(f"{k}: {v}" for k, v in params.items())
+    g.write_text(f"rate: 100\ninputs: {{u: {{unit: m}}}}\noutputs: {{y: {{unit: m}}}}\nblocks:\n"
+                 f"  f: {{type: transfer_function, {spec}}}\nconnections: [u -> f.u, f.y -> y]\n")
+    with pytest.raises(GraphError) as e:
+        plateflow.load_graph(g)
+    assert "f" in str(e.value) and said in str(e.value)
+
+
+def test_in_a_graph_it_steps_like_the_block():
+    """The block in a graph file, stepped by the graph: the same numbers."""
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as d:
+        g = Path(d) / "g.yaml"
+        g.write_text("rate: 100\ninputs: {u: {unit: m}}\noutputs: {y: {unit: m}}\nblocks:\n"
+                     "  f: {type: transfer_function, num: [400.0], den: [1.0, 8.0, 400.0], unit: m}\n"
+                     "connections: [u -> f.u, f.y -> y]\n")
+        graph = plateflow.load_graph(g)
+        got = [graph.step({"u": 1.0})["y"] for _ in range(50)]
+    want = response(make_block("transfer_function", "tf", DT, **SECOND_ORDER), np.ones(50))
+    np.testing.assert_allclose(got, want, atol=1e-15)
+
+
+def test_a_deadband_passes_the_excess_beyond_its_band():
+    """w = 0.002: y = 0 inside, u -+ w outside, per element with one width each."""
+    b = make_block("deadband", "db", DT, width=0.002)
+    assert [b.output(u) for u in (0.0, 0.0015, -0.002, 0.005, -0.0035)] == pytest.approx([0, 0, 0, 0.003, -0.0015],
+                                                                                      abs=1e-18)
+    v = make_block("deadband", "db", DT, n=3, width=[0.1, 0.2, 0.3])
+    np.testing.assert_allclose(v.output(np.array([0.05, -0.5, 0.4])), [0.0, -0.3, 0.1], atol=1e-15)
+    assert "elements [0]" in v.saturation(np.array([0.05, -0.5, 0.4]))
+    assert v.saturation(np.array([0.5, -0.5, 0.4])) is None
+
+
+def test_analyze_names_the_deadband_that_cuts_the_loop(tmp_path):
+    """The shipped loop with a deadband of 2 mrad after pid_x: at home (u = 0) its slope is 0, the
+    loop at pid_x.u is L = 0, and analyze says which block cut it."""
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    pose = (ROOT / "graphs" / "ball_on_plate_pose.yaml").read_text()
+    pose = pose.replace("  - pid_x.u -> wiring.u_x", "  - pid_x.u -> db.u\n  - db.y -> wiring.u_x")
+    pose = pose.replace("\n  pid_x: ", "\n  db:         {type: deadband, width: 0.002}\n  pid_x: ", 1)
+    (tmp_path / "pose.yaml").write_text(pose)
+    loop = (ROOT / "graphs" / "sim_closed_loop.yaml").read_text().replace("include: ball_on_plate_pose.yaml",
+                                                                          "include: pose.yaml")
+    (tmp_path / "loop.yaml").write_text(loop)
+    r = subprocess.run([sys.executable, "-m", "plateflow", "analyze", str(tmp_path / "loop.yaml"), "--open-at", "ctl.pid_x.u"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "no feedback" in r.stdout and "cut at the operating point by ctl.db: slope 0 for |u| < 0.002" in r.stdout
+
+
+def test_the_blocks_guides_notch_runs_in_the_shipped_loop(tmp_path):
+    """The guide's YAML line, wired as it says into a copy of the controller, balances the
+    simulated step (exit 0, the ball on the plate) like the loop without it."""
+    import re
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    guide = (ROOT / "docs" / "guides" / "blocks.md").read_text()
+    line = re.search(r"```yaml\n(  notch: .*?)\n```", guide, re.S).group(1)
+    pose = (ROOT / "graphs" / "ball_on_plate_pose.yaml").read_text()
+    pose = pose.replace("  - lowpass.y -> integrator.dq", "  - lowpass.y -> notch.u\n  - notch.y -> integrator.dq")
+    pose = pose.replace("\n  integrator: ", f"\n{line}\n  integrator: ", 1)
+    (tmp_path / "pose.yaml").write_text(pose)
+    (tmp_path / "loop.yaml").write_text((ROOT / "graphs" / "sim_closed_loop.yaml").read_text()
+                                        .replace("include: ball_on_plate_pose.yaml", "include: pose.yaml"))
+    r = subprocess.run([sys.executable, "-m", "plateflow", "run", str(tmp_path / "loop.yaml"), "--duration", "3",
+                        "--set", "reference.kind=step"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "ctl.notch" in subprocess.run([sys.executable, "-m", "plateflow", "check", str(tmp_path / "loop.yaml")],
+                                         capture_output=True, text=True, timeout=300).stdout
