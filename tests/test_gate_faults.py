@@ -201,6 +201,26 @@ def test_the_path_window_ends_where_the_sample_was_taken(compiled, age, fault):
         assert not g.stopped and len(sent) == 60
 
 
+@pytest.mark.parametrize("lag, fault", [(16, False), (20, True)])
+def test_an_arm_on_its_way_from_the_command_before_the_window_is_no_path_fault(lag, fault):
+    """shoulder_pan commanded at 1 rad/s (0.01 rad a tick, inside the 0.015 step bound); a reading
+    `lag` ticks behind its command, arrived at once. The window holds the last path_lag = 0.15 s
+    (15 ticks) and the command before it: lagging 16 ticks the arm is on that command, 0 outside,
+    no fault; lagging 20 it is 4 ticks = 0.04 rad below the window, past path_tolerance 0.03."""
+    g, q = running(ramp=0.0, max_deviation=1.0, max_tilt=math.pi, max_centre_shift=10.0, max_accel=1e6, max_jerk=1e9)
+    sent = [q.copy()]
+    for k in range(1, 45):
+        target = Q_HOME + np.array([0.01 * k, 0, 0, 0, 0, 0])
+        tick(g, target, sent[max(0, len(sent) - lag)])
+        if g.stopped:
+            break
+        sent.append(g.last.copy())
+    assert np.diff(np.array(sent)[:, 0]) == pytest.approx(0.01)  # the command moved at 1 rad/s throughout
+    assert bool(g.stopped) == fault
+    if fault:
+        assert "shoulder_pan measured 0.040 rad outside the commands" in g.message
+
+
 def test_a_reading_within_the_path_tolerance_is_no_fault():
     g, q = running()
     off = np.array([0, 0, 0, 0.02, 0, 0])  # 0.02 < path_tolerance 0.03

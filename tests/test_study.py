@@ -752,3 +752,36 @@ metrics: [max_tilt_rad]
         assert over["camera.latency"] == 0.05 and over["ctl.kd"] == cell["ctl.kd"]  # the scenario's, the cell's
     r = run_cli("study", f, "--set-file", tmp_path / "none.yaml", cwd=tmp_path)
     assert r.returncode == 2 and "--set-file" in r.stderr and "cannot read" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_scenarios_duration_edited_invalidates_that_scenarios_rows_only():
+    """The provenance of every (cell, scenario) before and after the circle's duration goes from
+    1.5 to 2 s: prov_run changes for the circle's cells, nothing else changes anywhere."""
+    import tempfile
+    from pathlib import Path
+
+    from plateflow.runners.study.provenance import PARTS
+
+    with tempfile.TemporaryDirectory() as d:
+        before = load_study(study_file(Path(d), TINY), check=False)
+        after = load_study(study_file(Path(d), TINY.replace("reference.period: 1.0, duration: 1.5",
+                                                            "reference.period: 1.0, duration: 2")), check=False)
+    before.files = after.files = {}
+    changed = set()
+    for cell in before.cells:
+        for sc_b, sc_a in zip(before.scenarios, after.scenarios):
+            pb, pa = before.provenance(cell, sc_b), after.provenance(cell, sc_a)
+            changed |= {(sc_b.name, part) for part in PARTS if pb[part] != pa[part]}
+    assert changed == {("circle", "prov_run")}
+
+
+def test_an_edited_custom_metrics_file_is_the_new_function_on_a_worker_that_had_the_old():
+    """custom_function keyed by the file's text: a worker that imported score() returning 1 runs the
+    edited score() returning 2, and the first text again gives the first function."""
+    from plateflow.runners.study.runs import custom_function
+
+    v1 = {"file": "m.py", "function": "score", "text": "def score(run):\n    return {'x': 1.0}\n"}
+    v2 = {**v1, "text": "def score(run):\n    return {'x': 2.0}\n"}
+    assert custom_function(v1)(None) == {"x": 1.0}
+    assert custom_function(v2)(None) == {"x": 2.0}
+    assert custom_function(v1)(None) == {"x": 1.0}
