@@ -17,6 +17,7 @@ outputs:
   X_true: {shape: [4], unit: [m, m, m/s, m/s]}
   q: {shape: [6], unit: rad}
   q_target: {shape: [6], unit: rad}
+  time_from_start: {unit: s, doc: "the newest target's time_from_start (NaN: none yet)"}
   on_plate: {unit: "1"}
   meas: {shape: [2], unit: m, doc: "the camera's ball position in {P}, as the tracker publishes it"}
 
@@ -51,5 +52,6 @@ connections:
   - ball.X -> X_true
   - firmware.q -> q
   - command.q_target -> q_target
+  - command.time_from_start -> time_from_start
   - ball.on_plate -> on_plate
   - camera.meas -> meas

@@ -1,14 +1,13 @@
 # Identify the rig's model from an emulator session: the emulator's own log (`plateflow
 # emulate-robot --log emu.mcap`, what the emulated driver got and measured, on its clock) while
-# graphs/identify_excitation.yaml ran against it. The model is the emulator's chain, so its
-# joint servo interpolates each target over the period the targets arrive at (lookahead 0) and
-# the joint targets are the ones the driver received (/q_target). Window: the controlled part of
+# graphs/identify_excitation.yaml ran against it. The model is the emulator's chain: the joint
+# targets the driver received (/q_target), each moved over its time_from_start (/time_from_start). Window: the controlled part of
 # the session, before the gate takes the plate home at the end and the ball rolls free.
 #   plateflow identify graphs/examples/identify_emulator.yaml
 doc: the rig's camera latency, ball inertia and damping, servo bandwidth and plate offset, from the emulator's log
 recording: emu.mcap
 model: ../identify_rig.yaml
-inputs: {q_cmd: /q_target}                     # the joint targets as the driver received them
+inputs: {q_cmd: /q_target, tfs: /time_from_start}   # the joint targets as the driver received them
 compare:
   meas: {topic: /meas, weight: 1000, noise: 0.001}   # the tracker's ball positions (errors in mm), its noise 1 mm RMS
   q: {topic: /joint_states, weight: 1000}      # the measured joints: in mrad
