@@ -236,13 +236,17 @@ def test_a_joint_state_s_age_is_never_less_than_since_it_was_written_and_at_most
     """A driver writes every 47 ms, each sample's first position its index; the source ticks at
     30 Hz, so a sample waits in the reader for up to a tick before it is taken. At every tick the
     age reported is at least the time since the sample it holds was written (its arrival is
-    later; loopback delivers within `slack`) and at most one tick more: the age counts from the
+    later; loopback delivers within `slack`) and at most one tick more (the time since the take
+    before, a period or more where this loop runs late): the age counts from the
     earliest the sample can have arrived (dds.Arrivals). Ages stamped at the take instead come
-    out up to a tick short and fail the first bound."""
+    out up to a tick short and fail the first bound. The write is bracketed by the clock before
+    and after it: on a loaded machine the driver's thread can wait for the GIL or a core between
+    reading the clock and writing (14 ms once), which is no fault of the source's."""
     import threading
 
     period, slack = 1 / 30, 0.005
     src = make("ros2_joint_states", dt=period, topic="/t5/joint_states", plausible_speed=1e6)
+    created = time.monotonic()  # before the reader is: the earliest the first take's sample can be from
     src.activate()
     w = dds.writer("/t5/joint_states", "sensor_msgs/msg/JointState", dds.STATE_QOS)
     JS, H, T = message("sensor_msgs/msg/JointState"), message("std_msgs/msg/Header"), message("builtin_interfaces/msg/Time")
@@ -253,9 +257,10 @@ def test_a_joint_state_s_age_is_never_less_than_since_it_was_written_and_at_most
         while not stopped.is_set():
             q = list(Q_HOME)
             q[0] = float(k)
-            written[k] = time.monotonic()
+            before = time.monotonic()
             w.write(JS(header=H(stamp=T(sec=0, nanosec=0), frame_id=""), name=list(UR_JOINTS), position=q,
                        velocity=[0.0] * 6, effort=[]))
+            written[k] = (before, time.monotonic())
             k += 1
             time.sleep(0.047)
 
@@ -264,15 +269,18 @@ def test_a_joint_state_s_age_is_never_less_than_since_it_was_written_and_at_most
     thread.start()
     checked = 0
     try:
-        next_tick = time.monotonic()
+        next_tick, previous, gap = time.monotonic(), created, {}
         for _ in range(60):
+            start = time.monotonic()
             q, _, age = src.output()
             now = time.monotonic()
             k = int(q[0])
             if k in written and src.received:
-                since_written = now - written[k]
-                assert since_written - slack <= age <= since_written + period + slack, (k, age, since_written)
+                since_begun, since_done = now - written[k][0], now - written[k][1]
+                tick = gap.setdefault(k, start - previous)  # before the take that got it: a period, or more if late
+                assert since_done - slack <= age <= since_begun + tick + slack, (k, age, since_begun, since_done, tick)
                 checked += 1
+            previous = start
             next_tick += period
             time.sleep(max(0.0, next_tick - time.monotonic()))
     finally:

@@ -153,7 +153,8 @@ def load_study(path, check: bool = True, set_file: dict | None = None) -> Study:
         _fail(path, "graph", "expected the graph file to study", _line(doc, "graph"))
     g = Path(graph)
     graph_path = g if g.is_absolute() else (path.parent / g if (path.parent / g).exists() else shipped(graph))
-    graph_path = Path(graph_path).resolve()  # absolute: a task names it for a worker in another folder
+    if Path(graph_path).exists():  # absolute: a task names it for a worker in another folder
+        graph_path = Path(graph_path).resolve()
     base = doc.get("set") or {}
     if not isinstance(base, dict):
         _fail(path, "set", "expected a mapping of dotted names to values", _line(doc, "set"))
