@@ -14,7 +14,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import networkx as nx
 import numpy as np
 
 from . import registry
@@ -305,6 +304,8 @@ def _check_shapes_and_units(flat, built, signals, wires, outputs, ports, P: Prob
 
 def _order(flat, built, wires, P: Problems) -> list[Block] | None:
     """Execution order over feedthrough edges; algebraic loops reported as their cycle."""
+    import networkx as nx  # here, not at the top: its 0.7 s of imports are not paid by a graph refused before
+
     G = nx.DiGraph()
     for (bname, pname), w in wires.items():
         src = ("sig", w.signal.name)
