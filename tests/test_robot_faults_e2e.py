@@ -100,18 +100,38 @@ class DriverSide:
         with self._lock:
             return np.array([t for t, _, _ in self.commands]), np.array([q for _, q, _ in self.commands])
 
-    def asked(self) -> tuple[np.ndarray, np.ndarray]:
+    def asked(self, index=None) -> tuple[np.ndarray, np.ndarray]:
         """What the driver is asked to do: each command's joint speeds (its step from the one
-        before over its time_from_start, rad/s) and the changes of those speeds over it (rad/s^2)."""
+        before over its time_from_start, rad/s) and the changes of those speeds over it (rad/s^2).
+        With `index` (each received command's place in the sent sequence) only the steps between
+        commands sent one after the other, and the changes between such steps: a command this
+        second reader missed would make two steps look like one."""
         with self._lock:
             q = np.array([q for _, q, _ in self.commands])
             tfs = np.array([d for _, _, d in self.commands])
         v = np.diff(q, axis=0) / tfs[1:, None]
-        return v, np.diff(v, axis=0) / tfs[2:, None]
+        a = np.diff(v, axis=0) / tfs[2:, None]
+        if index is None:
+            return v, a
+        next_ = np.diff(index) == 1
+        return v[next_], a[next_[1:] & next_[:-1]]
+
+    @staticmethod
+    def in_order(got, q) -> np.ndarray:
+        """Where each received command is in the sent sequence q, bit for bit and in order (-1: not there)."""
+        index, j = np.full(len(got), -1), 0
+        for i, g in enumerate(got):
+            while j < len(q) and not np.array_equal(q[j], g):
+                j += 1
+            if j == len(q):
+                break
+            index[i], j = j, j + 1
+        return index
 
     def assert_bounded(self, run_csv, max_tilt=0.20, max_missed=5, accel=True):
-        """What arrived is exactly what the gate sent (every command, in order, to the bit), and
-        the bounds hold on it, on the gate's own send times (logged as t_send): step <= 0.05 rad,
+        """What arrived is what the gate sent (each command to the bit, in order; at most
+        max_missed of the sent not seen by this second reader), and the bounds hold on what was
+        sent, on the gate's own send times (logged as t_send): step <= 0.05 rad,
         speed <= 1.5 rad/s, a moving command's speed change <= 16 rad/s^2 x the interval (a hold
         stops it at once: the one place stopping beats the bound), the plate's tilt <= 0.20 rad."""
         from test_robot_e2e import column, rows
@@ -122,9 +142,12 @@ class DriverSide:
         t = column(log, "t_send")[sent]
         _, got = self.received()
         # this reader is a second subscriber, which discovery may match a few commands after the
-        # driver's own (the gate waits for the driver's): what it got is the sent sequence's tail
+        # driver's own (the gate waits for the driver's), and which, in a loaded test process at
+        # 500 Hz, can miss one the writer's one-deep history has replaced (11 of 3688 once in CI):
+        # what it got is the sent sequence's in order, to the bit
+        index = self.index = self.in_order(got, q)
         missed = len(q) - len(got)
-        assert 0 <= missed <= max_missed and len(got) >= 2 and np.array_equal(got, q[missed:])
+        assert 0 <= missed <= max_missed and len(got) >= 2 and (index >= 0).all(), (missed, (index < 0).sum())
         dt = np.diff(t)
         assert np.all(dt > 0)
         step = np.abs(np.diff(q, axis=0)).max(axis=1)
@@ -139,7 +162,7 @@ class DriverSide:
         assert max(centre_shift(x) for x in q) <= 0.05 + 1e-9
         # what the driver is asked to do, on each point's time_from_start (the gate's interval):
         # within max_speed and max_accel less the gate's 5 % margin, holds excepted (a hold stops at once)
-        v_asked, a_asked = self.asked()
+        v_asked, a_asked = self.asked(index)
         assert np.abs(v_asked).max() <= 0.95 * 1.5 * (1 + 1e-6)
         going = (np.abs(v_asked[1:]).max(axis=1) > 0) & (np.abs(v_asked[:-1]).max(axis=1) > 0)
         assert not accel or np.abs(a_asked[going]).max(initial=0.0) <= 0.95 * 16.0 * (1 + 1e-6)
@@ -350,9 +373,11 @@ def test_at_500_hz_the_driver_is_asked_for_nothing_past_the_bounds(tmp_path, pro
 
     log = rows(tmp_path / "run.csv")
     mode = column(log, "mode")[column(log, "send") == 1.0]
-    v, _ = driver.asked()  # v[i]: the move to received command i + 1
-    tail = mode[len(mode) - len(v) - 1:]  # the modes of the commands the driver side received
-    assert (tail == 3.0).sum() > 100 and (tail == 1.0).sum() > 500 and (tail == 4.0).sum() > 10
+    index = driver.index  # where each command the driver side received is in the sent sequence
+    v, _ = driver.asked(index)  # the moves between commands sent one after the other
+    seen = mode[index]  # the modes of the commands the driver side received
+    assert (seen == 3.0).sum() > 100 and (seen == 1.0).sum() > 500 and (seen == 4.0).sum() > 10
+    to = mode[index[1:]][np.diff(index) == 1]  # the mode of the command each move goes to
     speed = np.abs(v).max(axis=1)
-    assert speed[tail[1:] == 3.0].max() <= 0.95 * 0.25 * (1 + 1e-6)  # approaching
-    assert speed[tail[1:] == 4.0].max() <= 0.95 * 0.5 * (1 + 1e-6)  # levelling at the end, at most exit_speed
+    assert speed[to == 3.0].max() <= 0.95 * 0.25 * (1 + 1e-6)  # approaching
+    assert speed[to == 4.0].max() <= 0.95 * 0.5 * (1 + 1e-6)  # levelling at the end, at most exit_speed
