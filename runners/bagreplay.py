@@ -18,8 +18,9 @@ at or before it (within STAMP_SLACK_NS, the rounding of stamps written on the ti
 live graph would have had it; `nearest` (`--replay nearest`) takes the sample nearest the tick
 instead (the earlier of two as near), one from the future only if less than half a tick ahead.
 A sample is held until the next one; before a topic's first sample its input keeps the graph's
-default, its age is NEVER s and its count 0. The run ends at the tick of the last sample. The stamps may span at most MAX_TICKS ticks: more
-is a recording on two clocks (a topic on sim time beside one on wall time), said so.
+default, its age is NEVER s and its count 0. The run ends at the tick of the last sample. The
+stamps may span at most MAX_TICKS ticks: more is a recording on two clocks (a topic on sim time
+beside one on wall time), said so.
 """
 
 from __future__ import annotations

@@ -91,12 +91,10 @@ class TransferFunction(Block):
         C = num[1:] - D den[1:]."""
         r = den.size - 1
         b = np.concatenate([np.zeros(r + 1 - num.size), num])
-        A = np.zeros((r, r))
+        A, B = np.zeros((r, r)), np.zeros(r)
         if r:
             A[0, :] = -den[1:]
             A[1:, :-1] = np.eye(r - 1)
-        B = np.zeros(r)
-        if r:
             B[0] = 1.0
         D = float(b[0])
         C = b[1:] - D * den[1:]
@@ -114,11 +112,13 @@ class TransferFunction(Block):
         self.x = np.zeros((self.order, self.width))
 
     def output(self):
-        y = self._C @ self.x
-        return float(y[0]) if not self.n else y
+        return self._shaped(self._C @ self.x)
 
     def _output_direct(self, u):
-        y = self._C @ self.x + self._D * np.atleast_1d(u)
+        return self._shaped(self._C @ self.x + self._D * np.atleast_1d(u))
+
+    def _shaped(self, y):
+        """y per element, or the scalar of a block with n = 0."""
         return float(y[0]) if not self.n else y
 
     def update(self, u):
