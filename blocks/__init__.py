@@ -29,6 +29,8 @@ BUILTIN: dict[str, str] = {
     "sum": "control.summing",
     "lti": "control.lti",
     "transfer_function": "control.transfer_function",
+    "lead_lag": "control.lead_lag",
+    "rate_limiter": "control.rate_limiter",
     "stop": "control.stop",
     # the rig
     "ball_on_plate": "rig.ball_on_plate",

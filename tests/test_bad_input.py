@@ -4,12 +4,8 @@ what is wrong in words a user can act on, and is refused fast and small (time an
 bounded). One row a case; CASES lists them by class.
 """
 
-import os
-import signal
 import subprocess
 import sys
-import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -202,38 +198,78 @@ CASES = [
 ]
 
 
+# The cases run one after another in children forked from one server process that has imported
+# the CLI (and numpy, which every command loads): each child is `plateflow ARGS` as a user runs
+# it, its own process with its own status, output and peak memory (its rusage: the imports it
+# shares with the server counted in, as a fresh process has them), without paying the
+# interpreter's start and those imports 54 times (110 s of this suite on a 2-core host).
+FORK_SERVER = r"""
+import json, os, select, signal, sys, time
+import numpy
+from plateflow.runners.cli import main
+
+for line in sys.stdin:
+    case = json.loads(line)
+    r, w = os.pipe()
+    t0 = time.monotonic()
+    pid = os.fork()
+    if pid == 0:
+        os.close(r)
+        os.dup2(w, 1)
+        os.dup2(w, 2)
+        os.chdir(case["cwd"])
+        sys.argv = ["plateflow", *case["argv"]]
+        try:
+            status = main()
+        except SystemExit as e:
+            status = e.code if isinstance(e.code, int) else 1
+        except BaseException:
+            import traceback
+            traceback.print_exc()
+            status = 1
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
+    os.close(w)
+    chunks, killed = [], False
+    while True:
+        left = case["limit"] - (time.monotonic() - t0)
+        if left <= 0 and not killed:
+            os.kill(pid, signal.SIGKILL)
+            killed = True
+        if select.select([r], [], [], max(left, 0.1))[0]:
+            chunk = os.read(r, 65536)
+            if not chunk:
+                break
+            chunks.append(chunk)
+    os.close(r)
+    _, status, usage = os.wait4(pid, 0)
+    print(json.dumps([os.waitstatus_to_exitcode(status), b"".join(chunks).decode(errors="replace"),
+                      time.monotonic() - t0, usage.ru_maxrss / 1024]), flush=True)
+"""
+
+
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
-    """Every case in its own folder, two at a time; peak memory from each child's rusage."""
+    """Every case in its own folder, through the fork server; peak memory from each child's rusage."""
+    import json
+
     dirs = [tmp_path_factory.mktemp(f"case{i}") for i in range(len(CASES))]
-
-    def one(i):
-        return i, measured(CASES[i], dirs[i])
-
-    with ThreadPoolExecutor(2) as pool:
-        out = dict(pool.map(one, range(len(CASES))))
-    return {CASES[i].name: (out[i], dirs[i]) for i in out}
-
-
-def measured(case: Case, d):
-    """(status, output, seconds, peak MB) of one case run as a child process."""
-    for name, text in case.files.items():
-        (d / name).write_bytes(text if isinstance(text, bytes) else text.encode())
-    argv = [a.replace("{d}", str(d)) for a in case.argv]
-    t0 = time.monotonic()
-    p = subprocess.Popen([sys.executable, "-m", "plateflow", *argv], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                         cwd=d)
-    chunks = []
-    while True:
-        chunk = p.stdout.read(65536)
-        if not chunk:
-            break
-        chunks.append(chunk)
-        if time.monotonic() - t0 > TIME_LIMIT:
-            os.kill(p.pid, signal.SIGKILL)  # not p.kill(): its poll() could reap the child before wait4 reads its usage
-    _, status, usage = os.wait4(p.pid, 0)
-    p.returncode = os.waitstatus_to_exitcode(status)
-    return p.returncode, b"".join(chunks).decode(errors="replace"), time.monotonic() - t0, usage.ru_maxrss / 1024
+    server = subprocess.Popen([sys.executable, "-c", FORK_SERVER], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                              text=True, cwd=ROOT)
+    out = {}
+    try:
+        for case, d in zip(CASES, dirs):
+            for name, text in case.files.items():
+                (d / name).write_bytes(text if isinstance(text, bytes) else text.encode())
+            argv = [a.replace("{d}", str(d)) for a in case.argv]
+            server.stdin.write(json.dumps({"argv": argv, "cwd": str(d), "limit": TIME_LIMIT}) + "\n")
+            server.stdin.flush()
+            out[case.name] = (tuple(json.loads(server.stdout.readline())), d)
+    finally:
+        server.stdin.close()
+        server.wait(timeout=60)
+    return out
 
 
 @pytest.mark.parametrize("case", CASES, ids=[f"{c.kind}: {c.name}" for c in CASES])

@@ -184,3 +184,68 @@ def test_the_blocks_guides_notch_runs_in_the_shipped_loop(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "ctl.notch" in subprocess.run([sys.executable, "-m", "plateflow", "check", str(tmp_path / "loop.yaml")],
                                          capture_output=True, text=True, timeout=300).stdout
+
+
+# --- lead_lag ---------------------------------------------------------------------------------
+@pytest.mark.parametrize("zero, pole", [(1.0, 10.0), (5.0, 0.5)])  # a lead, a lag
+def test_lead_lag_is_the_bilinear_map_prewarped_at_its_centre(zero, pole):
+    """C(s) = k (s / wz + 1) / (s / wp + 1) through scipy.signal.bilinear at the sample rate that
+    prewarps to the centre fc = sqrt(zero pole) (s = 2 fs' (z - 1) / (z + 1), 2 fs' = wc / tan(wc dt / 2)):
+    the block's G(z) to 1e-12, its response to a random input by dlsim to 1e-12; at fc the
+    discrete response equals C(j wc) to 1e-12, whose phase is the analytic
+    asin((pole - zero) / (pole + zero)); its DC gain is k."""
+    k = 2.5
+    b = make_block("lead_lag", "ll", DT, zero=zero, pole=pole, gain=k)
+    wz, wp, wc = 2 * math.pi * zero, 2 * math.pi * pole, 2 * math.pi * math.sqrt(zero * pole)
+    numd, dend = sig.bilinear([k / wz, k], [1.0 / wp, 1.0], fs=wc / (2.0 * math.tan(wc * DT / 2.0)))
+    np.testing.assert_allclose(b.numd, numd / dend[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.dend, dend / dend[0], rtol=0, atol=1e-12)
+    u = np.random.default_rng(1).normal(size=300)
+    _, want = sig.dlsim((numd, dend, DT), u)
+    np.testing.assert_allclose(response(b, u), np.ravel(want), rtol=0, atol=1e-12)
+    z = np.exp(1j * wc * DT)
+    Gz = np.polyval(b.numd, z) / np.polyval(b.dend, z)
+    Gs = k * (1j * wc / wz + 1) / (1j * wc / wp + 1)
+    assert abs(Gz - Gs) < 1e-12
+    assert np.angle(Gz) == pytest.approx(math.asin((pole - zero) / (pole + zero)), abs=1e-12)
+    assert np.polyval(b.numd, 1.0) / np.polyval(b.dend, 1.0) == pytest.approx(k, rel=1e-12)
+
+
+def test_lead_lag_by_zoh_is_scipys_and_compiled_equals_python():
+    """method: zoh against scipy.signal.cont2discrete; on six elements, compiled equals Python (1e-13)."""
+    b = make_block("lead_lag", "ll", DT, zero=2.0, pole=20.0, method="zoh")
+    numd, dend, _ = sig.cont2discrete(([1 / (4 * math.pi), 1.0], [1 / (40 * math.pi), 1.0]), DT, method="zoh")
+    np.testing.assert_allclose(b.numd, np.ravel(numd), rtol=0, atol=1e-12)
+    u = np.random.default_rng(2).normal(size=(200, 6))
+    params = {"zero": 2.0, "pole": 20.0, "n": 6}
+    np.testing.assert_allclose(response(compiled("lead_lag", **params), u),
+                               response(make_block("lead_lag", "ll", DT, **params), u), rtol=0, atol=1e-13)
+
+
+# --- rate_limiter -----------------------------------------------------------------------------
+def test_a_rate_limiter_ramps_at_its_rates_and_holds_on_nan():
+    """rising 2/s, falling 1/s at dt 0.01: 0.02 a tick up, 0.01 down, by hand; the first tick
+    passes its input (0.5); a NaN holds; within the rates the output is the input."""
+    b = make_block("rate_limiter", "rl", DT, rising=2.0, falling=1.0)
+    b.reset()
+    got = [b.output(u) for u in [0.5, 1.0, 1.0, float("nan"), -1.0, 0.525, 0.53]]
+    np.testing.assert_allclose(got, [0.5, 0.52, 0.54, 0.54, 0.53, 0.525, 0.53], rtol=0, atol=1e-15)
+
+
+def test_a_rate_limiter_per_element_compiled_equals_python_and_linearises_to_a_pass_through():
+    """Three elements with their own rates: compiled equals Python over a random walk with NaNs;
+    linearised at rest (blockwise, by central differences) it is y = u: D = I, no dynamics."""
+    from plateflow.runners.analysis.blockwise import _block_model
+
+    params = {"n": 3, "rising": [1.0, 2.0, 3.0], "falling": [0.5, 1.0, 1.5]}
+    u = np.cumsum(np.random.default_rng(3).normal(scale=0.02, size=(300, 3)), axis=0)
+    u[[50, 120], [1, 2]] = np.nan
+    py = response(make_block("rate_limiter", "rl", DT, **params), u)
+    np.testing.assert_allclose(response(compiled("rate_limiter", **params), u), py, rtol=0, atol=1e-15)
+    assert np.all(np.isfinite(py)) and np.all(np.abs(np.diff(py, axis=0)) <= np.array([0.01, 0.02, 0.03]) + 1e-15)
+    b = make_block("rate_limiter", "rl", DT, **params)
+    b.reset()
+    b.output(np.zeros(3))
+    m = _block_model(b, {"y": np.zeros(3), "started": 1.0}, [np.zeros(3)])
+    np.testing.assert_allclose(m.D, np.eye(3), atol=1e-9)
+    np.testing.assert_allclose(m.C, 0.0, atol=1e-9)

@@ -21,7 +21,7 @@ import time
 import numpy as np
 import pytest
 from conftest import Q_HOME
-from test_robot_e2e import emulator, runner
+from test_robot_e2e import emulator, runner, traffic
 
 from plateflow.blocks.control.kinematics import UR_JOINTS
 
@@ -65,7 +65,7 @@ class DriverSide:
 
         def on_command(reader):
             t = time.monotonic()
-            for m in reader.take(64):
+            for m in reader.take(4096):
                 if not isinstance(m, InvalidSample) and m.points:
                     index = {n: i for i, n in enumerate(m.joint_names)}
                     q = np.array([m.points[-1].positions[index[n]] for n in UR_JOINTS])
@@ -75,12 +75,15 @@ class DriverSide:
 
         def on_state(reader):
             t = time.monotonic()
-            n = sum(1 for m in reader.take(64) if not isinstance(m, InvalidSample))
+            n = sum(1 for m in reader.take(4096) if not isinstance(m, InvalidSample))
             if n:
                 with self._lock:
                     self.states.append(t)
 
-        qos = dds.Qos(dds.RELIABLE, dds.Policy.Durability.Volatile, dds.Policy.History.KeepLast(64), dds.XCDR1)
+        # a deep history: the samples wait in the reader's cache (cyclone's own thread keeps it)
+        # while this test process, loaded, is slow to run its listener (64 deep lost 700 of 3500
+        # commands at 500 Hz beside two busy loops)
+        qos = dds.Qos(dds.RELIABLE, dds.Policy.Durability.Volatile, dds.Policy.History.KeepLast(100_000), dds.XCDR1)
         self._readers = [
             DataReader(dds.participant(), dds.topic("/scaled_joint_trajectory_controller/joint_trajectory",
                                                     "trajectory_msgs/msg/JointTrajectory"), qos=qos,
@@ -102,19 +105,22 @@ class DriverSide:
 
     def asked(self, index=None) -> tuple[np.ndarray, np.ndarray]:
         """What the driver is asked to do: each command's joint speeds (its step from the one
-        before over its time_from_start, rad/s) and the changes of those speeds over it (rad/s^2).
-        With `index` (each received command's place in the sent sequence) only the steps between
-        commands sent one after the other, and the changes between such steps: a command this
-        second reader missed would make two steps look like one."""
+        before over its time_from_start, rad/s), and the changes of those speeds over it
+        (rad/s^2) between two moving steps (a hold stops at once: the one place stopping beats
+        the acceleration bound). With `index` (each received command's place in the sent
+        sequence) only the steps between commands sent one after the other, and the changes
+        between such steps: a command this second reader missed would make two steps look like one."""
         with self._lock:
             q = np.array([q for _, q, _ in self.commands])
             tfs = np.array([d for _, _, d in self.commands])
         v = np.diff(q, axis=0) / tfs[1:, None]
         a = np.diff(v, axis=0) / tfs[2:, None]
+        moving = np.abs(v).max(axis=1) > 0
+        pairs = moving[1:] & moving[:-1]
         if index is None:
-            return v, a
+            return v, a[pairs]
         next_ = np.diff(index) == 1
-        return v[next_], a[next_[1:] & next_[:-1]]
+        return v[next_], a[pairs & next_[1:] & next_[:-1]]
 
     @staticmethod
     def in_order(got, q) -> np.ndarray:
@@ -144,10 +150,14 @@ class DriverSide:
         # this reader is a second subscriber, which discovery may match a few commands after the
         # driver's own (the gate waits for the driver's), and which, in a loaded test process at
         # 500 Hz, can miss one the writer's one-deep history has replaced (11 of 3688 once in CI):
-        # what it got is the sent sequence's in order, to the bit
+        # what it got is the sent sequence's in order, to the bit; the commands before its first
+        # are discovery's (under a first run's compile, 38 at 30 Hz once), those it missed after
+        # that at most max_missed
         index = self.index = self.in_order(got, q)
-        missed = len(q) - len(got)
-        assert 0 <= missed <= max_missed and len(got) >= 2 and (index >= 0).all(), (missed, (index < 0).sum())
+        assert len(got) >= 2 and (index >= 0).all(), (index < 0).sum()
+        missed = len(q) - index[0] - len(got)
+        assert 0 <= missed <= max_missed, (missed, index[0], len(q), index[-1], np.flatnonzero(np.diff(index) > 1)[:20],
+                                           np.diff(index)[np.diff(index) > 1][:20])
         dt = np.diff(t)
         assert np.all(dt > 0)
         step = np.abs(np.diff(q, axis=0)).max(axis=1)
@@ -156,7 +166,10 @@ class DriverSide:
         assert np.abs(v).max() <= 1.5 * (1 + 1e-9)
         dv = np.abs(np.diff(v, axis=0)).max(axis=1)
         moving = (step[1:] > 0) & (step[:-1] > 0)
-        assert not accel or np.all(dv[moving] <= 16.0 * dt[1:][moving] * (1 + 1e-9) + 1e-12)
+        over = np.flatnonzero(moving & (dv > 16.0 * dt[1:] * (1 + 1e-9) + 1e-12))
+        modes = column(log, "mode")[sent]
+        assert not accel or not over.size, [(int(k), modes[k:k + 3].tolist(), float(dv[k] / dt[k + 1]), dt[k:k + 2].tolist(),
+                                             v[k].tolist(), v[k + 1].tolist()) for k in over[:3]]
         tilts = [plate_tilt(x) for x in q]
         assert max(tilts) <= max_tilt + 1e-9
         assert max(centre_shift(x) for x in q) <= 0.05 + 1e-9
@@ -164,8 +177,9 @@ class DriverSide:
         # within max_speed and max_accel less the gate's 5 % margin, holds excepted (a hold stops at once)
         v_asked, a_asked = self.asked(index)
         assert np.abs(v_asked).max() <= 0.95 * 1.5 * (1 + 1e-6)
-        going = (np.abs(v_asked[1:]).max(axis=1) > 0) & (np.abs(v_asked[:-1]).max(axis=1) > 0)
-        assert not accel or np.abs(a_asked[going]).max(initial=0.0) <= 0.95 * 16.0 * (1 + 1e-6)
+        # time_from_start travels in whole ns: on a 2 ms point a speed is off by up to 2.5e-7 of
+        # itself, and a change of speeds over 2 ms by up to 2 x 2.5e-7 x 1.5 rad/s / 2 ms = 4e-4 rad/s^2
+        assert not accel or np.abs(a_asked).max(initial=0.0) <= 0.95 * 16.0 + 4e-4
         return t, q, tilts
 
 
@@ -365,10 +379,11 @@ def test_at_500_hz_the_driver_is_asked_for_nothing_past_the_bounds(tmp_path, pro
     assert run.end(sig=None, timeout=120) == 0, run.out
     emu.end()
     assert "approaching home first" in run.out and "gate: at home" in run.out and "running" in run.out
-    # from a 0.27 rad tilt; discovery: 1 s of commands. The acceleration is not asserted here: in CI,
-    # the other test worker busy, a moving command's speed change once exceeded max_accel x its
-    # interval on the gate's own clock at 500 Hz (issue 40, open); quiet, it holds
-    _, q_sent, _ = driver.assert_bounded(tmp_path / "run.csv", max_tilt=0.28, max_missed=500, accel=False)
+    # from a 0.27 rad tilt. This test's own reader, at normal priority in a loaded test process,
+    # loses commands in runs of 0.1-0.3 s (636 of 3562 beside two busy loops; the writer keeps
+    # one, as the driver's reader does): what it did get is checked to the bit, up to a third lost
+    sent = traffic(run.out, "command", "out")
+    _, q_sent, _ = driver.assert_bounded(tmp_path / "run.csv", max_tilt=0.28, max_missed=sent // 3)
     from test_robot_e2e import column, rows
 
     log = rows(tmp_path / "run.csv")
@@ -376,7 +391,9 @@ def test_at_500_hz_the_driver_is_asked_for_nothing_past_the_bounds(tmp_path, pro
     index = driver.index  # where each command the driver side received is in the sent sequence
     v, _ = driver.asked(index)  # the moves between commands sent one after the other
     seen = mode[index]  # the modes of the commands the driver side received
-    assert (seen == 3.0).sum() > 100 and (seen == 1.0).sum() > 500 and (seen == 4.0).sum() > 10
+    assert (seen == 3.0).sum() > 100 and (seen == 1.0).sum() > 500 and (seen == 4.0).sum() >= 3, (
+        " ".join(f"mode {m:g}: {(mode == m).sum()} sent, {(seen == m).sum()} seen" for m in (1.0, 2.0, 3.0, 4.0))
+        + "\n" + "\n".join(run.lines[-14:]))
     to = mode[index[1:]][np.diff(index) == 1]  # the mode of the command each move goes to
     speed = np.abs(v).max(axis=1)
     assert speed[to == 3.0].max() <= 0.95 * 0.25 * (1 + 1e-6)  # approaching

@@ -293,9 +293,10 @@ def test_a_joint_state_s_age_is_never_less_than_since_it_was_written_and_at_most
 
 # --- fixed-layout CDR on the DDS path -----------------------------------------------------------
 def test_the_trajectory_and_array_encoders_write_the_binding_s_own_bytes():
-    """What CommandSink writes (fastmsg's encoders) is byte for byte what cyclonedds-python
-    serialises for the same message: with velocities and without, and the forward array."""
-    from plateflow.blocks.ros2.fastmsg import ArrayEncoder, TrajectoryEncoder
+    """What CommandSink and the emulated driver write (fastmsg's encoders) is byte for byte what
+    cyclonedds-python serialises for the same message: a trajectory with velocities and without,
+    the forward array, and a JointState in the driver's rotated order with its stamp."""
+    from plateflow.blocks.ros2.fastmsg import ArrayEncoder, JointStateEncoder, TrajectoryEncoder
 
     M = message
     rng = np.random.default_rng(3)
@@ -312,6 +313,12 @@ def test_the_trajectory_and_array_encoders_write_the_binding_s_own_bytes():
     layout = M("std_msgs/msg/MultiArrayLayout")(dim=[], data_offset=0)
     assert ArrayEncoder(6)(data) == M("std_msgs/msg/Float64MultiArray")(layout=layout, data=data.tolist()).serialize(
         use_version_2=False)
+    names = list(UR_JOINTS[2:] + UR_JOINTS[:2])
+    q, qd = rng.normal(size=6).tolist(), rng.normal(size=6).tolist()
+    stamp = M("builtin_interfaces/msg/Time")(sec=1_797_000_123, nanosec=456_789_012)
+    theirs = M("sensor_msgs/msg/JointState")(header=M("std_msgs/msg/Header")(stamp=stamp, frame_id=""), name=names,
+                                             position=q, velocity=qd, effort=[])
+    assert JointStateEncoder(names)(q, qd, 1_797_000_123_456_789_012) == theirs.serialize(use_version_2=False)
 
 
 def test_the_joint_state_decoder_learns_the_driver_s_layout_and_falls_back_on_another():

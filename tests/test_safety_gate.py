@@ -447,3 +447,38 @@ def test_the_first_command_is_sent_again_for_settle_then_the_ramp_begins(rate):
     cmd, send, mode = tick(g, target, q0)
     assert send == 1.0 and mode == 1.0 and not np.array_equal(cmd, q0)  # ramping
     assert np.all(np.sign(cmd - q0) == np.sign(target - q0))
+
+
+@pytest.mark.parametrize("approach, compiled", [(True, False), (False, False), (False, True)])
+def test_after_a_hold_the_next_command_starts_again_from_rest_toward_the_goal(approach, compiled):
+    """A hold stops the command at once (its speed 0); the commands after it start from rest:
+    at 500 Hz the jerk bound's step, max_jerk dt = 20 rad/s^2, exceeds max_accel, so a gate that
+    kept the stop's own acceleration, -v / dt, as the start of its jerk bound sent the next
+    command backwards (v = (a0 + jerk dt) dt, -0.196 rad/s after 0.2375). Here: while
+    approaching (wrist_1 0.3 rad from home: T = 1.875 0.3 / 0.25 = 2.25 s, 0.155 rad/s at
+    0.6 s) and while balancing (a target moving at 0.25 rad/s, ramp 0), the first command after the
+    hold moves toward the goal at max_accel dt (0.032 rad/s), and every speed change after it is
+    within max_accel dt. Compiled: the balancing tick in one compiled call (gate_arithmetic)."""
+    dt = 0.002
+    g = make_block("safety_gate", "gate", dt, send_clock="nominal", margin=0.0, settle=0.0, approach=approach, ramp=0.0,
+                   max_step=1.0, max_tilt=math.pi, max_centre_shift=10.0)
+    if compiled:
+        g.compiled = True
+        g.configure()
+        g.reset()
+    q = Q_HOME + (np.array([0, 0, 0, 0.3, 0, 0]) if approach else 0.0)
+    g.output(Q_HOME, q, 0.0, 0.0, *NORMAL, 1.0)
+    cmds = []
+    for k in range(400):  # 0.8 s: well under way; tick 300 sees a stale joint state and holds
+        age = 0.5 if k == 300 else 0.0
+        cmd, send, mode, *_ = g.output(Q_HOME + (0.0 if approach else 0.25 * k * dt), q, age, 0.0, *NORMAL, 1.0)
+        assert send == 1.0 and mode == (3.0 if approach else 2.0 if k == 300 else 1.0)  # 2: holding
+        cmds.append(cmd.copy())
+        q = cmd.copy()
+    j = 3 if approach else 0  # the joint that travels: wrist_1 home, or each joint with the target
+    v = np.diff(np.array(cmds)[:, j]) / dt
+    direction = np.sign(v[250])
+    assert v[250] * direction > 0.1 and v[299] == 0.0  # under way, then the hold (command 300 = command 299)
+    assert v[300] * direction == pytest.approx(16.0 * dt, rel=1e-9)  # from rest, at max_accel, toward the goal
+    assert np.all(v[300:] * direction > 0.0)
+    assert np.abs(np.diff(v[300:])).max() <= 16.0 * dt * (1 + 1e-9)

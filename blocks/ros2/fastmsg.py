@@ -7,7 +7,8 @@ the first sample the generic path deserialises, and decodes the next ones by the
 into a light message (the attributes the blocks read), or hands a block that reads them itself
 their numbers (`Decoder.numbers`: the joint states and the ball, every tick of the robot loop). A sample of
 another layout (a driver that changes its names, a fault that names a joint twice) goes the
-generic way, so nothing a block checks is lost. An `Encoder` writes a JointTrajectory or a Float64MultiArray the same way. The
+generic way, so nothing a block checks is lost. An `Encoder` writes a JointTrajectory, a Float64MultiArray or
+(the emulated driver's) a JointState the same way. The
 bytes on the wire are rosbags' serialisation, which the wire tests hold equal to the binding's.
 """
 
@@ -143,6 +144,21 @@ class TrajectoryEncoder:
     def __call__(self, q, time_from_start_s: float, velocities=None) -> bytes:
         floats = _floats(q) + (_floats(velocities) if velocities is not None else [])
         return self._layouts[velocities is not None].encode_one(floats, round(time_from_start_s * 1e9))
+
+
+class JointStateEncoder:
+    """JointState bytes: the joint names, as many positions and velocities, no effort, frame_id ""."""
+
+    def __init__(self, names: list[str]):
+        store = rosbags_typestore()
+        T, n = store.types, len(names)
+        header = _header(T, "")
+        self._layout = Layout(store, "sensor_msgs/msg/JointState", lambda f, s: T["sensor_msgs/msg/JointState"](
+            header=header(s), name=list(names), position=np.array(f[:n]), velocity=np.array(f[n:]), effort=np.zeros(0)),
+            2 * n, 1)
+
+    def __call__(self, positions: list, velocities: list, stamp_ns: int) -> bytes:
+        return self._layout.encode_one(positions + velocities, stamp_ns)
 
 
 class ArrayEncoder:

@@ -396,7 +396,7 @@ def ramp_step(target, start, last, v0, a0, box, normals, p, t, x, ends, now, dt,
              tilted_since, NaN: not held): c, the last command braked, or the last command
              (a non-finite goal sends the last command again);
     new[0] = c, new[1] = (c - last) / dt, new[2] = (new[1] - v0) / dt (the command, its speed and
-    acceleration); c joins the commands sent. box: the joint limits, the envelope's low and
+    acceleration; 0 for a joint that stands still: at rest); c joins the commands sent. box: the joint limits, the envelope's low and
     high ends (rows, rad); normals: as the module docstring says; p: the
     parameters (PARAMS); work: three rows of six floats; out = (t_ramp, bounded_step's flags,
     tilt_bound's outcome), and the command counted in counts (count_cuts)."""
@@ -430,7 +430,7 @@ def ramp_step(target, start, last, v0, a0, box, normals, p, t, x, ends, now, dt,
         elif bound == BRAKED:
             c[j] = braked[j]
         vel[j] = (c[j] - last[j]) / dt
-        acc[j] = (vel[j] - v0[j]) / dt
+        acc[j] = (vel[j] - v0[j]) / dt if vel[j] != 0.0 else 0.0  # standing still: at rest (see SafetyGate._sent)
     history_add(t, x, ends, 0, now, c)
     out[0], out[1], out[2] = t_ramp, flags, bound
     count_cuts(flags, bound, counts)

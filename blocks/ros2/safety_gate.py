@@ -399,10 +399,13 @@ class SafetyGate(Block):
                         "commands held there", self.name, math.degrees(self.max_tilt), self.max_centre_shift * 1e3)
 
     def _sent(self, cmd, dt, now):
-        """Bookkeeping for a command that goes out now: its speed and acceleration, the history."""
+        """Bookkeeping for a command that goes out now: its speed and acceleration, the history.
+        A joint whose command stands still is at rest, its acceleration 0: a hold stops at once,
+        and the jerk bound starts again from rest after it (not from the stop's -v / dt, which at
+        500 Hz would send the next command backwards)."""
         cmd = np.array(cmd, float)
         v = (cmd - self.last) / dt
-        self.a = (v - self.v) / dt if self._t_send is not None else np.zeros(6)
+        self.a = np.where(v == 0.0, 0.0, (v - self.v) / dt) if self._t_send is not None else np.zeros(6)
         self.v = v if self._t_send is not None else np.zeros(6)
         self.last = cmd
         self._interval = dt
