@@ -482,3 +482,31 @@ def test_after_a_hold_the_next_command_starts_again_from_rest_toward_the_goal(ap
     assert v[300] * direction == pytest.approx(16.0 * dt, rel=1e-9)  # from rest, at max_accel, toward the goal
     assert np.all(v[300:] * direction > 0.0)
     assert np.abs(np.diff(v[300:])).max() <= 16.0 * dt * (1 + 1e-9)
+
+
+def test_a_lower_speed_bound_after_a_faster_command_comes_down_at_max_accel():
+    """Balancing at 500 Hz toward a target moving at 1 rad/s, then the run's end: the levelling's
+    bound (approach_speed 0.25 rad/s) is below the joints' speed, and the commands brake to it at
+    max_accel (16 rad/s^2: 0.032 rad/s a tick), never by more: a speed bound that fell at once
+    asked for 0.11 rad/s in one 6.6 ms tick (16.4 rad/s^2) once in CI. Every speed change within
+    max_accel dt; the speed down to 0.25 after (1 - 0.25) / 16 s = 24 ticks, and no higher after."""
+    dt = 0.002
+    g = make_block("safety_gate", "gate", dt, send_clock="nominal", margin=0.0, settle=0.0, ramp=0.0, max_step=1.0,
+                   max_tilt=math.pi, max_centre_shift=10.0)
+    q = np.array(Q_HOME)
+    g.output(q, q, 0.0, 0.0, *NORMAL, 1.0)
+    cmds = []
+    for k in range(150):  # 0.3 s: the joints at 1 rad/s behind the target
+        cmd, *_ = g.output(Q_HOME + 1.0 * k * dt, q, 0.0, 0.0, *NORMAL, 1.0)
+        cmds.append(cmd.copy())
+        q = cmd.copy()
+    g.finish()
+    for _ in range(60):
+        cmd, send, mode, *_ = g.output(Q_HOME, q, 0.0, 0.0, *NORMAL, 1.0)
+        assert (send, mode) == (1.0, 4.0)
+        cmds.append(cmd.copy())
+        q = cmd.copy()
+    v = np.diff(np.array(cmds), axis=0) / dt
+    assert v[148, 0] == pytest.approx(1.0, rel=1e-6)  # balancing at the target's speed
+    assert np.abs(np.diff(v, axis=0)).max() <= 16.0 * dt * (1 + 1e-9)
+    assert np.abs(v[149 + 24:]).max() <= 0.25 * (1 + 1e-9)

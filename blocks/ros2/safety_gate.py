@@ -349,9 +349,11 @@ class SafetyGate(Block):
         dt = self._dt(now)
         seq, (cmd, v, braked) = self._seq, self._out  # written by the step and the tilt bound, copied by _sent
         lim, lo, hi = self._box
+        # a bound below the joints' speed (the approach's or the levelling's after balancing) comes
+        # down at max_accel: the speed cap falls by max_accel dt a tick until it reaches it
+        cap = max(speed * self._k, float(np.abs(self.v).max()) - self._p[ga.MAX_ACCEL] * dt)
         cut = self._bounded_step(seq(goal), seq(self.last), seq(self.v), seq(self.a), lim, lo, hi, balancing, dt,
-                                 min(self.max_step, speed * self._k * dt), self._p[ga.MAX_ACCEL], self._p[ga.MAX_JERK], cmd,
-                                 v)
+                                 min(self.max_step, cap * dt), self._p[ga.MAX_ACCEL], self._p[ga.MAX_JERK], cmd, v)
         bound = WITHIN
         if balancing:
             bound = self._tilt_bound_at(cmd, v, seq(self.last), seq(self.v), self._normals, self.max_tilt,
