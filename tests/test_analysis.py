@@ -188,3 +188,40 @@ def test_the_bode_plot_is_titled_with_the_graph_file_s_name_not_its_path(tmp_pat
     graph = str(ROOT / "graphs" / "sim_closed_loop.yaml")
     assert main(["analyze", graph, "--open-at", "ctl.pid_x.u", "--bode", str(tmp_path / "b.png")]) == 0
     assert titles and titles[0].startswith("sim_closed_loop.yaml: loop at ctl.pid_x.u") and str(ROOT) not in titles[0]
+
+
+COUPLED = """
+name: coupled
+rate: 50
+blocks:
+  plant: {type: lti, continuous: false, A: [[0.9, 0.2], [0.1, 0.5]], B: [[1, 0], [0, 1]], C: [[1, 0], [0, 1]]}
+  k:     {type: gain, shape: [2], k: -0.2}
+connections:
+  - plant.y -> k.u
+  - k.y -> plant.u
+"""
+
+
+def test_a_loop_opened_at_one_element_keeps_the_others_closed(write_graph, capsys):
+    """A coupled two-input plant, x+ = A x + u, y = x, under u = -0.2 y. Opened at k.y[0] with
+    element 1 still closed, by hand: (z - 0.5 + 0.2) y1 = 0.1 y0, so
+    L0 = 0.2 / ((z - 0.9) - 0.2 0.1 / (z - 0.3)); at k.y[1], L1 = 0.2 / ((z - 0.5) - 0.02 / (z - 0.7)).
+    Both equal loop_at's to 1e-9; the whole vector, or an element past its end, is refused naming
+    the elements; the command line takes the element as a user writes it."""
+    path = write_graph(COUPLED)
+    op = operating_point(path, "home", settle=0.0)
+    hand = {"k.y[0]": lambda z: 0.2 / ((z - 0.9) - 0.02 / (z - 0.3)),
+            "k.y[1]": lambda z: 0.2 / ((z - 0.5) - 0.02 / (z - 0.7))}
+    for signal, L in hand.items():
+        loop = analysis.loop_at(op, signal)
+        for w in (0.1, 1.0, 10.0, 100.0):
+            assert loop.at(w) == pytest.approx(L(np.exp(1j * w * 0.02)), rel=1e-9)
+    with pytest.raises(ValueError, match=r"k\.y\[0\] to k\.y\[1\]"):
+        analysis.loop_at(op, "k.y")
+    with pytest.raises(ValueError, match=r"k\.y\[2\]: k\.y has 2 elements \(0 to 1\)"):
+        analysis.loop_at(op, "k.y[2]")
+    assert main(["analyze", str(path), "--open-at", "k.y[1]", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)["loops"][0]
+    w = np.logspace(-2, math.log10(0.999 * math.pi / 0.02), 200000)
+    ms = np.abs(1 / (1 + hand["k.y[1]"](np.exp(1j * w * 0.02)))).max()  # |L1| < 1 everywhere: no crossover
+    assert out["signal"] == "k.y[1]" and out["peak_sensitivity"] == pytest.approx(ms, rel=1e-6)

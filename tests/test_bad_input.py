@@ -199,14 +199,19 @@ CASES = [
 
 
 # The cases run one after another in children forked from one server process that has imported
-# the CLI (and numpy, which every command loads): each child is `plateflow ARGS` as a user runs
-# it, its own process with its own status, output and peak memory (its rusage: the imports it
-# shares with the server counted in, as a fresh process has them), without paying the
-# interpreter's start and those imports 54 times (110 s of this suite on a 2-core host).
+# the CLI and what most commands load (numpy, python-control, the shipped loop's blocks, the
+# compiler, the runner): each child is `plateflow ARGS` as a user runs it, its own process with
+# its own status, output and peak memory (its rusage: the modules it shares with the server
+# counted in, as a fresh process has them), without paying the interpreter's start and those
+# imports 54 times (110 s of this suite on a 2-core host).
 FORK_SERVER = r"""
-import json, os, select, signal, sys, time
-import numpy
+import contextlib, io, json, os, select, signal, sys, time
+import control, numpy, scipy.signal
+import plateflow.runners.analysis.loop, plateflow.runners.csvio, plateflow.runners.run
 from plateflow.runners.cli import main
+
+with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+    main(["check", sys.argv[1]])  # the shipped loop's block modules, the compiler and the schema, loaded once
 
 for line in sys.stdin:
     case = json.loads(line)
@@ -255,7 +260,7 @@ def results(tmp_path_factory):
     import json
 
     dirs = [tmp_path_factory.mktemp(f"case{i}") for i in range(len(CASES))]
-    server = subprocess.Popen([sys.executable, "-c", FORK_SERVER], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+    server = subprocess.Popen([sys.executable, "-c", FORK_SERVER, SIM], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                               text=True, cwd=ROOT)
     out = {}
     try:

@@ -33,6 +33,7 @@ single-rate graph it is the ordinary transfer function.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -105,13 +106,18 @@ class Probe:
         self.blocks = {b.name: b for b in sched.blocks}
         self.sig = {}
         for name, mode in signals.items():
-            blk, _, port = name.rpartition(".")
+            whole, element = split_element(name)
+            blk, _, port = whole.rpartition(".")
             b = self.blocks.get(blk)
             names = [p.name for p in b.outputs] if b is not None else []
             if port not in names:
-                raise ValueError(f"{name}: not a block output of {op.path}")
+                raise ValueError(f"{whole}: not a block output of {op.path}")
             shape = b.shape_of(b.outputs[names.index(port)])
-            self.sig[name] = _Tap(b, names.index(port), shape, mode)
+            size = int(np.prod(shape)) if shape else 1
+            if element is not None and not (shape and element < size):
+                raise ValueError(f"{name}: {whole} has {size} element{'s' if size > 1 else ''}" +
+                                 (f" (0 to {size - 1})" if shape else ": a scalar, named without [k]"))
+            self.sig[name] = _Tap(b, names.index(port), shape, mode, element)
         for tap in {id(t.block): t for t in self.sig.values()}.values():
             self._wrap(tap.block)
         self.graph = Graph(sched)
@@ -172,9 +178,19 @@ class Probe:
         self.graph.k = k0 + ticks
 
 
+def split_element(signal: str) -> tuple[str, int | None]:
+    """'ctl.ik.dq[3]' -> ('ctl.ik.dq', 3) (one element of a vector signal, flattened in C order);
+    'ctl.pid_x.u' -> ('ctl.pid_x.u', None)."""
+    m = re.fullmatch(r"(.+)\[(\d+)\]", signal)
+    return (m.group(1), int(m.group(2))) if m else (signal, None)
+
+
 class _Tap:
-    def __init__(self, block, index, shape, mode):
-        self.block, self.index, self.shape, self.mode = block, index, shape, mode
+    """One block output, or one element of it (`element`: its index in the flattened output)."""
+
+    def __init__(self, block, index, shape, mode, element=None):
+        self.block, self.index, self.shape, self.mode, self.element = block, index, shape, mode, element
+        self.size = 1 if element is not None or not shape else int(np.prod(shape))
         self.samples = None  # (n, size) drive or add values; None: nothing injected
         self.seen: list = []
         self.n = 0
@@ -184,14 +200,19 @@ class _Tap:
         self.n = 0
 
     def apply(self, computed):
-        self.seen.append(np.array(computed, dtype=float).ravel())
+        c = np.array(computed, dtype=float).ravel()
+        k = self.element
+        self.seen.append(c if k is None else c[k:k + 1].copy())  # c[k] may be replaced below
         i = self.n
         self.n = i + 1
         if self.mode == "measure" or self.samples is None:
             return computed
         v = self.samples[min(i, len(self.samples) - 1)]
+        if k is not None:  # the one element replaced (or offset), the others as computed
+            c[k] = c[k] + v[0] if self.mode == "add" else v[0]
+            return c.reshape(self.shape)
         if self.mode == "add":
-            v = np.asarray(computed, dtype=float).ravel() + v
+            v = c + v
         return float(v[0]) if self.shape == () else v.reshape(self.shape).copy()
 
 
@@ -310,7 +331,7 @@ def linearize(op: OperatingPoint, drive: list[str] = (), measure: list[str] = ()
     P = probe.period
     dt_base = probe.graph.dt
     times = {s: np.arange(0, P, probe.every[s.rpartition(".")[0]]) * dt_base for s in drive + measure}
-    sizes = {s: int(np.prod(probe.sig[s].shape)) if probe.sig[s].shape else 1 for s in drive + measure}
+    sizes = {s: probe.sig[s].size for s in drive + measure}
 
     # nominal hyperperiod: what the driven signals would have been, and the active limits
     probe.restore()

@@ -73,7 +73,8 @@ def loop_at(op: OperatingPoint, signal: str, also: str | None = None) -> LoopRep
     lin = linearize(op, drive=[signal], measure=[signal] + ([also] if also else []))
     lin, extra = lin.split(signal) if also else (lin, None)
     if lin.sizes[signal] != 1:
-        raise ValueError(f"{signal}: a loop is opened at a scalar signal (this one has {lin.sizes[signal]} elements)")
+        raise ValueError(f"{signal}: a loop is opened at a scalar signal or at one element of a vector "
+                         f"(this one has {lin.sizes[signal]}: {signal}[0] to {signal}[{lin.sizes[signal] - 1}])")
     t = lin.times[signal]
     rate = 1.0 / (t[1] - t[0]) if len(t) > 1 else 1.0 / lin.dt
     omega = _grid(rate)

@@ -39,10 +39,11 @@ def _pole_rows(s, n: int = 6) -> list[dict]:
 def _sensors(op, signals) -> list:
     """Each cut's sensor signal (runners.analysis.zeros.sensor_of), None where there is none."""
     from plateflow.compile import load_scheduled
+    from plateflow.runners.analysis.linearize import split_element
     from plateflow.runners.analysis.zeros import sensor_of
 
     sched = load_scheduled(op.path, op.overrides)
-    return [sensor_of(sched, sig) for sig in signals]
+    return [sensor_of(sched, split_element(sig)[0]) for sig in signals]
 
 
 def _print_zeros(lp, pz) -> None:
@@ -199,8 +200,9 @@ def add(command, graph_cmd) -> None:
     """This module's subcommands and their options on the `plateflow` parser."""
     p = graph_cmd("analyze", ["plateflow analyze graphs/sim_closed_loop.yaml --open-at ctl.pid_x.u --bode bode.png",
                               "plateflow analyze graphs/sim_closed_loop.yaml --open-at ctl.pid_x.u,ctl.pid_y.u --op sim:5 --json"])
-    p.add_argument("--open-at", required=True, metavar="BLOCK.PORT[,BLOCK.PORT]",
-                   help="scalar signal(s) where the loop is opened (several: each in turn, and their coupling)")
+    p.add_argument("--open-at", required=True, metavar="BLOCK.PORT[,BLOCK.PORT[k]]",
+                   help="scalar signal(s) where the loop is opened, or one element of a vector signal "
+                        "(ctl.ik.dq[3]); several: each in turn, and their coupling")
     p.add_argument("--op", default="home", help="operating point: home, or sim:T (the state after T s of simulation)")
     p.add_argument("--bode", metavar="FILE.png", help="write the Bode plot of the loop, margins marked")
     p.add_argument("--nyquist", metavar="FILE.png", help="write the Nyquist plot of the loop, with 1/Ms around -1")
