@@ -824,3 +824,26 @@ def test_the_shipped_foxglove_layout_is_current_and_names_topics_a_log_has(sim_l
         for f in filter(None, field.split(".")):
             value = getattr(value, f)
         assert field == "" or isinstance(value, float), path
+
+
+def test_the_readmes_replay_line_runs_after_the_line_that_logs_the_run(tmp_path):
+    """The README's tour in its own order, from an empty folder: the simulation line that writes
+    run.mcap, then the replay line as written. The controller alone, fed the run's joints, ball
+    estimate and reference, gives the run's own joint targets at every logged tick."""
+    import shlex
+
+    readme = (ROOT / "README.md").read_text().splitlines()
+    log_line = next(s.strip() for s in readme if s.strip().startswith("plateflow run") and "--log run.mcap" in s)
+    replay_line = next(s.strip() for s in readme if "--inputs run.mcap" in s)
+    for line in (log_line, replay_line):
+        r = subprocess.run([sys.executable, "-m", "plateflow", *shlex.split(line)[1:]], cwd=tmp_path, capture_output=True,
+                           text=True, timeout=300)
+        assert r.returncode == 0, f"{line}\n{r.stdout}\n{r.stderr}"
+    live, replay = read_log(tmp_path / "run.mcap"), read_log(tmp_path / "replay.csv")
+    # the live log's row at or just after each of the controller's 30 Hz ticks (its rows are the
+    # 500 Hz joints' ticks, and the 30 Hz signals in them held: issue 42's stamps)
+    at = np.searchsorted(live.t, replay.t[:300] - 1e-9)
+    assert np.all((live.t[at] >= replay.t[:300] - 1e-9) & (live.t[at] < replay.t[:300] + 0.002))
+    q_live = live.signals["q_target"][at]
+    assert np.ptp(q_live[:, 3]) > 0.02
+    np.testing.assert_array_equal(replay.signals["q_target"][:300], q_live)
