@@ -1,7 +1,8 @@
 """CSV signals: column `t`, then `NAME` for a scalar and `NAME[i]` for element i (C order).
 
 CsvLog streams rows to disk as the run goes (nothing grows in memory) and flushes on close.
-read_inputs parses a replay file into per-tick values of the graph inputs.
+read_inputs parses a replay file into the values of the graph inputs; on_tick_grid puts its rows on
+the tick grid (causally, where t is not spaced by the period).
 """
 
 from __future__ import annotations
@@ -77,8 +78,9 @@ def _text(path) -> str:
         raise ValueError(f"{path}:{line}: not UTF-8 text (byte 0x{data[e.start]:02x})") from None
 
 
-def read_inputs(path, input_shapes: dict[str, tuple], graph: str = "the graph") -> Replay:
-    """Parse a replay CSV; ValueError names the file, the line and the column at fault."""
+def read_inputs(path, input_shapes: dict[str, tuple], graph: str = "the graph", outputs: tuple = ()) -> Replay:
+    """Parse a replay CSV; ValueError names the file, the line and the column at fault. Columns
+    of the graph's `outputs` (a log of a run holds them beside its inputs) are skipped, noted."""
     rows = list(csv.reader(io.StringIO(_text(path), newline="")))
     if not rows:
         raise ValueError(f"{path}: empty file (expected a header `t,X[0],...`)")
@@ -89,11 +91,16 @@ def read_inputs(path, input_shapes: dict[str, tuple], graph: str = "the graph") 
         raise ValueError(f"{path}: no rows after the header")
     where: dict[str, dict[int, int]] = {}
     seen: dict[str, int] = {}
+    skipped: list[str] = []
     for c, h in enumerate(header[1:], start=1):
         if h in seen or h == "t":
             raise ValueError(f"{path}:1: column {h} appears twice (columns {seen.get(h, 0) + 1} and {c + 1})")
         seen[h] = c
         m = COLUMN.match(h)
+        if m and m.group("name") in outputs and m.group("name") not in input_shapes:
+            if m.group("name") not in skipped:
+                skipped.append(m.group("name"))
+            continue
         if not m or m.group("name") not in input_shapes:
             raise ValueError(f"{path}:1: column {h} is not an input of {graph} "
                              f"(inputs: {', '.join(input_shapes) or 'none'}; columns NAME or NAME[i])")
@@ -109,6 +116,8 @@ def read_inputs(path, input_shapes: dict[str, tuple], graph: str = "the graph") 
             absent = [f"{name}[{i}]" for i in range(size) if i not in cols]
             raise ValueError(f"{path}:1: input {name} lacks columns {', '.join(absent)}")
     notes, bad = [], 0
+    if skipped:
+        notes.append(f"{path}: columns of {', '.join(skipped)} are outputs of {graph}, not inputs: not fed")
     table = np.empty((len(body), len(header)))
     for r, row in enumerate(body):
         line = r + 2
@@ -139,3 +148,17 @@ def read_inputs(path, input_shapes: dict[str, tuple], graph: str = "the graph") 
         arr = table[:, [cols[i] for i in range(len(cols))]]
         values[name] = arr.reshape((len(body),) + shape)
     return Replay(table[:, 0], values, [n for n in input_shapes if n not in where], bad, notes)
+
+
+def on_tick_grid(replay: Replay, dt: float) -> Replay:
+    """The replay resampled causally onto ticks t0 + k dt (t0 its first row's t, k = 0 .. while
+    within its last row's t): each tick takes the latest row at or before it (1e-9 s of rounding
+    allowed), as a recording's replay does; a replay already on that grid is returned as it is."""
+    t = replay.t
+    if t.size < 2 or np.allclose(np.diff(t), dt, rtol=1e-3, atol=0):
+        return replay
+    ticks = t[0] + dt * np.arange(int(np.floor((t[-1] - t[0]) / dt + 1e-9)) + 1)
+    rows = np.searchsorted(t, ticks + 1e-9, side="right") - 1
+    return Replay(ticks, {n: v[rows] for n, v in replay.values.items()}, replay.missing, replay.bad_cells,
+                  replay.notes + [f"t is not spaced by the graph period {dt:g} s: {t.size} rows resampled onto "
+                                  f"{ticks.size} ticks, each the latest row at or before it"])

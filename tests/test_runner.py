@@ -513,3 +513,37 @@ def test_a_run_of_a_million_seconds_keeps_its_memory_bounded_and_shows_progress(
         p.kill()
     assert p.returncode == 130 and "(interrupted)" in out
     assert peak_kb < 1_000_000, peak_kb
+
+
+def test_a_csv_replay_follows_its_t_and_skips_the_graphs_outputs(tmp_path, capsys):
+    """A CSV log of the controller's inputs and its output q_target, written with rows off its
+    30 Hz grid (every 0.01 s, for 3 s: 301 rows): replayed, it runs 3 s (91 ticks, not 301), each
+    tick the latest row at or before it, with q_target's columns noted as outputs and not fed.
+    The targets equal the controller's fed those rows by hand, tick by tick."""
+    from conftest import Q_HOME
+
+    from plateflow.graph import load_graph
+    from plateflow.runners.logs import read_log
+
+    rows_t = np.round(np.arange(301) * 0.01, 10)
+    q = np.array(Q_HOME)[None, :] + 0.01 * np.sin(rows_t)[:, None]
+    X = np.stack([0.02 * np.cos(rows_t), 0.01 * np.sin(rows_t), 0 * rows_t, 0 * rows_t], axis=1)
+    src = tmp_path / "in.csv"
+    with open(src, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["t"] + [f"q[{i}]" for i in range(6)] + [f"X[{i}]" for i in range(4)] +
+                   [f"q_target[{i}]" for i in range(6)])
+        for k in range(301):
+            w.writerow([repr(float(v)) for v in (rows_t[k], *q[k], *X[k])] + ["9"] * 6)
+    out = tmp_path / "out.csv"
+    assert main(["run", str(POSE_CONTROLLER), "--inputs", str(src), "--log", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "columns of q_target are outputs of ball_on_plate_pose, not inputs: not fed" in err
+    assert "301 rows resampled onto 91 ticks" in err
+    got = read_log(out)
+    assert got.t.size == 91
+    g = load_graph(POSE_CONTROLLER)
+    for k in range(91):
+        i = int(np.searchsorted(rows_t, k / 30 + 1e-9, side="right") - 1)
+        want = g.step({"q": q[i], "X": X[i]})["q_target"]
+        np.testing.assert_array_equal(got.signals["q_target"][k], want)

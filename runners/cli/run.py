@@ -129,7 +129,7 @@ def cmd_run(args) -> int:
     from plateflow.runners import realtime
     from plateflow.runners.ballplate.scenario import BallRun, table
     from plateflow.runners.clock import SimClock, WallClock
-    from plateflow.runners.csvio import read_inputs
+    from plateflow.runners.csvio import on_tick_grid, read_inputs
     from plateflow.runners.run import run
     from plateflow.runners.signallog import start_writer
 
@@ -157,15 +157,12 @@ def cmd_run(args) -> int:
             elif args.map:
                 raise UsageError(f"--map: {args.inputs} is a CSV file, whose columns name the inputs")
             else:
-                replay = read_inputs(args.inputs, shapes, graph.name)
+                replay = on_tick_grid(read_inputs(args.inputs, shapes, graph.name, tuple(graph.output_specs)), graph.dt)
         except (OSError, ValueError) as e:
             raise UsageError(str(e)) from None
         if replay.missing:
             print(f"note: {args.inputs} has no columns for {', '.join(replay.missing)}: held at their defaults",
                   file=sys.stderr)
-        if replay.t.size > 1 and not np.allclose(np.diff(replay.t), graph.dt, rtol=1e-3, atol=0):
-            print(f"note: {args.inputs}: t is not spaced by the graph period {graph.dt:g} s; "
-                  "rows are fed one per tick", file=sys.stderr)
         for line in replay.notes:
             print(f"note: {line}", file=sys.stderr)
     if args.duration is not None:
@@ -317,8 +314,9 @@ def add(command, graph_cmd) -> None:
                         "until Ctrl-C or SIGTERM)")
     p.add_argument("--realtime", action="store_true", help="tick on the wall clock at the base rate (default: simulated, as fast as it goes)")
     p.add_argument("--inputs", metavar="IN.csv|REC",
-                   help="replay a CSV file (one row per tick into the graph inputs) or a ROS 2 recording (a rosbag2 "
-                        "folder, .mcap or .db3; on its own time stamps, see --map)")
+                   help="replay a CSV file (its rows into the graph inputs on their t: one a tick, or the latest at "
+                        "or before each tick) or a ROS 2 recording (a rosbag2 folder, .mcap or .db3; on its own time "
+                        "stamps, see --map)")
     p.add_argument("--map", metavar="TOPIC=INPUT,...",
                    help="with --inputs RECORDING: the topic (TOPIC.FIELD, TOPIC:age, TOPIC:seq) each graph input comes "
                         "from (default: /NAME for input NAME)")
