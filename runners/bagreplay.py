@@ -18,7 +18,9 @@ at or before it (within STAMP_SLACK_NS, the rounding of stamps written on the ti
 live graph would have had it; `nearest` (`--replay nearest`) takes the sample nearest the tick
 instead (the earlier of two as near), one from the future only if less than half a tick ahead.
 A sample is held until the next one; before a topic's first sample its input keeps the graph's
-default, its age is NEVER s and its count 0. The run ends at the tick of the last sample. The
+default, its age is NEVER s and its count 0. The run ends at the tick of the last sample, or
+for a plateflow log of a run that ended, at its last tick before that run's end (run_end_ns):
+the run's own ticks, not one more for joint states logged after its last 30 Hz tick. The
 stamps may span at most MAX_TICKS ticks: more is a recording on two clocks (a topic on sim time
 beside one on wall time), said so.
 """
@@ -184,6 +186,24 @@ def _sample_at(stamps_ns: np.ndarray, t0: int, dt: float, n: int, rule: str) -> 
     return np.where(take, after, before)
 
 
+def run_end_ns(path) -> int | None:
+    """When the run a plateflow MCAP log recorded ended (ns on its stamps: its base ticks over its
+    rate, metadata `plateflow.end` and `plateflow`), or None (a recording of another kind, a
+    log cut short)."""
+    if Path(path).suffix != ".mcap" or not Path(path).is_file():
+        return None
+    import json
+
+    from mcap.reader import make_reader
+
+    try:
+        with open(path, "rb") as f:
+            meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+        return round(int(meta["plateflow.end"]["ticks"]) / float(json.loads(meta["plateflow"]["rate_hz"])) * 1e9)
+    except Exception:  # no summary, no such metadata: the recording's own samples decide
+        return None
+
+
 def read_recording(path, spec: str | None, inputs: dict[str, tuple], defaults: dict[str, np.ndarray],
                    dt: float, rule: str = "causal") -> Replay:
     """Per-tick values of the graph inputs from a recording; ValueError names the file, the
@@ -270,6 +290,9 @@ def read_recording(path, spec: str | None, inputs: dict[str, tuple], defaults: d
                          f"{b} to {final[b] / 1e9:.6f} s), more than {MAX_TICKS} ticks of {dt:g} s: two clocks in one "
                          "recording (a topic on sim time or unstamped beside one on wall time)?")
     n = int(_ticks(np.array([last]), t0, dt, rule)[0]) + 1
+    end_ns = run_end_ns(path)
+    if end_ns is not None:  # a plateflow log of a run that ended: its ticks, not one more for its last samples
+        n = max(1, min(n, int(np.ceil((end_ns - t0) / 1e9 / dt - 1e-6))))
     values = {}
     for src in sources:
         shape = inputs[src.input]

@@ -2,7 +2,8 @@
 
 stdin carries frames, each an 8-byte little-endian length and its bytes: first the plan (JSON:
 the columns, their periods and places in the row, the format, the path, the run's metadata),
-then blocks of rows (float64, `width` per row: k, then the values). A run on the wall clock is
+then blocks of rows (float64, `width` per row: k, then the values; at least two, 16 bytes), and
+from a run that ended, a last frame of 8 bytes, its base ticks (int64). A run on the wall clock is
 written block by block as it comes; a simulated run's blocks are held for up to DEFER_S of wall
 time (or DEFER_BYTES) and written then or when it ends, so that the writer's work does not slow
 a short run's core (they share the caches; until then the process imports nothing). At the end of stdin (the run closed the
@@ -47,7 +48,7 @@ class CsvSink:
                               for r in rows[:, :self._width].tolist()))
         self._f.flush()  # whole rows on disk: a writer killed later leaves no half row
 
-    def close(self) -> None:
+    def close(self, ticks: int | None = None) -> None:
         self._f.close()
 
 
@@ -78,7 +79,9 @@ class McapSink:
     def write(self, rows: np.ndarray) -> None:
         self._topics.write(rows, self._t0)
 
-    def close(self) -> None:
+    def close(self, ticks: int | None = None) -> None:
+        if ticks is not None:  # the run's end: its last tick is not always a logged one
+            self._writer.write_metadata("plateflow.end", {"ticks": str(ticks)})
         self._writer.close()
 
 
@@ -125,7 +128,7 @@ def main() -> int:
     if header is None:
         return 0
     plan = json.loads(header)
-    sink = held = None
+    sink = held = ticks = None
     pending, size, since = [], 0, 0.0
 
     def write(blocks) -> None:
@@ -142,6 +145,9 @@ def main() -> int:
         if plan["wall_clock"]:
             write([])  # the file opens now, and each block is written as it comes
         for data in frames:
+            if len(data) == 8:  # the run ended after this many ticks
+                ticks = int.from_bytes(data, "little")
+                continue
             if not pending:
                 since = time.monotonic()
             pending.append(data)
@@ -157,7 +163,7 @@ def main() -> int:
         if sink is not None:
             sink.close()
         return 1
-    sink.close()
+    sink.close(ticks)
     return 0
 
 

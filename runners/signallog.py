@@ -249,9 +249,13 @@ class SignalLog:
         elif wait:
             self._send(b"", wait)
 
-    def close(self) -> None:
-        """Send the last rows, let the writer finish the file; OSError if it failed."""
-        self._flush(self._at[1] + 1, wait=True)
+    def close(self, ticks: int | None = None) -> None:
+        """Send the last rows (and `ticks`, the run's base ticks, when it ended: an MCAP log keeps
+        them, and a replay of it runs the run's own ticks), let the writer finish the file;
+        OSError if it failed."""
+        self._flush(self._at[1] + 1, wait=ticks is None)
+        if ticks is not None:
+            self._send((8).to_bytes(8, "little") + int(ticks).to_bytes(8, "little"), wait=True)
         self._at[:] = -1, -1, None
         try:
             _, err = self._proc.communicate(timeout=CLOSE_TIMEOUT_S)  # closes its stdin: the writer's end of input

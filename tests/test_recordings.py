@@ -829,7 +829,7 @@ def test_the_shipped_foxglove_layout_is_current_and_names_topics_a_log_has(sim_l
 def test_the_readmes_replay_line_runs_after_the_line_that_logs_the_run(tmp_path):
     """The README's tour in its own order, from an empty folder: the simulation line that writes
     run.mcap, then the replay line as written. The controller alone, fed the run's joints, ball
-    estimate and reference, gives the run's own joint targets at every logged tick."""
+    estimate and reference, gives the run's own joint targets at every tick it ran, and no tick more."""
     import shlex
 
     readme = (ROOT / "README.md").read_text().splitlines()
@@ -840,6 +840,7 @@ def test_the_readmes_replay_line_runs_after_the_line_that_logs_the_run(tmp_path)
                            text=True, timeout=300)
         assert r.returncode == 0, f"{line}\n{r.stdout}\n{r.stderr}"
     live, replay = read_log(tmp_path / "run.mcap"), read_log(tmp_path / "replay.csv")
+    assert replay.t.size == 300  # the 10 s run's own ticks, not one more for its last joint states
     # the live log's row at or just after each of the controller's 30 Hz ticks (its rows are the
     # 500 Hz joints' ticks, and the 30 Hz signals in them held: issue 42's stamps)
     at = np.searchsorted(live.t, replay.t[:300] - 1e-9)

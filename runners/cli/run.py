@@ -218,7 +218,7 @@ def cmd_run(args) -> int:
               "as fast as it can", file=sys.stderr)
     progress = None if paced else _progress_bar if sys.stderr.isatty() else _progress_lines()
     logging.basicConfig(format="%(asctime)s %(name)s: %(message)s", level=logging.INFO if args.realtime else logging.WARNING)
-    granted = []
+    granted, res = [], None
     try:
         if args.realtime:
             if not getattr(args, "dds_at_priority", False):  # emulate-robot's threads all play the driver
@@ -235,7 +235,7 @@ def cmd_run(args) -> int:
             with realtime.stop_on_signals(keep=True):
                 res = run(graph, ticks, clock, replay, observers, progress)
     finally:
-        failed = _close_logs(logs)
+        failed = _close_logs(logs, res.ticks if res is not None else None)
         if live is not None:
             live.close()
     if progress is _progress_bar and res.wall_time >= 2.0:
@@ -292,12 +292,12 @@ def cmd_run(args) -> int:
     return 130 if res.interrupted and ticks < UNTIL_STOPPED else 0
 
 
-def _close_logs(logs) -> dict[str, str]:
-    """Close every log; {path: what went wrong} for those whose writer failed."""
+def _close_logs(logs, ticks: int | None = None) -> dict[str, str]:
+    """Close every log (`ticks`: the run's, when it ended); {path: what went wrong} for those whose writer failed."""
     failed = {}
     for log in logs:
         try:
-            log.close()
+            log.close(ticks)
         except OSError as e:
             failed[log.path] = str(e)
     return failed
