@@ -7,8 +7,9 @@ pipe to `python -m plateflow.runners.logwriter`, which writes the CSV (one row p
 the slower signals held) or the MCAP file (runners.rostopics: each signal on its own ticks, /tf
 and the 3D scene) and compresses it, on the other core. The writer runs in its own session: it
 outlives a run killed by SIGKILL or Ctrl-C, reads to the end of the pipe and closes the file
-with its summary, so a killed run's log holds every row the run flushed (at most FLUSH_S of
-wall time, or FLUSH_ROWS rows, are lost). A writer that fails (a full disk) ends logging, not
+with its summary, so a killed run's log holds every row the run flushed: rows go down the pipe
+at least every FLUSH_S of wall time (checked every CHECK_ROWS rows), on the simulated clock too,
+so that at most that much is lost, and a run killed in its first second leaves its log. A writer that fails (a full disk) ends logging, not
 the run: close() raises OSError with its message.
 """
 
@@ -28,7 +29,8 @@ from plateflow.graph import Graph
 from .rostopics import JOINTS_TOPIC, kind_of, topic_name
 
 FLUSH_ROWS = 4096  # rows per write down the pipe on the simulated clock
-FLUSH_S = 0.25  # s: on the wall clock, rows are sent at least this often
+FLUSH_S = 0.25  # s: rows are sent at least this often (wall time)
+CHECK_ROWS = 64  # on the simulated clock the wall time is looked at every this many rows
 SCENE_HZ = 30.0  # Hz: /tf, /plate/tilt and /scene of an MCAP log, on the nearest multiple of its fastest column's period
 PIPE_BYTES = 1 << 20  # the pipe's capacity (Linux F_SETPIPE_SZ), so that a flush rarely waits for the writer
 MAX_QUEUED = 256 << 20  # bytes of rows held for a writer that lags; beyond, the run waits for it
@@ -155,7 +157,8 @@ class SignalLog:
         self._rows = max(1, min(FLUSH_ROWS, math.ceil(FLUSH_S * graph.rate / min(observer_periods(self.plan))))) \
             if wall_clock else FLUSH_ROWS
         self._buf = np.zeros((self._rows, width))
-        self._at = [-1, -1, None]  # the current row: its tick, its index in the buffer, the row
+        self._at = [-1, -1, None, time.monotonic() + FLUSH_S]  # the current row: its tick, its index in the buffer,
+        # the row; and when the rows go down the pipe at the latest
         self._sent_header = False
         self._wall = wall_clock
         self._dt = graph.dt
@@ -182,7 +185,7 @@ class SignalLog:
         reading the graph's signal store (no per-signal call or loop); a new tick takes the
         buffer's next row (a view made once), a full buffer is flushed first."""
         lines, env = [], {"at": self._at, "rows": list(self._buf), "R": self._rows, "flush": self._flush,
-                          "first": self._first_row, "S": self._store}
+                          "first": self._first_row, "S": self._store, "now": time.monotonic, "C": CHECK_ROWS - 1}
         for place, (slot, index, flat) in slots:
             value = f"S[{slot}]" + (f"[{index}]" if index is not None else "") + (".ravel()" if flat else "")
             target = f"{place}" if isinstance(place, int) else f"{place.start}:{place.stop}"
@@ -194,7 +197,7 @@ class SignalLog:
                 "        if at[0] < 0:\n"
                 "            first(k)\n"
                 "        n = at[1] + 1\n"
-                "        if n == R:\n"
+                "        if n == R or (not n & C and now() >= at[3]):\n"
                 "            flush(n)\n"
                 "            n = 0\n"
                 "        row = rows[n]\n"
@@ -243,6 +246,7 @@ class SignalLog:
             self._sent_header = True
             header = json.dumps(self.plan).encode()
             self._send(len(header).to_bytes(8, "little") + header)
+        self._at[3] = time.monotonic() + FLUSH_S
         if n:
             self.rows += n
             self._send((n * self._buf.shape[1] * 8).to_bytes(8, "little") + self._buf[:n].tobytes(), wait)
@@ -256,7 +260,7 @@ class SignalLog:
         self._flush(self._at[1] + 1, wait=ticks is None)
         if ticks is not None:
             self._send((8).to_bytes(8, "little") + int(ticks).to_bytes(8, "little"), wait=True)
-        self._at[:] = -1, -1, None
+        self._at[:3] = -1, -1, None
         try:
             _, err = self._proc.communicate(timeout=CLOSE_TIMEOUT_S)  # closes its stdin: the writer's end of input
         except BrokenPipeError:  # the writer is gone already

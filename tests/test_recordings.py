@@ -848,3 +848,33 @@ def test_the_readmes_replay_line_runs_after_the_line_that_logs_the_run(tmp_path)
     q_live = live.signals["q_target"][at]
     assert np.ptp(q_live[:, 3]) > 0.02
     np.testing.assert_array_equal(replay.signals["q_target"][:300], q_live)
+
+
+@pytest.mark.parametrize("live", [True, False])
+def test_a_run_killed_in_its_first_seconds_leaves_its_log(tmp_path, live):
+    """SIGKILL 1.5 s into a --live run (a simulation paced to real time) and into a --realtime one:
+    its rows went down the pipe at least every FLUSH_S of wall time, and the writer, outliving
+    the run, finished the file with 1.5 s of rows (less FLUSH_S and the kill's own scheduling).
+    Before, a --live run sent its rows in 4096-row batches (7.9 s of this loop), and such a kill
+    left no file at all."""
+    import signal as sig
+
+    k = tmp_path / "k.mcap"
+    extra = ["--live", "--live-port", "0"] if live else ["--realtime"]
+    p = subprocess.Popen([sys.executable, "-m", "plateflow", "run", SIM, *extra, "--duration", "60", "--log", str(k)],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        for line in p.stderr:  # the run loop starts after this line
+            if line.startswith("live:" if live else "plateflow: running"):
+                break
+        time.sleep(1.5)
+    finally:
+        writers = subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True, text=True).stdout.split()
+        p.send_signal(sig.SIGKILL)
+        p.wait(timeout=30)
+        for w in writers:
+            while os.path.exists(f"/proc/{w}") and "zombie" not in open(f"/proc/{w}/status").read().lower():
+                time.sleep(0.05)
+    log = read_log(k)
+    span = log.t[-1] - log.t[0]  # a wall-clock log is stamped on the wall clock
+    assert log.t.size > 0 and 1.5 - 0.25 - 0.5 <= span <= 1.5 + 1.0, span  # 0.5 s: the kill's own scheduling
