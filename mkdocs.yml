@@ -18,6 +18,7 @@ markdown_extensions:
 nav:
   - Home: index.md
   - Getting started: getting-started.md
+  - Your first graph: first-graph.md
   - Guides:
       - Simulation and scenarios: guides/simulation.md
       - Loop analysis: guides/analysis.md

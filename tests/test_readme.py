@@ -45,3 +45,43 @@ def test_a_snippet_pose_marked_home_is_the_home_pose():
     assert poses, "the README's snippet marks its pose # home"
     for pose in poses:
         np.testing.assert_array_equal(np.array(eval(pose)), Q_HOME)
+
+
+def test_the_first_graph_page_runs_as_written_from_another_folder(tmp_path):
+    """docs/first-graph.md in its own order, from an empty folder: its commands, and its edits
+    made as it says (the ctl line replaced, the block line added under blocks:, the one wire made
+    two). The gain reaches the controller (kp 1.0 in the file gives the margins that
+    --set ctl.kp=1.0 gives), the new block runs, and analyze prints the margins."""
+    import shlex
+
+    page = (ROOT / "docs" / "first-graph.md").read_text()
+    commands = [line.strip() for line in page.splitlines() if line.startswith("    ") and line.strip()]
+    yaml_blocks = re.findall(r"```yaml\n(.*?)```", page, re.S)
+    ctl_line, block_line, wires = yaml_blocks[0].rstrip("\n"), yaml_blocks[1].rstrip("\n"), yaml_blocks[2]
+
+    def sh(line):
+        r = subprocess.run(line if line.startswith("cp ") else [sys.executable, "-m", "plateflow", *shlex.split(line)[1:]],
+                           shell=line.startswith("cp "), cwd=tmp_path, capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0 and "Traceback" not in r.stderr, f"{line}\n{r.stdout}\n{r.stderr}"
+        return r.stdout
+
+    out = {}
+    for line in commands:
+        if line == "plateflow run my_loop.yaml":  # the page's edits come before this line
+            f = tmp_path / "my_loop.yaml"
+            text = f.read_text()
+            old_ctl = next(s for s in text.splitlines() if s.startswith("  ctl:"))
+            text = text.replace(old_ctl, ctl_line).replace("\nconnections:\n", f"\n{block_line}\n\nconnections:\n", 1)
+            assert "  - reference.r -> ctl.r\n" in text
+            f.write_text(text.replace("  - reference.r -> ctl.r\n", wires, 1))
+        out[line] = sh(line)
+    assert (tmp_path / "step.png").stat().st_size > 0
+    assert "smooth" in out["plateflow check my_loop.yaml"]
+    margins = out["plateflow analyze my_loop.yaml --open-at ctl.pid_x.u"]
+    assert "phase margin" in margins.lower()
+    cli = subprocess.run([sys.executable, "-m", "plateflow", "analyze", "graphs/sim_closed_loop.yaml", "--open-at",
+                          "ctl.pid_x.u", "--set", "ctl.kp=1.0"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    pm = lambda s: re.search(r"phase margin\s+([\d.]+)", s, re.I).group(1)  # noqa: E731
+    assert pm(margins) == pm(cli.stdout)
+    # the step through the low-pass: a slower rise than the shipped loop's, as the page says
+    assert out["plateflow run my_loop.yaml"] != out["plateflow run my_loop.yaml --set ctl.kp=1.0"]
