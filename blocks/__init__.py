@@ -31,6 +31,8 @@ BUILTIN: dict[str, str] = {
     "transfer_function": "control.transfer_function",
     "lead_lag": "control.lead_lag",
     "rate_limiter": "control.rate_limiter",
+    "saturation": "control.saturation",
+    "discrete_derivative": "control.discrete_derivative",
     "stop": "control.stop",
     # the rig
     "ball_on_plate": "rig.ball_on_plate",

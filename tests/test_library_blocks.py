@@ -249,3 +249,37 @@ def test_a_rate_limiter_per_element_compiled_equals_python_and_linearises_to_a_p
     m = _block_model(b, {"y": np.zeros(3), "started": 1.0}, [np.zeros(3)])
     np.testing.assert_allclose(m.D, np.eye(3), atol=1e-9)
     np.testing.assert_allclose(m.C, 0.0, atol=1e-9)
+
+
+# --- saturation and discrete_derivative --------------------------------------------------------
+def test_a_saturation_holds_each_element_within_its_own_limits():
+    """Asymmetric limits per element by hand; compiled equals Python; on a limit at the operating
+    point it says so (slope 0: what analyze prints); lower above upper is a load error naming it."""
+    b = make_block("saturation", "sat", DT, n=3, lower=[0.0, -2.0, -0.5], upper=[1.0, 0.5, 0.5])
+    u = np.array([1.5, -3.0, 0.25])
+    np.testing.assert_array_equal(b.output(u), [1.0, -2.0, 0.25])
+    np.testing.assert_array_equal(compiled("saturation", n=3, lower=[0.0, -2.0, -0.5], upper=[1.0, 0.5, 0.5]).output(u),
+                                  [1.0, -2.0, 0.25])
+    assert "slope 0 at its limits [0, 1] (elements [0, 1])" in b.saturation(u) and b.saturation(np.array([0.5, 0, 0])) is None
+    s = make_block("saturation", "sat", DT, lower=0.0, upper=1.0)
+    assert [s.output(v) for v in (-1.0, 0.3, 2.0)] == [0.0, 0.3, 1.0]
+    with pytest.raises(ValueError, match="lower 1 above upper 0"):
+        make_block("saturation", "sat", DT, lower=1.0, upper=0.0)
+
+
+@pytest.mark.parametrize("tau", [0.0, 0.05])
+def test_a_discrete_derivative_is_scipys_backward_difference_of_s_over_tau_s_plus_1(tau):
+    """s / (tau s + 1) by scipy.signal.cont2discrete's backward difference, simulated by dlsim
+    from rest (the input starts at 0): the block's response to 1e-12, one element and six alike;
+    a NaN gives 0 and leaves the state (the next finite input differences against the last finite one)."""
+    u = np.concatenate([[0.0], np.cumsum(np.random.default_rng(4).normal(size=199))])
+    numd, dend, _ = sig.cont2discrete(([1.0, 0.0], [tau, 1.0]), DT, method="backward_diff") if tau else \
+        (np.array([[1.0, -1.0]]) / DT, np.array([1.0, 0.0]), DT)
+    _, want = sig.dlsim((np.ravel(numd), np.ravel(dend), DT), u)
+    np.testing.assert_allclose(response(make_block("discrete_derivative", "d", DT, tau=tau), u), np.ravel(want),
+                               rtol=0, atol=1e-12)
+    six = response(make_block("discrete_derivative", "d", DT, tau=tau, n=6), np.repeat(u[:, None], 6, axis=1))
+    np.testing.assert_allclose(six, np.repeat(np.ravel(want)[:, None], 6, axis=1), rtol=0, atol=1e-12)
+    d = make_block("discrete_derivative", "d", DT, tau=0.0)
+    d.reset()
+    assert [d.output(v) for v in (1.0, 1.5, float("nan"), 2.5)] == pytest.approx([0.0, 50.0, 0.0, 100.0], abs=1e-12)
