@@ -2,25 +2,22 @@
 
 import numpy as np
 
-from plateflow.blocks.core import MAX_ELEMENTS, Block, Param, Port, register
+from plateflow.blocks.core import MAX_ELEMENTS, Param, register
 
-from .clip import _clip_kernel
+from .clip import Clip
 
 
 @register("saturation")
-class Saturation(Block):
+class Saturation(Clip):
     """y_j = min(max(u_j, lower_j), upper_j) (unit of u); the limits one value or one per element,
     lower <= upper, not necessarily about 0 (a valve between 0 and 1, a one-sided torque).
 
     Its slope is 1 between the limits and 0 on them: linearised at an operating point on a
     limit the block passes nothing, which `saturation()` says so that `plateflow analyze`
-    names it. A NaN stays NaN, as in numpy.
+    names it. A NaN stays NaN, as in numpy. Clip's per-element arithmetic (and its compiled
+    kernel) with limits of its own.
     """
 
-    pure = True
-
-    inputs = (Port("u", "shape", "*"),)
-    outputs = (Port("y", "shape", "*"),)
     params = (
         Param("n", "int", 0, "number of elements (0: a scalar)", lo=0, hi=MAX_ELEMENTS),
         Param("lower", "vector", -1.0, "the lower limit, one value or one per element", size="n", scalar_ok=True),
@@ -35,25 +32,10 @@ class Saturation(Block):
         if np.any(self._lo > self._hi):
             j = int(np.argmax(self._lo > self._hi))
             raise ValueError(f"lower {self._lo[j]:g} above upper {self._hi[j]:g}" + (f" (element {j})" if self.n else ""))
+        self.mode = "joint"  # Clip's per-element path
         if not self.n:
             self._a, self._b = float(self._lo[0]), float(self._hi[0])
             self.output = self._output_scalar
-
-    def configure(self):
-        if self.compiled and self.n:
-            from plateflow.blocks import jit
-
-            self._f64c = jit.f64c
-            self._kernel = jit.entry(_clip_kernel, jit.void(*[jit.F1] * 4))
-            self.output = self._output_compiled
-
-    def output(self, u):
-        return np.minimum(np.maximum(u, self._lo), self._hi)
-
-    def _output_compiled(self, u):
-        y = np.empty(self.n)
-        self._kernel(self._f64c(u), self._lo, self._hi, y)
-        return y
 
     def _output_scalar(self, u):
         return min(max(u, self._a), self._b)
