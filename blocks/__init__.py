@@ -30,6 +30,7 @@ BUILTIN: dict[str, str] = {
     "lti": "control.lti",
     "transfer_function": "control.transfer_function",
     "lead_lag": "control.lead_lag",
+    "notch": "control.notch",
     "rate_limiter": "control.rate_limiter",
     "saturation": "control.saturation",
     "discrete_derivative": "control.discrete_derivative",

@@ -283,3 +283,26 @@ def test_a_discrete_derivative_is_scipys_backward_difference_of_s_over_tau_s_plu
     d = make_block("discrete_derivative", "d", DT, tau=0.0)
     d.reset()
     assert [d.output(v) for v in (1.0, 1.5, float("nan"), 2.5)] == pytest.approx([0.0, 50.0, 0.0, 100.0], abs=1e-12)
+
+
+# --- notch ------------------------------------------------------------------------------------
+@pytest.mark.parametrize("depth", [0.0, 0.1])
+def test_a_notch_is_as_deep_at_its_centre_as_the_continuous_one_and_unity_far_from_it(depth):
+    """f0 12 Hz, Q 2 at 100 Hz: the block's G(z) is scipy.signal.bilinear's map of
+    (s^2 + 2 d z w0 s + w0^2) / (s^2 + 2 z w0 s + w0^2) at the rate that prewarps to f0, to 1e-12;
+    |G| at f0 is the depth (to 1e-12), at DC 1, and the -3 dB points of a full notch are
+    f0 (sqrt(1 + 1 / (4 Q^2)) +- 1 / (2 Q)) of the continuous one, mapped by the prewarp."""
+    f0, q = 12.0, 2.0
+    b = make_block("notch", "n", DT, f0=f0, q=q, depth=depth)
+    w0, z = 2 * math.pi * f0, 1 / (2 * q)
+    numd, dend = sig.bilinear([1.0, 2 * depth * z * w0, w0 * w0], [1.0, 2 * z * w0, w0 * w0],
+                              fs=w0 / (2 * math.tan(w0 * DT / 2)))
+    np.testing.assert_allclose(b.numd, numd / dend[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.dend, dend / dend[0], rtol=0, atol=1e-12)
+    G = lambda f: np.polyval(b.numd, np.exp(2j * math.pi * f * DT)) / np.polyval(b.dend, np.exp(2j * math.pi * f * DT))  # noqa: E731
+    assert abs(G(f0)) == pytest.approx(depth, abs=1e-12) and abs(G(0.0)) == pytest.approx(1.0, abs=1e-12)
+    if depth == 0.0:
+        K = w0 / math.tan(w0 * DT / 2)  # s = K (z - 1) / (z + 1): a continuous w maps to 2 atan(w / K) / dt
+        for side in (+1, -1):
+            w3 = w0 * (math.sqrt(1 + 1 / (4 * q * q)) + side / (2 * q))
+            assert abs(G(math.atan(w3 / K) / (math.pi * DT))) == pytest.approx(1 / math.sqrt(2), abs=1e-9)
