@@ -177,7 +177,7 @@ def test_a_parameter_named_like_a_graph_key_is_refused(write_graph, tmp_path):
 
 def _notch_env(tmp_path, entry_points=None):
     return fake_distribution(tmp_path / "site", "plateflow-notch", EXAMPLE / "notch_package" / "plateflow_notch.py",
-                             "plateflow_notch", entry_points or {"notch": "plateflow_notch:Notch"})
+                             "plateflow_notch", entry_points or {"lab_notch": "plateflow_notch:Notch"})
 
 
 def test_entry_point_block_filters_as_python_control_says(tmp_path):
@@ -205,9 +205,9 @@ def test_entry_point_block_filters_as_python_control_says(tmp_path):
 
 
 def test_entry_point_type_is_listed_with_its_package(tmp_path):
-    r = cli("blocks", "notch", env=_notch_env(tmp_path))
+    r = cli("blocks", "lab_notch", env=_notch_env(tmp_path))
     assert r.returncode == 0, r.stderr
-    assert r.stdout.splitlines()[0] == "notch  [package plateflow-notch (notch = plateflow_notch:Notch)]"
+    assert r.stdout.splitlines()[0] == "lab_notch  [package plateflow-notch (lab_notch = plateflow_notch:Notch)]"
 
 
 def test_entry_point_clashing_with_a_builtin_is_an_error_naming_both(tmp_path, write_graph):

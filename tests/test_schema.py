@@ -32,7 +32,7 @@ def validator_with_notch(tmp_path_factory):
     from test_open_framework import EXAMPLE, fake_distribution
 
     env = fake_distribution(tmp_path_factory.mktemp("site"), "plateflow-notch", EXAMPLE / "notch_package" /
-                            "plateflow_notch.py", "plateflow_notch", {"notch": "plateflow_notch:Notch"})
+                            "plateflow_notch.py", "plateflow_notch", {"lab_notch": "plateflow_notch:Notch"})
     return _validator(env)
 
 

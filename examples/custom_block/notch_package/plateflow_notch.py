@@ -1,4 +1,4 @@
-"""A notch filter block, shipped as a package that registers it through an entry point."""
+"""A notch filter block of a lab's own (`lab_notch`: plateflow's library has a `notch` of its own), shipped as a package that registers it through an entry point."""
 
 import math
 
@@ -7,7 +7,7 @@ import numpy as np
 import plateflow
 
 
-@plateflow.register("notch")
+@plateflow.register("lab_notch")
 class Notch(plateflow.Block):
     """Second-order notch at f0 (Hz) with quality factor Q, per element:
 
