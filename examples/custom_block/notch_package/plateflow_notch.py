@@ -1,4 +1,5 @@
-"""A notch filter block of a lab's own (`lab_notch`: plateflow's library has a `notch` of its own), shipped as a package that registers it through an entry point."""
+"""A notch filter block of a lab's own (`lab_notch`: plateflow's library has a `notch` of its
+own), shipped as a package that registers it through an entry point."""
 
 import math
 
