@@ -187,19 +187,17 @@ def _sample_at(stamps_ns: np.ndarray, t0: int, dt: float, n: int, rule: str) -> 
 
 
 def run_end_ns(path) -> int | None:
-    """When the run a plateflow MCAP log recorded ended (ns on its stamps: its base ticks over its
-    rate, metadata `plateflow.end` and `plateflow`), or None (a recording of another kind, a
-    log cut short)."""
+    """When the run a plateflow MCAP log recorded ended, in ns on its stamps (metadata
+    `plateflow.end`: the log's first tick's stamp plus its base ticks; on the wall clock the
+    stamps are wall time), or None (a recording of another kind, a log cut short)."""
     if Path(path).suffix != ".mcap" or not Path(path).is_file():
         return None
-    import json
-
     from mcap.reader import make_reader
 
     try:
         with open(path, "rb") as f:
             meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
-        return round(int(meta["plateflow.end"]["ticks"]) / float(json.loads(meta["plateflow"]["rate_hz"])) * 1e9)
+        return int(meta["plateflow.end"]["end_ns"])
     except Exception:  # no summary, no such metadata: the recording's own samples decide
         return None
 

@@ -74,14 +74,15 @@ class McapSink:
                                           "index": i, "unit": c["unit"]})
             for i, c in enumerate(plan["columns"])})
         self._topics = Topics(plan, self._context)
-        self._t0 = plan["t0_ns"]
+        self._t0, self._dt = plan["t0_ns"], plan["dt"]
 
     def write(self, rows: np.ndarray) -> None:
         self._topics.write(rows, self._t0)
 
     def close(self, ticks: int | None = None) -> None:
-        if ticks is not None:  # the run's end: its last tick is not always a logged one
-            self._writer.write_metadata("plateflow.end", {"ticks": str(ticks)})
+        if ticks is not None:  # the run's end (its last tick is not always a logged one), on the log's stamps
+            end_ns = self._t0 + round(ticks * self._dt * 1e9)
+            self._writer.write_metadata("plateflow.end", {"ticks": str(ticks), "end_ns": str(end_ns)})
         self._writer.close()
 
 

@@ -67,6 +67,8 @@ def _examples():
         graph = next((w for w in words[2:] if w.endswith(".yaml") and words[words.index(w) - 1] != "--set-file"), None)
         if words[1] == "emulate-robot":
             graph = "graphs/robot_emulator.yaml"
+        if graph == "my_loop.yaml":  # the copy docs/first-graph.md makes: test_readme.py walks that page in its order
+            continue
         if graph:
             sets = [w for a, w in zip(words, words[1:]) if a == "--set"]
             out.append(pytest.param(graph, sets, id=re.sub(r"\s+", " ", line)[:90]))

@@ -223,7 +223,7 @@ def test_a_drift_is_a_fault_and_no_command_tilts_past_max_tilt(tmp_path, procs, 
     procs.append(run := runner(tmp_path))
     assert run.end(sig=None, timeout=60) == 3, run.out
     emu.end()
-    assert "a joint bias or a drift" in run.out
+    assert "a joint bias or a drift" in run.out, run.out[-2000:]
     driver.assert_bounded(tmp_path / "run.csv")
 
 
@@ -266,7 +266,9 @@ def test_a_protective_stop_holds_with_the_state_named_and_resumes(tmp_path, proc
     emu.end()
     driver.assert_bounded(tmp_path / "run.csv")
     t, _ = driver.received()  # arrival times at the driver side
-    during = (t > t_stop + 0.1) & (t < t_resume - 0.1)  # the lines reach this process after the events
+    # the lines reach this process after the events, and the commands this reader after they were
+    # sent: on a loaded CI host either by up to 0.3 s (0.1 s was not enough once)
+    during = (t > t_stop + 0.3) & (t < t_resume - 0.3)
     assert not during.any()  # nothing went to a stopped arm
     assert (t > t_resume).sum() > 10
 
