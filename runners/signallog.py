@@ -9,8 +9,8 @@ and the 3D scene) and compresses it, on the other core. The writer runs in its o
 outlives a run killed by SIGKILL or Ctrl-C, reads to the end of the pipe and closes the file
 with its summary, so a killed run's log holds every row the run flushed: rows go down the pipe
 at least every FLUSH_S of wall time (checked every CHECK_ROWS rows), on the simulated clock too,
-so that at most that much is lost, and a run killed in its first second leaves its log. A writer that fails (a full disk) ends logging, not
-the run: close() raises OSError with its message.
+so that at most that much is lost, and a run killed in its first second leaves its log. A
+writer that fails (a full disk) ends logging, not the run: close() raises OSError with its message.
 """
 
 from __future__ import annotations

@@ -315,11 +315,12 @@ class JointStatePublisher(Block):
             names, pos, vel, ahead = faulty
             now += ahead
         sec = int(now)
+        nsec = int((now - sec) * 1e9)
         if names is self._names:  # the driver's own layout: its bytes by offset (fastmsg), 0.4 ms a sample less
-            dds.write_raw(self._writer, self._encode(pos, vel, sec * 1_000_000_000 + int((now - sec) * 1e9)))
+            dds.write_raw(self._writer, self._encode(pos, vel, sec * 1_000_000_000 + nsec))
         else:
             self._writer.write(self._msg(
-                header=self._header(stamp=self._time(sec=sec, nanosec=int((now - sec) * 1e9)), frame_id=""),
+                header=self._header(stamp=self._time(sec=sec, nanosec=nsec), frame_id=""),
                 name=names, position=pos, velocity=vel, effort=[]))
         self.sent += 1
 
