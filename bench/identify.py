@@ -3,7 +3,7 @@
 graphs/examples/identify.yaml (camera latency in frames, ball inertia and damping, servo
 bandwidth, plate offset) against graphs/examples/identify_session.mcap, through the same
 Session and fit the command uses, --repeats times; printed: the wall time of each (median and
-best), the simulations it took and the time per simulation. Target: <= 60 s on this 2-core
+best), the simulations it took and the time per simulation. Target: <= 10 s on this 2-core
 machine.
 Run: python bench/identify.py [--repeats 2]
 """
@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 from plateflow.runners.identify.fit import Session, fit  # noqa: E402
 from plateflow.runners.identify.spec import load_ident  # noqa: E402
 
-TARGET_S = 60.0
+TARGET_S = 10.0  # issue 41
 
 
 def main() -> None:

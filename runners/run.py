@@ -8,8 +8,10 @@ the same clock, while a block is `finishing` (the safety gate levelling the plat
 `finish_limit` s; a second Ctrl-C cuts that short. Blocks are activated before the first tick
 and deactivated after the last, however the run ends. On the wall clock each tick's compute
 time is kept (a ring) for the report. On the simulated clock, without replayed inputs, the ticks
-in which no block runs and nothing is observed are stepped over: a 500 Hz plant
-in a 1500 Hz schedule costs 500 calls a simulated second, not 1500.
+in which no block runs, nothing is observed and no replayed input changes are stepped over: a
+500 Hz plant in a 1500 Hz schedule costs 500 calls a simulated second, not 1500. A replayed
+input is set at the ticks where its value changes (and at each that is not finite, so each is
+rejected and counted); between them it holds, as setting it again would leave it.
 """
 
 from __future__ import annotations
@@ -61,6 +63,10 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
     """Run `ticks` base ticks, then the finishing ticks. progress(k, ticks, wall s) is called
     about every 0.2 s of wall time."""
     setters = [(graph.input_setter(name), values) for name, values in (replay.values.items() if replay else ())]
+    changes, masks = _changes([values for _, values in setters], ticks)
+    sets = [(setter, values, mask) for (setter, values), mask in zip(setters, masks)]
+    n_changes, e = len(changes), 0
+    next_change = int(changes[0]) if n_changes else ticks
     realtime = clock.realtime
     compute = np.zeros(1 << 16) if realtime else None  # s per tick, a ring
     n_compute = 0
@@ -81,7 +87,7 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
     fire = [() if by_modulo else _fired(observers, i) for i in range(L)]
     look = [by_modulo or any(i % graph.sched.every[b.name] == 0 for b in stops) for i in range(L)]
     step = [1] * L
-    if not (realtime or setters or by_modulo):
+    if not (realtime or by_modulo):
         runs = {graph.sched.every[b.name] for b in graph.sched.blocks}
         wanted = [i for i in range(L) if i == 0 or fire[i] or look[i] or any((k0 + i) % period % e == 0 for e in runs)]
         for a, b in zip(wanted, wanted[1:] + [L]):
@@ -98,8 +104,12 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
             if k and realtime:
                 wait()
                 t_tick = perf()
-            for setter, values in setters:
-                setter(values[k])
+            if k == next_change:  # a replayed input's value changes at this tick (or is not finite)
+                for setter, values, mask in sets:
+                    if mask[k]:
+                        setter(values[k])
+                e += 1
+                next_change = int(changes[e]) if e < n_changes else ticks
             i = k % L
             at[i]()
             if realtime:
@@ -126,6 +136,8 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
                     progress(k, ticks, elapsed)
                     next_progress = elapsed + 0.2
             k += step[i]
+            if k > next_change:  # not past a tick where an input changes
+                k = next_change
         else:
             k = ticks
         k = _finish(graph, k, k0, clock, observers, int(finish_limit * graph.rate))
@@ -149,6 +161,23 @@ def run(graph: Graph, ticks: int, clock: SimClock | WallClock, replay: Replay | 
     return RunResult(k, k * graph.dt, wall, dict(graph.rejected), timing, interrupted,
                      stopped.name if stopped is not None else None, stopped.message if stopped is not None else "",
                      graph.traffic(), c)
+
+
+def _changes(columns: list[np.ndarray], ticks: int) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The ticks below `ticks` at which some replayed input must be set (sorted), and per input a
+    mask of its own: the first row, each row that differs from the one before, and each row that
+    is not finite (so each is rejected and counted, as a live sample would be). Between them an
+    input holds its value, which setting it again would not change."""
+    masks = []
+    for v in columns:
+        v = v[:ticks].reshape(min(ticks, len(v)), -1)
+        m = np.ones(len(v), bool)
+        m[1:] = np.any(v[1:] != v[:-1], axis=1)
+        m |= ~np.isfinite(v).all(axis=1)
+        masks.append(m)
+    if not masks:
+        return np.zeros(0, np.int64), masks
+    return np.flatnonzero(np.logical_or.reduce(masks)), masks
 
 
 def _failure(e: Exception, graph: Graph, k: int) -> BlockFailed | None:

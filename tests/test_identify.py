@@ -123,6 +123,8 @@ def test_the_table_says_what_was_not_identified_and_why(example, fixed_centre):
     ({"inputs": {"q_cmd": "joint states"}}, "inputs.q_cmd: expected a ROS topic"),
     ({"recording": "nowhere.mcap"}, "recording: no such file or folder"),
     ({"compare": {"meas": {"topic": "/nope", "weight": 1}}}, "no topic /nope in the recording"),
+    ({"windows_from": "first"}, "windows_from: expected recording"),
+    ({"screen": -1}, "screen: expected a whole number from 0"),
 ])
 def test_bad_identification_files_are_one_located_line(tmp_path, capsys, edit, message):
     text = EXAMPLE.read_text()
@@ -271,3 +273,71 @@ def test_a_fit_left_far_above_the_stated_noise_says_it_did_not_converge_and_writ
     said = capsys.readouterr()
     assert "the fit did not converge: meas's residual RMS" in said.err and "over 2 x its stated noise 0.001" in said.err
     assert "at its bound (0.5)" in said.out and not out.exists()
+
+
+def test_an_evaluation_computes_only_what_its_change_reaches_and_equals_the_whole_model(example):
+    """After a first evaluation, changing c runs the ball and the camera only, the latency the
+    camera only, the servos all four; each evaluation's compared signals equal, bit for bit, a
+    plain run of the whole model (load_graph, every block computed) on the same inputs."""
+    from plateflow.graph import load_graph
+    from plateflow.runners.clock import SimClock
+    from plateflow.runners.csvio import Replay
+    from plateflow.runners.identify.reuse import Cones
+    from plateflow.runners.run import run
+
+    shipped, _ = example
+    session = Session(shipped.ident)
+    start = {p.name: p.start for p in session.ident.parameters}
+
+    def whole(values):
+        g = load_graph(session.ident.model, session.overrides(values), compiled=True)
+        got = {c.output: [] for c, *_ in session.compared}
+        readers = {name: g.reader(name) for name in got}
+        every = {c.output: e for c, e, *_ in session.compared}
+        observers = [(every[name], lambda k, name=name: got[name].append(np.array(readers[name](), float).ravel()))
+                     for name in got]
+        run(g, session.n, SimClock(g.dt), Replay(np.arange(session.n) * g.dt, session.inputs, [], 0), observers,
+            finish_limit=0.0)
+        return {c.output: np.array(got[c.output])[ticks // e] for c, e, ticks, _ in session.compared}
+
+    assert isinstance(session.cones, Cones)
+    runs = []
+    for change in ({}, {"ball.c": 0.55}, {"camera.latency": 3 * FRAME}, {"ball.damping": 0.08},
+                   {"motion.plate_offset[2]": 0.07}, {"firmware.bandwidth": 45.0}):
+        values = {**start, **change}
+        before = dict(session.cones.ran)
+        got = session.simulate(values)
+        runs.append({b for b in before if session.cones.ran[b] > before[b]})
+        ref = whole(values)
+        for name in ref:
+            np.testing.assert_array_equal(got[name], ref[name], err_msg=f"{change}: {name}")
+    assert runs == [{"firmware", "motion", "ball", "camera"}, {"ball", "camera"}, {"camera"}, {"ball", "camera"},
+                    {"motion", "ball", "camera"}, {"firmware", "motion", "ball", "camera"}]
+    # the joints alone: the servos' block alone, and none at all once it is cached
+    before = dict(session.cones.ran)
+    session.simulate({**start, "firmware.bandwidth": 50.0}, {"q"})
+    session.simulate({**start, "firmware.bandwidth": 50.0}, {"q"})
+    assert {b: session.cones.ran[b] - before[b] for b in before} == {"firmware": 1, "motion": 0, "ball": 0, "camera": 0}
+
+
+@pytest.mark.parametrize("seed, dropout", [(1, 0.2)])
+def test_a_truth_drawn_at_random_is_found_from_the_model_s_defaults_or_the_fit_says_it_did_not_converge(
+        tmp_path, seed, dropout):
+    """Issue 41's acceptance on a fixed seed list (bench/identify_truths.py draws more): a truth in
+    its ranges (latency 1-5 frames, c 0.3-1.0, damping 0-0.2 1/s, servos 15-150 rad/s, offset
+    0.03-0.15 m), a 20 s session recorded as the guide says with 20 % of the camera's frames
+    dropped, identified with the shipped file from its starts: the latency exact, c within 5 %,
+    the damping within 0.01 1/s, the servos within 10 %, the offset within 2 mm; or the fit says
+    it did not converge. The file's starts are far from this truth (c 0.4 against 0.97, the
+    servos 60 against 143 rad/s, 1 frame against 3)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("identify_truths", ROOT / "bench" / "identify_truths.py")
+    truths = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(truths)
+    truth, verdict, f = truths.case(seed, dropout, tmp_path)
+    said = f"truth {truth}; estimates " + "; ".join(f"{e.parameter.name} {e.value:.6g} +- {e.half_width:.3g}"
+                                                    for e in f.estimates) + f"; rms {f.rms}; failed {f.failed}"
+    assert verdict["passed"], said
+    assert verdict["converged"], said  # this truth's loop holds the ball: its fit converges
+    assert abs(truth["ball.c"] - 0.4) > 0.5 and abs(truth["camera.latency"] - 3 / 30) < 1e-9  # far from the starts

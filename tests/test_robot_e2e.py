@@ -321,7 +321,11 @@ def test_an_emulator_session_identifies_the_rig_it_was_recorded_on(tmp_path, pro
     emu.end()
     log = read_log(tmp_path / "emu.mcap")
     moved = np.nonzero(np.any(np.diff(log.signals["q_target"], axis=0) != 0, axis=1))[0]
-    end = log.t[moved[-1]] - log.t[0] - 1.5  # before the gate takes the plate home and the ball goes free
+    # the file's windows are from the first target the driver received (windows_from: inputs)
+    origin = Session(load_ident("graphs/examples/identify_emulator.yaml", recording=str(tmp_path / "emu.mcap"),
+                                windows=[(0.0, 1.0)])).origin
+    assert origin > 0.5  # the run's first command came after the emulator had started logging
+    end = log.t[moved[-1]] - log.t[0] - origin - 1.5  # before the gate takes the plate home and the ball goes free
     f = fit(Session(load_ident("graphs/examples/identify_emulator.yaml", recording=str(tmp_path / "emu.mcap"),
                                windows=[(0.0, float(end))])))
     got = {e.parameter.name: e for e in f.estimates}

@@ -547,3 +547,47 @@ def test_a_csv_replay_follows_its_t_and_skips_the_graphs_outputs(tmp_path, capsy
         i = int(np.searchsorted(rows_t, k / 30 + 1e-9, side="right") - 1)
         want = g.step({"q": q[i], "X": X[i]})["q_target"]
         np.testing.assert_array_equal(got.signals["q_target"][k], want)
+
+
+def test_a_replayed_input_is_set_where_it_changes_and_the_ticks_between_are_stepped_over(write_graph):
+    """A 1000 Hz schedule whose one block (a low-pass) runs at 100 Hz, replayed 200 ticks of an input that
+    holds for runs of ticks, with NaN and inf rows among them: the integrator's output equals the
+    graph stepped by hand tick by tick with every row, the rejected count is the same (each
+    non-finite row counted, as live), and the run calls the phase functions only at the block's
+    ticks and the input's changes."""
+    from plateflow.graph import load_graph
+    from plateflow.runners.clock import SimClock
+    from plateflow.runners.csvio import Replay
+    from plateflow.runners.run import run
+
+    path = write_graph("""
+name: held
+rate: 1000
+inputs: {u: {unit: "1"}}
+outputs: {y: {unit: "1"}}
+blocks:
+  acc: {type: lowpass, n: 0, tau: 0.05, rate: 100}
+connections: [u -> acc.u, acc.y -> y]
+""")
+    rng = np.random.default_rng(3)
+    u = np.repeat(rng.normal(size=40), rng.integers(1, 19, size=40))[:200]
+    assert u.size == 200
+    u[[37, 38, 120]] = np.nan
+    u[[150, 151]] = np.inf
+    hand = load_graph(path)
+    want = [hand.step({"u": float(v)})["y"] for v in u]
+    g = load_graph(path)
+    got, calls = [], [0]
+    phases = list(g.phases)
+    for i, f in enumerate(phases):
+        def counted(f=f):
+            calls[0] += 1
+            f()
+        g.phases[i] = counted
+    read = g.reader("y")
+    res = run(g, u.size, SimClock(g.dt), Replay(np.arange(u.size) * g.dt, {"u": u}, [], 0), [(10, lambda k: got.append(read()))],
+              finish_limit=0.0)
+    assert got == want[::10] and len(set(got)) > 5
+    assert res.rejected == hand.rejected == {"u": 5}
+    changed = np.flatnonzero(np.r_[True, (u[1:] != u[:-1]) | ~np.isfinite(u[1:])])  # a repeated inf: set again
+    assert calls[0] == len(set(range(0, 200, 10)) | set(changed.tolist())) < 200

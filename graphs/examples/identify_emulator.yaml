@@ -2,7 +2,8 @@
 # emulate-robot --log emu.mcap`, what the emulated driver got and measured, on its clock) while
 # graphs/identify_excitation.yaml ran against it. The model is the emulator's chain: the joint
 # targets the driver received (/q_target), each moved over its time_from_start (/time_from_start). Window: the controlled part of
-# the session, before the gate takes the plate home at the end and the ball rolls free.
+# the session, from the first target the driver received to before the gate takes the plate home at the end and the
+# ball rolls free.
 #   plateflow identify graphs/examples/identify_emulator.yaml
 doc: the rig's camera latency, ball inertia and damping, servo bandwidth and plate offset, from the emulator's log
 recording: emu.mcap
@@ -19,5 +20,6 @@ parameters:
   ball.damping: {start: 0.0, bounds: [0.0, 1.0]}
   firmware.bandwidth: {start: 60, bounds: [5, 300]}
   motion.plate_offset[2]: {start: 0.05, bounds: [0.0, 0.2]}
-windows: [[0, 24]]
+windows: [[0, 24]]                             # s from the first joint target the driver received
+windows_from: inputs                           # (the run may start a minute after the emulator: kernels compiling)
 starts: 1

@@ -18,9 +18,12 @@ few parameters move (the measured joints: the servo alone) fixes those first, on
 then the next signal the rest, each stage holding what the ones before fitted, and a last fit of
 all of them together from there. (The ball, replayed open loop through a plant that is not
 stable, makes the whole error rugged far from the truth: a servo bandwidth 60 % off can look
-better than one 25 % off; the joints alone cannot mislead it.) A parameter with a `step` (a latency in whole
-camera frames: the camera rounds it, so the error is flat between steps) is searched over its
-values around the fit, a few steps each way, and the others fitted again at the best one.
+better than one 25 % off; the joints alone cannot mislead it.) Each stage starts from the best
+of where it is and `screen` points a free parameter drawn by Latin hypercube in their bounds: a
+start in the global minimum's basin. A parameter with a `step` (a latency in whole camera frames:
+the camera rounds it, so the error is flat between steps) is searched over every one of its
+values in its bounds, first at the starts and again at each fit, the stages fitted again where
+it moved. Each evaluation computes only the blocks its change reaches (runners.identify.reuse).
 
 Each signal's error is then put in units of its own RMS at the fit (its noise, estimated), and
 the fit made again: the likelihood with one noise variance per signal. Statistics at that fit,
@@ -38,12 +41,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .reuse import Cones
 from .spec import Ident, IdentError, Parameter
 
 MAX_CORRELATION = 0.95
 AT_BOUND = 1e-6  # of the bounds' width: an estimate this close to a bound is at it
 NOISE_FACTOR = 2.0  # a signal's residual RMS above this x its stated noise: the fit did not converge
-STEP_SEARCH = 2  # a stepped parameter's values tried each way from its current one
 Z95 = 1.959963984540054
 WINDOW_SLACK_S = 0.1  # a window may end this far past the recording's last sample (a 20 s session's is at 19.999 s)
 MIN_SCALE = 1e-9  # a signal's error RMS (weighted units) is taken as at least this: an exact fit stays finite
@@ -116,7 +119,8 @@ class Session:
         shapes = {n: g.input_specs[n].shape for n in ident.inputs}
         shapes.update({f"_rec_{c.output}": tuple(g.shape(c.output)) for c in ident.compare})
         shapes.update({f"_seq_{c.output}": () for c in ident.compare})
-        spec = ",".join([f"{t}={n}" for n, t in ident.inputs.items()]
+        shapes.update({f"_seqin_{n}": () for n in ident.inputs})
+        spec = ",".join([f"{t}={n},{t}:seq=_seqin_{n}" for n, t in ident.inputs.items()]
                         + [f"{c.topic}=_rec_{c.output},{c.topic}:seq=_seq_{c.output}" for c in ident.compare])
         defaults = {n: np.zeros(s) for n, s in shapes.items()}
         defaults.update({n: (np.zeros(io.shape) if io.default is None else np.array(io.default, float))
@@ -128,17 +132,30 @@ class Session:
         except Exception as e:  # the decoders' own (a corrupt chunk: zstd, lz4, struct): the file, not this code
             raise IdentError(f"{ident.recording}: cannot be read ({type(e).__name__}: {str(e).splitlines()[0] if str(e) else 'no detail'}): "
                              "a corrupt or truncated recording") from None
-        length = replay.t.size * g.dt  # s of recording on the model's grid
+        # the windows' origin: the recording's first sample, or (windows_from: inputs) the first
+        # sample of a model input (the first command the driver received: a session's start,
+        # however long the controller took to start after the recorder)
+        self.origin = 0.0
+        if ident.windows_from == "inputs":
+            got = [np.flatnonzero(replay.values[f"_seqin_{n}"] > 0) for n in ident.inputs]
+            firsts = [int(k[0]) for k in got if k.size]
+            if not firsts:
+                raise IdentError(f"{ident.path}:{ident.lines.get('windows_from') or 0}: windows_from: inputs: no sample of "
+                                 f"{', '.join(ident.inputs.values())} in {ident.recording.name}")
+            self.origin = min(firsts) * g.dt
+        windows = [(a + self.origin, b + self.origin) for a, b in ident.windows]
+        length = replay.t.size * g.dt - self.origin  # s of recording on the model's grid, from the origin
         for i, (a, b) in enumerate(ident.windows):
             if b > length + WINDOW_SLACK_S:
                 where = (f"--window {a:g},{b:g}" if ident.windows_given else
                          f"{ident.path}:{ident.lines.get(f'windows[{i}]') or 0}: windows[{i}] [{a:g}, {b:g}]")
+                since = f" from its first input sample (at {self.origin:.2f} s)" if self.origin else ""
                 raise IdentError(f"{where}: {'starts' if a >= length else 'ends'} past the end of {ident.recording.name}, "
-                                 f"which holds {length:.2f} s (a shorter session, or a file cut short): fit a window "
-                                 f"inside it")
+                                 f"which holds {length:.2f} s{since} (a shorter session, or a file cut short): fit a "
+                                 f"window inside it")
         # the model is simulated up to the last window's end, not past it: a fit of the first 6 s of a
         # 20 s session costs 6 s of simulation an evaluation
-        self.n = replay.t.size if not ident.windows else min(replay.t.size, int(max(b for _, b in ident.windows) / g.dt) + 2)
+        self.n = replay.t.size if not windows else min(replay.t.size, int(max(b for _, b in windows) / g.dt) + 2)
         self.dt = g.dt
         self.inputs = {n: replay.values[n][:self.n] for n in ident.inputs}
         self.compared = []  # (compare, its producer period, sample ticks, recorded values there)
@@ -152,8 +169,8 @@ class Session:
                 rec = replay.values[f"_rec_{c.output}"][ticks].reshape(ticks.size, -1)
                 held[1:] = np.all(rec[1:] == rec[:-1], axis=1)
             t = ticks * g.dt
-            inside = np.ones(ticks.size, bool) if not ident.windows else np.any(
-                [(t >= a) & (t <= b) for a, b in ident.windows], axis=0)
+            inside = np.ones(ticks.size, bool) if not windows else np.any(
+                [(t >= a) & (t <= b) for a, b in windows], axis=0)
             if sig.block is not None and sig.block.type_name == "camera":
                 self.held[c.output] = int((held & inside).sum())
             ticks = ticks[inside & ~held]
@@ -164,6 +181,9 @@ class Session:
             self.compared.append((c, every, ticks, replay.values[f"_rec_{c.output}"][ticks].reshape(ticks.size, -1)))
         self.samples = sum(r.size for *_, r in self.compared)
         self.evaluations = 0
+        self.cones = Cones(g.sched, {c.output: (g.sched.outputs[c.output].signal.block.name
+                                                if g.sched.outputs[c.output].signal.block is not None else None)
+                                     for c in ident.compare})
 
     def overrides(self, values: dict[str, float], fixed: dict | None = None) -> dict:
         """The model's overrides for parameter values {name as written: value}: `fixed` (default
@@ -182,41 +202,61 @@ class Session:
                 out[p.target] = vec.tolist()
         return out
 
-    def simulate(self, values: dict[str, float]) -> list[np.ndarray]:
-        """The compared outputs at their sample ticks, (ticks, size) each, of the model with these values."""
-        from plateflow.graph import load_graph
+    def simulate(self, values: dict[str, float], only: set[str] | None = None) -> dict[str, np.ndarray]:
+        """{compared output: its values at its sample ticks, (ticks, size)} of the model with these
+        values, for the compared outputs in `only` (default all); only the blocks that these
+        values change are computed, the others played back from earlier runs (runners.identify.reuse)."""
+        from plateflow.compile import load_scheduled
+        from plateflow.graph import Graph
         from plateflow.runners.clock import SimClock
         from plateflow.runners.csvio import Replay
         from plateflow.runners.run import run
 
+        from .reuse import recorder, reduced
+
         self.evaluations += 1
-        g = load_graph(self.ident.model, self.overrides(values), compiled=True)
-        stores = []
-        observers = []
-        for c, every, ticks, _ in self.compared:
+        sched = load_scheduled(self.ident.model, self.overrides(values))
+        used = [entry for entry in self.compared if only is None or entry[0].output in only]
+        ran, play, key = self.cones.plan(sched, [c.output for c, *_ in used])
+        g = Graph(reduced(sched, ran, play), compiled=True, played=play)
+        stores, observers, kept = {}, [], []
+        for c, every, ticks, _ in used:
             read = g.reader(c.output)
             out = np.full(((self.n - 1) // every + 1, int(np.prod(g.shape(c.output))) or 1), np.nan)
 
             def keep(k, out=out, read=read, every=every):
                 out[k // every] = read()
             observers.append((every, keep))
-            stores.append(out)
-        run(g, self.n, SimClock(g.dt), Replay(np.arange(self.n) * g.dt, self.inputs, [], 0), observers, finish_limit=0.0)
-        return [out[ticks // every] for out, (_, every, ticks, _) in zip(stores, self.compared)]
+            stores[c.output] = out
+        for name in ran:  # each block that runs: its outputs after each of its firings, for the cache
+            ports = [f"{name}.{p.name}" for p in g.blocks[name].outputs]
+            if ports:
+                every = sched.every[name]
+                record, done = recorder(g.slot(ports[0])[0], [sched.signals[q].slot for q in ports],
+                                        [sched.signals[q].shape for q in ports], (self.n - 1) // every + 1)
+                observers.append((every, record))
+                kept.append((name, done))
+        read = self.cones.inputs_read(ran)
+        inputs = {n: v for n, v in self.inputs.items() if n in read}
+        run(g, self.n, SimClock(g.dt), Replay(np.arange(self.n) * g.dt, inputs, [], 0), observers, finish_limit=0.0)
+        for name, done in kept:
+            self.cones.keep(name, key[name], done())
+        return {c.output: stores[c.output][ticks // every] for c, every, ticks, _ in used}
 
     def residuals(self, values: dict[str, float], only: set[str] | None = None, scale: dict | None = None) -> np.ndarray:
         """The weighted errors of the compared signals (those in `only`, else all), each divided
         by scale[signal] if given."""
-        sims = self.simulate(values)
+        sims = self.simulate(values, only)
         scale = scale or {}
-        r = np.concatenate([(c.weight * (y - rec)).ravel() / scale.get(c.output, 1.0)
-                            for y, (c, _, _, rec) in zip(sims, self.compared) if only is None or c.output in only])
+        r = np.concatenate([(c.weight * (sims[c.output] - rec)).ravel() / scale.get(c.output, 1.0)
+                            for c, _, _, rec in self.compared if c.output in sims])
         return np.nan_to_num(r, nan=1e6)  # a simulation that went off the plate or blew up: a large error
 
     def errors(self, values: dict[str, float]) -> dict[str, np.ndarray]:
         """Per compared signal, its weighted errors."""
-        return {c.output: np.nan_to_num((c.weight * (y - rec)).ravel(), nan=1e6)
-                for y, (c, _, _, rec) in zip(self.simulate(values), self.compared)}
+        sims = self.simulate(values)
+        return {c.output: np.nan_to_num((c.weight * (sims[c.output] - rec)).ravel(), nan=1e6)
+                for c, _, _, rec in self.compared}
 
 
 def fit(session: Session, progress=None) -> Fit:
@@ -251,6 +291,27 @@ def fit(session: Session, progress=None) -> Fit:
         x[free] = res.x
         return x, float(res.cost), res.jac, res.fun
 
+    rng = np.random.default_rng(ident.seed)
+
+    def screened(x0, steps, free, only):
+        """The best of x0 and `screen` points a free parameter drawn by Latin hypercube in their
+        bounds (the others at x0), by the cost of the signals `only`: a start in the basin of the
+        global minimum, where x0 may be in another's."""
+        from scipy.stats import qmc
+
+        best, cost = np.array(x0, float), None
+        points = qmc.LatinHypercube(d=len(free), seed=rng).random(ident.screen * len(free)) if ident.screen else []
+        for u in [None, *points]:
+            x = np.array(x0, float)
+            if u is not None:
+                x[free] = lo[free] + u * (hi - lo)[free]
+            r = session.residuals(values(x, steps), only)
+            if cost is None or float(r @ r) < cost:
+                best, cost = x, float(r @ r)
+        if progress and ident.screen:
+            progress(f"screened {len(points)} points: start " + ", ".join(f"{cont[i].name} {best[i]:.6g}" for i in free))
+        return best
+
     def staged(x0, steps):
         """Stages along the signal chain (the module docstring), then all together."""
         base = session.errors(values(x0, steps))
@@ -266,7 +327,7 @@ def fit(session: Session, progress=None) -> Fit:
             seen.add(s)
             free = [i for i in moves if s in moves[i] and i not in done]
             if free:
-                x = solve(x, steps, free, seen)[0]
+                x = solve(screened(x, steps, free, seen), steps, free, seen)[0]
                 done.update(free)
                 if progress:
                     progress(f"stage {s}: " + ", ".join(f"{cont[i].name} {x[i]:.6g}" for i in free))
@@ -276,19 +337,19 @@ def fit(session: Session, progress=None) -> Fit:
     profiles: dict[str, dict] = {}
 
     def search(x) -> bool:
-        """Each stepped parameter over its values around its current one, the others at x;
-        whether any moved."""
+        """Each stepped parameter over every one of its values in its bounds, the others at x;
+        whether any moved. Values that cost exactly the same (the model makes no difference
+        between them: a camera rounds a latency under one frame up to one) are one: of them,
+        the nearest to the current value."""
         moved = False
         for p in stepped:
-            here = round(fixed[p.name] / p.step)
             tried = {}
-            for n in range(here - STEP_SEARCH, here + STEP_SEARCH + 1):
-                v = n * p.step
-                if p.lo - 1e-12 <= v <= p.hi + 1e-12:
-                    r = session.residuals(values(x, {**fixed, p.name: v}))
-                    tried[v] = float(r @ r) / 2
+            for n in range(math.ceil(p.lo / p.step - 1e-9), math.floor(p.hi / p.step + 1e-9) + 1):
+                r = session.residuals(values(x, {**fixed, p.name: n * p.step}))
+                tried[n * p.step] = float(r @ r) / 2
             profiles[p.name] = tried
-            pick = min(tried, key=tried.get)
+            best = min(tried.values())
+            pick = min((v for v, c in tried.items() if c == best), key=lambda v: abs(v - fixed[p.name]))
             if progress:
                 progress(f"{p.name}: " + ", ".join(f"{v:g} -> {c:.6g}" for v, c in sorted(tried.items())))
             if abs(pick - fixed[p.name]) > 1e-12:
@@ -297,7 +358,6 @@ def fit(session: Session, progress=None) -> Fit:
 
     x_start = np.array([p.start for p in cont])
     search(x_start)  # the steps first, at the starting values: the continuous fit does not bend to a wrong latency
-    rng = np.random.default_rng(ident.seed)
     starts = [x_start] + [lo + rng.random(len(cont)) * (hi - lo) for _ in range(ident.starts - 1)]
     best = None
     for i, x0 in enumerate(starts):
@@ -351,7 +411,7 @@ def fit(session: Session, progress=None) -> Fit:
     for p in stepped:
         prof = profiles.get(p.name, {})
         e = Estimate(p, fixed[p.name], math.nan, profile=prof)
-        costs = sorted(prof.values())
+        costs = sorted(set(prof.values()))  # values of one cost are one model (search)
         if len(costs) > 1 and costs[1] - costs[0] < 1.92 * s2:  # within chi2(1)/2 of the best: as good
             e.identified, e.reason = False, "a neighbouring step fits as well: the recording does not tell them apart"
         estimates.append(e)
@@ -361,7 +421,8 @@ def fit(session: Session, progress=None) -> Fit:
     sims = session.simulate(final)
     rms, traces = {}, {}
     failed = []
-    for y, (c, _, ticks, rec) in zip(sims, session.compared):
+    for c, _, ticks, rec in session.compared:
+        y = sims[c.output]
         rms[c.output] = float(np.sqrt(np.nanmean((y - rec) ** 2)))
         traces[c.output] = (ticks * session.dt, rec, y)
         if c.noise is not None and not rms[c.output] <= NOISE_FACTOR * c.noise:

@@ -13,12 +13,14 @@
       ball.c: {start: 0.4, bounds: [0.05, 1.5]}
       firmware.bandwidth: {start: 60, bounds: [5, 300]}
     windows: [[0.5, 20]]                    # s from the recording's first sample (default: all of it)
+    windows_from: recording                 # or inputs: the windows in s from the first sample of an input
     starts: 2                               # least-squares starts: the given one and others drawn in the bounds
+    screen: 4                               # each stage's start: the best of this many points a parameter (Latin hypercube)
     seed: 0
 
 A parameter with `step` takes whole multiples of it (a latency in camera frames): it is searched
-over its few values around the fit of the others. Limits: MAX_PARAMETERS parameters, MAX_STARTS
-starts. Every problem is one line naming the file, the line and the key.
+over every one of its values in its bounds. Limits: MAX_PARAMETERS parameters, MAX_STARTS
+starts, MAX_SCREEN screening points a parameter. Every problem is one line naming the file, the line and the key.
 """
 
 from __future__ import annotations
@@ -33,7 +35,8 @@ from plateflow import yaml_marks
 
 MAX_PARAMETERS = 20
 MAX_STARTS = 20
-KEYS = {"recording", "model", "inputs", "compare", "set", "with", "parameters", "windows", "starts", "seed", "doc"}
+MAX_SCREEN = 50
+KEYS = {"recording", "model", "inputs", "compare", "set", "with", "parameters", "windows", "windows_from", "starts", "screen", "seed", "doc"}
 NAME = re.compile(r"^(?P<name>[A-Za-z_][\w.]*)(?:\[(?P<i>\d+)\])?$")
 TOPIC = re.compile(r"^/[A-Za-z0-9_/]+$")
 
@@ -73,9 +76,11 @@ class Ident:
     windows: list[tuple[float, float]]
     starts: int = 2
     seed: int = 0
+    screen: int = 4  # points a free parameter, drawn by Latin hypercube, whose best starts each stage
     export: dict = field(default_factory=dict)  # `with:`
     lines: dict = field(default_factory=dict)
     windows_given: bool = False  # the windows are --window's, not the file's
+    windows_from: str = "recording"  # the windows' origin: the recording's first sample, or its inputs' first
 
 
 def _fail(path, key: str, message: str, line: int | None):
@@ -216,15 +221,23 @@ def load_ident(path, recording: str | None = None, windows: list | None = None) 
     starts = doc.get("starts", 2)
     if isinstance(starts, bool) or not isinstance(starts, int) or not 1 <= starts <= MAX_STARTS:
         _fail(path, "starts", f"expected a whole number from 1 to {MAX_STARTS}", _line(doc, "starts"))
+    windows_from = doc.get("windows_from", "recording")
+    if windows_from not in ("recording", "inputs"):
+        _fail(path, "windows_from", "expected recording (the windows from the recording's first sample) or inputs "
+              "(from the first sample of a model input: the first command)", _line(doc, "windows_from"))
+    screen = doc.get("screen", 4)
+    if isinstance(screen, bool) or not isinstance(screen, int) or not 0 <= screen <= MAX_SCREEN:
+        _fail(path, "screen", f"expected a whole number from 0 (no screening) to {MAX_SCREEN}", _line(doc, "screen"))
     seed = doc.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int):
         _fail(path, "seed", "expected a whole number", _line(doc, "seed"))
     lines = {f"parameters.{p.name}": _line(pdoc, p.name) for p in params}
     lines.update({f"compare.{c.output}": _line(comp, c.output) for c in compare})
     lines.update({f"inputs.{n}": _line(inputs, n) for n in inputs})
-    lines.update(model=_line(doc, "model"), recording=_line(doc, "recording"), set=_line(doc, "set"))
+    lines.update(model=_line(doc, "model"), recording=_line(doc, "recording"), set=_line(doc, "set"),
+                 windows_from=_line(doc, "windows_from"))
     lines.update({f"windows[{i}]": (wdoc.line_of(i) if hasattr(wdoc, "line_of") else _line(doc, "windows"))
                   for i in range(len(wdoc))})
     plain = lambda d: json.loads(json.dumps(d))  # noqa: E731  (the loader's marked containers as plain ones)
     return Ident(path, recording, model, dict(inputs), compare, plain(overrides), params, windows, starts=starts, seed=seed,
-                 lines=lines, export=plain(export), windows_given=given is not None)
+                 screen=screen, windows_from=windows_from, lines=lines, export=plain(export), windows_given=given is not None)
