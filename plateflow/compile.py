@@ -20,6 +20,7 @@ from . import registry
 from .blocks.core import Block
 from .loader import MAX_SCHEDULE, Connection, Endpoint, FlatGraph, IOSpec, flatten
 from .problems import Problems, Where
+from .unset_state import unset_reads
 
 
 @dataclass
@@ -121,6 +122,12 @@ def _instantiate(flat: FlatGraph, P: Problems, params_out, where_out) -> dict[st
             built[name] = cls(name, spec.every / flat.rate, **values)
         except (ValueError, OSError, RuntimeError) as e:
             P.add(spec.where, name, f"bad parameters for {spec.type}: {e}")
+            continue
+        unset = unset_reads(built[name])
+        if unset:
+            said = ", ".join(f"{method}() reads self.{attr}" for method, attr in unset)
+            P.add(spec.where, name, f"block type {spec.type}: {said}, which neither setup() nor reset() sets: a "
+                  "block's state is set in reset(), each run, before its first tick (see the blocks guide)")
     for sname, val in flat.shared.items():
         try:
             params_out[sname] = flat.resolve(val.value)

@@ -269,3 +269,51 @@ def test_a_vector_parameter_sized_by_an_int_declared_after_it(write_graph, tmp_p
     np.testing.assert_array_equal(g.step()["y"], [5.0, 6.0])
     _, msgs = problems(write_graph, text.replace("w: [5, 6]", "w: [5, 6, 7]"))
     assert "b.w: bad parameter: expected 2 numbers" in msgs[0]
+
+
+BLOCK_WITH_STATE = '''\
+import plateflow
+
+
+@plateflow.register("{type}")
+class RateLimit(plateflow.Block):
+    inputs = (plateflow.Port("u", (), "1"),)
+    outputs = (plateflow.Port("y", (), "1"),)
+    params = (plateflow.Param("slew", "float", 10.0, "max change a second"),)
+    feedthrough = {{"y": ("u",)}}
+
+    def configure(self):
+        self._step = self.slew * self.dt
+
+    def reset(self):
+{reset}
+
+    def output(self, u):
+        y = min(max(u, self.y_prev - self._step), self.y_prev + self._step)
+        self.y_prev = y
+        return y
+'''
+
+
+@pytest.mark.parametrize("reset, reported", [
+    ("        pass", True),  # the issue's RateLimit: y_prev set by output() itself, after reading it
+    ("        self.y_prev = 0.0", False),
+])
+def test_an_attribute_a_block_reads_before_anything_sets_it_is_a_load_error(write_graph, tmp_path, reset, reported):
+    """`check` names the file, the line, the block and the attribute, before a run reaches the
+    AttributeError; what configure() sets (self._step) is set before the first tick, and is not
+    reported; with reset() setting y_prev the graph loads and limits the rate."""
+    type_name = "rate_limit_" + ("bad" if reported else "good")
+    (tmp_path / "ratelimit.py").write_text(BLOCK_WITH_STATE.format(type=type_name, reset=reset))
+    text = (f"rate: 10\nimports: [./ratelimit.py]\ninputs: {{u: {{unit: '1'}}}}\noutputs: {{y: {{unit: '1'}}}}\n"
+            f"blocks:\n  lim: {{type: {type_name}, rate: 10}}\nconnections: [u -> lim.u, lim.y -> y]\n")
+    if reported:
+        path, msgs = problems(write_graph, text)
+        assert msgs == [f"{path}:6: lim: block type {type_name}: output() reads self.y_prev, which neither setup() nor "
+                        "reset() sets: a block's state is set in reset(), each run, before its first tick (see the "
+                        "blocks guide)"]
+        r = subprocess.run([sys.executable, "-m", "plateflow", "check", str(path)], capture_output=True, text=True)
+        assert r.returncode == 2 and "reads self.y_prev" in r.stderr and "Traceback" not in r.stderr
+    else:
+        g = plateflow.load_graph(write_graph(text))
+        assert [g.step({"u": 5.0})["y"] for _ in range(3)] == pytest.approx([1.0, 2.0, 3.0])

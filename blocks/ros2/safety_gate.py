@@ -249,6 +249,7 @@ class SafetyGate(Block):
         self._t_tilted = None  # since when the commands are held at max_tilt
         self._arm = None  # the arm's reported state while it is not normal (a line), else None
         self._exit_path = None
+        self._exit_t0 = 0.0  # when finish() began the exit (s, the gate's clock)
         self._t_link = None  # since when the joint states are in and the command link is not
         self._link_lines = 0.0
 
