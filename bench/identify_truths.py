@@ -16,6 +16,7 @@ Run: python bench/identify_truths.py [--cases 20] [--seed 0] [--dropout 0.2]
 from __future__ import annotations
 
 import argparse
+import math
 import re
 import subprocess
 import sys
@@ -72,6 +73,7 @@ def judge(truth: dict, f) -> dict:
         out["within"] &= bool(ok and e.identified)
         if e.parameter.step is None:
             out["covered"][name] = abs(v - t) <= e.half_width
+            out.setdefault("z", {})[name] = (v - t) / (e.half_width / 1.959963984540054) if e.half_width > 0 else math.inf
     out["passed"] = (not out["converged"]) or out["within"]
     return out
 
@@ -118,7 +120,7 @@ def main() -> None:
                   f"({time.perf_counter() - t0:.0f} s with the recording); truth "
                   + ", ".join(f"{k} {t:.4g}" for k, t in truth.items()) + "; error "
                   + ", ".join(f"{k} {e:+.3g}" for k, e in v["errors"].items())
-                  + "; interval covers " + ", ".join(k for k, c in v["covered"].items() if c), flush=True)
+                  + "; error / sigma " + ", ".join(f"{k} {z:+.2f}" for k, z in v.get("z", {}).items()), flush=True)
     print(f"{passed} of {args.cases} cases pass (dropout {args.dropout:g}); 95 % intervals covering their truth: "
           + ", ".join(f"{k} {sum(c)}/{len(c)}" for k, c in covered.items()))
 

@@ -23,7 +23,10 @@ of where it is and `screen` points a free parameter drawn by Latin hypercube in 
 start in the global minimum's basin. A parameter with a `step` (a latency in whole camera frames:
 the camera rounds it, so the error is flat between steps) is searched over every one of its
 values in its bounds, first at the starts and again at each fit, the stages fitted again where
-it moved. Each evaluation computes only the blocks its change reaches (runners.identify.reuse).
+it moved; a fit left far above a compared signal's stated noise then tries the other values
+(STEP_REFITS of them, cheapest first), each with the stages fitted again: a latency a frame off,
+with the damping and the offset bent to make up for it, is a local minimum no continuous step
+leaves. Each evaluation computes only the blocks its change reaches (runners.identify.reuse).
 
 Each signal's error is then put in units of its own RMS at the fit (its noise, estimated), and
 the fit made again: the likelihood with one noise variance per signal. Statistics at that fit,
@@ -49,6 +52,7 @@ AT_BOUND = 1e-6  # of the bounds' width: an estimate this close to a bound is at
 NOISE_FACTOR = 2.0  # a signal's residual RMS above this x its stated noise: the fit did not converge
 Z95 = 1.959963984540054
 WINDOW_SLACK_S = 0.1  # a window may end this far past the recording's last sample (a 20 s session's is at 19.999 s)
+STEP_REFITS = 3  # other values of a stepped parameter refitted when the fit is far above a stated noise
 MIN_SCALE = 1e-9  # a signal's error RMS (weighted units) is taken as at least this: an exact fit stays finite
 
 
@@ -356,6 +360,17 @@ def fit(session: Session, progress=None) -> Fit:
                 fixed[p.name], moved = pick, True
         return moved
 
+    def above_noise(vals) -> list[str]:
+        """The compared signals whose residual RMS at vals is over NOISE_FACTOR x their stated noise."""
+        sims = session.simulate(vals)
+        out = []
+        for c, _, _, rec in session.compared:
+            rms = float(np.sqrt(np.nanmean((sims[c.output] - rec) ** 2)))
+            if c.noise is not None and not rms <= NOISE_FACTOR * c.noise:
+                out.append(f"{c.output}'s residual RMS {rms:.3g} is over {NOISE_FACTOR:g} x its stated noise {c.noise:g}: a "
+                           "local minimum, or a model that cannot make this recording")
+        return out
+
     x_start = np.array([p.start for p in cont])
     search(x_start)  # the steps first, at the starting values: the continuous fit does not bend to a wrong latency
     starts = [x_start] + [lo + rng.random(len(cont)) * (hi - lo) for _ in range(ident.starts - 1)]
@@ -370,6 +385,23 @@ def fit(session: Session, progress=None) -> Fit:
         if not stepped or not search(best[0]):
             break
         best = staged(best[0], fixed)
+    # a fit still far above a stated noise may hold a wrong step that the continuous parameters
+    # make up for (a latency a frame long, the damping and the offset bent to it): the other
+    # steps, cheapest at this fit first, each with the stages fitted again, until one is not
+    for p in stepped:
+        if not above_noise(values(best[0], fixed)):
+            break
+        for v in sorted((v for v in profiles[p.name] if abs(v - fixed[p.name]) > 1e-12),
+                        key=profiles[p.name].get)[:STEP_REFITS]:
+            steps = {**fixed, p.name: v}
+            got = staged(best[0], steps)
+            if progress:
+                progress(f"{p.name} {v:g}, the stages fitted again: cost {got[1]:.6g} (at {fixed[p.name]:g}: {best[1]:.6g})")
+            if got[1] < best[1]:
+                best, fixed[p.name] = got, v
+                search(best[0])
+                if not above_noise(values(best[0], fixed)):
+                    break
     # each signal's own noise: its error's RMS at the fit (weighted units), and the fit again with
     # every signal's error in units of it (the likelihood with a variance per signal), from which
     # the statistics are taken: a noise-free signal (simulated joints) neither dilutes the variance
@@ -420,13 +452,10 @@ def fit(session: Session, progress=None) -> Fit:
     final = values(x, fixed)
     sims = session.simulate(final)
     rms, traces = {}, {}
-    failed = []
     for c, _, ticks, rec in session.compared:
         y = sims[c.output]
         rms[c.output] = float(np.sqrt(np.nanmean((y - rec) ** 2)))
         traces[c.output] = (ticks * session.dt, rec, y)
-        if c.noise is not None and not rms[c.output] <= NOISE_FACTOR * c.noise:
-            failed.append(f"{c.output}'s residual RMS {rms[c.output]:.3g} is over {NOISE_FACTOR:g} x its stated noise "
-                          f"{c.noise:g}: a local minimum, or a model that cannot make this recording")
+    failed = above_noise(final)
     return Fit(estimates, corr, [p.name for p in cont], rms, cost, m, session.evaluations, time.perf_counter() - t0, traces,
                failed)
