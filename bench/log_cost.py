@@ -11,7 +11,9 @@ Runs compared whole, one after the other, moved by +-10 % between invocations on
 machine with the machine's drift; interleaved 20 ms apart, the three see the same machine.
 Also printed: one whole run of each, for the wait at close for the writer to finish the file,
 the writer process's CPU time (on the other core) and the file's size; and the log's own work,
-its observers called alone on the ticks they fire on.
+its observers called alone on the ticks they fire on; and the whole `plateflow run` process
+with and without `--log run.mcap` (and .csv), alternated, wall time from start to exit: what
+the user waits for (target <= 1.10x too).
 Run: python bench/log_cost.py [--duration 10] [--repeats 5]
 """
 
@@ -135,6 +137,26 @@ def own_work(seconds: float, fmt: str, folder: str) -> tuple[float, float]:
     return t1 - t0, t2 - t1
 
 
+def whole_process(seconds: float, repeats: int, fmt: str, folder: str) -> list[tuple[float, float]]:
+    """(wall s without a log, with `--log run.FMT`) of the whole `plateflow run` command, its
+    own process from start to exit, the two alternated `repeats` times (which goes first
+    alternating too)."""
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "plateflow", "run", str(GRAPH), "--duration", f"{seconds:g}"]
+    pairs = []
+    for i in range(repeats):
+        got = {}
+        for with_log in ((False, True) if i % 2 == 0 else (True, False)):
+            t0 = time.perf_counter()
+            subprocess.run(cmd + (["--log", os.path.join(folder, f"whole.{fmt}")] if with_log else []), check=True,
+                           capture_output=True, cwd=folder)
+            got[with_log] = time.perf_counter() - t0
+        pairs.append((got[False], got[True]))
+    return pairs
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=10.0)
@@ -147,6 +169,16 @@ def main() -> None:
         rounds = [interleaved(args.duration, 1.0, folder) for _ in range(args.repeats)]
         whole = {w: once(args.duration, w, folder) for w in ways}
         own = {w: [own_work(args.duration, w, folder) for _ in range(5)] for w in ways[1:]}
+    with tempfile.TemporaryDirectory() as folder:
+        procs = {fmt: whole_process(args.duration, args.repeats, fmt, folder) for fmt in ("mcap", "csv")}
+    print(f"the whole process: plateflow run {GRAPH.name} --duration {args.duration:g}, with and without --log, "
+          f"alternated x {args.repeats} (wall time from start to exit):")
+    for fmt, pairs in procs.items():
+        ratio = statistics.median(b / a for a, b in pairs)
+        print(f"  --log run.{fmt}: {statistics.median(b for _, b in pairs):.2f} s against "
+              f"{statistics.median(a for a, _ in pairs):.2f} s, ratio {ratio:.3f} (median of the pairs'; "
+              + " ".join(f"{b / a:.3f}" for a, b in pairs) + ")"
+              + ("  within target" if ratio <= TARGET else f"  OVER the {TARGET:.2f}x target"))
     print(f"run loop of {GRAPH.name}, {args.duration:g} s simulated, default signals, x {args.repeats} rounds of the three "
           "runs advanced 1 s at a time in turn; ratio: the loop's CPU time (this thread) to the run without a log, "
           "median of the rounds'")

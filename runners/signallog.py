@@ -31,7 +31,7 @@ from .rostopics import JOINTS_TOPIC, kind_of, topic_name
 FLUSH_ROWS = 4096  # rows per write down the pipe on the simulated clock
 FLUSH_S = 0.25  # s: rows are sent at least this often (wall time)
 CHECK_ROWS = 64  # on the simulated clock the wall time is looked at every this many rows
-SCENE_HZ = 30.0  # Hz: /tf, /plate/tilt and /scene of an MCAP log, on the nearest multiple of its fastest column's period
+SCENE_HZ = 30.0  # Hz: /tf, /plate/tilt and /scene of an MCAP log, on the nearest multiple of the base tick (or of --log-rate's)
 PIPE_BYTES = 1 << 20  # the pipe's capacity (Linux F_SETPIPE_SZ), so that a flush rarely waits for the writer
 MAX_QUEUED = 256 << 20  # bytes of rows held for a writer that lags; beyond, the run waits for it
 CLOSE_TIMEOUT_S = 120.0  # close() waits this long for the writer to finish the file
@@ -105,8 +105,10 @@ def plan(graph: Graph, pairs: list[tuple[str, str]], every: int | None = None, s
                 by_source[key] = at
                 at += n
             places[role] = by_source[key]
-        fastest = min(c["every"] for c in columns)  # the scene on the log's own rows, near SCENE_HZ
-        places["every"] = fastest * max(1, round(graph.rate / SCENE_HZ / fastest))
+        # the scene on the base ticks nearest SCENE_HZ (the 30 Hz tick of a 1500 Hz schedule, 50 base
+        # ticks, not the 500 Hz plant's 51), its sources as last logged; with --log-rate, on its rows
+        grid = every or 1
+        places["every"] = grid * max(1, round(graph.rate / SCENE_HZ / grid))
         places["mount"] = src["mount"]
         out["scene"] = places
     out["width"] = at

@@ -878,3 +878,22 @@ def test_a_run_killed_in_its_first_seconds_leaves_its_log(tmp_path, live):
     log = read_log(k)
     span = log.t[-1] - log.t[0]  # a wall-clock log is stamped on the wall clock
     assert log.t.size > 0 and 1.5 - 0.25 - 0.5 <= span <= 1.5 + 1.0, span  # 0.5 s: the kill's own scheduling
+
+
+def test_the_scene_is_on_the_30_hz_tick_and_shows_the_plant_as_last_logged(tmp_path):
+    """A default MCAP log of the closed loop (1500 Hz schedule, the plant at 500 Hz, the
+    controller at 30 Hz): /tf, /plate/tilt and /scene stamped at k/30 s exactly, the controller's
+    own ticks (before: every 34 ms, the 500 Hz rows' nearest), and /tf's plate -> ball the true
+    ball as /X_true last gave it at or before that stamp."""
+    assert main(["run", str(ROOT / "graphs" / "sim_closed_loop.yaml"), "--duration", "2", "--log",
+                 str(tmp_path / "run.mcap")]) == 0
+    msgs = rosbags_read(tmp_path / "run.mcap")[0]
+    for topic in ("/tf", "/plate/tilt", "/scene", "/q_target"):
+        stamps = np.array([s for s, _ in msgs[topic]], dtype=np.int64)
+        np.testing.assert_array_equal(stamps, np.round(np.arange(60) * 1e9 / 30).astype(np.int64), err_msg=topic)
+    ball_t = np.array([s for s, _ in msgs["/X_true"]])
+    ball = np.array([[m.point.x, m.point.y] for _, m in msgs["/X_true"]])
+    for s, m in msgs["/tf"]:
+        b = m.transforms[1].transform.translation
+        np.testing.assert_array_equal([b.x, b.y], ball[np.searchsorted(ball_t, s, side="right") - 1])
+    assert np.abs(ball).max() > 1e-3

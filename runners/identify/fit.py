@@ -24,7 +24,8 @@ start in the global minimum's basin. A parameter with a `step` (a latency in who
 the camera rounds it, so the error is flat between steps) is searched over every one of its
 values in its bounds, first at the starts and again at each fit, the stages fitted again where
 it moved; a fit left far above a compared signal's stated noise then tries the other values
-(STEP_REFITS of them, cheapest first), each with the stages fitted again: a latency a frame off,
+(STEP_REFITS of them, cheapest first), each with the stages fitted again from the fit and from
+the starts: a latency a frame off,
 with the damping and the offset bent to make up for it, is a local minimum no continuous step
 leaves. Each evaluation computes only the blocks its change reaches (runners.identify.reuse).
 
@@ -394,7 +395,7 @@ def fit(session: Session, progress=None) -> Fit:
         for v in sorted((v for v in profiles[p.name] if abs(v - fixed[p.name]) > 1e-12),
                         key=profiles[p.name].get)[:STEP_REFITS]:
             steps = {**fixed, p.name: v}
-            got = staged(best[0], steps)
+            got = min((staged(x0, steps) for x0 in (best[0], x_start)), key=lambda g: g[1])  # from here, and afresh
             if progress:
                 progress(f"{p.name} {v:g}, the stages fitted again: cost {got[1]:.6g} (at {fixed[p.name]:g}: {best[1]:.6g})")
             if got[1] < best[1]:
