@@ -33,7 +33,7 @@ class LiveView:
         self._context = foxglove.Context()
         self.server = foxglove.start_server(name=f"plateflow {graph.name}", host=host, port=port, context=self._context)
         self.port = self.server.port
-        self._topics = Topics(self._plan, self._context, all_due=True)
+        self._topics = Topics(self._plan, self._context)
         self._slots = row_slots(graph, self._plan)
         self._row = np.zeros(self._plan["width"])
 

@@ -190,14 +190,15 @@ class Topics:
     """The planned columns' channels in a foxglove Context (an MCAP writer's or the live server's).
 
     write(rows, t0_ns) logs the messages of rows (m, width): row = [k, the columns' values...];
-    a column's messages go out on the rows whose k is a multiple of its `every` (every row with
-    all_due), the scene's on multiples of the scene's `every`; stamps are t0_ns + k dt."""
+    a column's messages go out on the rows whose k is a multiple of its `every`, the scene's on
+    multiples of the scene's `every`; stamps are t0_ns + k dt. write_row
+    (the live view) stamps each column with the tick its block last ran."""
 
-    def __init__(self, plan: dict, context, all_due: bool = False):
+    def __init__(self, plan: dict, context):
         import foxglove
 
         store = typestore()
-        self.dt, self.all_due = plan["dt"], all_due
+        self.dt = plan["dt"]
         self._schemas: dict[str, object] = {}
 
         def channel(topic, msgtype):
@@ -212,6 +213,7 @@ class Topics:
             parts = [(channel(topic, msgtype), layout, pick)
                      for (topic, msgtype), (layout, pick) in zip(topics_of(col), layouts(store, col))]
             self.columns.append((col, col["every"], parts))
+        self._sent = [-1] * len(self.columns)  # write_row: the tick each column's last message was stamped with
         self.scene = plan.get("scene")
         if self.scene:
             from .scene import Scene
@@ -224,15 +226,22 @@ class Topics:
             self._scene = (channel(SCENE_TOPIC, scene.msgtype), scene)
 
     def write_row(self, row: np.ndarray, t0_ns: int = 0) -> None:
-        """One row's messages, every column's (the live view): struct-packed, no numpy per message."""
+        """The live view's row of tick k: each column whose block has run since the last row, its
+        message stamped with the tick that block last ran (k - k mod its every, as the log
+        stamps it: a 500 Hz signal's current value at a 30 Hz tick is from up to 2 ms before);
+        the scene at k. Struct-packed, no numpy per message."""
         k = int(row[0])
-        ns = t0_ns + round(k * self.dt * 1e9)
-        for col, _, parts in self.columns:
+        for n, (col, every, parts) in enumerate(self.columns):
+            last = k - k % every
+            if last == self._sent[n]:  # not computed again since it went out (a signal slower than the view)
+                continue
+            self._sent[n] = last
+            ns = t0_ns + round(last * self.dt * 1e9)
             values = row[None, col["at"]:col["at"] + col["size"]]
             for ch, layout, pick in parts:
                 ch.log(layout.encode_one(pick(values)[0], ns), log_time=ns)
         if self.scene:
-            self._write_scene(row, ns)
+            self._write_scene(row, t0_ns + round(k * self.dt * 1e9))
 
     def write(self, rows: np.ndarray, t0_ns: int = 0) -> None:
         rows = np.atleast_2d(rows)
@@ -240,7 +249,7 @@ class Topics:
         ns = t0_ns + np.round(k * (self.dt * 1e9)).astype(np.int64)
         streams = []  # per topic: (due rows mask, log, message bytes, size)
         for col, every, parts in self.columns:
-            due = np.ones(k.size, bool) if self.all_due else k % every == 0
+            due = k % every == 0
             if not due.any():
                 continue
             at, size = col["at"], col["size"]
@@ -250,7 +259,7 @@ class Topics:
                 streams.append((due, ch.log, data, layout.size))
         scene_due = None
         if self.scene:
-            scene_due = np.ones(k.size, bool) if self.all_due else k % self.scene["every"] == 0
+            scene_due = k % self.scene["every"] == 0
         cursor = [0] * len(streams)
         for i in range(k.size):
             stamp = int(ns[i])

@@ -448,12 +448,14 @@ def test_live_view_serves_the_signals_and_the_scene():
             ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": i, "channelId": channels[t]["id"]}
                                                                       for i, t in want.items()]}))
             got = {t: [] for t in want.values()}
+            log_ns = {t: [] for t in want.values()}
             end = time.monotonic() + 60
             while min(map(len, got.values())) < 5 and time.monotonic() < end:
                 m = ws.recv(timeout=30)
                 if isinstance(m, bytes) and m[0] == 1:  # message data: opcode, subscription id, log time, payload
-                    sub, _ = struct.unpack_from("<IQ", m, 1)
+                    sub, ns = struct.unpack_from("<IQ", m, 1)
                     got[want[sub]].append(m[13:])
+                    log_ns[want[sub]].append(ns)
         from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
         ts = get_typestore(Stores.ROS2_HUMBLE)
@@ -462,6 +464,12 @@ def test_live_view_serves_the_signals_and_the_scene():
         assert len(ball) >= 5 and all(b.header.frame_id == "plate" for b in ball)
         stamps = [b.header.stamp.sec + b.header.stamp.nanosec / 1e9 for b in ball]
         assert stamps == sorted(stamps) and 0.02 < np.median(np.diff(stamps)) < 0.05  # 30 Hz
+        # each stamped as the log stamps it: the ball with the 500 Hz plant tick that computed it (a
+        # multiple of 2 ms, up to 2 ms before the view's 30 Hz tick), the scene with that tick
+        ns = np.array([b.header.stamp.sec * 10**9 + b.header.stamp.nanosec for b in ball])
+        assert np.all(ns % 2_000_000 == 0) and np.array_equal(ns, log_ns["/X_true"]), ns
+        frames = np.array(log_ns["/scene"]) * 30 / 1e9
+        assert np.allclose(frames, np.round(frames), atol=1e-6), frames
         scenes = [ts.deserialize_cdr(b, "foxglove_msgs/msg/SceneUpdate") for b in got["/scene"]]
         assert all([(e.id, len(e.lines), len(e.cubes), len(e.spheres)) for e in s.entities]
                    == [("arm", 1, 0, 0), ("plate", 0, 1, 0), ("ball", 0, 0, 1), ("target", 0, 0, 1)] for s in scenes)
