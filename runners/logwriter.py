@@ -3,13 +3,13 @@
 stdin carries frames, each an 8-byte little-endian length and its bytes: first the plan (JSON:
 the columns, their periods and places in the row, the format, the path, the run's metadata),
 then blocks of rows (float64, `width` per row: k, then the values; at least two, 16 bytes), and
-from a run that ended, a last frame of 8 bytes, its base ticks (int64). A run on the wall clock is
-written block by block as it comes; a simulated run's blocks are held for up to DEFER_S of wall
-time (or DEFER_BYTES) and written then or when it ends, so that the writer's work does not slow
-a short run's core (they share the caches; until then the process imports nothing). At the end of stdin (the run closed the
-log, or died) the file is finished: an MCAP file gets its summary, so a killed run's log is
-whole up to the last rows the run sent; a partial frame is dropped. Errors go to stderr, one
-line naming the file, and exit status 1.
+from a run that ended, a last frame of 8 bytes, its base ticks (int64). The writer imports what
+either format needs while it waits for the plan (the run is loading its graph then, on the
+other core), and writes each block as it comes, so that when the run ends only its last block
+and the file's summary are left to do: what the user waits for is the whole process. At the
+end of stdin (the run closed the log, or died) the file is finished: an MCAP file gets its
+summary, so a killed run's log is whole up to the last rows the run sent; a partial frame is
+dropped. Errors go to stderr, one line naming the file, and exit status 1.
 
 Run as `python -m plateflow.runners.logwriter` (SignalLog starts it).
 """
@@ -19,15 +19,12 @@ from __future__ import annotations
 import json
 import os
 import sys
-import time
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     import numpy as np
 
 CHUNK_BYTES = 256 * 1024  # an MCAP chunk is written when this much is buffered (before compression)
-DEFER_S = 2.0  # s of wall time a simulated run's rows may wait: a short run's log is written when it ends
-DEFER_BYTES = 64 << 20  # and at most this much
 
 
 class CsvSink:
@@ -122,43 +119,36 @@ def _frames(stream):
         yield data
 
 
+def _preload() -> None:
+    """What writing either format imports (numpy, the ROS 2 messages and the scene's kinematics,
+    foxglove's MCAP writer), done while the run loads its graph."""
+    import foxglove.mcap  # noqa: F401
+    import numpy  # noqa: F401
+
+    from . import csvio, rostopics, scene  # noqa: F401
+
+    rostopics.typestore()
+
+
 def main() -> int:
     os.nice(10)  # the run before its log, where both want one core
+    _preload()
     frames = _frames(sys.stdin.buffer)
     header = next(frames, None)
     if header is None:
         return 0
     plan = json.loads(header)
+    import numpy as np
+
     sink = held = ticks = None
-    pending, size, since = [], 0, 0.0
-
-    def write(blocks) -> None:
-        nonlocal sink, held
-        import numpy as np
-
-        if sink is None:
-            sink = (McapSink if plan["format"] == "mcap" else CsvSink)(plan)
-            held = Holder(plan)
-        for block in blocks:
-            sink.write(held.fill(np.frombuffer(block, np.float64).reshape(-1, plan["width"]).copy()))
-
     try:
-        if plan["wall_clock"]:
-            write([])  # the file opens now, and each block is written as it comes
+        sink = (McapSink if plan["format"] == "mcap" else CsvSink)(plan)
+        held = Holder(plan)
         for data in frames:
             if len(data) == 8:  # the run ended after this many ticks
                 ticks = int.from_bytes(data, "little")
                 continue
-            if not pending:
-                since = time.monotonic()
-            pending.append(data)
-            size += len(data)
-            # a simulated run's rows wait (DEFER_S, DEFER_BYTES): until then this process only
-            # reads its pipe, and neither its imports nor its work slow a short run
-            if plan["wall_clock"] or size >= DEFER_BYTES or time.monotonic() - since >= DEFER_S:
-                write(pending)
-                pending, size = [], 0
-        write(pending)
+            sink.write(held.fill(np.frombuffer(data, np.float64).reshape(-1, plan["width"]).copy()))
     except Exception as e:  # a file that cannot be written, a full disk: said, and closed as far as it got
         print(f"{plan['path']}: writing the log failed: {e}", file=sys.stderr)
         if sink is not None:

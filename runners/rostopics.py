@@ -27,6 +27,7 @@ rosbag2 writes it (reliable, volatile, keep last 10), which `ros2 bag play` read
 from __future__ import annotations
 
 import re
+from functools import cache
 
 import numpy as np
 
@@ -48,7 +49,9 @@ QOS = ("- history: 1\n  depth: 10\n  reliability: 1\n  durability: 2\n  deadline
        + "\n  liveliness: 1\n  liveliness_lease_duration:" + _INFINITE + "\n  avoid_ros_namespace_conventions: false\n")
 
 
+@cache
 def typestore():
+    """rosbags' ROS 2 Humble type store (made once a process: 0.3 s)."""
     from rosbags.typesys import Stores, get_typestore
 
     return get_typestore(Stores.ROS2_HUMBLE)

@@ -8,8 +8,9 @@ the slower signals held) or the MCAP file (runners.rostopics: each signal on its
 and the 3D scene) and compresses it, on the other core. The writer runs in its own session: it
 outlives a run killed by SIGKILL or Ctrl-C, reads to the end of the pipe and closes the file
 with its summary, so a killed run's log holds every row the run flushed: rows go down the pipe
-at least every FLUSH_S of wall time (checked every CHECK_ROWS rows), on the simulated clock too,
-so that at most that much is lost, and a run killed in its first second leaves its log. A
+at least every FLUSH_S of wall time (SIM_FLUSH_S on the simulated clock, whose plan goes at
+once: the writer keeps pace, and a run's close waits for little; checked every CHECK_ROWS
+rows), so that at most that much is lost, and a run killed in its first second leaves its log. A
 writer that fails (a full disk) ends logging, not the run: close() raises OSError with its message.
 """
 
@@ -30,6 +31,7 @@ from .rostopics import JOINTS_TOPIC, kind_of, topic_name
 
 FLUSH_ROWS = 4096  # rows per write down the pipe on the simulated clock
 FLUSH_S = 0.25  # s: rows are sent at least this often (wall time)
+SIM_FLUSH_S = 0.05  # s of wall time, on the simulated clock: the writer keeps pace, and little is left at close
 CHECK_ROWS = 64  # on the simulated clock the wall time is looked at every this many rows
 SCENE_HZ = 30.0  # Hz: /tf, /plate/tilt and /scene of an MCAP log, on the nearest multiple of the base tick (or of --log-rate's)
 PIPE_BYTES = 1 << 20  # the pipe's capacity (Linux F_SETPIPE_SZ), so that a flush rarely waits for the writer
@@ -159,7 +161,8 @@ class SignalLog:
         self._rows = max(1, min(FLUSH_ROWS, math.ceil(FLUSH_S * graph.rate / min(observer_periods(self.plan))))) \
             if wall_clock else FLUSH_ROWS
         self._buf = np.zeros((self._rows, width))
-        self._at = [-1, -1, None, time.monotonic() + FLUSH_S]  # the current row: its tick, its index in the buffer,
+        self._every_s = FLUSH_S if wall_clock else SIM_FLUSH_S
+        self._at = [-1, -1, None, time.monotonic() + self._every_s]  # the current row: its tick, its index in the buffer,
         # the row; and when the rows go down the pipe at the latest
         self._sent_header = False
         self._wall = wall_clock
@@ -178,6 +181,8 @@ class SignalLog:
         except OSError:  # above /proc/sys/fs/pipe-max-size: the default capacity
             pass
         self._observers = [(e, self._sampler(slots)) for e, slots in sorted(groups.items())]  # the scene's ticks are rows already
+        if not wall_clock:  # the plan now (its t0 is 0): the writer opens the file while the run starts
+            self._flush(0)
 
     def observers(self) -> list[tuple[int, object]]:
         return list(self._observers)
@@ -248,7 +253,7 @@ class SignalLog:
             self._sent_header = True
             header = json.dumps(self.plan).encode()
             self._send(len(header).to_bytes(8, "little") + header)
-        self._at[3] = time.monotonic() + FLUSH_S
+        self._at[3] = time.monotonic() + self._every_s
         if n:
             self.rows += n
             self._send((n * self._buf.shape[1] * 8).to_bytes(8, "little") + self._buf[:n].tobytes(), wait)
