@@ -858,23 +858,28 @@ def test_the_readmes_replay_line_runs_after_the_line_that_logs_the_run(tmp_path)
     np.testing.assert_array_equal(replay.signals["q_target"][:300], q_live)
 
 
-@pytest.mark.parametrize("live", [True, False])
-def test_a_run_killed_in_its_first_seconds_leaves_its_log(tmp_path, live):
-    """SIGKILL 1.5 s into a --live run (a simulation paced to real time) and into a --realtime one:
-    its rows went down the pipe at least every FLUSH_S of wall time, and the writer, outliving
-    the run, finished the file with 1.5 s of rows (less FLUSH_S and the kill's own scheduling).
-    Before, a --live run sent its rows in 4096-row batches (7.9 s of this loop), and such a kill
-    left no file at all."""
+@pytest.mark.parametrize("clock", ["live", "realtime", "simulated"])
+def test_a_run_killed_in_its_first_seconds_leaves_its_log(tmp_path, clock):
+    """SIGKILL 1.5 s into a --live run (a simulation paced to real time), into a --realtime one
+    and into a simulated one (not paced: 1.5 s of wall time is some 30 s simulated): its rows
+    went down the pipe at least every FLUSH_S of wall time (SIM_FLUSH_S simulated), and the
+    writer, outliving the run, finished the file with the rows up to the kill (less that and the
+    kill's own scheduling). Before, a --live run sent its rows in 4096-row batches (7.9 s of this
+    loop), and such a kill left no file at all."""
     import signal as sig
 
     k = tmp_path / "k.mcap"
-    extra = ["--live", "--live-port", "0"] if live else ["--realtime"]
-    p = subprocess.Popen([sys.executable, "-m", "plateflow", "run", SIM, *extra, "--duration", "60", "--log", str(k)],
+    extra = {"live": ["--live", "--live-port", "0"], "realtime": ["--realtime"], "simulated": ["--jit", "off"]}[clock]
+    p = subprocess.Popen([sys.executable, "-m", "plateflow", "run", SIM, *extra, "--duration", "3000", "--log", str(k)],
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
-        for line in p.stderr:  # the run loop starts after this line
-            if line.startswith("live:" if live else "plateflow: running"):
-                break
+        if clock == "simulated":  # no line before the loop: the log's file, opened with the plan before it
+            while not k.exists():
+                time.sleep(0.01)
+        else:
+            for line in p.stderr:  # the run loop starts after this line
+                if line.startswith("live:" if clock == "live" else "plateflow: running"):
+                    break
         time.sleep(1.5)
     finally:
         writers = subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True, text=True).stdout.split()
@@ -885,7 +890,10 @@ def test_a_run_killed_in_its_first_seconds_leaves_its_log(tmp_path, live):
                 time.sleep(0.05)
     log = read_log(k)
     span = log.t[-1] - log.t[0]  # a wall-clock log is stamped on the wall clock
-    assert log.t.size > 0 and 1.5 - 0.25 - 0.5 <= span <= 1.5 + 1.0, span  # 0.5 s: the kill's own scheduling
+    if clock == "simulated":
+        assert log.t.size > 0 and span >= 2.0, span  # of the 3000 s asked, the seconds the loop got through
+    else:
+        assert log.t.size > 0 and 1.5 - 0.25 - 0.5 <= span <= 1.5 + 1.0, span  # 0.5 s: the kill's own scheduling
 
 
 def test_the_scene_is_on_the_30_hz_tick_and_shows_the_plant_as_last_logged(tmp_path):
