@@ -31,6 +31,8 @@ BUILTIN: dict[str, str] = {
     "transfer_function": "control.transfer_function",
     "lead_lag": "control.lead_lag",
     "notch": "control.notch",
+    "biquad": "control.biquad",
+    "sample_hold": "control.sample_hold",
     "rate_limiter": "control.rate_limiter",
     "saturation": "control.saturation",
     "discrete_derivative": "control.discrete_derivative",

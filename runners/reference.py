@@ -27,35 +27,94 @@ def _unit(u) -> str:
     return _cell(", ".join(u) if isinstance(u, (list, tuple)) else u)
 
 
+# The library grouped as Simulink's browser groups it; a type in no group (a plugin's) goes last
+GROUPS = (
+    ("Continuous (discretised at the block's rate) and discrete linear systems",
+     ("transfer_function", "lti", "biquad", "notch", "lead_lag", "lowpass", "integrator", "discrete_derivative", "delay")),
+    ("Discontinuities", ("saturation", "clip", "deadband", "rate_limiter")),
+    ("Math operations and signal routing", ("gain", "sum", "tracking_error", "wiring", "sample_hold")),
+    ("Control and kinematics", ("pid", "rotation_residual", "kinematics", "wrist_ik", "plate_pose_ik", "ball_estimator")),
+    ("Sources", ("reference",)),
+    ("Sinks", ("stop",)),
+    ("The rig's plant and sensors (simulation)", ("arm_firmware", "plate_motion", "ball_on_plate", "camera")),
+    ("ROS 2 and the robot", ("safety_gate", "ros2_joint_states", "ros2_joint_command", "ros2_robot_status", "ros2_ball",
+                             "ros2_ball_state", "ros2_joint_states_pub", "ros2_joint_command_source",
+                             "ros2_robot_status_pub", "ros2_ball_pub")),
+)
+
+
 def blocks_page() -> str:
     from plateflow.registry import all_types, origin
 
     found, problems = all_types()
+    grouped = [(title, [t for t in types if t in found]) for title, types in GROUPS]
+    placed = {t for _, types in grouped for t in types}
+    grouped.append(("Other types (plugins, a graph's own)", sorted(set(found) - placed)))
+    grouped = [(title, types) for title, types in grouped if types]
     out = ["# Block types", "", "Every block type the registry resolves, with its ports, parameters and state "
-           "(generated from the block classes; units per element where a port has several).", ""]
-    for name in sorted(found):
-        cls = found[name]
-        doc = inspect.cleandoc(cls.__doc__ or "").strip()
-        out += [f"## `{name}`", "", f"`{cls.__module__}.{cls.__qualname__}` ({origin(name)})", "", doc, ""]
-        for title, ports in (("Inputs", cls.inputs), ("Outputs", cls.outputs)):
-            if ports:
-                out += [f"**{title}**", "", "| port | shape | unit | |", "|---|---|---|---|"]
-                out += [f"| `{p.name}` | {_cell(list(p.shape)) if not isinstance(p.shape, str) else _cell(p.shape)} | "
-                        f"{_unit(p.unit)} | {_cell(p.doc)} |" for p in ports]
-                out.append("")
-        if cls.params:
-            out += ["**Parameters**", "", "| name | kind | default | allowed | |", "|---|---|---|---|---|"]
-            for p in cls.params:
-                allowed = ", ".join(p.choices) if p.choices else " ".join(
-                    x for x in ((f">{'' if p.open_lo else '='} {p.lo:g}" if p.lo is not None else ""),
-                                (f"<= {p.hi:g}" if p.hi is not None else "")) if x)
-                out.append(f"| `{p.name}` | {p.kind} | `{_cell(p.default)}` | {_cell(allowed)} | {_cell(p.doc)} |")
-            out.append("")
-        if cls.state:
-            out += ["**State**: " + ", ".join(f"`{s.name}` ({_unit(s.unit)})" for s in cls.state), ""]
+           "(generated from the block classes; units per element where a port has several), grouped as "
+           "Simulink's library browser groups them:", ""]
+    out += [f"- **{title}**: " + ", ".join(f"[`{t}`](#{t})" for t in types) for title, types in grouped] + [""]
+    for title, types in grouped:
+        out += [f"## {title}", ""]
+        for name in types:
+            out += _block_section(name, found[name], origin(name))
     if problems:
         out += ["## Types that did not load", ""] + [f"- {_cell(p)}" for p in problems] + [""]
     return "\n".join(out)
+
+
+SAMPLE_DT = 0.002  # s: the period the reference builds each block type at, to read its ports
+
+
+def _ports(cls) -> dict[str, list]:
+    """{"Inputs"/"Outputs": [(port, the setting it needs or "")]}: the ports of a block built with
+    its defaults, then those that a bool parameter set true or another choice of a parameter adds
+    (a block's setup decides some: the estimator's qdot and J_r with tilt_rate: true)."""
+    def built(**params):
+        try:
+            return cls("reference", SAMPLE_DT, **params)
+        except Exception:  # a type that cannot be built so: its class's declared ports
+            return None
+
+    base = built() or cls
+    out = {"Inputs": [(p, "") for p in base.inputs], "Outputs": [(p, "") for p in base.outputs]}
+    for param in cls.params:
+        values = [True] if param.kind == "bool" and not param.default else \
+            [c for c in (param.choices or ()) if c != param.default]
+        for v in values:
+            other = built(**{param.name: v})
+            if other is None:
+                continue
+            for title, ports in (("Inputs", other.inputs), ("Outputs", other.outputs)):
+                have = {p.name for p, _ in out[title]}
+                out[title] += [(p, f"with `{param.name}: {str(v).lower() if isinstance(v, bool) else v}`")
+                               for p in ports if p.name not in have]
+    return out
+
+
+def _block_section(name: str, cls, where: str) -> list[str]:
+    """One block type's section: its docstring, ports, parameters and state."""
+    out = []
+    doc = inspect.cleandoc(cls.__doc__ or "").strip()
+    out += [f"### `{name}`", "", f"`{cls.__module__}.{cls.__qualname__}` ({where})", "", doc, ""]
+    for title, ports in _ports(cls).items():
+        if ports:
+            out += [f"**{title}**", "", "| port | shape | unit | |", "|---|---|---|---|"]
+            out += [f"| `{p.name}` | {_cell(list(p.shape)) if not isinstance(p.shape, str) else _cell(p.shape)} | "
+                    f"{_unit(p.unit)} | {_cell(p.doc)}{' (' + when + ')' if when else ''} |" for p, when in ports]
+            out.append("")
+    if cls.params:
+        out += ["**Parameters**", "", "| name | kind | default | allowed | |", "|---|---|---|---|---|"]
+        for p in cls.params:
+            allowed = ", ".join(p.choices) if p.choices else " ".join(
+                x for x in ((f">{'' if p.open_lo else '='} {p.lo:g}" if p.lo is not None else ""),
+                            (f"<= {p.hi:g}" if p.hi is not None else "")) if x)
+            out.append(f"| `{p.name}` | {p.kind} | `{_cell(p.default)}` | {_cell(allowed)} | {_cell(p.doc)} |")
+        out.append("")
+    if cls.state:
+        out += ["**State**: " + ", ".join(f"`{s.name}` ({_unit(s.unit)})" for s in cls.state), ""]
+    return out
 
 
 def api_page() -> str:

@@ -4,6 +4,7 @@ the block uses) and the defining properties of prewarped Tustin and the matched 
 hand, and named by `analyze` where it cuts the loop."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -306,3 +307,87 @@ def test_a_notch_is_as_deep_at_its_centre_as_the_continuous_one_and_unity_far_fr
         for side in (+1, -1):
             w3 = w0 * (math.sqrt(1 + 1 / (4 * q * q)) + side / (2 * q))
             assert abs(G(math.atan(w3 / K) / (math.pi * DT))) == pytest.approx(1 / math.sqrt(2), abs=1e-9)
+
+
+# --- biquad -----------------------------------------------------------------------------------
+def test_a_biquad_in_s_is_the_bilinear_map_prewarped_at_its_natural_frequency():
+    """A resonance 400 / (s^2 + 8 s + 400) (wn 20 rad/s) at 100 Hz: the block's G(z) is
+    scipy.signal.bilinear's at the rate that prewarps to wn, to 1e-12, so |G(e^(j wn dt))| is the
+    continuous |G(j wn)| = 400 / (8 wn) = 2.5 exactly; with f0 given, prewarped there instead."""
+    b = make_block("biquad", "q", DT, b=[0.0, 0.0, 400.0], a=[1.0, 8.0, 400.0])
+    wn = 20.0
+    numd, dend = sig.bilinear([400.0], [1.0, 8.0, 400.0], fs=wn / (2 * math.tan(wn * DT / 2)))
+    np.testing.assert_allclose(b.numd, np.r_[np.zeros(3 - numd.size), numd] / dend[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.dend, dend / dend[0], rtol=0, atol=1e-12)
+    z = np.exp(1j * wn * DT)
+    assert abs(np.polyval(b.numd, z) / np.polyval(b.dend, z)) == pytest.approx(2.5, abs=1e-12)
+    at = make_block("biquad", "q", DT, b=[0.0, 0.0, 400.0], a=[1.0, 8.0, 400.0], f0=10.0)
+    w = 2 * math.pi * 10.0
+    _, dend = sig.bilinear([400.0], [1.0, 8.0, 400.0], fs=w / (2 * math.tan(w * DT / 2)))
+    np.testing.assert_allclose(at.dend, dend / dend[0], rtol=0, atol=1e-12)
+
+
+def test_a_biquad_in_z_filters_as_scipys_lfilter_on_each_element():
+    """A digital low-pass from scipy.signal.iirfilter (b, a as given) on two elements: the block's
+    outputs are lfilter's, to 1e-12."""
+    bz, az = sig.iirfilter(2, 0.2, btype="low", ftype="butter")
+    b = make_block("biquad", "q", DT, b=list(bz * 2.0), a=list(az * 2.0), domain="z", n=2)  # a0 = 2: normalised
+    u = np.random.default_rng(5).normal(size=(60, 2))
+    y = response(b, list(u))
+    np.testing.assert_allclose(y, sig.lfilter(bz, az, u, axis=0), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("params, said", [({"a": [0.0, 1.0, 1.0]}, "a0 (the leading denominator coefficient) is 0"),
+                                          ({"domain": "z", "f0": 5.0}, "f0 (the prewarping frequency) goes with domain: s")])
+def test_a_biquad_that_cannot_be_is_refused(params, said):
+    with pytest.raises(ValueError, match=re.escape(said)):
+        make_block("biquad", "q", DT, **params)
+
+
+# --- sample_hold ------------------------------------------------------------------------------
+def test_a_sample_hold_at_its_rate_holds_a_faster_signal_between_its_ticks(write_graph):
+    """u at 100 Hz through a sample_hold at 10 Hz: y at each base tick k is u at the last tick
+    that is a multiple of 10, by hand."""
+    path = write_graph("rate: 100\ninputs: {u: {unit: m}}\noutputs: {y: {unit: m}}\n"
+                       "blocks:\n  zoh: {type: sample_hold, rate: 10}\nconnections: [u -> zoh.u, zoh.y -> y]\n")
+    g = plateflow.load_graph(path)
+    u = np.sin(np.arange(45) * 0.37)
+    y = [g.step({"u": float(v)})["y"] for v in u]
+    assert y == [u[k - k % 10] for k in range(45)]
+
+
+def test_a_triggered_sample_hold_takes_the_input_on_each_rising_edge_only():
+    """The first tick samples; then only where the trigger rises through 0.5 (not while it stays
+    up, not on its fall), by hand."""
+    b = make_block("sample_hold", "s", DT, trigger="rising", n=2)
+    u = [np.array([k, -k], float) for k in range(8)]
+    trig = [0.0, 0.0, 1.0, 1.0, 0.2, 0.7, 0.5, 0.9]
+    got = []
+    for v, t in zip(u, trig):
+        got.append(b.output(v, t).copy())
+        b.update(v, t)
+    assert [g[0] for g in got] == [0, 0, 2, 2, 2, 5, 5, 7]
+
+
+def test_the_reference_lists_every_type_once_grouped_and_the_ports_a_setting_adds():
+    """The generated block reference: each type the registry knows has one section, under the
+    group Simulink's browser would put it in (the filters with the linear systems, saturation
+    with the discontinuities); the estimator's qdot and J_r inputs, which the shipped robot graph
+    wires, are listed as coming with tilt_rate: true, and sample_hold's trigger with trigger: rising."""
+    from plateflow.registry import all_types
+    from plateflow.runners.reference import blocks_page
+
+    page = blocks_page()
+    found, _ = all_types()
+    sections = re.findall(r"^### `(\w+)`$", page, re.M)
+    assert sorted(sections) == sorted(found)
+    groups = {m.group(1): m.start() for m in re.finditer(r"^## (.+)$", page, re.M)}
+
+    def group_of(t):
+        at = page.index(f"### `{t}`")
+        return max((g for g, start in groups.items() if start < at), key=groups.get)
+    assert group_of("biquad") == group_of("notch") == group_of("transfer_function")
+    assert group_of("saturation").startswith("Discontinuities") and group_of("reference") == "Sources"
+    est = page[page.index("### `ball_estimator`"):]
+    assert "| `qdot` | [6] | rad/s | measured joint speeds (with `tilt_rate: true`) |" in est.split("### ")[1]
+    assert "(with `trigger: rising`)" in page[page.index("### `sample_hold`"):].split("### ")[1]
