@@ -7,11 +7,11 @@ also SIGTERM) ends it early. Then every block's finish() is called and the graph
 the same clock, while a block is `finishing` (the safety gate levelling the plate), for at most
 `finish_limit` s; a second Ctrl-C cuts that short. Blocks are activated before the first tick
 and deactivated after the last, however the run ends. On the wall clock each tick's compute
-time is kept (a ring) for the report. On the simulated clock, without replayed inputs, the ticks
-in which no block runs, nothing is observed and no replayed input changes are stepped over: a
-500 Hz plant in a 1500 Hz schedule costs 500 calls a simulated second, not 1500. A replayed
-input is set at the ticks where its value changes (and at each that is not finite, so each is
-rejected and counted); between them it holds, as setting it again would leave it.
+time is kept (a ring) for the report. On the simulated clock the ticks in which no block runs,
+nothing is observed and no replayed input changes are stepped over: a 500 Hz plant in a 1500 Hz
+schedule costs 500 calls a simulated second, not 1500. A replayed input is set at the ticks
+where its value changes (and at each that is not finite, so each is rejected and counted);
+between them it holds, as setting it again would leave it.
 """
 
 from __future__ import annotations

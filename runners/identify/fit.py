@@ -25,9 +25,9 @@ the camera rounds it, so the error is flat between steps) is searched over every
 values in its bounds, first at the starts and again at each fit, the stages fitted again where
 it moved; a fit left far above a compared signal's stated noise then tries the other values
 (STEP_REFITS of them, cheapest first), each with the stages fitted again from the fit and from
-the starts: a latency a frame off,
-with the damping and the offset bent to make up for it, is a local minimum no continuous step
-leaves. Each evaluation computes only the blocks its change reaches (runners.identify.reuse).
+the starts: a latency a frame off, with the damping and the offset bent to make up for it, is a
+local minimum no continuous step leaves. Each evaluation computes only the blocks its change
+reaches (runners.identify.reuse).
 
 Each signal's error is then put in units of its own RMS at the fit (its noise, estimated), and
 the fit made again: the likelihood with one noise variance per signal. Statistics at that fit,
