@@ -15,7 +15,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-from plateflow.runners.identify.fit import Session, fit  # noqa: E402
+from plateflow.runners.identify.fit import fit  # noqa: E402
+from plateflow.runners.identify.session import Session  # noqa: E402
 from plateflow.runners.identify.spec import load_ident  # noqa: E402
 
 TARGET_S = 10.0  # issue 41

@@ -80,7 +80,8 @@ def judge(truth: dict, f) -> dict:
 
 def case(seed: int, dropout: float, folder: Path) -> tuple[dict, dict, object]:
     """Record and identify one drawn truth: (truth, judge's verdict, the fit)."""
-    from plateflow.runners.identify.fit import Session, fit
+    from plateflow.runners.identify.fit import fit
+    from plateflow.runners.identify.session import Session
     from plateflow.runners.identify.spec import load_ident
 
     truth, noise_seed = draw(seed)

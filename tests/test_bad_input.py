@@ -383,16 +383,34 @@ def _loop_with(tmp_path, tag, state=""):
 
 
 def test_an_exception_inside_a_users_block_is_one_line_naming_the_block_its_line_and_the_tick(tmp_path, capsys):
-    """A stateful block whose author forgot reset(): `run` ends at the first tick with one line
-    (the block, its type, its file and line, the tick), exit 1, no traceback; the log is closed."""
+    """A block that raises in its first tick (its rate r is 0 here, and it divides by it): `run`
+    ends with one line (the block, its type, its file and line, the tick), exit 1, no traceback;
+    the log is closed."""
+    from plateflow.runners.cli import main
+
+    loop = _loop_with(tmp_path, "divides", "    def reset(self):\n        self.y_prev = 1.0 / self.r\n")
+    loop.write_text(loop.read_text().replace("rl: {type: rate_limit_divides}", "rl: {type: rate_limit_divides, r: 1.0}"))
+    (tmp_path / "ratelimit.py").write_text((tmp_path / "ratelimit.py").read_text().replace(
+        "        step = max(", "        step = 1.0 / (self.r - 1.0) + max("))
+    assert main(["run", str(loop), "--log", str(tmp_path / "out.csv")]) == 1
+    err = capsys.readouterr().err
+    assert (f"error: block rl (rate_limit_divides, {tmp_path / 'ratelimit.py'}:14) raised ZeroDivisionError: "
+            "float division by zero at tick 0 (t = 0 s)") in err and "Traceback" not in err, err
+    assert (tmp_path / "out.csv").read_text().startswith("t,")
+
+
+def test_an_attribute_read_before_reset_sets_it_is_a_load_error_not_a_run_time_one(tmp_path, capsys):
+    """The issue's RateLimit, whose author forgot reset(): `check` and `run` refuse it at load,
+    exit 2, with the file's line, the block and the attribute (before, `run` ended at tick 0 with
+    an AttributeError)."""
     from plateflow.runners.cli import main
 
     loop = _loop_with(tmp_path, "forgot")
-    assert main(["run", str(loop), "--log", str(tmp_path / "out.csv")]) == 1
-    err = capsys.readouterr().err
-    assert (f"error: block rl (rate_limit_forgot, {tmp_path / 'ratelimit.py'}:12) raised AttributeError: "
-            "'RateLimit' object has no attribute 'y_prev' at tick 0 (t = 0 s)") in err and "Traceback" not in err
-    assert (tmp_path / "out.csv").read_text().startswith("t,")
+    for command in (["check", str(loop)], ["run", str(loop)]):
+        assert main(command) == 2
+        err = capsys.readouterr().err
+        assert f"{loop}:" in err and "rl: block type rate_limit_forgot: output() reads self.y_prev, which neither " \
+            "setup() nor reset() sets" in err and "Traceback" not in err, err
 
 
 def test_a_declared_state_that_reset_does_not_set_is_a_load_error(tmp_path, capsys):

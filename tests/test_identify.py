@@ -11,7 +11,8 @@ import yaml
 from conftest import ROOT
 
 from plateflow.runners.cli import main
-from plateflow.runners.identify.fit import Session, fit
+from plateflow.runners.identify.fit import fit
+from plateflow.runners.identify.session import Session
 from plateflow.runners.identify.spec import load_ident
 
 EXAMPLE = ROOT / "graphs" / "examples" / "identify.yaml"
@@ -202,7 +203,7 @@ def test_a_camera_s_held_frames_are_left_out_of_the_cost(monkeypatch):
     own: the camera's first frames, before its latency has passed, repeat its initial value), the
     joints keep all theirs, and the session counts them."""
     from plateflow.runners import bagreplay
-    from plateflow.runners.identify.fit import Session
+    from plateflow.runners.identify.session import Session
 
     clean = Session(load_ident(EXAMPLE))
     real = bagreplay.read_recording

@@ -306,7 +306,8 @@ def test_an_emulator_session_identifies_the_rig_it_was_recorded_on(tmp_path, pro
     c within 5 %, the damping within 0.01 1/s, and the damping and the plate's offset inside their
     99.9 % intervals (the offset's 95 % interval is about +-5 mm from this short session of a gentler
     chirp, the simulator example's +-0.6 mm from 20 s: its 2 mm is not asked here)."""
-    from plateflow.runners.identify.fit import Session, fit
+    from plateflow.runners.identify.fit import fit
+    from plateflow.runners.identify.session import Session
     from plateflow.runners.identify.spec import load_ident
     from plateflow.runners.logs import read_log
 

@@ -37,7 +37,8 @@ def cmd_identify(args) -> int:
 
     import yaml
 
-    from plateflow.runners.identify.fit import Session, fit
+    from plateflow.runners.identify.fit import fit
+    from plateflow.runners.identify.session import Session
     from plateflow.runners.identify.spec import IdentError, load_ident
 
     if args.out:

@@ -13,7 +13,7 @@
       ball.c: {start: 0.4, bounds: [0.05, 1.5]}
       firmware.bandwidth: {start: 60, bounds: [5, 300]}
     windows: [[0.5, 20]]                    # s from the recording's first sample (default: all of it)
-    windows_from: recording                 # or inputs: the windows in s from the first sample of an input
+    windows_from: recording                 # or inputs: the windows in s from an input's first change
     starts: 2                               # least-squares starts: the given one and others drawn in the bounds
     screen: 4                               # each stage's start: the best of this many points a parameter (Latin hypercube)
     seed: 0
@@ -80,7 +80,7 @@ class Ident:
     export: dict = field(default_factory=dict)  # `with:`
     lines: dict = field(default_factory=dict)
     windows_given: bool = False  # the windows are --window's, not the file's
-    windows_from: str = "recording"  # the windows' origin: the recording's first sample, or its inputs' first
+    windows_from: str = "recording"  # the windows' origin: the recording's first sample, or an input's first change
 
 
 def _fail(path, key: str, message: str, line: int | None):
@@ -224,7 +224,7 @@ def load_ident(path, recording: str | None = None, windows: list | None = None) 
     windows_from = doc.get("windows_from", "recording")
     if windows_from not in ("recording", "inputs"):
         _fail(path, "windows_from", "expected recording (the windows from the recording's first sample) or inputs "
-              "(from the first sample of a model input: the first command)", _line(doc, "windows_from"))
+              "(from the first change of a model input: the first command)", _line(doc, "windows_from"))
     screen = doc.get("screen", 4)
     if isinstance(screen, bool) or not isinstance(screen, int) or not 0 <= screen <= MAX_SCREEN:
         _fail(path, "screen", f"expected a whole number from 0 (no screening) to {MAX_SCREEN}", _line(doc, "screen"))
