@@ -321,7 +321,7 @@ def test_an_evaluation_computes_only_what_its_change_reaches_and_equals_the_whol
     assert {b: session.cones.ran[b] - before[b] for b in before} == {"firmware": 1, "motion": 0, "ball": 0, "camera": 0}
 
 
-@pytest.mark.parametrize("seed, dropout", [(1, 0.2)])
+@pytest.mark.parametrize("seed, dropout", [(11, 0.2)])
 def test_a_truth_drawn_at_random_is_found_from_the_model_s_defaults_or_the_fit_says_it_did_not_converge(
         tmp_path, seed, dropout):
     """Issue 41's acceptance on a fixed seed list (bench/identify_truths.py draws more): a truth in
@@ -329,8 +329,8 @@ def test_a_truth_drawn_at_random_is_found_from_the_model_s_defaults_or_the_fit_s
     0.03-0.15 m), a 20 s session recorded as the guide says with 20 % of the camera's frames
     dropped, identified with the shipped file from its starts: the latency exact, c within 5 %,
     the damping within 0.01 1/s, the servos within 10 %, the offset within 2 mm; or the fit says
-    it did not converge. The file's starts are far from this truth (c 0.4 against 0.97, the
-    servos 60 against 143 rad/s, 1 frame against 3)."""
+    it did not converge. This truth is 1 frame late, which costs exactly what 0 frames do (the
+    camera rounds a latency up to a frame): the fit says 1 frame, the one of the two nearest its start."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("identify_truths", ROOT / "bench" / "identify_truths.py")
@@ -339,6 +339,7 @@ def test_a_truth_drawn_at_random_is_found_from_the_model_s_defaults_or_the_fit_s
     truth, verdict, f = truths.case(seed, dropout, tmp_path)
     said = f"truth {truth}; estimates " + "; ".join(f"{e.parameter.name} {e.value:.6g} +- {e.half_width:.3g}"
                                                     for e in f.estimates) + f"; rms {f.rms}; failed {f.failed}"
-    assert verdict["passed"], said
-    assert verdict["converged"], said  # this truth's loop holds the ball: its fit converges
-    assert abs(truth["ball.c"] - 0.4) > 0.5 and abs(truth["camera.latency"] - 3 / 30) < 1e-9  # far from the starts
+    assert verdict["passed"] and verdict["converged"], said
+    latency = next(e for e in f.estimates if e.parameter.name == "camera.latency")
+    assert abs(truth["camera.latency"] - FRAME) < 1e-9 and latency.profile[0.0] == latency.profile[latency.value], said
+    assert latency.identified, said  # 0 and 1 frame are one camera, not a neighbour that fits as well
