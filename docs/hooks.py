@@ -1,11 +1,14 @@
-"""MkDocs hook: the reference pages (block types, the Python API, the CLI), generated from the code at build time."""
+"""MkDocs hook: the site's build fails when a reference page in docs/reference is not what the code gives."""
 
-from mkdocs.structure.files import File
+from pathlib import Path
 
 
-def on_files(files, config):
-    from plateflow.runners.reference import PAGES
+def on_pre_build(config):
+    from mkdocs.exceptions import PluginError
 
-    for name, page in PAGES.items():
-        files.append(File.generated(config, f"reference/{name}", content=page()))
-    return files
+    from plateflow.runners.reference import stale
+
+    old = stale(Path(config["docs_dir"]) / "reference")
+    if old:
+        raise PluginError(f"docs/reference/{', '.join(old)}: not what the code gives now; write them again with "
+                          "`python -m plateflow.runners.reference`")

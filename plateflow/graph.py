@@ -229,6 +229,6 @@ def load_graph(path: str | Path, overrides: dict[str, Any] | None = None, rate: 
     the schedule at this base rate (every block's rate scales with it); compiled: blocks that
     have numba kernels run them (worth it for long runs: see blocks/jit.py).
 
-    Raises runners.GraphError listing every problem (file:line: name: what is wrong).
+    Raises plateflow.GraphError listing every problem (file:line: name: what is wrong).
     """
     return Graph(load_scheduled(path, overrides, rate), compiled)

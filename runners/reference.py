@@ -1,13 +1,14 @@
 """The documentation's reference pages, generated from the code: block types, the Python API, the CLI.
 
-- blocks: every block type the registry knows (its module's docstring-first line, the class's
-  docstring), with its input and output ports (shape, unit, doc), parameters (kind, default,
-  bounds or choices, doc) and declared state;
+- blocks: every built-in block type (the class's docstring), with its input and output ports
+  (shape, unit, doc; those a setting adds, with it), parameters (kind, default, bounds or
+  choices, doc) and declared state, grouped as Simulink's browser groups them;
 - api: the names `import plateflow` offers, with their signatures and docstrings;
-- cli: every `plateflow` command's help, from the parser itself.
+- cli: every `plateflow` command's help, from the parser itself, at CLI_COLUMNS columns.
 
-docs/hooks.py adds them to the MkDocs site at build time; `python -m plateflow.runners.reference
-DIR` writes them as files.
+They are kept in the repository as docs/reference/*.md, so that they read on GitHub as on the
+site: `python -m plateflow.runners.reference` writes them there; docs/hooks.py fails the site's
+build when one is not what the code gives (`stale()`), and a test does too.
 """
 
 from __future__ import annotations
@@ -44,16 +45,23 @@ GROUPS = (
 
 
 def blocks_page() -> str:
-    from plateflow.registry import all_types, origin
+    from plateflow.blocks import BUILTIN
+    from plateflow.registry import block_class, origin
 
-    found, problems = all_types()
+    found, problems = {}, []
+    for name in sorted(BUILTIN):  # what ships: not the plugins a machine happens to have installed
+        try:
+            found[name] = block_class(name)
+        except Exception as e:
+            problems.append(f"{name}: {e}")
     grouped = [(title, [t for t in types if t in found]) for title, types in GROUPS]
     placed = {t for _, types in grouped for t in types}
-    grouped.append(("Other types (plugins, a graph's own)", sorted(set(found) - placed)))
+    grouped.append(("Other built-in types", sorted(set(found) - placed)))
     grouped = [(title, types) for title, types in grouped if types]
-    out = ["# Block types", "", "Every block type the registry resolves, with its ports, parameters and state "
-           "(generated from the block classes; units per element where a port has several), grouped as "
-           "Simulink's library browser groups them:", ""]
+    out = ["# Block types", "", "Every built-in block type, with its ports, parameters and state (generated from "
+           "the block classes by `python -m plateflow.runners.reference`; units per element where a port has "
+           "several), grouped as Simulink's library browser groups them. A plugin's types are its own package's "
+           "to document.", ""]
     out += [f"- **{title}**: " + ", ".join(f"[`{t}`](#{t})" for t in types) for title, types in grouped] + [""]
     for title, types in grouped:
         out += [f"## {title}", ""]
@@ -135,10 +143,26 @@ def api_page() -> str:
     return "\n".join(out)
 
 
+CLI_COLUMNS = 100  # the help's width, whatever the terminal that builds the docs
+
+
 def cli_page() -> str:
+    import os
+
     from plateflow.runners.cli import parser
 
-    ap = parser()
+    was = os.environ.get("COLUMNS")
+    os.environ["COLUMNS"] = str(CLI_COLUMNS)  # argparse wraps at the terminal's width
+    try:
+        return _cli_page(parser())
+    finally:
+        if was is None:
+            del os.environ["COLUMNS"]
+        else:
+            os.environ["COLUMNS"] = was
+
+
+def _cli_page(ap) -> str:
     out = ["# Command line", "", "Every `plateflow` command's help, as `plateflow COMMAND --help` prints it.", "",
            "```text", ap.format_help().rstrip(), "```", ""]
     subs = next(a for a in ap._actions if isinstance(a, argparse._SubParsersAction))
@@ -148,10 +172,18 @@ def cli_page() -> str:
 
 
 PAGES = {"blocks.md": blocks_page, "api.md": api_page, "cli.md": cli_page}
+FOLDER = Path(__file__).resolve().parents[1] / "docs" / "reference"  # in a clone: the repository's docs/
+
+
+def stale(folder: Path = FOLDER) -> list[str]:
+    """The pages in folder that are not what the code gives now (missing ones too)."""
+    return [name for name, page in PAGES.items()
+            if not (folder / name).exists() or (folder / name).read_text() != page()]
 
 
 if __name__ == "__main__":
-    folder = Path(sys.argv[1] if len(sys.argv) > 1 else "docs/reference")
+    folder = Path(sys.argv[1]) if len(sys.argv) > 1 else FOLDER
     folder.mkdir(parents=True, exist_ok=True)
     for name, page in PAGES.items():
         (folder / name).write_text(page())
+        print(f"{folder / name}")

@@ -23,7 +23,7 @@ def test_snippet_runs(code):
 
 def test_the_documentation_site_builds_strictly(tmp_path):
     """mkdocs build --strict: every page in the nav, every link resolves, the reference pages
-    (block types, the Python API, the CLI) generated from the code without a warning."""
+    (block types, the Python API, the CLI) current and without a warning."""
     r = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-d", str(tmp_path / "site")], cwd=ROOT,
                        capture_output=True, text=True, timeout=300, env={**__import__("os").environ, "NO_MKDOCS_2_WARNING": "1"})
     assert r.returncode == 0, r.stderr[-3000:]
@@ -33,6 +33,27 @@ def test_the_documentation_site_builds_strictly(tmp_path):
     assert "(&#39;m&#39;" not in blocks and "('m'" not in blocks  # a port's units per element, not a Python tuple
     assert "m, m, m/s, m/s" in blocks
     assert not (tmp_path / "site" / "hooks.py").exists()  # the build's hook is not published
+
+
+def test_the_reference_pages_in_the_repository_are_what_the_code_gives_and_a_stale_one_fails_the_build(tmp_path):
+    """docs/reference/*.md are kept in the repository (the index's links work on GitHub too) and
+    equal what runners.reference generates now; a copy of docs/ with one page edited fails
+    `mkdocs build` with a line naming the page and the command that writes it again."""
+    import shutil
+
+    from plateflow.runners.reference import stale
+
+    assert stale() == []
+    for page in ("blocks.md", "api.md", "cli.md"):
+        assert f"reference/{page}" in (ROOT / "docs" / "index.md").read_text()
+    shutil.copytree(ROOT / "docs", tmp_path / "docs")
+    shutil.copy(ROOT / "mkdocs.yml", tmp_path / "mkdocs.yml")
+    cli = tmp_path / "docs" / "reference" / "cli.md"
+    cli.write_text(cli.read_text().replace("plateflow run", "plateflow rnu", 1))
+    r = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-d", str(tmp_path / "site")], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=300, env={**__import__("os").environ, "NO_MKDOCS_2_WARNING": "1"})
+    assert r.returncode != 0 and "docs/reference/cli.md: not what the code gives now" in r.stderr, r.stderr[-2000:]
+    assert "python -m plateflow.runners.reference" in r.stderr
 
 
 def test_a_snippet_pose_marked_home_is_the_home_pose():
