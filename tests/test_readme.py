@@ -43,7 +43,7 @@ def test_the_reference_pages_in_the_repository_are_what_the_code_gives_and_a_sta
 
     from plateflow.runners.reference import stale
 
-    assert stale() == []
+    assert stale(ROOT / "docs" / "reference") == []
     for page in ("blocks.md", "api.md", "cli.md"):
         assert f"reference/{page}" in (ROOT / "docs" / "index.md").read_text()
     shutil.copytree(ROOT / "docs", tmp_path / "docs")
