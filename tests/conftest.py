@@ -91,3 +91,21 @@ def robot_kernels():
     r = subprocess.run([sys.executable, "-m", "plateflow", "check", str(ROOT / "graphs" / "robot_ros2.yaml"), "--compile"],
                        capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr
+
+
+def notched_loop(graphs: Path, folder: Path) -> Path:
+    """The blocks guide's notch example made as it says: its YAML line under the controller's
+    blocks, the low-pass -> integrator wire made two through it, in copies (in `folder`) of the
+    controller and of the closed loop from `graphs` (a clone's or an installed wheel's)."""
+    import re
+
+    guide = (ROOT / "docs" / "guides" / "blocks.md").read_text()
+    line = re.search(r"```yaml\n(  notch: .*?)\n```", guide, re.S).group(1)
+    pose = (graphs / "ball_on_plate_pose.yaml").read_text()
+    pose = pose.replace("  - lowpass.y -> integrator.dq", "  - lowpass.y -> notch.u\n  - notch.y -> integrator.dq")
+    pose = pose.replace("\n  integrator: ", f"\n{line}\n  integrator: ", 1)
+    (folder / "pose.yaml").write_text(pose)
+    loop = folder / "loop.yaml"
+    loop.write_text((graphs / "sim_closed_loop.yaml").read_text().replace("include: ball_on_plate_pose.yaml",
+                                                                           "include: pose.yaml"))
+    return loop

@@ -225,3 +225,33 @@ def test_a_loop_opened_at_one_element_keeps_the_others_closed(write_graph, capsy
     w = np.logspace(-2, math.log10(0.999 * math.pi / 0.02), 200000)
     ms = np.abs(1 / (1 + hand["k.y[1]"](np.exp(1j * w * 0.02)))).max()  # |L1| < 1 everywhere: no crossover
     assert out["signal"] == "k.y[1]" and out["peak_sensitivity"] == pytest.approx(ms, rel=1e-6)
+
+
+NOTCHED = """
+name: notched
+rate: 100
+blocks:
+  plant: {type: transfer_function, domain: z, num: [0.05], den: [1, -0.95]}
+  notch: {type: notch, f0: 12, q: 2, depth: 0.1}
+  k:     {type: gain, k: -0.5}
+connections:
+  - plant.y -> notch.u
+  - notch.y -> k.u
+  - k.y -> plant.u
+"""
+
+
+def test_the_loop_with_a_notch_in_it_is_the_hand_built_python_control_loop(write_graph):
+    """A first-order plant 0.05 / (z - 0.95) at 100 Hz, a notch at 12 Hz (Q 2, depth 0.1) on its
+    output, u = -0.5 y: opened at k.y, L = 0.5 N(z) P(z), with N built by hand (scipy.signal's
+    bilinear map at the rate that prewarps to 12 Hz) and joined by python-control: equal to
+    loop_at's to 1e-7 across the band, the notch's dip at 12 Hz included."""
+    import scipy.signal as sig
+
+    dt, w0, z = 0.01, 2 * math.pi * 12.0, 1 / (2 * 2.0)
+    nb, na = sig.bilinear([1.0, 2 * 0.1 * z * w0, w0 * w0], [1.0, 2 * z * w0, w0 * w0], fs=w0 / (2 * math.tan(w0 * dt / 2)))
+    L = 0.5 * control.tf(nb, na, dt) * control.tf([0.05], [1.0, -0.95], dt)
+    loop = analysis.loop_at(operating_point(write_graph(NOTCHED), "home", settle=0.0), "k.y")
+    for w in np.r_[np.logspace(-1, math.log10(0.95 * math.pi / dt), 25), w0]:
+        assert loop.at(w) == pytest.approx(complex(L(np.exp(1j * w * dt))), rel=1e-7), w
+    assert abs(loop.at(w0)) == pytest.approx(0.1 * abs(0.5 * 0.05 / (np.exp(1j * w0 * dt) - 0.95)), rel=1e-9)

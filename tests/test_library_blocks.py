@@ -166,20 +166,12 @@ def test_analyze_names_the_deadband_that_cuts_the_loop(tmp_path):
 def test_the_blocks_guides_notch_runs_in_the_shipped_loop(tmp_path):
     """The guide's YAML line, wired as it says into a copy of the controller, balances the
     simulated step (exit 0, the ball on the plate) like the loop without it."""
-    import re
     import subprocess
     import sys
 
-    from conftest import ROOT
+    from conftest import ROOT, notched_loop
 
-    guide = (ROOT / "docs" / "guides" / "blocks.md").read_text()
-    line = re.search(r"```yaml\n(  notch: .*?)\n```", guide, re.S).group(1)
-    pose = (ROOT / "graphs" / "ball_on_plate_pose.yaml").read_text()
-    pose = pose.replace("  - lowpass.y -> integrator.dq", "  - lowpass.y -> notch.u\n  - notch.y -> integrator.dq")
-    pose = pose.replace("\n  integrator: ", f"\n{line}\n  integrator: ", 1)
-    (tmp_path / "pose.yaml").write_text(pose)
-    (tmp_path / "loop.yaml").write_text((ROOT / "graphs" / "sim_closed_loop.yaml").read_text()
-                                        .replace("include: ball_on_plate_pose.yaml", "include: pose.yaml"))
+    notched_loop(ROOT / "graphs", tmp_path)
     r = subprocess.run([sys.executable, "-m", "plateflow", "run", str(tmp_path / "loop.yaml"), "--duration", "3",
                         "--set", "reference.kind=step"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr

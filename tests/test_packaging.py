@@ -8,7 +8,7 @@ import sys
 import zipfile
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, notched_loop
 
 
 @pytest.fixture(scope="module")
@@ -118,6 +118,10 @@ tune:
     study = plateflow("study", "my.study.yaml", "--workers", "1", "--no-dashboard")
     assert "2 runs" in study
     plateflow("tune", "my.tune.yaml", "--workers", "1", "--no-dashboard", "--out", "tuned.yaml")
+    # the blocks guide's notch, in copies of the wheel's own controller and loop
+    loop = notched_loop(site / "plateflow" / "graphs", tmp_path)
+    assert "ctl.notch" in plateflow("check", loop.name)
+    plateflow("run", loop.name, "--duration", "1", "--set", "reference.kind=step")
     assert set(json.loads(json.dumps(__import__("yaml").safe_load((tmp_path / "tuned.yaml").read_text())))) == {"ctl.kp"}
 
 
