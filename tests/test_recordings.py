@@ -178,6 +178,9 @@ def test_the_mcap_scene_is_the_plant_s_plate_and_ball(sim_logs):
     np.testing.assert_allclose(Rotation.from_quat(plate).as_matrix(), cols["plate"][rows].reshape(-1, 3, 3), atol=1e-9)
     ball = np.array([[x.transforms[1].transform.translation.x, x.transforms[1].transform.translation.y] for x in tf])
     np.testing.assert_array_equal(ball, cols["X_true"][rows, :2])
+    # the ball's centre above the plate frame (the plate's mid-plane): its radius 20 mm and half the
+    # plate's 5 mm thickness, by hand
+    np.testing.assert_allclose([x.transforms[1].transform.translation.z for x in tf], 0.0225, rtol=0, atol=1e-15)
     tilt = np.array([m.data for _, m in msgs["/plate/tilt"]])
     np.testing.assert_allclose(tilt, np.arccos(cols["plate"][rows, 8]), atol=1e-9)
     for (_, scene), x in zip(msgs["/scene"], tf):
@@ -191,7 +194,7 @@ def test_the_mcap_scene_is_the_plant_s_plate_and_ball(sim_logs):
         R = Rotation.from_quat([getattr(cube.pose.orientation, c) for c in "xyzw"]).as_matrix()
         b = x.transforms[1].transform.translation
         np.testing.assert_allclose([sphere.pose.position.x, sphere.pose.position.y, sphere.pose.position.z],
-                                   np.array([p.x, p.y, p.z]) + R @ [b.x, b.y, b.z], atol=1e-12)
+                                   np.array([p.x, p.y, p.z]) + R @ [b.x, b.y, 0.0225], atol=1e-12)
 
 
 def test_mcap_schemas_are_the_ros2_definitions_and_the_run_is_described(sim_logs):

@@ -510,3 +510,111 @@ def test_a_lower_speed_bound_after_a_faster_command_comes_down_at_max_accel():
     assert v[148, 0] == pytest.approx(1.0, rel=1e-6)  # balancing at the target's speed
     assert np.abs(np.diff(v, axis=0)).max() <= 16.0 * dt * (1 + 1e-9)
     assert np.abs(v[149 + 24:]).max() <= 0.25 * (1 + 1e-9)
+
+
+class ReferenceBounds:
+    """The gate's bounds as its docstring states them, written again plainly and on their own
+    (no gate_arithmetic, no DH table: the plate's tilt and centre from the kinematics block's
+    pinocchio model), for the defaults at DT: per joint, between commands sent on consecutive
+    ticks, the step within min(max_step, max_speed DT) = 0.015 rad; a joint that moves on three
+    consecutive commands in one mode changes its speed by at most max_accel DT and, on four, its
+    acceleration by at most max_jerk DT; every command inside the joint limits; while balancing,
+    within `envelope` (0.5 rad) of q_home, and the plate's tilt within max_tilt (0.20 rad) and its
+    centre within max_centre_shift (0.05 m) of home, or no further out than the command before
+    (braking from there)."""
+
+    STEP, ACCEL, JERK, ENVELOPE, TILT, SHIFT = 0.015, 16.0, 10000.0, 0.5, 0.20, 0.05
+
+    def __init__(self):
+        out = KIN.output(np.asarray(Q_HOME, float))
+        self.p_home = [float(v) for v in out[3]]
+
+    def tilt_and_shift(self, c):
+        out = KIN.output(np.asarray(c, float))
+        return math.acos(min(1.0, float(out[0][2, 2]))), math.dist([float(v) for v in out[3]], self.p_home)
+
+    def violations(self, run: list) -> list[str]:
+        """What breaks the bounds in a run of (command, mode) sent on consecutive ticks."""
+        bad = []
+        for n, (c, mode) in enumerate(run):
+            for j in range(6):
+                if not abs(c[j]) <= LIMITS[j] + 1e-12:
+                    bad.append(f"{n}: joint {j} at {c[j]} outside its limit")
+                if mode == 1.0 and not abs(c[j] - Q_HOME[j]) <= self.ENVELOPE + 1e-12:
+                    bad.append(f"{n}: joint {j} {c[j] - Q_HOME[j]:+.4f} rad from home while balancing")
+            if n == 0:
+                continue
+            prev, prev_mode = run[n - 1]
+            for j in range(6):
+                if not abs(c[j] - prev[j]) <= self.STEP + 1e-12:
+                    bad.append(f"{n}: joint {j} stepped {c[j] - prev[j]:+.5f} rad")
+            if mode == prev_mode == 1.0:
+                (t, s), (t0, s0) = self.tilt_and_shift(c), self.tilt_and_shift(prev)
+                if not t <= max(self.TILT, t0) + 1e-9:
+                    bad.append(f"{n}: tilt {t:.4f} rad")
+                if not s <= max(self.SHIFT, s0) + 1e-9:
+                    bad.append(f"{n}: centre {s * 1e3:.2f} mm from home")
+            same = [m for _, m in run[max(0, n - 3):n + 1]]
+            for j in range(6):
+                v = [(run[i][0][j] - run[i - 1][0][j]) / DT for i in range(max(1, n - 2), n + 1)]
+                if n >= 2 and len(set(same[-3:])) == 1 and c[j] != prev[j] and \
+                        not abs(v[-1] - v[-2]) <= self.ACCEL * DT * (1 + 1e-9) + 1e-12:
+                    bad.append(f"{n}: joint {j} speed changed {v[-1] - v[-2]:+.4f} rad/s in a tick")
+                if n >= 3 and len(set(same)) == 1 and c[j] != prev[j] and run[n - 1][0][j] != run[n - 2][0][j]:
+                    a = [(v[i] - v[i - 1]) / DT for i in (1, 2)]
+                    if not abs(a[1] - a[0]) <= self.JERK * DT * (1 + 1e-9) + 1e-9:
+                        bad.append(f"{n}: joint {j} acceleration changed {a[1] - a[0]:+.2f} rad/s^2 in a tick")
+        return bad
+
+
+def test_the_reference_bounds_catch_what_they_state():
+    """The reference itself: a run inside every bound passes; each bound broken by hand is named."""
+    ref = ReferenceBounds()
+    home = np.array(Q_HOME)
+    ok = [(home + 0.0001 * k * k * np.eye(6)[3], 1.0) for k in range(5)]  # wrist_1 accelerating at 2 rad/s^2
+    assert ref.violations(ok) == []
+    step = [(home, 1.0), (home + 0.016 * np.eye(6)[0], 1.0)]
+    assert ref.violations(step) == ["1: joint 0 stepped +0.01600 rad"]
+    jolt = [(home, 1.0), (home, 1.0), (home + 0.002 * np.eye(6)[1], 1.0)]  # 0 to 0.2 rad/s in a tick: 20 rad/s^2
+    assert ref.violations(jolt) == ["2: joint 1 speed changed +0.2000 rad/s in a tick"]
+    far = [(home + 0.51 * np.eye(6)[5], 1.0)]
+    assert ref.violations(far) == ["0: joint 5 +0.5100 rad from home while balancing"]
+    assert ref.violations([(home + 0.51 * np.eye(6)[5], 2.0)]) == []  # holding: the envelope is the balancing's
+
+
+far = st.lists(st.floats(-0.6, 0.6), min_size=6, max_size=6).map(lambda d: list(Q_HOME + d))  # past the bounds
+spin = st.floats(-0.6, 0.6).map(lambda d: list(Q_HOME + d * np.eye(6)[5]))  # wrist_3 alone: no tilt, no shift, the envelope
+segment = st.tuples(st.one_of(target, far, spin), st.one_of(st.just(None), measured), st.one_of(st.just(0.0), age),
+                    st.one_of(st.just(0.0), age), st.one_of(st.just(NORMAL), status), st.sampled_from([1.0, 1.0, 1.0, 0.0]),
+                    st.integers(1, 40))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(segment, min_size=1, max_size=8), st.booleans(), st.sampled_from(["last", "level"]), st.booleans(),
+       st.sampled_from([0.0, 0.0, 1.0]))
+def test_the_gate_keeps_the_reference_bounds_whatever_comes_in(segments, approach, hold, end, ramp):
+    """For any sequence of segments, each a target (anything; up to 0.6 rad from home on each
+    joint, past the step, tilt and centre bounds; or on wrist_3 alone, which turns the plate
+    about its normal through its centre, past the envelope), an arm that follows the commands
+    (None) or a measurement (anything), ages, arm states and a link held for 1 to 40 ticks, and
+    the run ended after the first segment or not, the start's ramp 0 (the bounds reached at once)
+    or 1 s: the commands the gate sends on consecutive
+    ticks keep ReferenceBounds. A bug in the arithmetic that the gate's Python and compiled paths
+    share is caught here, as their parity test cannot catch it. A run restarts after a tick that
+    sends nothing, and after the arm's own stop (a command that is the measured pose)."""
+    g = gate(approach=approach, hold=hold, ramp=ramp)
+    ref, run, last = ReferenceBounds(), [], np.array(Q_HOME)
+    for i, (tgt, measured_q, joint_age, ball_age, arm, link, n) in enumerate(segments):
+        for _ in range(n):
+            q = last if measured_q is None else np.asarray(measured_q, float)
+            cmd, send, mode = tick(g, tgt, q, joint_age, ball_age, arm, link)
+            if not send:
+                run = []
+                continue
+            if run and np.abs(cmd - run[-1][0]).max() > ReferenceBounds.STEP + 1e-12 and np.array_equal(cmd, q):
+                run = []  # started again from the measured pose (the first command, or after the arm's own stop)
+            run.append((cmd, mode))
+            last = cmd
+            assert not ref.violations(run[-4:]), ref.violations(run[-4:])
+        if end and i == 0:
+            g.finish()
