@@ -101,6 +101,22 @@ def _ports(cls) -> dict[str, list]:
     return out
 
 
+def _default(value):
+    """A parameter's default as the page prints it: a file shipped with plateflow by its place in
+    the package (blocks/models/ur7e.urdf), not by the path it has on the machine that wrote the page."""
+    import os
+
+    import plateflow.blocks
+
+    if isinstance(value, str) and os.path.isabs(value):
+        package = Path(plateflow.blocks.__file__).resolve().parent
+        try:
+            return f"blocks/{Path(value).resolve().relative_to(package).as_posix()} (shipped)"
+        except ValueError:
+            return value
+    return value
+
+
 def _block_section(name: str, cls, where: str) -> list[str]:
     """One block type's section: its docstring, ports, parameters and state."""
     out = []
@@ -118,7 +134,7 @@ def _block_section(name: str, cls, where: str) -> list[str]:
             allowed = ", ".join(p.choices) if p.choices else " ".join(
                 x for x in ((f">{'' if p.open_lo else '='} {p.lo:g}" if p.lo is not None else ""),
                             (f"<= {p.hi:g}" if p.hi is not None else "")) if x)
-            out.append(f"| `{p.name}` | {p.kind} | `{_cell(p.default)}` | {_cell(allowed)} | {_cell(p.doc)} |")
+            out.append(f"| `{p.name}` | {p.kind} | `{_cell(_default(p.default))}` | {_cell(allowed)} | {_cell(p.doc)} |")
         out.append("")
     if cls.state:
         out += ["**State**: " + ", ".join(f"`{s.name}` ({_unit(s.unit)})" for s in cls.state), ""]

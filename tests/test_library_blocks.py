@@ -9,7 +9,7 @@ import re
 import numpy as np
 import pytest
 import scipy.signal as sig
-from conftest import make_block
+from conftest import ROOT, make_block
 
 import plateflow
 from plateflow.problems import GraphError
@@ -329,6 +329,15 @@ def test_a_biquad_in_z_filters_as_scipys_lfilter_on_each_element():
     np.testing.assert_allclose(y, sig.lfilter(bz, az, u, axis=0), rtol=0, atol=1e-12)
 
 
+def test_a_biquad_compiled_equals_python_on_each_element():
+    """Its compiled update (the transfer function's kernel) against its Python one, a resonance on
+    three elements over 300 ticks: equal to rounding."""
+    params = {"b": [0.0, 0.0, 400.0], "a": [1.0, 8.0, 400.0], "n": 3}
+    u = list(np.random.default_rng(2).normal(size=(300, 3)))
+    np.testing.assert_allclose(response(compiled("biquad", **params), u), response(make_block("biquad", "q", DT, **params), u),
+                               rtol=0, atol=1e-13)
+
+
 @pytest.mark.parametrize("params, said", [({"a": [0.0, 1.0, 1.0]}, "a0 (the leading denominator coefficient) is 0"),
                                           ({"domain": "z", "f0": 5.0}, "f0 (the prewarping frequency) goes with domain: s")])
 def test_a_biquad_that_cannot_be_is_refused(params, said):
@@ -362,17 +371,17 @@ def test_a_triggered_sample_hold_takes_the_input_on_each_rising_edge_only():
 
 
 def test_the_reference_lists_every_type_once_grouped_and_the_ports_a_setting_adds():
-    """The generated block reference: each type the registry knows has one section, under the
+    """The generated block reference: each built-in type has one section, under the
     group Simulink's browser would put it in (the filters with the linear systems, saturation
     with the discontinuities); the estimator's qdot and J_r inputs, which the shipped robot graph
     wires, are listed as coming with tilt_rate: true, and sample_hold's trigger with trigger: rising."""
-    from plateflow.registry import all_types
+    from plateflow.blocks import BUILTIN
     from plateflow.runners.reference import blocks_page
 
     page = blocks_page()
-    found, _ = all_types()
     sections = re.findall(r"^### `(\w+)`$", page, re.M)
-    assert sorted(sections) == sorted(found)
+    assert sorted(sections) == sorted(BUILTIN)  # what ships: not the types other tests register in this process
+    assert "`blocks/models/ur7e.urdf (shipped)`" in page and str(ROOT) not in page  # the same page on any machine
     groups = {m.group(1): m.start() for m in re.finditer(r"^## (.+)$", page, re.M)}
 
     def group_of(t):

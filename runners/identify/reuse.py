@@ -95,8 +95,8 @@ class Cones:
         own = {b.name: tuple((p.name, _frozen(getattr(b, p.name))) for p in b.params) for b in sched.blocks}
         producers = {self.compared[s] for s in signals} - {None}
         needed = set().union(*(self.cone[p] for p in producers)) if producers else set()
-        key = {name: tuple(own[n] for n in sorted(self.cone[name])) for name in needed}
-        cached = {name for name in needed if key[name] in self.cache[name]}
+        key = {name: _hashable(tuple(own[n] for n in sorted(self.cone[name]))) for name in needed}
+        cached = {name for name in needed if key[name] is not None and key[name] in self.cache[name]}
         run = [name for name in self.order if name in needed and name not in cached]
         wanted = producers.union(*(self.feeds[name] for name in run))
         play = {name: self.cache[name][key[name]] for name in self.order if name in cached and name in wanted}
@@ -105,16 +105,28 @@ class Cones:
         return run, play, key
 
     def keep(self, name: str, key, recorded: Recorded) -> None:
-        """A run of block `name` under its cone's key (the oldest of CACHE_RUNS dropped)."""
+        """A run of block `name` under its cone's key (the oldest of CACHE_RUNS dropped; none kept
+        under no key: a parameter of a kind that cannot be compared)."""
+        self.ran[name] += 1
+        if key is None:
+            return
         c = self.cache[name]
         c[key] = recorded
         while len(c) > CACHE_RUNS:
             c.popitem(last=False)
-        self.ran[name] += 1
 
     def inputs_read(self, run: list[str]) -> set[str]:
         """The graph inputs the blocks that run read."""
         return set().union(*(self.reads[name] for name in run)) if run else set()
+
+
+def _hashable(key: tuple) -> tuple | None:
+    """key, or None when a parameter in it cannot be hashed (its block is then always run)."""
+    try:
+        hash(key)
+    except TypeError:
+        return None
+    return key
 
 
 def reduced(sched, run: list[str], play: dict):
