@@ -194,8 +194,8 @@ class Topics:
 
     write(rows, t0_ns) logs the messages of rows (m, width): row = [k, the columns' values...];
     a column's messages go out on the rows whose k is a multiple of its `every`, the scene's on
-    multiples of the scene's `every`; stamps are t0_ns + k dt. write_row
-    (the live view) stamps each column with the tick its block last ran."""
+    multiples of the scene's `every`; stamps are t0_ns + k dt. write_row (the live view) stamps
+    each column with the tick its block last ran."""
 
     def __init__(self, plan: dict, context):
         import foxglove
