@@ -144,7 +144,9 @@ def test_sigterm_ends_the_run_cleanly_and_levels_the_plate(tmp_path, procs):
     log = rows(tmp_path / "run.csv")
     assert len(log) == int(re.search(r"(\d+) ticks", run.out).group(1))
     sent = assert_bounded(log)
-    np.testing.assert_allclose(sent[-1], Q_HOME, atol=1e-9)
+    # the gate's own account of the exit, should it end before home (on a loaded CI run once, 1.3
+    # mrad short: stale joint states end a levelling, by design)
+    np.testing.assert_allclose(sent[-1], Q_HOME, atol=1e-9, err_msg=run.out[-3000:])
     assert "gate: plate level at home" in run.out
 
 
