@@ -29,7 +29,7 @@ def _outputs_of(outs: list, S: list):
     return env["outputs"]
 
 
-def _play(block, firings: list) -> None:
+def _play(block, firings) -> None:
     """Make `block` give its recorded outputs instead of computing them: its n-th firing since
     the last reset returns firings[n] (one value, or a tuple for several outputs); no update."""
     at = [0]
@@ -45,8 +45,8 @@ def _play(block, firings: list) -> None:
 
 
 class Graph:
-    def __init__(self, sched: Scheduled, compiled: bool = False, played: dict[str, list] | None = None):
-        """played: {block name: its outputs at each of its firings, in order}: those blocks are
+    def __init__(self, sched: Scheduled, compiled: bool = False, played: dict | None = None):
+        """played: {block name: its outputs at each of its firings, indexable in order}: those blocks are
         not computed but give what a run recorded of them (runners.identify.reuse: the part of
         a model that a parameter change does not reach)."""
         self.sched = sched

@@ -179,16 +179,16 @@ def fit(session: Session, progress=None) -> Fit:
                 fixed[p.name], moved = pick, True
         return moved
 
+    def judged(sims) -> tuple[dict[str, float], list[str]]:
+        """Each compared signal's residual RMS in these simulations (its units), and why the fit
+        did not converge: the signals over NOISE_FACTOR x their stated noise."""
+        rms = {c.output: float(np.sqrt(np.nanmean((sims[c.output] - rec) ** 2))) for c, _, _, rec in session.compared}
+        return rms, [f"{c.output}'s residual RMS {rms[c.output]:.3g} is over {NOISE_FACTOR:g} x its stated noise "
+                     f"{c.noise:g}: a local minimum, or a model that cannot make this recording"
+                     for c, *_ in session.compared if c.noise is not None and not rms[c.output] <= NOISE_FACTOR * c.noise]
+
     def above_noise(vals) -> list[str]:
-        """The compared signals whose residual RMS at vals is over NOISE_FACTOR x their stated noise."""
-        sims = session.simulate(vals)
-        out = []
-        for c, _, _, rec in session.compared:
-            rms = float(np.sqrt(np.nanmean((sims[c.output] - rec) ** 2)))
-            if c.noise is not None and not rms <= NOISE_FACTOR * c.noise:
-                out.append(f"{c.output}'s residual RMS {rms:.3g} is over {NOISE_FACTOR:g} x its stated noise {c.noise:g}: a "
-                           "local minimum, or a model that cannot make this recording")
-        return out
+        return judged(session.simulate(vals))[1]
 
     x_start = np.array([p.start for p in cont])
     search(x_start)  # the steps first, at the starting values: the continuous fit does not bend to a wrong latency
@@ -270,11 +270,7 @@ def fit(session: Session, progress=None) -> Fit:
     estimates.sort(key=lambda e: order[e.parameter.name])
     final = values(x, fixed)
     sims = session.simulate(final)
-    rms, traces = {}, {}
-    for c, _, ticks, rec in session.compared:
-        y = sims[c.output]
-        rms[c.output] = float(np.sqrt(np.nanmean((y - rec) ** 2)))
-        traces[c.output] = (ticks * session.dt, rec, y)
-    failed = above_noise(final)
+    rms, failed = judged(sims)
+    traces = {c.output: (ticks * session.dt, rec, sims[c.output]) for c, _, ticks, rec in session.compared}
     return Fit(estimates, corr, [p.name for p in cont], rms, cost, m, session.evaluations, time.perf_counter() - t0, traces,
                failed)

@@ -39,9 +39,6 @@ class Recorded:
         self.columns = columns
         self.one = columns[0] if len(columns) == 1 else None
 
-    def __len__(self) -> int:
-        return len(self.columns[0])
-
     def __getitem__(self, n: int):
         if self.one is not None:
             return self.one[n]

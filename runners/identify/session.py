@@ -91,7 +91,7 @@ class Session:
             if b > length + WINDOW_SLACK_S:
                 where = (f"--window {a:g},{b:g}" if ident.windows_given else
                          f"{ident.path}:{ident.lines.get(f'windows[{i}]') or 0}: windows[{i}] [{a:g}, {b:g}]")
-                since = f" from its first input sample (at {self.origin:.2f} s)" if self.origin else ""
+                since = f" from its first command (an input's first change, at {self.origin:.2f} s)" if self.origin else ""
                 raise IdentError(f"{where}: {'starts' if a >= length else 'ends'} past the end of {ident.recording.name}, "
                                  f"which holds {length:.2f} s{since} (a shorter session, or a file cut short): fit a "
                                  f"window inside it")
