@@ -36,3 +36,4 @@ nav:
       - Python API: reference/api.md
       - Command line: reference/cli.md
   - The repository's layout: layout.md
+  - Changes: changelog.md

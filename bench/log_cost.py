@@ -3,7 +3,7 @@
 Each round sets up graphs/sim_closed_loop.yaml three ways, as `plateflow run` does (the scenario
 recorder on): no log, `--log run.csv`, `--log run.mcap`, the default signals (the graph outputs)
 on the ticks their blocks ran, each log's writer process started before its graph is loaded and
-alive throughout. The three runs are advanced through plateflow.runners.run.run 1 s of
+alive throughout. The three runs are advanced through plateflow.runners.fixedrate.run.run 1 s of
 simulated time at a time, in turn, the order rotated from chunk to chunk, for --duration
 simulated seconds, and each run loop's own CPU time (time.thread_time) is summed. Target: the run
 loop with a log <= 1.10x the run without, for either format (the median of the rounds' ratios).
@@ -30,9 +30,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 import plateflow  # noqa: E402
 from plateflow.runners.ballplate.scenario import BallRun  # noqa: E402
-from plateflow.runners.clock import SimClock  # noqa: E402
-from plateflow.runners.run import run  # noqa: E402
-from plateflow.runners.signallog import SignalLog, start_writer  # noqa: E402
+from plateflow.runners.fixedrate.clock import SimClock  # noqa: E402
+from plateflow.runners.fixedrate.run import run  # noqa: E402
+from plateflow.runners.recordings.signallog import SignalLog, start_writer  # noqa: E402
 
 GRAPH = ROOT / "graphs" / "sim_closed_loop.yaml"
 TARGET = 1.10
@@ -71,7 +71,7 @@ def once(seconds: float, fmt: str | None, folder: str) -> tuple[float, float, fl
 
 def interleaved(seconds: float, chunk_s: float, folder: str) -> dict:
     """{way: run loop CPU s}: the three runs (no log, CSV, MCAP, each with its writer process
-    alive throughout) advanced through plateflow.runners.run.run chunk_s simulated seconds at a
+    alive throughout) advanced through plateflow.runners.fixedrate.run.run chunk_s simulated seconds at a
     time in turn, the order rotated from chunk to chunk, so that all three see the same machine:
     the ratio of two of them is not the drift of the machine between two runs."""
     import math

@@ -1,7 +1,7 @@
 """The controller graph at 500 Hz on the wall clock, against the machine's floor.
 
-graphs/ball_on_plate_pid.yaml run at 500 Hz (plateflow.runners.run.run on a WallClock inside
-plateflow.runners.realtime.hot_path, as `plateflow run --realtime --rate 500` does, inputs fed every tick)
+graphs/ball_on_plate_pid.yaml run at 500 Hz (plateflow.runners.fixedrate.run.run on a WallClock inside
+plateflow.runners.fixedrate.realtime.hot_path, as `plateflow run --realtime --rate 500` does, inputs fed every tick)
 and, in the same invocation, the same with --live's Foxglove server publishing to a subscribed
 client (another process), and a loop with the same pacing and no work: the floor this machine
 gives any Python loop. They alternate in chunks (the machine is shared and noisy), 30 s each by
@@ -27,11 +27,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 import plateflow  # noqa: E402
 from plateflow.runners.cli import LIVE_HZ  # noqa: E402
-from plateflow.runners.clock import WallClock  # noqa: E402
-from plateflow.runners.csvio import Replay  # noqa: E402
-from plateflow.runners.live import LiveView  # noqa: E402
-from plateflow.runners.realtime import hot_path, tune_process  # noqa: E402
-from plateflow.runners.run import run  # noqa: E402
+from plateflow.runners.fixedrate.clock import WallClock  # noqa: E402
+from plateflow.runners.fixedrate.realtime import hot_path, tune_process  # noqa: E402
+from plateflow.runners.fixedrate.run import run  # noqa: E402
+from plateflow.runners.recordings.csvfile import Replay  # noqa: E402
+from plateflow.runners.recordings.live_view import LiveView  # noqa: E402
 
 RATE = 500.0
 PUBLISH_S = []  # s: each --live publish (the signals as CDR, /tf, /plate/tilt, /scene)

@@ -51,9 +51,9 @@ from plateflow.blocks.ros2 import dds  # noqa: E402
 from plateflow.blocks.ros2.messages import message  # noqa: E402
 from plateflow.blocks.ros2.robot_status import status_topics  # noqa: E402
 from plateflow.blocks.ros2.safety_gate import RUN, STOPPED, WAIT  # noqa: E402
-from plateflow.runners.clock import WallClock  # noqa: E402
-from plateflow.runners.realtime import hot_path, start_dds_threads, tune_process  # noqa: E402
-from plateflow.runners.run import run  # noqa: E402
+from plateflow.runners.fixedrate.clock import WallClock  # noqa: E402
+from plateflow.runners.fixedrate.realtime import hot_path, start_dds_threads, tune_process  # noqa: E402
+from plateflow.runners.fixedrate.run import run  # noqa: E402
 
 UR = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
 STATUS = status_topics("/io_and_status_controller")  # the driver's robot mode, safety mode, program running

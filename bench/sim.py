@@ -1,6 +1,6 @@
 """Simulated seconds per wall second of the closed loops, as `plateflow run` runs them.
 
-Each graph runs --duration simulated seconds through plateflow.runners.run.run with the scenario
+Each graph runs --duration simulated seconds through plateflow.runners.fixedrate.run.run with the scenario
 recorder attached (what the CLI does without --log), built twice: with the compiled kernels
 (`plateflow run --jit on`, what `--jit auto` picks for runs of 100 s or more and what the
 studies use) and with the Python blocks (`--jit off`, the default for short runs). --repeats
@@ -21,8 +21,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 import plateflow  # noqa: E402
 from plateflow.runners.ballplate.scenario import BallRun  # noqa: E402
-from plateflow.runners.clock import SimClock  # noqa: E402
-from plateflow.runners.run import run  # noqa: E402
+from plateflow.runners.fixedrate.clock import SimClock  # noqa: E402
+from plateflow.runners.fixedrate.run import run  # noqa: E402
 
 GRAPHS = {"graphs/sim_closed_loop.yaml": 200.0, "graphs/sim_closed_loop_100hz.yaml": 120.0}
 

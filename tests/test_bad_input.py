@@ -207,7 +207,7 @@ CASES = [
 FORK_SERVER = r"""
 import contextlib, io, json, os, select, signal, sys, time
 import control, numpy, scipy.signal
-import plateflow.runners.analysis.loop, plateflow.runners.csvio, plateflow.runners.run
+import plateflow.runners.analysis.loop, plateflow.runners.recordings.csvfile, plateflow.runners.fixedrate.run
 from plateflow.runners.cli import main
 
 with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):

@@ -1,6 +1,7 @@
 """The house rules a reader relies on: imports that name where things are, and no import circle."""
 
 import ast
+import re
 from pathlib import Path
 
 import networkx as nx
@@ -56,4 +57,35 @@ def test_no_module_under_runners_is_over_400_lines():
     """One idea per module: the tools' modules stay short enough to read in one sitting."""
     long = {str(p.relative_to(ROOT)): n for p in (ROOT / "runners").rglob("*.py")
             if (n := len(p.read_text().splitlines())) > 400}
+    assert long == {}
+
+
+def test_runners_is_one_folder_per_tool_and_the_layout_page_lists_each():
+    """runners/ holds folders and its __init__ only, and docs/layout.md names every folder of it,
+    no more and no fewer."""
+    runners = ROOT / "runners"
+    assert sorted(p.name for p in runners.glob("*.py")) == ["__init__.py"]
+    folders = {p.name for p in runners.iterdir() if (p / "__init__.py").is_file()}
+    assert set(re.findall(r"`runners/(\w+)/`", (ROOT / "docs" / "layout.md").read_text())) == folders
+
+
+def test_each_package_docstring_gives_one_line_per_folder():
+    """plateflow.runners and plateflow.blocks open with a line per sub-package, `name/  what it is`."""
+    import plateflow.blocks
+    import plateflow.runners
+
+    for package in (plateflow.runners, plateflow.blocks):
+        root = Path(package.__file__).parent
+        folders = {p.name for p in root.iterdir() if (p / "__init__.py").is_file()}
+        lines = [line.split()[0] for line in package.__doc__.splitlines() if re.match(r"    \w+/ ", line)]
+        assert sorted(lines) == sorted(f"{f}/" for f in folders), package.__name__
+
+
+def test_no_function_of_the_command_line_is_over_60_lines():
+    """A command reads as its steps: no function in runners/cli/ is over 60 lines."""
+    long = {}
+    for path in (ROOT / "runners" / "cli").glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.end_lineno - node.lineno + 1 > 60:
+                long[f"{path.name}:{node.name}"] = node.end_lineno - node.lineno + 1
     assert long == {}

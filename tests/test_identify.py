@@ -173,7 +173,7 @@ def test_the_shipped_recording_is_what_its_recipe_makes(tmp_path):
     import numpy as np
     from conftest import doc_text
 
-    from plateflow.runners.logs import read_log
+    from plateflow.runners.recordings.readback import read_log
 
     line = next(x.strip() for x in doc_text().splitlines() if "--log graphs/examples/identify_session.mcap" in x)
     words = line.split()
@@ -202,8 +202,8 @@ def test_a_camera_s_held_frames_are_left_out_of_the_cost(monkeypatch):
     before it: exactly those ticks leave the compared camera samples (the recording has one of its
     own: the camera's first frames, before its latency has passed, repeat its initial value), the
     joints keep all theirs, and the session counts them."""
-    from plateflow.runners import bagreplay
     from plateflow.runners.identify.session import Session
+    from plateflow.runners.recordings import bagreplay
 
     clean = Session(load_ident(EXAMPLE))
     real = bagreplay.read_recording
@@ -281,10 +281,10 @@ def test_an_evaluation_computes_only_what_its_change_reaches_and_equals_the_whol
     camera only, the servos all four; each evaluation's compared signals equal, bit for bit, a
     plain run of the whole model (load_graph, every block computed) on the same inputs."""
     from plateflow.graph import load_graph
-    from plateflow.runners.clock import SimClock
-    from plateflow.runners.csvio import Replay
+    from plateflow.runners.fixedrate.clock import SimClock
+    from plateflow.runners.fixedrate.run import run
     from plateflow.runners.identify.reuse import Cones
-    from plateflow.runners.run import run
+    from plateflow.runners.recordings.csvfile import Replay
 
     shipped, _ = example
     session = Session(shipped.ident)

@@ -12,8 +12,8 @@ from test_ball_on_plate import carried, two_axis_motion
 import plateflow
 from plateflow.registry import block_class
 from plateflow.runners.ballplate.scenario import BallRun
-from plateflow.runners.clock import SimClock
-from plateflow.runners.run import COMPILE_FROM_S, run
+from plateflow.runners.fixedrate.clock import SimClock
+from plateflow.runners.fixedrate.run import COMPILE_FROM_S, run
 
 
 def pair(type_name, dt, **params):

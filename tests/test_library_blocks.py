@@ -376,7 +376,7 @@ def test_the_reference_lists_every_type_once_grouped_and_the_ports_a_setting_add
     with the discontinuities); the estimator's qdot and J_r inputs, which the shipped robot graph
     wires, are listed as coming with tilt_rate: true, and sample_hold's trigger with trigger: rising."""
     from plateflow.blocks import BUILTIN
-    from plateflow.runners.reference import blocks_page
+    from plateflow.runners.docs.reference_pages import blocks_page
 
     page = blocks_page()
     sections = re.findall(r"^### `(\w+)`$", page, re.M)

@@ -37,11 +37,11 @@ def test_the_documentation_site_builds_strictly(tmp_path):
 
 def test_the_reference_pages_in_the_repository_are_what_the_code_gives_and_a_stale_one_fails_the_build(tmp_path):
     """docs/reference/*.md are kept in the repository (the index's links work on GitHub too) and
-    equal what runners.reference generates now; a copy of docs/ with one page edited fails
+    equal what runners.docs.reference_pages generates now; a copy of docs/ with one page edited fails
     `mkdocs build` with a line naming the page and the command that writes it again."""
     import shutil
 
-    from plateflow.runners.reference import stale
+    from plateflow.runners.docs.reference_pages import stale
 
     assert stale(ROOT / "docs" / "reference") == []
     for page in ("blocks.md", "api.md", "cli.md"):
@@ -53,7 +53,7 @@ def test_the_reference_pages_in_the_repository_are_what_the_code_gives_and_a_sta
     r = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-d", str(tmp_path / "site")], cwd=tmp_path,
                        capture_output=True, text=True, timeout=300, env={**__import__("os").environ, "NO_MKDOCS_2_WARNING": "1"})
     assert r.returncode != 0 and "docs/reference/cli.md: not what the code gives now" in r.stderr, r.stderr[-2000:]
-    assert "python -m plateflow.runners.reference" in r.stderr
+    assert "python -m plateflow.runners.docs.reference_pages" in r.stderr
 
 
 def test_a_snippet_pose_marked_home_is_the_home_pose():

@@ -19,7 +19,7 @@ import pytest
 from conftest import ROOT
 
 from plateflow.runners.cli import main
-from plateflow.runners.logs import read_log
+from plateflow.runners.recordings.readback import read_log
 
 SIM = str(ROOT / "graphs" / "sim_closed_loop.yaml")
 CONTROLLER = str(ROOT / "graphs" / "ball_on_plate_pose.yaml")  # the controller of the shipped closed loops
@@ -285,7 +285,7 @@ def write_bag(path, storage, joint_names, stamps, ball_delay=0, recorded=None):
 
 @pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
 def test_a_rosbag2_folder_replays_on_its_stamps_joints_matched_by_name(tmp_path, storage):
-    from plateflow.runners.bagreplay import NEVER, read_recording
+    from plateflow.runners.recordings.bagreplay import NEVER, read_recording
 
     shuffled = [UR[i] for i in (3, 0, 5, 1, 4, 2)]
     t0 = 1_700_000_000 * 10**9
@@ -316,7 +316,7 @@ def test_nearest_takes_the_sample_nearest_each_tick_not_the_last_within_half_a_t
     sample at 0 ms, tick 1 (33.3 ms) the one at 34 ms (0.67 ms ahead, under half a tick) over the
     one at 32 ms (1.33 ms behind). The old rule gave tick 0 the sample
     at 16 ms, the last that rounds to it."""
-    from plateflow.runners.bagreplay import read_recording
+    from plateflow.runners.recordings.bagreplay import read_recording
 
     t0, dt = 1_700_000_000 * 10**9, 1 / 30
     stamps = [t0 + i * 2_000_000 for i in range(18)]  # 0 ... 34 ms
@@ -329,7 +329,7 @@ def test_nearest_takes_the_sample_nearest_each_tick_not_the_last_within_half_a_t
 def test_causal_replay_never_feeds_a_tick_a_later_sample_and_nearest_does(tmp_path):
     """Joint states stamped 10 ms after their 30 Hz tick (less than half a tick): causal, each
     arrives at the next tick (and tick 0, the first sample's, keeps it); nearest, at its own."""
-    from plateflow.runners.bagreplay import read_recording
+    from plateflow.runners.recordings.bagreplay import read_recording
 
     t0, dt = 1_700_000_000 * 10**9, 1 / 30
     stamps = [t0] + [t0 + round(i * dt * 1e9) + 10_000_000 for i in range(1, 8)]
@@ -363,7 +363,7 @@ def test_replayed_stamps_on_two_clocks_are_one_line_in_bounded_memory(tmp_path, 
 
 
 def test_before_a_topic_sends_its_input_keeps_the_default(tmp_path):
-    from plateflow.runners.bagreplay import NEVER, read_recording
+    from plateflow.runners.recordings.bagreplay import NEVER, read_recording
 
     t0, dt = 10**18, 0.1
     write_bag(tmp_path / "rec", "mcap", UR, [t0 + round(i * dt * 1e9) for i in range(5)], ball_delay=5_000_000)
@@ -488,7 +488,7 @@ def test_a_quaternion_topic_replays_into_a_rotation_input_in_the_right_component
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
-    from plateflow.runners.bagreplay import read_recording
+    from plateflow.runners.recordings.bagreplay import read_recording
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
     T = ts.types
@@ -536,7 +536,7 @@ def _killed_run(tmp_path, writers_too: bool):
     with writers_too its log writers are SIGKILLed first (a power cut), else they live on."""
     import signal as sig
 
-    from plateflow.runners.logwriter import CHUNK_BYTES
+    from plateflow.runners.recordings.writer import CHUNK_BYTES
 
     k, c = tmp_path / "k.mcap", tmp_path / "k.csv"
     p = subprocess.Popen([sys.executable, "-m", "plateflow", "run", SIM, "--realtime", "--duration", "120",
@@ -602,7 +602,7 @@ def test_unset_zero_stamps_and_headerless_topics_replay_on_their_recording_times
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
-    from plateflow.runners.bagreplay import read_recording
+    from plateflow.runners.recordings.bagreplay import read_recording
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
     T = ts.types
@@ -628,7 +628,7 @@ def test_unset_zero_stamps_and_headerless_topics_replay_on_their_recording_times
 def test_a_span_just_over_the_tick_limit_is_refused_with_its_stamps(tmp_path):
     """600 000 s at 30 Hz is 1.8e7 ticks, over MAX_TICKS (1e7); the stamps in the line are exact
     (the ball every other joint state: the joint states run last)."""
-    from plateflow.runners.bagreplay import read_recording
+    from plateflow.runners.recordings.bagreplay import read_recording
 
     write_bag(tmp_path / "long", "mcap", UR, [1_500_000_000 + i * 200_000 * 10**9 for i in range(4)])
     with pytest.raises(ValueError, match=r"stamps span 600000 s \(/ball from 1\.500000 s, /joint_states to 600001\.500000 s\)"):
@@ -637,7 +637,7 @@ def test_a_span_just_over_the_tick_limit_is_refused_with_its_stamps(tmp_path):
 
 
 def test_a_joint_state_into_an_input_that_is_not_six_joints_says_so(tmp_path):
-    from plateflow.runners.bagreplay import read_recording
+    from plateflow.runners.recordings.bagreplay import read_recording
 
     write_bag(tmp_path / "ok", "mcap", UR, [10**18 + i * 10**7 for i in range(2)])
     with pytest.raises(ValueError, match=r"/joint_states sample 1: the joint state lacks joints for a 2-input"):
@@ -648,7 +648,7 @@ def test_a_truncated_payload_is_one_line_naming_the_sample(tmp_path):
     from mcap.writer import Writer
     from rosbags.typesys import Stores, get_typestore
 
-    from plateflow.runners.bagreplay import read_recording
+    from plateflow.runners.recordings.bagreplay import read_recording
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
     with open(tmp_path / "cut.mcap", "wb") as f:
@@ -664,7 +664,7 @@ def test_a_truncated_payload_is_one_line_naming_the_sample(tmp_path):
 
 
 def test_a_signal_logs_as_the_message_its_shape_and_units_say():
-    from plateflow.runners.rostopics import kind_of
+    from plateflow.runners.recordings.rostopics import kind_of
 
     assert kind_of((6,), ["rad/s"] * 6) == "joint_speeds"
     assert kind_of((6,), ["rad/s"] * 3 + ["m"] * 3) == "array"  # not joint speeds
@@ -732,7 +732,7 @@ def test_the_scene_schema_has_foxglove_s_own_fields():
     Foxglove's 3D panel reads the ROS 2 scene as it reads its own."""
     import foxglove.messages
 
-    from plateflow.runners import foxglove_msgs
+    from plateflow.runners.recordings import foxglove_msgs
 
     proto = _protobuf_fields(bytes(foxglove.messages.SceneUpdate.get_schema().data))
     assert {"SceneUpdate", "SceneEntity", "LinePrimitive", "CubePrimitive", "SpherePrimitive", "Color"} <= set(proto)
@@ -745,7 +745,7 @@ def test_fixed_layouts_are_rosbags_bytes_for_any_values():
     """Every topic's fixed CDR layout, filled with random numbers and stamps, is byte-equal to
     rosbags serialising the same message, and decodes back to the numbers; a message of
     another layout (another joint count) is refused (None), not misread."""
-    from plateflow.runners.rostopics import layouts, scene_layout, tf_layout, typestore
+    from plateflow.runners.recordings.rostopics import layouts, scene_layout, tf_layout, typestore
 
     store = typestore()
     rng = np.random.default_rng(1)
@@ -818,9 +818,9 @@ def test_a_closed_loop_log_plots_with_the_run_s_own_scores(tmp_path, capsys):
 
 
 def test_the_shipped_foxglove_layout_is_current_and_names_topics_a_log_has(sim_logs):
-    """examples/foxglove-layout.json is what runners.layout generates, and every topic its
+    """examples/foxglove-layout.json is what runners.recordings.foxglove_layout generates, and every topic its
     panels read is in an MCAP log of the closed loop, with the field it plots."""
-    from plateflow.runners.layout import layout_json
+    from plateflow.runners.recordings.foxglove_layout import layout_json
 
     shipped = json.loads((ROOT / "examples" / "foxglove-layout.json").read_text())
     assert shipped == json.loads(layout_json())

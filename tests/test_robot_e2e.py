@@ -274,7 +274,7 @@ def test_a_session_logged_as_mcap_reads_back_and_replays_through_the_controller(
     move the stamps, not what the replay reproduces."""
     from test_recordings import assert_mcap_equals_csv
 
-    from plateflow.runners.logs import read_log
+    from plateflow.runners.recordings.readback import read_log
 
     procs.append(emu := Proc("emulate-robot", "--log", tmp_path / "emu.csv", "--log", tmp_path / "emu.mcap", "--log-rate", "100"))
     emu.wait_for("running robot_emulator")
@@ -311,7 +311,7 @@ def test_an_emulator_session_identifies_the_rig_it_was_recorded_on(tmp_path, pro
     from plateflow.runners.identify.fit import fit
     from plateflow.runners.identify.session import Session
     from plateflow.runners.identify.spec import load_ident
-    from plateflow.runners.logs import read_log
+    from plateflow.runners.recordings.readback import read_log
 
     truth = ["--set", "camera.latency=0.0666666666667", "--set", "ball.inertia=shell", "--set", "ball.damping=0.05",
              "--set", "firmware.bandwidth=40", "--set", "plate_offset=[0,0,0.08]", "--set", "motion.centre=carried"]

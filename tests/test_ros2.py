@@ -570,7 +570,7 @@ def test_a_pinned_run_keeps_cyclone_s_threads_off_its_cpu(dds_first):
 import glob, os, time
 import plateflow
 from plateflow.blocks.ros2 import dds
-from plateflow.runners import realtime
+from plateflow.runners.fixedrate import realtime
 graph = plateflow.load_graph({str(Path(__file__).parents[1] / "graphs" / "robot_ros2.yaml")!r})
 if {dds_first}:
     realtime.start_dds_threads(graph, {cpus[-1]})

@@ -15,8 +15,8 @@ from handfused import HandFused
 
 import plateflow
 from plateflow.runners.cli import main
-from plateflow.runners.clock import SimClock, WallClock
-from plateflow.runners.run import run
+from plateflow.runners.fixedrate.clock import SimClock, WallClock
+from plateflow.runners.fixedrate.run import run
 
 MULTIRATE = """\
 rate: 100
@@ -74,7 +74,7 @@ def test_wall_clock_counts_missed_deadlines_and_lateness_exactly(monkeypatch):
     """Period 5 ms. Tick 10 stalls 12.5 ms: its deadline (55 ms) is 7.5 ms behind, more than a
     period, so one deadline is skipped (missed 1) and the tick runs at the next one (60 ms),
     2.5 ms late (late: over 10 % of a period). Every other tick starts on time."""
-    from plateflow.runners import clock as clock_module
+    from plateflow.runners.fixedrate import clock as clock_module
 
     fake = FakeTime()
     monkeypatch.setattr(clock_module, "time", fake)
@@ -94,7 +94,7 @@ def test_two_wall_clocks_interleave_from_a_given_start(monkeypatch):
     """A clock started from a given time: at t0 - T/2 of another's t0, its deadlines are at
     t0 + T/2, t0 + 3T/2, ... Waited for in turn, the two
     return alternately, T/2 apart, none late (period 4 ms on a fake clock)."""
-    from plateflow.runners import clock as clock_module
+    from plateflow.runners.fixedrate import clock as clock_module
 
     fake = FakeTime()
     monkeypatch.setattr(clock_module, "time", fake)
@@ -120,7 +120,7 @@ def test_a_clock_started_from_anothers_deadline_each_tick_stays_half_a_period_af
     the two alternate T/2 apart, none late. Started once, the floor would keep its own count of
     deadlines, two behind the graph's: its next due at 4.5 T, it would skip one and be T/2 late
     on every tick after the stall (period 4 ms on a fake clock)."""
-    from plateflow.runners import clock as clock_module
+    from plateflow.runners.fixedrate import clock as clock_module
 
     fake = FakeTime()
     monkeypatch.setattr(clock_module, "time", fake)
@@ -162,7 +162,7 @@ def test_the_robot_bench_tells_late_ticks_its_loops_computes_explain_from_the_ho
     sys.path.insert(0, str(ROOT / "bench"))
     from robot import LateTicks
 
-    from plateflow.runners import clock as clock_module
+    from plateflow.runners.fixedrate import clock as clock_module
 
     fake = FakeTime()
     monkeypatch.setattr(clock_module, "time", fake)
@@ -191,8 +191,8 @@ def test_the_robot_bench_tells_late_ticks_its_loops_computes_explain_from_the_ho
 def test_a_wall_clock_run_reports_each_ticks_compute(write_graph, monkeypatch):
     """Tick k's work takes 1 + k % 3 ms on a fake clock: the run's compute is those, the first
     tick left out, and its p50 and p99 are theirs."""
-    from plateflow.runners import clock as clock_module
-    from plateflow.runners import run as run_module
+    from plateflow.runners.fixedrate import clock as clock_module
+    from plateflow.runners.fixedrate import run as run_module
 
     fake = FakeTime()
     monkeypatch.setattr(clock_module, "time", fake)
@@ -523,7 +523,7 @@ def test_a_csv_replay_follows_its_t_and_skips_the_graphs_outputs(tmp_path, capsy
     from conftest import Q_HOME
 
     from plateflow.graph import load_graph
-    from plateflow.runners.logs import read_log
+    from plateflow.runners.recordings.readback import read_log
 
     rows_t = np.round(np.arange(301) * 0.01, 10)
     q = np.array(Q_HOME)[None, :] + 0.01 * np.sin(rows_t)[:, None]
@@ -556,9 +556,9 @@ def test_a_replayed_input_is_set_where_it_changes_and_the_ticks_between_are_step
     non-finite row counted, as live), and the run calls the phase functions only at the block's
     ticks and the input's changes."""
     from plateflow.graph import load_graph
-    from plateflow.runners.clock import SimClock
-    from plateflow.runners.csvio import Replay
-    from plateflow.runners.run import run
+    from plateflow.runners.fixedrate.clock import SimClock
+    from plateflow.runners.fixedrate.run import run
+    from plateflow.runners.recordings.csvfile import Replay
 
     path = write_graph("""
 name: held

@@ -304,7 +304,7 @@ tune:
 
 def test_a_study_logs_each_run_as_the_run_command_would(tmp_path, client):
     from plateflow.runners.cli import main
-    from plateflow.runners.logs import read_log
+    from plateflow.runners.recordings.readback import read_log
 
     study = load_study(study_file(tmp_path, """
 scenarios: {step: {reference.kind: step, duration: 1}}

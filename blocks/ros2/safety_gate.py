@@ -179,7 +179,7 @@ class SafetyGate(Block):
              State("t_ramp", (), "s", abstract=True), State("t_path", (), "s", abstract=True),
              State("stopped", (), "1", abstract=True))
     feedthrough = None
-    can_stop = True  # the runner ends the run when `stopped` is set (see runners.run)
+    can_stop = True  # the runner ends the run when `stopped` is set (see runners.fixedrate.run)
     exit_status = 3
 
     def setup(self):

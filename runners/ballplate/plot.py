@@ -18,13 +18,13 @@ from .scenario import BallRun, table  # noqa: E402
 
 
 def run_of_log(log) -> tuple[BallRun, float] | None:
-    """A closed-loop run's recording and plate size from its log (runners.logs.Log), or None if
+    """A closed-loop run's recording and plate size from its log (runners.recordings.readback.Log), or None if
     the log is not one: it needs the true ball (X_true), the reference (r) and the arm's joints
     (q). The reference's kind, start and period, and the plate's size and mount, come from the
     graph the log names (an MCAP log's metadata) when it loads; else the figures score the
     tracking from t = 0 on a 0.30 m plate. The tilt is the plate normal's from the joints
-    (runners.scene's forward kinematics)."""
-    from plateflow.runners.scene import PLATE_SIZE, Scene
+    (runners.recordings.scene's forward kinematics)."""
+    from plateflow.runners.recordings.scene import PLATE_SIZE, Scene
 
     sig, meta = log.signals, log.meta
     if not {"X_true", "r", "q"} <= set(sig) or log.t.size < 2:

@@ -22,8 +22,8 @@ import math
 import numpy as np
 
 from plateflow.graph import Graph, load_graph
-from plateflow.runners.clock import SimClock
-from plateflow.runners.run import run
+from plateflow.runners.fixedrate.clock import SimClock
+from plateflow.runners.fixedrate.run import run
 
 from . import metrics
 

@@ -15,7 +15,7 @@ from .options import UsageError, _overrides
 
 def cmd_draw(args) -> int:
     from plateflow.compile import load_scheduled
-    from plateflow.runners import draw
+    from plateflow.runners.docs import diagram as draw
 
     sched = load_scheduled(args.graph, _overrides(args.set))
     print(draw.to_mermaid(sched) if args.mermaid else draw.to_dot(sched), end="")

@@ -6,10 +6,6 @@ from __future__ import annotations
 import math
 import os
 import sys
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    pass
 
 from .options import UsageError, _number, _overrides
 
@@ -66,15 +62,28 @@ def _print_zeros(lp, pz) -> None:
 
 
 def cmd_analyze(args) -> int:
+    """`plateflow analyze`: the loops opened at --open-at, the closed loop's poles, and the plots."""
     import json
 
+    op = _op(args)
+    signals = [x.strip() for x in args.open_at.split(",") if x.strip()]
+    out, loops, zeros, cl = _analysis(args, op, signals)
+    if args.json:
+        print(json.dumps(out, indent=2, default=float))
+    else:
+        _print_analysis(args, op, out, loops, zeros, cl)
+    if args.bode or args.nyquist:
+        _plot_loop(args, op, loops[0])
+    return 0
+
+
+def _analysis(args, op, signals: list[str]):
+    """(the report as a dict, the loops, each loop's plant zeros, the closed loop)."""
     import numpy as np
 
     from plateflow.runners.analysis import loop as analysis
     from plateflow.runners.analysis.zeros import plant_zeros
 
-    op = _op(args)
-    signals = [x.strip() for x in args.open_at.split(",") if x.strip()]
     sensors = _sensors(op, signals)
     try:
         loops = [analysis.loop_at(op, sig, also=sensor) for sig, sensor in zip(signals, sensors)]
@@ -83,8 +92,6 @@ def cmd_analyze(args) -> int:
     zeros = [plant_zeros(lp.also, lp.signal, lp.w_gc) if lp.also is not None and math.isfinite(lp.w_gc) else None
              for lp in loops]
     cl = analysis.closed_loop(op, cut=loops[0].lifted)  # the loop model closed again: no second linearisation
-    z, H, saturated = cl.z, cl.H, cl.saturated
-    poles = _pole_rows(analysis.continuous_poles(z, H))
     coupling = {}
     if len(signals) > 1:
         for j, lp in enumerate(loops):
@@ -94,53 +101,57 @@ def cmd_analyze(args) -> int:
                     coupling[f"{other} <- {signals[j]}"] = float(abs(M[i, j]) / abs(M[j, j]))
     out = {"graph": str(args.graph), "operating_point": op.label,
            "loops": [{**lp.as_dict(), "plant_zeros": z.as_dict() if z else None} for lp, z in zip(loops, zeros)],
-           "closed_loop_stable": cl.stable, "max_abs_z": float(np.max(np.abs(z))) if z.size else 0.0,
-           "hyperperiod_s": H, "closed_loop_poles": poles, "neutral_modes": cl.neutral,
-           "cross_coupling_at_crossover": coupling,
-           "saturated": [{"block": b, "limit": why} for b, why in saturated]}
-    if args.json:
-        print(json.dumps(out, indent=2, default=float))
-    else:
-        kind = "single-rate model" if loops[0].lifted.single_rate else \
-            f"periodic model over H = {H:g} s, fundamental response"
-        print(f"{args.graph}: operating point {op.label} ({kind})")
-        for lp, pz in zip(loops, zeros):
-            print(f"  loop at {lp.signal} ({lp.rate_hz:g} Hz samples)")
-            if np.max(np.abs(lp.response)) < 1e-12:
-                print("    no feedback: nothing that the signal drives comes back to it (L = 0)")
-                for b, why in saturated:  # a block of slope 0 at the operating point passes nothing on
-                    print(f"    cut at the operating point by {b}: {why}")
-                continue
-            gm = "infinite" if not np.isfinite(lp.gm_db) else f"{lp.gm_db:.2f} dB at {lp.w_pc / (2 * np.pi):.3g} Hz"
-            print(f"    gain margin            {gm}")
-            print(f"    phase margin           {lp.pm_deg:.1f} deg at {lp.w_gc / (2 * np.pi):.3g} Hz")
-            print(f"    delay margin           {lp.delay_margin_s * 1e3:.0f} ms")
-            print(f"    peak sensitivity Ms    {lp.ms:.2f}")
-            print(f"    closed-loop bandwidth  {lp.bandwidth_hz:.3g} Hz")
-            _print_zeros(lp, pz)
-        for k, v in coupling.items():
-            print(f"  cross-coupling |L {k}| / |L| at crossover: {v:.3g}")
-        stable = "stable" if out["closed_loop_stable"] else "UNSTABLE"
-        print(f"  closed loop {stable} (max |z| = {out['max_abs_z']:.6f} over H = {H:g} s); slowest poles:")
-        for p in poles:
-            print(f"    s = {p['s'][0]:8.3f} {'+' if p['s'][1] >= 0 else '-'} {abs(p['s'][1]):7.3f}j rad/s"
-                  f"   (wn {p['wn_hz']:.3f} Hz, zeta {p['zeta']:.2f})")
-        if cl.neutral:
-            print(f"  neutral modes (|z| = 1, neither moved nor seen by the loop): {', '.join(cl.neutral)}")
-        print("  limits active at the operating point: "
-              + ("; ".join(f"{b}: {why}" for b, why in saturated) or "none"))
-    if args.bode or args.nyquist:
-        from plateflow.runners.analysis.plots import plot_bode, plot_nyquist
+           "closed_loop_stable": cl.stable, "max_abs_z": float(np.max(np.abs(cl.z))) if cl.z.size else 0.0,
+           "hyperperiod_s": cl.H, "closed_loop_poles": _pole_rows(analysis.continuous_poles(cl.z, cl.H)),
+           "neutral_modes": cl.neutral, "cross_coupling_at_crossover": coupling,
+           "saturated": [{"block": b, "limit": why} for b, why in cl.saturated]}
+    return out, loops, zeros, cl
 
-        lp = loops[0]
-        title = f"{os.path.basename(args.graph)}: loop at {lp.signal}, operating point {op.label}"  # a path would not fit
-        if args.bode:
-            plot_bode(lp, args.bode, title)
-            print(f"bode: {args.bode}", file=sys.stderr if args.json else sys.stdout)
-        if args.nyquist:
-            plot_nyquist(lp, args.nyquist, title)
-            print(f"nyquist: {args.nyquist}", file=sys.stderr if args.json else sys.stdout)
-    return 0
+
+def _print_analysis(args, op, out: dict, loops, zeros, cl) -> None:
+    import numpy as np
+
+    H = cl.H
+    kind = "single-rate model" if loops[0].lifted.single_rate else f"periodic model over H = {H:g} s, fundamental response"
+    print(f"{args.graph}: operating point {op.label} ({kind})")
+    for lp, pz in zip(loops, zeros):
+        print(f"  loop at {lp.signal} ({lp.rate_hz:g} Hz samples)")
+        if np.max(np.abs(lp.response)) < 1e-12:
+            print("    no feedback: nothing that the signal drives comes back to it (L = 0)")
+            for b, why in cl.saturated:  # a block of slope 0 at the operating point passes nothing on
+                print(f"    cut at the operating point by {b}: {why}")
+            continue
+        gm = "infinite" if not np.isfinite(lp.gm_db) else f"{lp.gm_db:.2f} dB at {lp.w_pc / (2 * np.pi):.3g} Hz"
+        print(f"    gain margin            {gm}")
+        print(f"    phase margin           {lp.pm_deg:.1f} deg at {lp.w_gc / (2 * np.pi):.3g} Hz")
+        print(f"    delay margin           {lp.delay_margin_s * 1e3:.0f} ms")
+        print(f"    peak sensitivity Ms    {lp.ms:.2f}")
+        print(f"    closed-loop bandwidth  {lp.bandwidth_hz:.3g} Hz")
+        _print_zeros(lp, pz)
+    for k, v in out["cross_coupling_at_crossover"].items():
+        print(f"  cross-coupling |L {k}| / |L| at crossover: {v:.3g}")
+    stable = "stable" if out["closed_loop_stable"] else "UNSTABLE"
+    print(f"  closed loop {stable} (max |z| = {out['max_abs_z']:.6f} over H = {H:g} s); slowest poles:")
+    for p in out["closed_loop_poles"]:
+        print(f"    s = {p['s'][0]:8.3f} {'+' if p['s'][1] >= 0 else '-'} {abs(p['s'][1]):7.3f}j rad/s"
+              f"   (wn {p['wn_hz']:.3f} Hz, zeta {p['zeta']:.2f})")
+    if cl.neutral:
+        print(f"  neutral modes (|z| = 1, neither moved nor seen by the loop): {', '.join(cl.neutral)}")
+    print("  limits active at the operating point: " + ("; ".join(f"{b}: {why}" for b, why in cl.saturated) or "none"))
+
+
+def _plot_loop(args, op, lp) -> None:
+    """--bode and --nyquist of the first loop."""
+    from plateflow.runners.analysis.plots import plot_bode, plot_nyquist
+
+    title = f"{os.path.basename(args.graph)}: loop at {lp.signal}, operating point {op.label}"  # a path would not fit
+    if args.bode:
+        plot_bode(lp, args.bode, title)
+        print(f"bode: {args.bode}", file=sys.stderr if args.json else sys.stdout)
+    if args.nyquist:
+        plot_nyquist(lp, args.nyquist, title)
+        print(f"nyquist: {args.nyquist}", file=sys.stderr if args.json else sys.stdout)
+
 
 def cmd_sweep(args) -> int:
     import json

@@ -10,7 +10,7 @@ from .options import UsageError, _writable
 def cmd_plot(args) -> int:
     import os
 
-    from plateflow.runners.logs import plot_log, read_log
+    from plateflow.runners.recordings.readback import plot_log, read_log
 
     if not os.path.exists(args.log):
         raise UsageError(f"{args.log}: no such file (a log written by plateflow run --log OUT.csv or OUT.mcap)")

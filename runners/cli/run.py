@@ -11,15 +11,13 @@ if TYPE_CHECKING:
     from plateflow.graph import Graph
 
 from .options import DEFAULT_SIM_S, UNTIL_STOPPED, UsageError, _every, _number, _overrides, _writable, speed_text
+from .progress import progress_bar, progress_lines
 
 SLOW_COMPILE_S = 2.0  # building a compiled graph slower than this: numba compiled its kernels (say so)
 
 
-def _load_for_run(args):
-    from plateflow.compile import load_scheduled
-    from plateflow.graph import Graph
-
-    overrides = _overrides(args.set)
+def _check_options(args) -> None:
+    """The options that need no graph: numbers, log files, and the wall clock's own flags."""
     _number(args.rate, "--rate", "rate in Hz")
     _number(args.duration, "--duration", "number of seconds")
     _number(args.log_rate, "--log-rate", "rate in Hz")
@@ -34,6 +32,17 @@ def _load_for_run(args):
     for flag in ("cpu", "priority"):
         if getattr(args, flag) is not None and not args.realtime:
             raise UsageError(f"--{flag} goes with --realtime (a simulated run has no wall-clock deadlines)")
+    if getattr(args, "spin", False) and not args.realtime:
+        raise UsageError("--spin goes with --realtime")
+
+
+def _load_for_run(args):
+    """The graph, with --set, --seed and --approach, compiled as --jit says (see _compiled)."""
+    from plateflow.compile import load_scheduled
+    from plateflow.graph import Graph
+
+    overrides = _overrides(args.set)
+    _check_options(args)
     sched = load_scheduled(args.graph, overrides, args.rate)
     implied = {}
     if args.seed is not None:
@@ -50,7 +59,7 @@ def _load_for_run(args):
         sched = load_scheduled(args.graph, {**implied, **overrides}, args.rate)
     compiled, t0 = _compiled(args), time.perf_counter()
     if compiled and args.realtime and getattr(args, "jit", "off") == "auto":  # start now, compiled or not
-        from plateflow.runners.kernels_ahead import start_now
+        from plateflow.runners.fixedrate.kernels_ahead import start_now
 
         graph, child = start_now(sched, args.graph, list(args.set or []), getattr(args, "cpu", None))
         if child is not None:
@@ -69,7 +78,7 @@ def _compiled(args) -> bool:
     """--jit: on, off, or auto: on for a real-time run (the kernels load before the first tick,
     and every tick's deadline gains from them) and for a simulated run of --duration
     COMPILE_FROM_S or more."""
-    from plateflow.runners.run import worth_compiling
+    from plateflow.runners.fixedrate.run import worth_compiling
 
     mode = getattr(args, "jit", "off")
     if mode == "auto":
@@ -91,132 +100,153 @@ def _log_columns(graph: Graph, spec: str | None) -> list[tuple[str, str]]:
             raise UsageError(f"--signals {sig}: {e.args[0]}") from None
     return pairs
 
-def _progress_bar(k: int, ticks: int, wall: float) -> None:
-    if wall < 2.0:
-        return
-    frac = k / max(ticks, 1)
-    bar = "#" * int(30 * frac)
-    eta = wall * (1 - frac) / max(frac, 1e-9)
-    print(f"\r  [{bar:<30}] {100 * frac:5.1f} %  {wall:5.1f} s, {eta:5.1f} s to go", end="", file=sys.stderr, flush=True)
-
-PROGRESS_LINE_S = 10.0  # without a terminal, a long run's progress: a line this often
-
-
-def _progress_lines():
-    """A run's progress where stderr is no terminal (a script, a CI log): a line every
-    PROGRESS_LINE_S s of wall time, from the first PROGRESS_LINE_S on."""
-    due = [PROGRESS_LINE_S]
-
-    def progress(k: int, ticks: int, wall: float) -> None:
-        if wall >= due[0]:
-            due[0] = wall + PROGRESS_LINE_S
-            frac = k / max(ticks, 1)
-            print(f"  {100 * frac:.1f} % in {wall:.0f} s, about {wall * (1 - frac) / max(frac, 1e-9):.0f} s to go",
-                  file=sys.stderr, flush=True)
-    return progress
-
 LIVE_HZ = 30.0  # the --live view's publishing rate (the nearest divisor of the base rate)
 
+
 def cmd_run(args) -> int:
-    """`plateflow run`: the run, then its report. A stop signal after the run loop has ended is
-    noted, not obeyed (the loop's stop_on_signals(keep=True) leaves its handlers in place);
-    plateflow.runners.cli.main restores the handlers for a caller in the same process."""
-    import logging
-    import time
-
-    import numpy as np
-
-    from plateflow.runners import realtime
-    from plateflow.runners.ballplate.scenario import BallRun, table
-    from plateflow.runners.clock import SimClock, WallClock
-    from plateflow.runners.csvio import on_tick_grid, read_inputs
-    from plateflow.runners.run import run
-    from plateflow.runners.signallog import start_writer
+    """`plateflow run`: load, choose the clock, set up the logs and views, run, report. A stop
+    signal after the run loop has ended is noted, not obeyed (the loop's stop_on_signals(keep=True)
+    leaves its handlers in place); plateflow.runners.cli.main restores the handlers for a caller in
+    the same process."""
+    from plateflow.runners.recordings.signallog import start_writer
 
     writers = [start_writer() for _ in args.log or []]  # their imports overlap the graph's loading
     t_load = time.perf_counter()
     graph = _load_for_run(args)
     t_load = time.perf_counter() - t_load
-    replay = None
+    replay = _replay(args, graph)
+    ticks = _ticks(args, graph, replay)
+    sinks = _Sinks(args, graph, ticks, writers)
+    clock = _clock(args, graph, sinks.live is not None)
+    res, granted = _run(args, graph, ticks, clock, replay, sinks)
+    _report_run(args, graph, res, replay, clock, granted, t_load)
+    return _finish(args, graph, res, sinks, ticks)
+
+
+def _replay(args, graph: Graph):
+    """--inputs: a CSV file on the tick grid or a ROS 2 recording on its own stamps (None: the defaults)."""
     if getattr(args, "map", None) and not args.inputs:
         raise UsageError("--map goes with --inputs RECORDING (a rosbag2 folder, .mcap or .db3)")
-    if args.inputs:
-        from pathlib import Path
+    if not args.inputs:
+        return None
+    from pathlib import Path
 
-        from plateflow.runners.bagreplay import is_recording, read_recording
+    import numpy as np
 
-        if not Path(args.inputs).exists():
-            raise UsageError(f"--inputs {args.inputs}: no such file or folder")
+    from plateflow.runners.recordings.bagreplay import is_recording, read_recording
+    from plateflow.runners.recordings.csvfile import on_tick_grid, read_inputs
 
-        shapes = {n: io.shape for n, io in graph.input_specs.items()}
-        try:
-            if is_recording(args.inputs):
-                defaults = {n: np.zeros(io.shape) if io.default is None else np.array(io.default, float)
-                            for n, io in graph.input_specs.items()}
-                replay = read_recording(args.inputs, args.map, shapes, defaults, graph.dt, args.replay)
-            elif args.map:
-                raise UsageError(f"--map: {args.inputs} is a CSV file, whose columns name the inputs")
-            else:
-                replay = on_tick_grid(read_inputs(args.inputs, shapes, graph.name, tuple(graph.output_specs)), graph.dt)
-        except (OSError, ValueError) as e:
-            raise UsageError(str(e)) from None
-        if replay.missing:
-            print(f"note: {args.inputs} has no columns for {', '.join(replay.missing)}: held at their defaults",
-                  file=sys.stderr)
-        for line in replay.notes:
-            print(f"note: {line}", file=sys.stderr)
+    if not Path(args.inputs).exists():
+        raise UsageError(f"--inputs {args.inputs}: no such file or folder")
+    shapes = {n: io.shape for n, io in graph.input_specs.items()}
+    try:
+        if is_recording(args.inputs):
+            defaults = {n: np.zeros(io.shape) if io.default is None else np.array(io.default, float)
+                        for n, io in graph.input_specs.items()}
+            replay = read_recording(args.inputs, args.map, shapes, defaults, graph.dt, args.replay)
+        elif args.map:
+            raise UsageError(f"--map: {args.inputs} is a CSV file, whose columns name the inputs")
+        else:
+            replay = on_tick_grid(read_inputs(args.inputs, shapes, graph.name, tuple(graph.output_specs)), graph.dt)
+    except (OSError, ValueError) as e:
+        raise UsageError(str(e)) from None
+    if replay.missing:
+        print(f"note: {args.inputs} has no columns for {', '.join(replay.missing)}: held at their defaults", file=sys.stderr)
+    for line in replay.notes:
+        print(f"note: {line}", file=sys.stderr)
+    return replay
+
+
+def _ticks(args, graph: Graph, replay) -> int:
+    """The run's length in base ticks: --duration (at most the replay's), the replay's, or the default
+    (on the wall clock until stopped; simulated, DEFAULT_SIM_S)."""
     if args.duration is not None:
         ticks = max(1, round(args.duration * graph.rate))
         if replay is not None and ticks > replay.t.size:
             print(f"note: --duration {args.duration:g} s is longer than the replay ({replay.t.size} rows, "
                   f"{replay.t.size / graph.rate:g} s): it ends there", file=sys.stderr)
             ticks = replay.t.size
-    elif replay is not None:
-        ticks = replay.t.size
-    else:  # on the wall clock: until stopped; simulated: 10 s
-        ticks = UNTIL_STOPPED if args.realtime else round(DEFAULT_SIM_S * graph.rate)
-    columns = _log_columns(graph, args.signals)
-    observers = []
-    logs = []
-    every = _every(graph, args.log_rate, "--log-rate") if args.log_rate else None
-    for path, writer in zip(args.log or [], writers):
+        return ticks
+    if replay is not None:
+        return replay.t.size
+    return UNTIL_STOPPED if args.realtime else round(DEFAULT_SIM_S * graph.rate)
+
+
+class _Sinks:
+    """What watches the run: the --log files, the --live view and the ball-on-plate recorder, as the
+    run loop's observers."""
+
+    def __init__(self, args, graph: Graph, ticks: int, writers):
+        from plateflow.runners.ballplate.scenario import BallRun
+
+        self.rec = BallRun.find(graph, ticks, until_stopped=ticks >= UNTIL_STOPPED)
+        if self.rec is None and args.plot:
+            raise UsageError(f"--plot: {args.graph} is not a ball-on-plate closed loop (no ball_on_plate and reference blocks)")
+        self.columns = _log_columns(graph, args.signals)
+        self.observers, self.logs, self.live, self.failed = [], [], None, {}
+        every = _every(graph, args.log_rate, "--log-rate") if args.log_rate else None
+        for path, writer in zip(args.log or [], writers):
+            self._open_log(args, graph, path, writer, every)
+        if getattr(args, "live", False):
+            self._serve(args, graph)
+        if self.rec is not None:
+            self.observers.append(self.rec.observer())
+
+    def _open_log(self, args, graph: Graph, path: str, writer, every) -> None:
         from plateflow import __version__
-        from plateflow.runners.signallog import SignalLog
+        from plateflow.runners.recordings.signallog import SignalLog
 
         meta = {"graph": args.graph, "overrides": list(args.set or []), "seed": args.seed, "rate_hz": graph.rate,
-                "signals": dict(columns), "clock": "wall" if args.realtime else "simulated", "plateflow": __version__}
+                "signals": dict(self.columns), "clock": "wall" if args.realtime else "simulated", "plateflow": __version__}
         try:
-            logs.append(SignalLog(path, graph, columns, meta, wall_clock=args.realtime, every=every, writer=writer))
+            self.logs.append(SignalLog(path, graph, self.columns, meta, wall_clock=args.realtime, every=every, writer=writer))
         except OSError as e:
-            _close_logs(logs)
+            _close_logs(self.logs)
             raise UsageError(f"cannot write {path}: {e.strerror}") from None
-        observers.extend(logs[-1].observers())
-    live = None
-    if getattr(args, "live", False):
-        from plateflow.runners.live import LiveView
+        self.observers.extend(self.logs[-1].observers())
+
+    def _serve(self, args, graph: Graph) -> None:
+        from plateflow.runners.recordings.live_view import LiveView
 
         try:
-            live = LiveView(graph, columns, port=args.live_port)
+            self.live = LiveView(graph, self.columns, port=args.live_port)
         except Exception as e:  # the server's bind error (port taken), raised by the Rust extension
             raise UsageError(f"--live: cannot serve on 127.0.0.1:{args.live_port}: {e}") from None
-        observers.append(live.observer(max(1, round(graph.rate / LIVE_HZ))))
-        print(f"live: ws://127.0.0.1:{live.port} (Foxglove: open connection, Foxglove WebSocket)"
+        self.observers.append(self.live.observer(max(1, round(graph.rate / LIVE_HZ))))
+        print(f"live: ws://127.0.0.1:{self.live.port} (Foxglove: open connection, Foxglove WebSocket)"
               + ("" if args.realtime else "; the simulation is paced to real time"), file=sys.stderr, flush=True)
-    rec = BallRun.find(graph, ticks, until_stopped=ticks >= UNTIL_STOPPED)
-    if rec is not None:
-        observers.append(rec.observer())
-    elif args.plot:
-        raise UsageError(f"--plot: {args.graph} is not a ball-on-plate closed loop (no ball_on_plate and reference blocks)")
+
+    def close(self, ticks: int | None) -> dict[str, str]:
+        """Close the logs (`ticks`: the run's, when it ended) and the view; {path: what went wrong}."""
+        failed = _close_logs(self.logs, ticks)
+        if self.live is not None:
+            self.live.close()
+        return failed
+
+
+def _clock(args, graph: Graph, live: bool):
+    """The wall clock for --realtime or --live (paced), else the simulated clock."""
+    from plateflow.runners.fixedrate.clock import SimClock, WallClock
+
     spin = getattr(args, "spin", False)
-    if spin and not args.realtime:
-        raise UsageError("--spin goes with --realtime")
-    paced = args.realtime or live is not None
-    catch_up = getattr(args, "catch_up", 0.0)  # emulate-robot's: the plant's time is the wall's
-    clock = WallClock(graph.dt, spin=graph.dt if spin else 5e-4, catch_up=catch_up) if paced else SimClock(graph.dt)
     if not args.realtime and any(b.type_name.startswith("ros2_") for b in graph.sched.blocks):
         print(f"note: {args.graph} talks to ROS 2 over DDS; without --realtime it runs on the simulated clock, "
               "as fast as it can", file=sys.stderr)
-    progress = None if paced else _progress_bar if sys.stderr.isatty() else _progress_lines()
+    if not (args.realtime or live):
+        return SimClock(graph.dt)
+    catch_up = getattr(args, "catch_up", 0.0)  # emulate-robot's: the plant's time is the wall's
+    return WallClock(graph.dt, spin=graph.dt if spin else 5e-4, catch_up=catch_up)
+
+
+def _run(args, graph: Graph, ticks: int, clock, replay, sinks: _Sinks):
+    """The run loop, with the process tuned for the wall clock; (result, what the OS granted). The logs
+    and the view are closed whatever happens; the logs that failed are in sinks.failed."""
+    import logging
+
+    from plateflow.runners.fixedrate import realtime
+    from plateflow.runners.fixedrate.run import run
+
+    progress = None if clock.realtime else progress_bar if sys.stderr.isatty() else progress_lines()
     logging.basicConfig(format="%(asctime)s %(name)s: %(message)s", level=logging.INFO if args.realtime else logging.WARNING)
     granted, res = [], None
     try:
@@ -227,19 +257,21 @@ def cmd_run(args) -> int:
             for warning in warnings:
                 print(f"warning: {warning}", file=sys.stderr)
             until = "until Ctrl-C or SIGTERM" if ticks >= UNTIL_STOPPED else f"for {ticks / graph.rate:g} s"
-            print(f"plateflow: running {graph.name} at {graph.rate:g} Hz on the wall clock {until}",
-                  file=sys.stderr, flush=True)
+            print(f"plateflow: running {graph.name} at {graph.rate:g} Hz on the wall clock {until}", file=sys.stderr, flush=True)
             with realtime.hot_path(keep=True):  # the signal handlers stay: the report is still to come
-                res = run(graph, ticks, clock, replay, observers, progress)
+                res = run(graph, ticks, clock, replay, sinks.observers, progress)
         else:
             with realtime.stop_on_signals(keep=True):
-                res = run(graph, ticks, clock, replay, observers, progress)
+                res = run(graph, ticks, clock, replay, sinks.observers, progress)
     finally:
-        failed = _close_logs(logs, res.ticks if res is not None else None)
-        if live is not None:
-            live.close()
-    if progress is _progress_bar and res.wall_time >= 2.0:
+        sinks.failed = sinks.close(res.ticks if res is not None else None)
+    if progress is progress_bar and res.wall_time >= 2.0:
         print(file=sys.stderr)
+    return res, granted
+
+
+def _report_run(args, graph: Graph, res, replay, clock, granted: list[str], t_load: float) -> None:
+    """The run's lines: ticks and speed, what stopped it, rejected inputs, timing on the wall clock, traffic."""
     print(f"{graph.name}: {res.ticks} ticks, {res.sim_time:.3f} s simulated in {res.wall_time:.3f} s wall"
           + (f" ({speed_text(res.sim_time, res.wall_time)} real time: the run loop alone; loading and compiling the graph "
              f"took {t_load:.2f} s before it)" if not args.realtime and res.wall_time > 0 else "")
@@ -247,43 +279,50 @@ def cmd_run(args) -> int:
     if res.stopped_by:
         print(f"stopped at t = {res.sim_time:.3f} s by {res.stopped_by}: {res.stop_message}")
     rejected = {k: v for k, v in res.rejected.items() if v}
-    if rejected or (replay is not None and replay.bad_cells):  # the cells were located in the notes above
+    bad_cells = replay.bad_cells if replay is not None else 0
+    if rejected or bad_cells:  # the cells were located in the notes above
         print("rejected non-finite inputs (held at the last finite value): "
-              + ", ".join(f"{k} {v}" for k, v in rejected.items())
-              + (f"; {replay.bad_cells} unreadable cells" if replay is not None and replay.bad_cells else ""))
+              + ", ".join(f"{k} {v}" for k, v in rejected.items()) + (f"; {bad_cells} unreadable cells" if bad_cells else ""))
     if clock.realtime:
-        t = res.timing
-        print(f"timing at {t['rate_hz']:g} Hz: lateness p50 {t['lateness_p50_us']:.1f} us, "
-              f"p99 {t['lateness_p99_us']:.1f} us, max {t['lateness_max_us']:.1f} us; "
-              f"late ticks {t['late']}, missed {t['missed']}")
-        if "compute_p50_us" in t:
-            print(f"compute per tick: p50 {t['compute_p50_us']:.1f} us, p99 {t['compute_p99_us']:.1f} us, "
-                  f"max {t['compute_max_us']:.1f} us ("
-                  + ("busy-waiting between ticks: a warm core" if spin else
-                     "each tick starts after a sleep, with the caches and the core gone cold; --spin busy-waits "
-                     "the whole period to keep them warm, on a core of its own") + ")")
+        _report_timing(res.timing, getattr(args, "spin", False))
         print("; ".join(granted))
     if res.traffic:
         print("messages: " + "; ".join(f"{b} " + ", ".join(f"{k} {v}" for k, v in tr.items())
                                      for b, tr in res.traffic.items()))
+
+
+def _report_timing(t: dict, spin: bool) -> None:
+    print(f"timing at {t['rate_hz']:g} Hz: lateness p50 {t['lateness_p50_us']:.1f} us, "
+          f"p99 {t['lateness_p99_us']:.1f} us, max {t['lateness_max_us']:.1f} us; "
+          f"late ticks {t['late']}, missed {t['missed']}")
+    if "compute_p50_us" in t:
+        print(f"compute per tick: p50 {t['compute_p50_us']:.1f} us, p99 {t['compute_p99_us']:.1f} us, "
+              f"max {t['compute_max_us']:.1f} us ("
+              + ("busy-waiting between ticks: a warm core" if spin else
+                 "each tick starts after a sleep, with the caches and the core gone cold; --spin busy-waits "
+                 "the whole period to keep them warm, on a core of its own") + ")")
+
+
+def _finish(args, graph: Graph, res, sinks: _Sinks, ticks: int) -> int:
+    """The ball-on-plate scores and plot, the logs written; the exit status."""
+    from plateflow.runners.ballplate.scenario import table
+
+    rec = sinks.rec
     if rec is not None:
         rec.finish(res.ticks)
     if rec is not None and rec.n:
         print(table(rec.scores()))
         if args.plot:
-            from plateflow.runners.ballplate.plot import (
-                plot_run,  # matplotlib only when a plot is asked for
-            )
+            from plateflow.runners.ballplate.plot import plot_run  # matplotlib only when a plot is asked for
 
-            size = graph.params.get(f"{rec.ball}.size")
-            plot_run(rec, args.plot, f"{graph.name}: {rec.kind} ({args.graph})", size)
+            plot_run(rec, args.plot, f"{graph.name}: {rec.kind} ({args.graph})", graph.params.get(f"{rec.ball}.size"))
             print(f"plot: {args.plot}")
-    for log in logs:
-        if log.path not in failed:
-            print(f"log: {log.path} ({', '.join(c for c, _ in columns)}; {log.rows} rows)")
-    for line in failed.values():
+    for log in sinks.logs:
+        if log.path not in sinks.failed:
+            print(f"log: {log.path} ({', '.join(c for c, _ in sinks.columns)}; {log.rows} rows)")
+    for line in sinks.failed.values():
         print(f"error: {line}", file=sys.stderr)
-    if failed:
+    if sinks.failed:
         return 1
     if res.stopped_by:
         return graph.blocks[res.stopped_by].exit_status

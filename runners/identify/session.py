@@ -1,6 +1,6 @@
 """A recording on a model graph's tick grid, and the model simulated on it (for runners.identify.fit).
 
-The recording is put on the model's tick grid by the replay's causal rule (runners.bagreplay):
+The recording is put on the model's tick grid by the replay's causal rule (runners.recordings.bagreplay):
 the model's inputs take the recorded topics' samples as a live graph would, and each compared
 topic's samples are the ticks where its sample count grows (a camera's held frames, a sample
 equal to the one before it, which a tracker sends again for a frame it dropped, left out: they
@@ -25,7 +25,7 @@ class Session:
     def __init__(self, ident: Ident):
         from plateflow.graph import load_graph
         from plateflow.problems import GraphError
-        from plateflow.runners.bagreplay import read_recording
+        from plateflow.runners.recordings.bagreplay import read_recording
 
         self.ident = ident
         try:
@@ -150,9 +150,9 @@ class Session:
         values change are computed, the others played back from earlier runs (runners.identify.reuse)."""
         from plateflow.compile import load_scheduled
         from plateflow.graph import Graph
-        from plateflow.runners.clock import SimClock
-        from plateflow.runners.csvio import Replay
-        from plateflow.runners.run import run
+        from plateflow.runners.fixedrate.clock import SimClock
+        from plateflow.runners.fixedrate.run import run
+        from plateflow.runners.recordings.csvfile import Replay
 
         from .reuse import recorder, reduced
 

@@ -24,7 +24,7 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
-from plateflow.runners.run import worth_compiling
+from plateflow.runners.fixedrate.run import worth_compiling
 
 from .model import Study
 from .provenance import stale
@@ -67,7 +67,7 @@ def units_to_do(study: Study, store: Store, why: dict | None = None) -> list[tup
 
 def compiled_for(units: list[tuple], workers: int) -> bool:
     """Whether the runs use the compiled kernels: when a worker's share of the simulated time
-    earns back loading them (runners.run.worth_compiling)."""
+    earns back loading them (runners.fixedrate.run.worth_compiling)."""
     return worth_compiling(sum(u[4] * len(u[5]) for u in units) / max(1, workers))
 
 

@@ -75,7 +75,7 @@ def custom_function(custom: dict):
 
 def _log(g, spec: dict, path: str, meta: dict):
     """An MCAP log of one run and its observers, as `plateflow run --log run.mcap --signals ...` writes it."""
-    from plateflow.runners.signallog import SignalLog
+    from plateflow.runners.recordings.signallog import SignalLog
 
     pairs = [(c or s, s) for c, _, s in (item.rpartition("=") for item in spec["signals"])]
     every = max(1, round(g.rate / spec["rate"])) if spec.get("rate") else None
@@ -92,8 +92,8 @@ def run_unit(graph_path: str, overrides: dict, duration: float, seeds: list[int]
     study's own metric function adds its numbers (Recording)."""
     from plateflow.graph import load_graph
     from plateflow.runners.ballplate.scenario import BallRun
-    from plateflow.runners.clock import SimClock
-    from plateflow.runners.run import run
+    from plateflow.runners.fixedrate.clock import SimClock
+    from plateflow.runners.fixedrate.run import run
 
     from .model import METRICS
 

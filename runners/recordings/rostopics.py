@@ -13,9 +13,9 @@ them as they read a robot's own:
   giving the shape (row-major);
 - with the arm's joints known: /tf (`tf2_msgs/msg/TFMessage`: world -> plate from the forward
   kinematics, plate -> ball), /plate/tilt (`std_msgs/msg/Float64`, rad) and /scene
-  (`foxglove_msgs/msg/SceneUpdate`: the arm, the plate, the ball, the target; runners.scene),
+  (`foxglove_msgs/msg/SceneUpdate`: the arm, the plate, the ball, the target; runners.recordings.scene),
   at the scene's rate. The scene is Foxglove's own schema, which its 3D panel draws, as ros2msg
-  and CDR (runners.foxglove_msgs) rather than protobuf, so that the file stays a ROS 2 recording
+  and CDR (runners.recordings.foxglove_msgs) rather than protobuf, so that the file stays a ROS 2 recording
   (rosbags' reader decodes every schema of an MCAP as ros2msg text).
 
 Other topics are the column name with dots as slashes (`ctl.pid_x.u` -> /ctl/pid_x/u). Every
@@ -150,7 +150,7 @@ def tf_layout(store) -> Layout:
 def scene_layout(store, n_points: int, ball: bool, target: bool) -> Layout:
     """/scene: a foxglove_msgs SceneUpdate of entities in frame `world`, the arm (a line strip
     through n_points), the plate (a cube), the ball and the target (spheres), from the numbers
-    runners.scene.Scene.shapes gives; one stamp per entity."""
+    runners.recordings.scene.Scene.shapes gives; one stamp per entity."""
     from . import foxglove_msgs
     from .scene import BALL_RADIUS, PLATE_SIZE, PLATE_THICKNESS
 

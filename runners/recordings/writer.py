@@ -1,4 +1,4 @@
-"""The log writer process: rows of a run's signals from stdin to a CSV or MCAP file (runners.signallog).
+"""The log writer process: rows of a run's signals from stdin to a CSV or MCAP file (runners.recordings.signallog).
 
 stdin carries frames, each an 8-byte little-endian length and its bytes: first the plan (JSON:
 the columns, their periods and places in the row, the format, the path, the run's metadata),
@@ -11,7 +11,7 @@ end of stdin (the run closed the log, or died) the file is finished: an MCAP fil
 summary, so a killed run's log is whole up to the last rows the run sent; a partial frame is
 dropped. Errors go to stderr, one line naming the file, and exit status 1.
 
-Run as `python -m plateflow.runners.logwriter` (SignalLog starts it).
+Run as `python -m plateflow.runners.recordings.writer` (SignalLog starts it).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ class CsvSink:
     floats as repr writes them (they read back bit for bit)."""
 
     def __init__(self, plan: dict):
-        from .csvio import columns
+        from .csvfile import columns
 
         self._f = open(plan["path"], "w", newline="")
         self._dt = plan["dt"]
@@ -50,10 +50,10 @@ class CsvSink:
 
 
 class McapSink:
-    """ROS 2 messages (runners.rostopics) in an MCAP file by foxglove-sdk's writer: profile ros2,
+    """ROS 2 messages (runners.recordings.rostopics) in an MCAP file by foxglove-sdk's writer: profile ros2,
     zstd chunks of CHUNK_BYTES, indexed. Metadata `plateflow` keeps the run (graph, overrides,
     seed, rate); `plateflow.columns` maps each column's first topic to its column, shape, kind
-    and period, so that runners.mcaplog.read_mcap gives the CSV's table back."""
+    and period, so that runners.recordings.mcapfile.read_mcap gives the CSV's table back."""
 
     def __init__(self, plan: dict):
         import foxglove
@@ -125,7 +125,7 @@ def _preload() -> None:
     import foxglove.mcap  # noqa: F401
     import numpy  # noqa: F401
 
-    from . import csvio, rostopics, scene  # noqa: F401
+    from . import csvfile, rostopics, scene  # noqa: F401
 
     rostopics.typestore()
 

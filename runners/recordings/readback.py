@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .csvio import COLUMN, _text
+from .csvfile import COLUMN, _text
 from .rostopics import UR_JOINT_NAMES
 
 
@@ -27,7 +27,7 @@ class Log:
 def read_log(path) -> Log:
     """A CSV or MCAP run log; ValueError names the file and what is wrong with it."""
     if Path(path).suffix == ".mcap":
-        from .mcaplog import read_mcap
+        from .mcapfile import read_mcap
 
         t, signals, meta = read_mcap(path)
         return Log(t, signals, meta)

@@ -3,7 +3,7 @@
 Left, the 3D panel in frame `world`: /scene's entities (the arm, the plate, the ball, the target)
 and the /tf frames. Right, three plots: the ball's x and y against the reference's (mm on the
 plate frame, m, from /X_true and /r), and the plate's tilt (/plate/tilt, rad). The
-topics are runners.rostopics'; `python -m plateflow.runners.layout` prints the JSON that Foxglove's Layouts menu
+topics are runners.recordings.rostopics'; `python -m plateflow.runners.recordings.foxglove_layout` prints the JSON that Foxglove's Layouts menu
 imports (the repository keeps it as examples/foxglove-layout.json).
 """
 
@@ -31,5 +31,5 @@ def layout_json() -> str:
     return fl.Layout(content=content).to_json()
 
 
-if __name__ == "__main__":  # python -m plateflow.runners.layout > examples/foxglove-layout.json
+if __name__ == "__main__":  # python -m plateflow.runners.recordings.foxglove_layout > examples/foxglove-layout.json
     print(layout_json())

@@ -1,10 +1,10 @@
 """A run shown while it runs: a Foxglove WebSocket server (the foxglove-sdk package).
 
 It serves what an MCAP log of the same signals holds, on the same topics with the same message
-types (runners.rostopics: /joint_states, the ball as PointStamped and its velocity, scalars as
+types (runners.recordings.rostopics: /joint_states, the ball as PointStamped and its velocity, scalars as
 Float64, /tf, /plate/tilt and the /scene SceneUpdate), so one Foxglove layout serves a live run
 and its log. Publishing runs in the tick's slack (an observer at about 30 Hz): the signals'
-current values go out as one row (runners.signallog's plan), a few hundred microseconds of
+current values go out as one row (runners.recordings.signallog's plan), a few hundred microseconds of
 work per publish (bench/realtime.py measures it), never between a deadline and its tick.
 
 Clients: the SDK's server speaks the `foxglove.sdk.v1` subprotocol, which Foxglove (the desktop

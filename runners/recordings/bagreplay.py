@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .csvio import Replay
+from .csvfile import Replay
 from .rostopics import JOINTS_TOPIC, UR_JOINT_NAMES, VECTOR, typestore
 
 NEVER = 1e9  # s: the age of a topic that has not sent yet
@@ -69,7 +69,7 @@ def parse_map(spec: str) -> list[Source]:
 
 class StreamedRecording:
     """rosbags' Reader's few calls used here (connections, messages, close) over an MCAP file
-    read record by record (runners.mcapstream): a recording whose writer died replays up to its
+    read record by record (runners.recordings.mcapfile.read_records): a recording whose writer died replays up to its
     last complete chunk, and `note` says how far."""
 
     @dataclass
@@ -81,10 +81,10 @@ class StreamedRecording:
     def __init__(self, path):
         from types import SimpleNamespace
 
-        from . import mcapstream
+        from .mcapfile import read_records
 
         try:
-            got = mcapstream.read(path)
+            got = read_records(path)
         except OSError as e:
             raise ValueError(f"{path}: not a readable ROS 2 recording ({e.strerror or e})") from None
         except ValueError as e:

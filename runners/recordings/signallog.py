@@ -3,8 +3,8 @@
 A log records each signal on the ticks its block ran (a 30 Hz controller's output 30 times a
 second, the 500 Hz plant's 500), or every tick of `--log-rate`. The run loop's observer copies
 the tick's values into a row of a preallocated buffer ([k, values...]); a full buffer goes down a
-pipe to `python -m plateflow.runners.logwriter`, which writes the CSV (one row per logged tick,
-the slower signals held) or the MCAP file (runners.rostopics: each signal on its own ticks, /tf
+pipe to `python -m plateflow.runners.recordings.writer`, which writes the CSV (one row per logged tick,
+the slower signals held) or the MCAP file (runners.recordings.rostopics: each signal on its own ticks, /tf
 and the 3D scene) and compresses it, on the other core. The writer runs in its own session: it
 outlives a run killed by SIGKILL or Ctrl-C, reads to the end of the pipe and closes the file
 with its summary, so a killed run's log holds every row the run flushed: rows go down the pipe
@@ -42,7 +42,7 @@ CLOSE_TIMEOUT_S = 120.0  # close() waits this long for the writer to finish the 
 def start_writer() -> subprocess.Popen:
     """A log writer process, waiting for its plan: started before the graph is loaded, its
     imports (0.5-1 s) are done by the time the run starts."""
-    return subprocess.Popen([sys.executable, "-m", "plateflow.runners.logwriter"], stdin=subprocess.PIPE,
+    return subprocess.Popen([sys.executable, "-m", "plateflow.runners.recordings.writer"], stdin=subprocess.PIPE,
                             stderr=subprocess.PIPE, start_new_session=True)
 
 
@@ -134,7 +134,7 @@ def observer_periods(p: dict) -> list[int]:
 
 
 class SignalLog:
-    """A CSV or MCAP log of a graph's signals, written by runners.logwriter in a second process.
+    """A CSV or MCAP log of a graph's signals, written by runners.recordings.writer in a second process.
 
     One observer per period of the log's signals copies the signals of that period into the
     row of tick k (the writer holds each signal between the ticks it was logged on). Rows go

@@ -7,7 +7,7 @@
 - cli: every `plateflow` command's help, from the parser itself, at CLI_COLUMNS columns.
 
 They are kept in the repository as docs/reference/*.md, so that they read on GitHub as on the
-site: `python -m plateflow.runners.reference` writes them there; docs/hooks.py fails the site's
+site: `python -m plateflow.runners.docs.reference_pages` writes them there; docs/hooks.py fails the site's
 build when one is not what the code gives (`stale()`), and a test does too.
 """
 
@@ -59,7 +59,7 @@ def blocks_page() -> str:
     grouped.append(("Other built-in types", sorted(set(found) - placed)))
     grouped = [(title, types) for title, types in grouped if types]
     out = ["# Block types", "", "Every built-in block type, with its ports, parameters and state (generated from "
-           "the block classes by `python -m plateflow.runners.reference`; units per element where a port has "
+           "the block classes by `python -m plateflow.runners.docs.reference_pages`; units per element where a port has "
            "several), grouped as Simulink's library browser groups them. A plugin's types are its own package's "
            "to document.", ""]
     out += [f"- **{title}**: " + ", ".join(f"[`{t}`](#{t})" for t in types) for title, types in grouped] + [""]
@@ -188,7 +188,7 @@ def _cli_page(ap) -> str:
 
 
 PAGES = {"blocks.md": blocks_page, "api.md": api_page, "cli.md": cli_page}
-FOLDER = Path(__file__).resolve().parents[1] / "docs" / "reference"  # in a clone: the repository's docs/
+FOLDER = Path(__file__).resolve().parents[2] / "docs" / "reference"  # in a clone: the repository's docs/
 
 
 def stale(folder: Path = FOLDER) -> list[str]:

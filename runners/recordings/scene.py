@@ -4,7 +4,7 @@ The plate's pose in the world is the forward kinematics of the URDF (pinocchio) 
 joints with the run's plate mount; the ball (x, y in {P}, m) sits on the plate, its centre
 BALL_RADIUS + PLATE_THICKNESS / 2 above the plate frame's origin. The scene draws the arm as a
 line through its joint origins, the plate (a PLATE_SIZE square, PLATE_THICKNESS thick), the ball
-and the target as spheres, all in frame `world` (a foxglove_msgs SceneUpdate, runners.rostopics).
+and the target as spheres, all in frame `world` (a foxglove_msgs SceneUpdate, runners.recordings.rostopics).
 tilt is the plate normal's angle from vertical (rad): acos of R_WP[2, 2].
 """
 

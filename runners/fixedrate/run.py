@@ -2,7 +2,7 @@
 
 Observers are (every, fn(k)) pairs: fn runs after base ticks k = 0, every, 2 every, ... (the CSV
 log and the scenario recorder are observers). Blocks that can stop a run (`stop`, the safety
-gate) end it after the tick where they set `stopped`; Ctrl-C (inside runners.realtime.hot_path,
+gate) end it after the tick where they set `stopped`; Ctrl-C (inside runners.fixedrate.realtime.hot_path,
 also SIGTERM) ends it early. Then every block's finish() is called and the graph ticks on, on
 the same clock, while a block is `finishing` (the safety gate levelling the plate), for at most
 `finish_limit` s; a second Ctrl-C cuts that short. Blocks are activated before the first tick
@@ -25,9 +25,9 @@ import numpy as np
 
 from plateflow.graph import Graph
 from plateflow.problems import BlockFailed
+from plateflow.runners.recordings.csvfile import Replay
 
 from .clock import SimClock, WallClock
-from .csvio import Replay
 from .realtime import STOP
 
 # From this many simulated seconds a run is worth compiling (`--jit auto`, the studies): numba's
