@@ -346,3 +346,69 @@ def test_the_tilt_rate_row_is_the_derivative_of_the_model_acceleration_about_any
         fd = (-k * (expm(W * (t + h)) @ R0)[2, :2] + k * (expm(W * (t - h)) @ R0)[2, :2]) / (2 * h)
         np.testing.assert_allclose(est.acc[-1, :2], -k * R[2, :2], atol=1e-12)
         np.testing.assert_allclose(est.acc[-1, 2:], fd, atol=1e-7)
+
+
+def _whole_history_estimate(rows, frames, dt, latency, q, R):
+    """The estimator's arithmetic as it was before it carried its predictions a tick at a time:
+    at each tick the filter propagated from the last frame's time over every row since it (on
+    the whole history here, where the block keeps latency + 2 ticks of rows, zeros before the
+    first tick). rows[k]: tick k's acceleration row; frames: {k: (m0, m1)}. X per tick."""
+    from plateflow.blocks.rig.ball_estimator import propagate
+
+    pad = int(np.ceil(latency / dt)) + 2
+    x, P, t_meas, out = [[0.0, 0.0], [0.0, 0.0]], [[[1.0, 0.0], [0.0, 1.0]] for _ in range(2)], -np.inf, []
+    for k in range(len(rows)):
+        t, acc = k * dt, [[0.0] * len(rows[0])] * pad + [list(r) for r in rows[:k + 1]]
+        if k in frames:
+            t_frame = t - latency
+            if np.isfinite(t_meas):
+                h = t_frame - t_meas
+                p0, v0, p1, v1 = propagate(x[0][0], x[0][1], x[1][0], x[1][1], t_meas, t_frame, acc, t, dt)
+                for i, (p, v, m) in enumerate(((p0, v0, frames[k][0]), (p1, v1, frames[k][1]))):
+                    a, b, d = P[i][0][0], P[i][0][1], P[i][1][1]
+                    a, b, d = a + 2 * h * b + h * h * d + q * h**3 / 3, b + h * d + q * h * h / 2, d + q * h
+                    k0, k1 = a / (a + R), b / (a + R)
+                    x[i] = [p + k0 * (m - p), v + k1 * (m - p)]
+                    P[i] = [[a - k0 * a, b - k0 * b], [b - k0 * b, d - k1 * b]]
+            else:
+                x, P = [[frames[k][0], 0.0], [frames[k][1], 0.0]], [[[R, 0.0], [0.0, 1.0]] for _ in range(2)]
+            t_meas = t_frame
+        if not np.isfinite(t_meas):
+            out.append(np.zeros(4))
+            continue
+        p0, v0, p1, v1 = propagate(x[0][0], x[0][1], x[1][0], x[1][1], t_meas, t, acc, t, dt)
+        out.append(np.array([p0, p1, v0, v1]))
+    return out
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+@pytest.mark.parametrize("tilt_rate", [False, True])
+@pytest.mark.parametrize("rate, every", [(30.0, 1), (100.0, 3), (500.0, 17)])
+def test_the_estimate_carried_a_tick_at_a_time_is_the_whole_propagation_since_the_frame(rate, every, tilt_rate, compiled):
+    """Frames every `every` ticks (30 Hz from a 500 Hz loop), with dropouts and a 0.3 s gap, 33 ms
+    late, on a plate tilting along a random smooth path: the block's estimate, carried a tick at
+    a time, equals within 1e-12 the filter propagated at each tick over every row since the
+    frame (the arithmetic before, on the whole history: at 500 Hz the 19 rows the block keeps
+    did not reach back to the frame before, and their oldest stood in for the rest)."""
+    from plateflow.blocks.rig.ball_estimator import plate_acceleration
+
+    dt, lat, q, noise = 1 / rate, 0.033, 2e-4, 0.001
+    est = make("ball_estimator", dt, latency=lat, noise=noise, q_acc=q, tilt_rate=tilt_rate)
+    est.compiled = compiled
+    est.configure()
+    rng = np.random.default_rng(int(rate) + tilt_rate)
+    n, seq, meas, frames, rows, got = int(3 * rate), 0.0, np.zeros(2), {}, [], []
+    for k in range(n):
+        t = k * dt
+        R, J, qdot = _tilting(0.6 + 0.3 * np.sin(t), 0.2 * np.sin(1.3 * t) + 0.1)
+        if k % every == 0 and k > 2 and rng.random() > 0.2 and not 1.0 <= t < 1.3:
+            seq += 1.0
+            meas = np.array([0.05 * np.sin(t), 0.04 * np.cos(1.7 * t)]) + rng.normal(0, noise, 2)
+            frames[k] = tuple(meas)
+        row = [0.0] * (4 if tilt_rate else 2)
+        plate_acceleration(R.tolist(), J.tolist(), qdot.tolist(), est._k, tilt_rate, row)
+        rows.append(row)
+        got.append(est.output(meas, seq, R, *((J, qdot) if tilt_rate else ()))[0])
+    want = _whole_history_estimate(rows, frames, dt, lat, q, noise**2)
+    np.testing.assert_allclose(np.array(got), np.array(want), rtol=0, atol=1e-12)
+    assert len(frames) > 0.6 * n / every and np.abs(np.array(want)).max() > 0.01

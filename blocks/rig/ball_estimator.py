@@ -37,30 +37,38 @@ def propagate(p0, v0, p1, v1, t0, t1, acc, t_now, dt):
     return p0, v0, p1, v1
 
 
-def estimate(x, P, acc, row, m0, m1, new, t, t_meas, dt, latency, q, R, X):
+def estimate(x, P, acc, row, m0, m1, new, t, t_meas, dt, latency, q, R, prior, now, X):
     """One tick at time t: the rows of the last ticks' accelerations acc shift and this tick's
-    `row` is appended ((a_x, a_y), or (a_x, a_y, a_x', a_y') with their rates); a new frame
-    (`new`, position (m0, m1)) corrects the filter at t - latency: covariance over h s (F = [[1,
-    h], [0, 1]], Q = q [[h^3/3, h^2/2], [h^2/2, h]]), then the update with H = [1, 0] and noise
-    variance R, 2x2 per axis; X (4) gets the estimate (p_x, p_y, v_x, v_y) predicted to t, zeros
-    before the first frame. x (axis, (p, v)), P (axis, 2, 2), acc and X are written in place
-    (nested lists here, float64 arrays in the compiled path: plateflow.blocks.jit compiles this same
-    function);
-    returns the time of the last frame."""
+    `row` is appended ((a_x, a_y), or (a_x, a_y, a_x', a_y') with their rates). Two predictions
+    of the filter's state x (at the last frame's time t_meas) are carried forward a tick at a
+    time on those rows (propagate, exact for piecewise-constant or -linear accelerations):
+    `prior` to t - latency, `now` to t. A new frame (`new`, position (m0, m1)) was taken at
+    t - latency: the update there starts from `prior`, with the covariance over h = t - latency
+    - t_meas s (F = [[1, h], [0, 1]], Q = q [[h^3/3, h^2/2], [h^2/2, h]]), H = [1, 0] and noise
+    variance R, 2x2 per axis; then `now` is the update predicted over the latency. X (4) gets
+    `now` as (p_x, p_y, v_x, v_y), zeros before the first frame. A tick thus propagates over one
+    or two of the rows (over the latency's on a frame's tick), not over all of them since the
+    last frame; the rows span latency + 2 ticks, all that `prior`'s step needs. x (axis, (p, v)),
+    P (axis, 2, 2), acc, prior, now (axis, (p, v)) and X are written in place (nested lists
+    here, float64 arrays in the compiled path: plateflow.blocks.jit compiles this same
+    function); returns the time of the last frame."""
     n, w = len(acc), len(row)
     for i in range(n - 1):
         for j in range(w):
             acc[i][j] = acc[i + 1][j]
     for j in range(w):
         acc[n - 1][j] = row[j]
+    t_frame = t - latency
+    if math.isfinite(t_meas):  # prior: from the tick before's t - latency (or t_meas) to this one's
+        t0 = t_frame - dt if t_frame - dt > t_meas else t_meas
+        prior[0][0], prior[0][1], prior[1][0], prior[1][1] = propagate(prior[0][0], prior[0][1], prior[1][0], prior[1][1],
+                                                                       t0, t_frame, acc, t, dt)
     if new:
-        t_frame = t - latency
         if math.isfinite(t_meas):
             h = t_frame - t_meas
-            p0, v0, p1, v1 = propagate(x[0][0], x[0][1], x[1][0], x[1][1], t_meas, t_frame, acc, t, dt)
             q11, q12, q22 = q * h**3 / 3.0, q * h * h / 2.0, q * h
             for i in range(2):
-                p, v, mi = (p0, v0, m0) if i == 0 else (p1, v1, m1)
+                p, v, mi = prior[i][0], prior[i][1], (m0 if i == 0 else m1)
                 a, b, d = P[i][0][0], P[i][0][1], P[i][1][1]
                 a, b = a + 2.0 * h * b + h * h * d + q11, b + h * d + q12
                 d += q22
@@ -74,11 +82,16 @@ def estimate(x, P, acc, row, m0, m1, new, t, t_meas, dt, latency, q, R, X):
             for i in range(2):
                 P[i][0][0], P[i][0][1], P[i][1][0], P[i][1][1] = R, 0.0, 0.0, 1.0
         t_meas = t_frame
+        for i in range(2):
+            prior[i][0], prior[i][1] = x[i][0], x[i][1]
+        now[0][0], now[0][1], now[1][0], now[1][1] = propagate(x[0][0], x[0][1], x[1][0], x[1][1], t_meas, t, acc, t, dt)
+    elif math.isfinite(t_meas):  # now: from the tick before to this one
+        t0 = t - dt if t - dt > t_meas else t_meas
+        now[0][0], now[0][1], now[1][0], now[1][1] = propagate(now[0][0], now[0][1], now[1][0], now[1][1], t0, t, acc, t, dt)
     if not math.isfinite(t_meas):
         X[0], X[1], X[2], X[3] = 0.0, 0.0, 0.0, 0.0
         return t_meas
-    p0, v0, p1, v1 = propagate(x[0][0], x[0][1], x[1][0], x[1][1], t_meas, t, acc, t, dt)
-    X[0], X[1], X[2], X[3] = p0, p1, v0, v1
+    X[0], X[1], X[2], X[3] = now[0][0], now[1][0], now[0][1], now[1][1]
     return t_meas
 
 
@@ -99,11 +112,11 @@ def plate_acceleration(R_WP, J_r, qdot, k, rates, row):
         row[2], row[3] = -k * (wx * r1[0] - wy * r0[0]), -k * (wx * r1[1] - wy * r0[1])
 
 
-def estimate_tick(R_WP, J_r, qdot, k, rates, row, x, P, acc, m0, m1, new, t, t_meas, dt, latency, q, R, X):
+def estimate_tick(R_WP, J_r, qdot, k, rates, row, x, P, acc, m0, m1, new, t, t_meas, dt, latency, q, R, prior, now, X):
     """One tick: this tick's accelerations (plate_acceleration), then estimate(); returns the
     time of the last frame. The compiled path is this function as one kernel."""
     plate_acceleration(R_WP, J_r, qdot, k, rates, row)
-    return estimate(x, P, acc, row, m0, m1, new, t, t_meas, dt, latency, q, R, X)
+    return estimate(x, P, acc, row, m0, m1, new, t, t_meas, dt, latency, q, R, prior, now, X)
 
 
 @register("ball_estimator")
@@ -153,6 +166,7 @@ class BallEstimator(Block):
     )
     # P follows the Riccati recursion whatever the data: held, like the clocks, when linearising
     state = (State("x", (2, 2), "m, m/s"), State("acc", "acc_shape", "m/s^2"),
+             State("prior", (2, 2), "m, m/s"), State("now", (2, 2), "m, m/s"),
              State("P", (2, 2, 2), "m^2", abstract=True), State("t_meas", (), "s", abstract=True),
              State("t", (), "s", abstract=True), State("seq_seen", (), "1", abstract=True))
 
@@ -171,7 +185,7 @@ class BallEstimator(Block):
 
             self._tick = jit.entry(estimate_tick, jit.f(jit.F2, jit.F2, jit.F1, jit.f, jit.boolean, jit.F1, jit.F2,
                                                         jit.F3, jit.F2, jit.f, jit.f, jit.boolean, jit.f, jit.f, jit.f,
-                                                        jit.f, jit.f, jit.f, jit.F1),
+                                                        jit.f, jit.f, jit.f, jit.F2, jit.F2, jit.F1),
                                    (plate_acceleration, estimate, propagate))
             self._f64c = jit.f64c
             self._row = np.zeros(self.acc_shape[1])
@@ -179,6 +193,8 @@ class BallEstimator(Block):
 
     def reset(self):
         self.x = np.zeros((2, 2))  # axis, (p, v): at measurement time t_meas
+        self.prior = np.zeros((2, 2))  # x predicted to the last tick's t - latency
+        self.now = np.zeros((2, 2))  # x predicted to the last tick
         self.P = np.array([np.diag([1.0, 1.0])] * 2)
         self.acc = np.zeros(self.acc_shape)
         self.t = 0.0
@@ -196,13 +212,15 @@ class BallEstimator(Block):
             J_r, qdot = (f64c(J_r), f64c(qdot)) if rates else self._still
             X = np.empty(4)
             self.t_meas = self._tick(f64c(R_WP), J_r, qdot, self._k, rates, self._row, self.x, self.P, self.acc, m0, m1,
-                                     new, t, self.t_meas, *self._consts, X)
+                                     new, t, self.t_meas, *self._consts, self.prior, self.now, X)
         else:
             x, P, acc, X = self.x.tolist(), self.P.tolist(), self.acc.tolist(), [0.0] * 4
+            prior, now = self.prior.tolist(), self.now.tolist()
             J, qd = (J_r.tolist(), qdot.tolist()) if rates else (None, None)
             self.t_meas = estimate_tick(R_WP.tolist(), J, qd, self._k, rates, [0.0] * self.acc_shape[1], x, P, acc, m0,
-                                        m1, new, t, self.t_meas, *self._consts, X)
+                                        m1, new, t, self.t_meas, *self._consts, prior, now, X)
             self.x, self.P, self.acc, X = np.array(x), np.array(P), np.array(acc), np.array(X)
+            self.prior, self.now = np.array(prior), np.array(now)
         self.t = t + self.dt
         if not math.isfinite(self.t_meas):
             return X, 1.0
