@@ -114,6 +114,33 @@ def test_a_controller_asking_for_too_much_tilt_is_braked_below_max_tilt_then_fau
 
 
 @pytest.mark.parametrize("compiled", [False, True])
+@pytest.mark.parametrize("back_to, faults", [(0.195, True), (0.1905, True), (0.1895, False), (0.185, False)])
+def test_a_tilt_episode_ends_only_a_hundredth_of_a_radian_inside_max_tilt(back_to, faults, compiled):
+    """The controller asks for wrist_1 0.3 rad (a 0.3 rad tilt, past max_tilt 0.2) for 0.2 s, so
+    the commands are braked onto the bound, then for `back_to`. An episode at the bound ends
+    once a command is 0.01 rad inside it (below 0.19 rad): a controller hovering at 0.195 or
+    0.1905 rad is still in it, and faults tilt_fault_s = 0.5 s after it began; one back at
+    0.1895 or 0.185 rad ended it, and runs on for 1.5 s."""
+    g, q = running(compiled, ramp=0.0, max_centre_shift=10.0)
+    sent = []
+    for k in range(1, 200):
+        want = Q_HOME + np.array([0, 0, 0, 0.3 if k <= 20 else back_to, 0, 0])
+        cmd, send, mode = tick(g, want, q)
+        if not send:
+            break
+        sent.append(cmd)
+        q = cmd
+    tilts = np.array([tilt_of(c) for c in sent])
+    assert tilts.max() <= 0.20 + 1e-9 and tilts[-1] == pytest.approx(back_to, abs=1e-6 if not faults else 0.01)
+    if faults:
+        began = next(i for i, t in enumerate(tilts) if t > 0.19)
+        assert g.stopped and "held at max_tilt" in g.message
+        assert (len(sent) - began) * DT == pytest.approx(0.5, abs=0.1)
+    else:
+        assert not g.stopped and len(sent) == 199
+
+
+@pytest.mark.parametrize("compiled", [False, True])
 def test_the_report_counts_each_command_the_step_bound_cut(compiled):
     """shoulder_pan (no tilt) asked 0.095 rad away, max_step 0.01 rad a tick, speed, acceleration
     and jerk out of the way (3 rad/s x 0.01 s = 0.03; a speed of 1 rad/s reached in one tick,
@@ -533,6 +560,30 @@ def test_an_exit_longer_than_the_run_before_it_follows_the_closed_form_path():
     path = start[0] + (tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)) * (Q_HOME[0] - start[0])
     np.testing.assert_allclose(cmds, path, atol=1e-3)
     assert len(cmds) * DT == pytest.approx(T, abs=3 * DT) and cmds[-1] == pytest.approx(Q_HOME[0], abs=1e-9)
+
+
+@pytest.mark.parametrize("limit, T", [(1.5, 1.5), (1.875 * 0.3 / 0.5, 1.875 * 0.3 / 0.5), (3.0, 1.875 * 0.3 / 0.25)])
+def test_an_exit_that_approach_speed_would_overrun_takes_exactly_exit_limit(limit, T):
+    """0.3 rad from home on shoulder_pan. At approach_speed 0.25 rad/s the levelling takes
+    1.875 * 0.3 / 0.25 = 2.25 s; at exit_speed 0.5 rad/s it could take 1.125 s. With exit_limit
+    1.5 s it takes exactly 1.5 s (peak speed 1.875 * 0.3 / 1.5 = 0.375 rad/s), not the 1.125 s
+    exit_speed could; with exit_limit 1.125 s, exactly that (exit_speed, on its edge); with 3 s,
+    the approach_speed's 2.25 s. Each on the closed-form path s(tau) over its own T (the command
+    trails the moving goal by a few mm: it brakes onto each point at max_accel)."""
+    g, q = running(ramp=0.0, max_centre_shift=10.0, exit_limit=limit)
+    for c, _, _ in follow(g, Q_HOME + np.array([0.3, 0, 0, 0, 0, 0]), q, 48):
+        q = c
+    start = q.copy()
+    g.finish()
+    cmds = []
+    while g.finishing and len(cmds) < 1000:
+        q = tick(g, Q_HOME, q)[0]
+        cmds.append(q[0])
+    tau = np.clip(np.arange(len(cmds)) * DT / T, 0, 1)
+    path = start[0] + (tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)) * (Q_HOME[0] - start[0])
+    np.testing.assert_allclose(cmds, path, atol=6e-3)  # T 1.125 s in place of 1.5 s would be 47 mm off
+    assert abs(len(cmds) - 1 - round(T / DT)) <= 3 and cmds[-1] == pytest.approx(Q_HOME[0], abs=1e-9)
+    assert np.abs(np.diff(cmds)).max() / DT <= 1.875 * 0.3 / T + 1e-9  # the path's own peak speed
 
 
 def test_finishing_at_home_ends_on_the_next_tick_and_nothing_was_cut():
