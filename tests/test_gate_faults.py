@@ -468,6 +468,40 @@ def test_speed_is_bounded_on_the_actual_send_times(monkeypatch):
     np.testing.assert_allclose(intervals[1:], 0.028, rtol=1e-9)
 
 
+@pytest.mark.parametrize("path", ["hold level", "approach", "exit"])
+def test_the_paths_home_are_bounded_on_the_actual_send_times(monkeypatch, path):
+    """At 30 Hz (period 33.3 ms) commands sent every 45 ms (late ticks), margin 0: on each path
+    home (the hold's levelling, the approach, the exit's levelling) a step is at most
+    approach_speed times the time since the last send, 0.25 * 0.045 = 0.01125 rad, and at the
+    path's peak it is that (on the tick period it would be held to 0.25 / 30 = 0.0083 rad)."""
+    clock = [100.0]
+    monkeypatch.setattr(safety_gate.time, "monotonic", lambda: clock[0])
+    params = dict(settle=0.0, ramp=0.0, margin=0.0, max_centre_shift=10.0, path_tolerance=10.0, stall_motion=10.0)
+    if path == "hold level":
+        g = make_block("safety_gate", "gate", 1 / 30, hold="level", **params)
+        q, want, ball_age = Q_HOME + np.array([0, 0, 0, 0.04, 0, 0]), None, 1.0  # no ball: hold, level
+    elif path == "approach":
+        g = make_block("safety_gate", "gate", 1 / 30, approach=True, **params)
+        q, want, ball_age = Q_HOME * np.array([1, 1, 1, 1, -1, 1]), None, 0.0
+    else:
+        g = make_block("safety_gate", "gate", 1 / 30, **params)
+        q, want, ball_age = np.array(Q_HOME), Q_HOME + np.array([0.3, 0, 0, 0, 0, 0]), 0.0
+    cmds = []
+    for k in range(700):  # the approach turns wrist_2 by pi: 1.875 pi / 0.25 = 23.6 s
+        if path == "exit" and k == 60:
+            g.finish()
+        if path == "exit" and k > 60 and not g.finishing:
+            break
+        cmd, send, mode, _, interval = g.output(want if want is not None else q, q, 0.0, ball_age, *NORMAL, 1.0)
+        if path == "exit" and k >= 60 or path != "exit":
+            cmds.append(cmd.copy())
+        q = cmd
+        clock[0] += 0.045
+    steps = np.abs(np.diff(cmds, axis=0)).max(axis=1)
+    assert steps.max() <= 0.25 * 0.045 + 1e-12 and steps.max() > 0.98 * 0.25 * 0.045
+    np.testing.assert_allclose(q, Q_HOME, atol=1e-9)  # and home at the end
+
+
 def test_jerk_bounds_how_fast_the_acceleration_builds():
     """max_jerk 100 rad/s^3 at dt 0.01: the acceleration rises by at most J dt = 1 rad/s^2 a
     tick, so from rest it is 1, 2, 3, ... rad/s^2 until max_accel, and the command's third

@@ -785,3 +785,24 @@ def test_an_edited_custom_metrics_file_is_the_new_function_on_a_worker_that_had_
     assert custom_function(v1)(None) == {"x": 1.0}
     assert custom_function(v2)(None) == {"x": 2.0}
     assert custom_function(v1)(None) == {"x": 1.0}
+
+
+def test_a_cells_margins_are_each_the_worst_over_loops_whose_margins_differ():
+    """ctl.pid_y.kp 2.2 against pid_x's 1.3: the y loop has the lesser phase margin and the greater
+    peak sensitivity, the x loop the lesser gain margin (a stiffer loop crosses later and keeps
+    more gain margin here). The cell reports each figure's worst, whichever loop it comes from and
+    in either order of open_at; each loop measured on its own by the analysis."""
+    from plateflow.runners.analysis.linearize import operating_point
+    from plateflow.runners.analysis.loop import loop_at
+    from plateflow.runners.study.runs import margins
+
+    over = {"ctl.pid_y.kp": 2.2}
+    op = operating_point(str(SIM), "home", over)
+    x, y = loop_at(op, "ctl.pid_x.u"), loop_at(op, "ctl.pid_y.u")
+    assert y.pm_deg < x.pm_deg - 5 and x.gm_db < y.gm_db - 0.1 and y.ms > x.ms + 0.1  # asymmetric both ways
+    want = {"cell": "c", "phase_margin_deg": y.pm_deg, "gain_margin_db": x.gm_db, "peak_sensitivity": y.ms, "analysis": "ok"}
+    for open_at in (["ctl.pid_x.u", "ctl.pid_y.u"], ["ctl.pid_y.u", "ctl.pid_x.u"]):
+        got = margins(str(SIM), "c", over, open_at)
+        assert got.keys() == want.keys() and (got["cell"], got["analysis"]) == ("c", "ok")
+        for k in ("phase_margin_deg", "gain_margin_db", "peak_sensitivity"):
+            assert got[k] == pytest.approx(want[k], rel=1e-9), (open_at, k)
