@@ -326,6 +326,20 @@ def test_nearest_takes_the_sample_nearest_each_tick_not_the_last_within_half_a_t
     assert rep.values["q"][0][0] == 0.0 and rep.values["q"][1][0] == pytest.approx(0.17)  # samples 0 and 17
 
 
+@pytest.mark.parametrize("ahead, takes", [(0.4, True), (0.49, True), (0.51, False), (0.6, False)])
+def test_nearest_takes_a_later_sample_only_under_half_a_tick_ahead(tmp_path, ahead, takes):
+    """Samples at 0 and at (1 + ahead) ticks, replayed at 30 Hz with `nearest`: tick 1 is one tick
+    after the first and `ahead` ticks before the second, nearer the second in every case; it
+    takes the second only when that is less than half a tick ahead, else holds the first. Tick 2
+    takes the second (behind it by 1 - ahead), tick 3 the third, stamped on it."""
+    from plateflow.runners.recordings.bagreplay import read_recording
+
+    t0, dt = 1_700_000_000 * 10**9, 1 / 30
+    write_bag(tmp_path / "rec", "mcap", UR, [t0, t0 + round((1 + ahead) * dt * 1e9), t0 + round(3 * dt * 1e9)])
+    rep = read_recording(tmp_path / "rec", "/joint_states=q", {"q": (6,)}, {"q": np.zeros(6)}, dt, rule="nearest")
+    assert [round(v[0] / 0.01) for v in rep.values["q"]] == [0, 1 if takes else 0, 1, 2]
+
+
 def test_causal_replay_never_feeds_a_tick_a_later_sample_and_nearest_does(tmp_path):
     """Joint states stamped 10 ms after their 30 Hz tick (less than half a tick): causal, each
     arrives at the next tick (and tick 0, the first sample's, keeps it); nearest, at its own."""
