@@ -3,6 +3,7 @@ their Python paths, the straightforward implementations; the run loop's stepping
 against ticking every one."""
 
 import argparse
+from types import SimpleNamespace
 
 import numpy as np
 import pinocchio as pin
@@ -339,3 +340,71 @@ def test_only_cached_refuses_a_kernel_numba_would_compile_and_loads_one_it_compi
     assert run() == "loaded\n3.0\n"
     (tmp_path / "kern.py").write_text("def twice(x):\n    return 2.0 * x  # edited\n")
     assert run().startswith("not compiled")
+
+
+GATE_THEN_LOWPASS = """
+name: gate_then_lowpass
+rate: 100
+inputs:
+  q_target: {shape: [6], unit: rad}
+  q: {shape: [6], unit: rad}
+  age: {shape: [], unit: s, default: 0}
+  robot_mode: {shape: [], unit: "1", default: 7}
+  safety_mode: {shape: [], unit: "1", default: 1}
+  running: {shape: [], unit: "1", default: 1}
+outputs:
+  q_cmd: {shape: [6], unit: rad}
+  smooth: {shape: [6], unit: rad}
+blocks:
+  gate: {type: safety_gate, send_clock: nominal, settle: 0, ramp: 0}
+  lp: {type: lowpass, n: 6, tau: 0.05}
+connections:
+  - q_target -> gate.q_target
+  - q -> gate.q
+  - age -> gate.joint_age
+  - age -> gate.ball_age
+  - robot_mode -> gate.robot_mode
+  - safety_mode -> gate.safety_mode
+  - running -> gate.program_running
+  - running -> gate.link
+  - gate.q_cmd -> lp.u
+  - gate.q_cmd -> q_cmd
+  - lp.y -> smooth
+"""
+
+
+def test_a_run_that_starts_now_with_a_kernel_missing_runs_every_block_in_python(tmp_path, monkeypatch):
+    """The gate's kernels in numba's cache but not the lowpass's (configured after it): the run
+    starts now in Python, on a schedule loaded again, and gives what a graph built in Python from
+    the start gives. Built on the blocks the compiled attempt had configured, the gate kept its
+    compiled arithmetic beside its Python lists and raised at the first tick."""
+    from plateflow.blocks import jit
+    from plateflow.blocks.control import lowpass
+    from plateflow.compile import load_scheduled
+    from plateflow.graph import Graph
+    from plateflow.runners.fixedrate import kernels_ahead
+
+    path = tmp_path / "g.yaml"
+    path.write_text(GATE_THEN_LOWPASS)
+    entry = jit.entry
+
+    def lowpass_not_cached(fn, signature, calls=()):
+        if fn is lowpass._lowpass_kernel and jit._only_cached[0]:
+            raise jit.NotCompiled(fn.__qualname__)
+        return entry(fn, signature, calls)
+
+    monkeypatch.setattr(jit, "entry", lowpass_not_cached)
+    started = []
+    monkeypatch.setattr(kernels_ahead.subprocess, "Popen", lambda cmd, **kw: started.append(cmd) or SimpleNamespace(pid=0))
+    graph, child = kernels_ahead.start_now(load_scheduled(path), lambda: load_scheduled(path), str(path), [], None)
+    assert child is not None and started[0][-2:] == [str(path), "--compile"]
+    plain = Graph(load_scheduled(path), False)
+    home = np.array(graph.sched.blocks[0].q_home)
+    q = q_plain = home
+    for k in range(60):
+        target = home + 0.05 * np.sin(0.1 * k + np.arange(6))
+        out, want = graph.step({"q_target": target, "q": q}), plain.step({"q_target": target, "q": q_plain})
+        for name in ("q_cmd", "smooth"):
+            np.testing.assert_array_equal(out[name], want[name])
+        q, q_plain = out["q_cmd"], want["q_cmd"]
+    assert np.abs(q - home).max() > 0.01  # the gate balanced and moved the arm

@@ -61,7 +61,8 @@ def _load_for_run(args):
     if compiled and args.realtime and getattr(args, "jit", "off") == "auto":  # start now, compiled or not
         from plateflow.runners.fixedrate.kernels_ahead import start_now
 
-        graph, child = start_now(sched, args.graph, list(args.set or []), getattr(args, "cpu", None))
+        graph, child = start_now(sched, lambda: load_scheduled(args.graph, {**implied, **overrides}, args.rate), args.graph,
+                                 list(args.set or []), getattr(args, "cpu", None))
         if child is not None:
             print(f"plateflow: the blocks' kernels are not compiled yet (the first run after an install, or a kernel's "
                   f"file changed): this run starts now and runs every block in Python; a background process (pid "

@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 if TYPE_CHECKING:
     from plateflow.compile import Scheduled
@@ -39,9 +39,12 @@ def _background(avoid_cpu: int | None):
     return setup
 
 
-def start_now(sched: Scheduled, graph_file: str, sets: list[str], avoid_cpu: int | None) -> tuple[Graph, subprocess.Popen | None]:
-    """The graph with its kernels when numba's cache holds them all; else the graph in Python and
-    the background process (nice 19, its own session, off `avoid_cpu`) compiling them."""
+def start_now(sched: Scheduled, reload: Callable[[], Scheduled], graph_file: str, sets: list[str],
+              avoid_cpu: int | None) -> tuple[Graph, subprocess.Popen | None]:
+    """The graph with its kernels when numba's cache holds them all; else the graph in Python, on
+    a schedule loaded again by `reload` (the blocks configured before the missing kernel hold
+    theirs: a gate with its compiled arithmetic and its Python lists would not run), and the
+    background process (nice 19, its own session, off `avoid_cpu`) compiling them."""
     from plateflow.blocks import jit
     from plateflow.graph import Graph
 
@@ -50,7 +53,7 @@ def start_now(sched: Scheduled, graph_file: str, sets: list[str], avoid_cpu: int
             return Graph(sched, True), None
     except jit.NotCompiled:
         pass
-    graph = Graph(sched, False)
+    graph = Graph(reload(), False)
     child = subprocess.Popen(compile_command(graph_file, sets), stdin=subprocess.DEVNULL,
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
                              preexec_fn=_background(avoid_cpu))
