@@ -27,14 +27,26 @@ that holds, on data gone stale because the emulator is starved of CPU, does less
 flatters the graph); and, for the graph alone, a cProfile breakdown of a run by part (DDS read
 and deserialise, the blocks, the gate, serialise and write). Targets: p50 ratio <= 1.5, p99
 ratio <= 2, at 500 Hz no more late or missed ticks than the floor's.
+
+Interleaving flatters both loops' caches: each tick runs half a period after the other's. So
+first, before this process is tuned, each loop also runs alone, a process of its own on the
+same CPU at the same priority, one after the other, each rate in turn: the floor (BareLoop,
+writing the joints it measured), the graph (runners.fixedrate.run, as above) and what a user
+runs, `plateflow run graphs/robot_ros2.yaml --realtime --rate R --duration S [--cpu --priority]`,
+whose compute p50/p99 and late/missed ticks are read from its own report. Printed: the three
+loops' p50/p99, the CLI's ratios to the floor (targets: p50 <= 1.3 at 500 Hz, <= 1.5 at 30 Hz,
+p99 <= 2, its late and missed ticks no more than the floor's) and to the graph alone (the CLI's
+own cost: 1.0 when its path adds nothing).
 Run: python bench/robot.py [--seconds 16] [--runs 2] [--python] [--priority 50 --cpu 1]
 """
 
 import argparse
 import contextlib
 import cProfile
+import json
 import os
 import pstats
+import re
 import subprocess
 import sys
 import time
@@ -202,6 +214,59 @@ def breakdown(prof: cProfile.Profile) -> dict:
     return out
 
 
+def alone(loop: str, seconds: float, rate: float) -> dict:
+    """One loop run alone (a process of its own: `--alone LOOP`), on the wall clock after a sleep as
+    `plateflow run --realtime` waits (WallClock's 0.5 ms spin): `bare`, BareLoop writing the joints
+    it measured (the arm holds; ticks with no work left out), or `graph`, graphs/robot_ros2.yaml
+    through runners.fixedrate.run as the interleaved rows build it. Compute p50/p99 (s), late and
+    missed ticks."""
+    n, clock = round(seconds * rate), WallClock(1.0 / rate, spin=5e-4)
+    if loop == "graph":
+        g = plateflow.load_graph(ROOT / "graphs" / "robot_ros2.yaml", rate=rate, compiled=True)
+        g.activate()
+        time.sleep(0.5)  # discovery
+        with hot_path():
+            res = run(g, n, clock, finish_limit=10.0)
+        c = res.compute
+    else:
+        bare, compute = BareLoop(rate), np.full(n, np.nan)
+        time.sleep(0.5)
+        with hot_path():
+            clock.start()
+            for k in range(n):
+                if k:
+                    clock.wait()
+                t0 = time.perf_counter()
+                if bare.tick(None):
+                    compute[k] = time.perf_counter() - t0
+        bare.close()
+        c = compute[1:][np.isfinite(compute[1:])]
+    return {"p50": float(np.percentile(c, 50)), "p99": float(np.percentile(c, 99)), "late": [clock.late, clock.missed]}
+
+
+def alone_rows(seconds: float, rate: float, cpu: int | None, priority: int | None) -> dict:
+    """One take each, in turn, of the floor alone, the graph alone (`alone`) and `plateflow run
+    graphs/robot_ros2.yaml --realtime` (the CLI's own loop and report: its compute p50/p99 and
+    late/missed ticks parsed from the report), each a process of its own on `cpu` at `priority`."""
+    tuning = [*(["--cpu", str(cpu)] if cpu is not None else []), *(["--priority", str(priority)] if priority else [])]
+    out = {}
+    for loop in ("bare", "graph"):
+        child = subprocess.run([sys.executable, __file__, "--alone", loop, "--rate", f"{rate:g}", "--seconds", str(seconds),
+                                *tuning], capture_output=True, text=True, timeout=seconds + 120)
+        if child.returncode:
+            raise SystemExit(f"the {loop} loop alone failed (exit {child.returncode}):\n{child.stdout}\n{child.stderr}")
+        out[loop] = json.loads(child.stdout.strip().splitlines()[-1])
+    cli = subprocess.run([sys.executable, "-m", "plateflow", "run", str(ROOT / "graphs" / "robot_ros2.yaml"), "--realtime",
+                          "--rate", f"{rate:g}", "--duration", f"{seconds:g}", *tuning],
+                         capture_output=True, text=True, timeout=seconds + 120, cwd=ROOT)
+    m = re.search(r"compute per tick: p50 ([\d.]+) us, p99 ([\d.]+) us", cli.stdout)
+    late = re.search(r"late ticks (\d+), missed (\d+)", cli.stdout)
+    if m is None or late is None or "runs every block in Python" in cli.stderr:
+        raise SystemExit(f"plateflow run gave no compiled timing report (exit {cli.returncode}):\n{cli.stdout}\n{cli.stderr}")
+    out["cli"] = {"p50": float(m[1]) * 1e-6, "p99": float(m[2]) * 1e-6, "late": [int(late[1]), int(late[2])]}
+    return out
+
+
 @contextlib.contextmanager
 def emulator(cpus: set[int] | None):
     """`plateflow emulate-robot` in a second process, on `cpus` (None: any)."""
@@ -225,11 +290,22 @@ def main() -> None:
     ap.add_argument("--python", action="store_true", help="rows of the graph with --jit off")
     ap.add_argument("--priority", type=int)
     ap.add_argument("--cpu", type=int)
+    ap.add_argument("--alone", choices=("bare", "graph"), help=argparse.SUPPRESS)  # alone_rows' children
+    ap.add_argument("--rate", type=float, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.alone:
+        start_dds_threads(None, args.cpu)
+        tune_process(args.cpu, args.priority)
+        print(json.dumps(alone(args.alone, args.seconds, args.rate)))
+        return
     graphs = ("graph", "python") if args.python else ("graph",)
     rows = {}
     others = os.sched_getaffinity(0) - {args.cpu} if args.cpu is not None else None
+    takes = {}
     with emulator(others or None):  # first: a process started after tuning would inherit this one's CPU and SCHED_FIFO
+        for _ in range(args.runs):  # each a process of its own, before this one is tuned
+            for rate in (30.0, 500.0):
+                takes.setdefault(rate, []).append(alone_rows(args.seconds, rate, args.cpu, args.priority))
         start_dds_threads(None, args.cpu)  # Cyclone's threads on the other CPUs, at normal priority
         granted, warnings = tune_process(args.cpu, args.priority)
         for w in warnings:
@@ -268,6 +344,20 @@ def main() -> None:
     total = sum(parts.values()) or 1.0
     print("  the graph's tick by part (500 Hz, spin, the graph alone, cProfile's own time): "
           + ", ".join(f"{p} {100 * s / total:.0f} %" for p, s in parts.items()))
+    print("each loop alone (a process of its own, the same CPU and priority, after a sleep, one after the other): the bare "
+          "loop, the graph (runners.fixedrate.run as above) and `plateflow run graphs/robot_ros2.yaml --realtime` (its "
+          "report); compute in us, the median of the takes' p50 and p99; ratios to the bare loop")
+    print(f"  {'rate':>5} {'bare p50':>9} {'p99':>6} {'graph p50':>10} {'p99':>6} {'CLI p50':>8} {'p99':>6} "
+          f"{'CLI/bare p50':>13} {'p99':>5} {'CLI/graph p50':>14} {'late/missed bare':>17} {'graph':>6} {'CLI':>6}")
+    for rate, rows_ in takes.items():
+        fig = {(x, q): float(np.median([t[x][q] for t in rows_])) * 1e6 for x in ("bare", "graph", "cli") for q in ("p50", "p99")}
+        late = {x: tuple(np.sum([t[x]["late"] for t in rows_], axis=0)) for x in ("bare", "graph", "cli")}
+        print(f"  {rate:5g} {fig['bare', 'p50']:9.0f} {fig['bare', 'p99']:6.0f} {fig['graph', 'p50']:10.0f} "
+              f"{fig['graph', 'p99']:6.0f} {fig['cli', 'p50']:8.0f} {fig['cli', 'p99']:6.0f} "
+              f"{fig['cli', 'p50'] / fig['bare', 'p50']:13.2f} {fig['cli', 'p99'] / fig['bare', 'p99']:5.2f} "
+              f"{fig['cli', 'p50'] / fig['graph', 'p50']:14.2f} {'%d/%d' % late['bare']:>17} {'%d/%d' % late['graph']:>6} "
+              f"{'%d/%d' % late['cli']:>6}")
+    print("  targets: CLI/bare p50 <= 1.3 at 500 Hz, <= 1.5 at 30 Hz; p99 <= 2; the CLI's late and missed no more than the bare loop's")
 
 
 if __name__ == "__main__":
