@@ -575,35 +575,17 @@ def test_ball_samples_off_the_plate_or_too_fast_are_rejected(monkeypatch):
     assert ball.BallSource.param("plate_size").default == 0.30
 
 
-def test_an_exit_longer_than_the_run_before_it_follows_the_closed_form_path():
-    """Finished 0.5 s into the run, 0.3 rad from home on shoulder_pan (no tilt): the levelling
-    takes T = 1.875 * 0.3 / 0.25 = 2.25 s, longer than the run so far, on s(tau) throughout (the
-    centre's bound opened: the turn carries the plate 15 cm)."""
-    g, q = running(ramp=0.0, max_centre_shift=10.0)
-    for c, _, _ in follow(g, Q_HOME + np.array([0.3, 0, 0, 0, 0, 0]), q, 48):
-        q = c
-    np.testing.assert_allclose(q[0], Q_HOME[0] + 0.3, atol=1e-9)
-    start = q.copy()
-    g.finish()
-    cmds = []
-    while g.finishing and len(cmds) < 1000:
-        q = tick(g, Q_HOME, q)[0]
-        cmds.append(q[0])
-    T = 1.875 * 0.3 / 0.25
-    tau = np.clip(np.arange(len(cmds)) * DT / T, 0, 1)
-    path = start[0] + (tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)) * (Q_HOME[0] - start[0])
-    np.testing.assert_allclose(cmds, path, atol=1e-3)
-    assert len(cmds) * DT == pytest.approx(T, abs=3 * DT) and cmds[-1] == pytest.approx(Q_HOME[0], abs=1e-9)
-
-
-@pytest.mark.parametrize("limit, T", [(1.5, 1.5), (1.875 * 0.3 / 0.5, 1.875 * 0.3 / 0.5), (3.0, 1.875 * 0.3 / 0.25)])
-def test_an_exit_that_approach_speed_would_overrun_takes_exactly_exit_limit(limit, T):
-    """0.3 rad from home on shoulder_pan. At approach_speed 0.25 rad/s the levelling takes
+@pytest.mark.parametrize("limit, T, atol", [(1.5, 1.5, 3e-3), (1.875 * 0.3 / 0.5, 1.875 * 0.3 / 0.5, 6e-3),
+                                             (8.0, 1.875 * 0.3 / 0.25, 1e-3)])
+def test_an_exit_that_approach_speed_would_overrun_takes_exactly_exit_limit(limit, T, atol):
+    """Finished 0.5 s into the run, 0.3 rad from home on shoulder_pan (no tilt; the centre's bound
+    opened: the turn carries the plate 15 cm). At approach_speed 0.25 rad/s the levelling takes
     1.875 * 0.3 / 0.25 = 2.25 s; at exit_speed 0.5 rad/s it could take 1.125 s. With exit_limit
     1.5 s it takes exactly 1.5 s (peak speed 1.875 * 0.3 / 1.5 = 0.375 rad/s), not the 1.125 s
-    exit_speed could; with exit_limit 1.125 s, exactly that (exit_speed, on its edge); with 3 s,
-    the approach_speed's 2.25 s. Each on the closed-form path s(tau) over its own T (the command
-    trails the moving goal by a few mm: it brakes onto each point at max_accel)."""
+    exit_speed could; with exit_limit 1.125 s, exactly that (exit_speed, on its edge); with the
+    default 8 s, the approach_speed's 2.25 s, longer than the run before it. Each on the
+    closed-form path s(tau) over its own T (the faster ones trail the moving goal by a few mm:
+    the command brakes onto each point at max_accel)."""
     g, q = running(ramp=0.0, max_centre_shift=10.0, exit_limit=limit)
     for c, _, _ in follow(g, Q_HOME + np.array([0.3, 0, 0, 0, 0, 0]), q, 48):
         q = c
@@ -615,7 +597,7 @@ def test_an_exit_that_approach_speed_would_overrun_takes_exactly_exit_limit(limi
         cmds.append(q[0])
     tau = np.clip(np.arange(len(cmds)) * DT / T, 0, 1)
     path = start[0] + (tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)) * (Q_HOME[0] - start[0])
-    np.testing.assert_allclose(cmds, path, atol=6e-3)  # T 1.125 s in place of 1.5 s would be 47 mm off
+    np.testing.assert_allclose(cmds, path, atol=atol)  # T 1.125 s in place of 1.5 s would be 47 mm off
     assert abs(len(cmds) - 1 - round(T / DT)) <= 3 and cmds[-1] == pytest.approx(Q_HOME[0], abs=1e-9)
     assert np.abs(np.diff(cmds)).max() / DT <= 1.875 * 0.3 / T + 1e-9  # the path's own peak speed
 
