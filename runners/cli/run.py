@@ -217,12 +217,11 @@ class _Sinks:
         print(f"live: ws://127.0.0.1:{self.live.port} (Foxglove: open connection, Foxglove WebSocket)"
               + ("" if args.realtime else "; the simulation is paced to real time"), file=sys.stderr, flush=True)
 
-    def close(self, ticks: int | None) -> dict[str, str]:
-        """Close the logs (`ticks`: the run's, when it ended) and the view; {path: what went wrong}."""
-        failed = _close_logs(self.logs, ticks)
+    def close(self, ticks: int | None) -> None:
+        """Close the logs (`ticks`: the run's, when it ended) and the view; self.failed: {path: what went wrong}."""
+        self.failed = _close_logs(self.logs, ticks)
         if self.live is not None:
             self.live.close()
-        return failed
 
 
 def _clock(args, graph: Graph, live: bool):
@@ -265,7 +264,7 @@ def _run(args, graph: Graph, ticks: int, clock, replay, sinks: _Sinks):
             with realtime.stop_on_signals(keep=True):
                 res = run(graph, ticks, clock, replay, sinks.observers, progress)
     finally:
-        sinks.failed = sinks.close(res.ticks if res is not None else None)
+        sinks.close(res.ticks if res is not None else None)
     if progress is progress_bar and res.wall_time >= 2.0:
         print(file=sys.stderr)
     return res, granted
