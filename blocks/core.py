@@ -272,6 +272,12 @@ class Block:
         raise NotImplementedError
 
     update = None  # a subclass with state-only outputs defines update(self, *u)
+    # optionally over_firings(self, *u) -> outputs, on a compiled block from its reset state: each
+    # input over n firings (an array, a row a firing; a number's a float array), each output over
+    # them likewise, the state left as after the last update: what output() then update() at each
+    # firing in turn give, bit for bit, in one compiled loop (runners.identify.reuse runs a model
+    # a block at a time over a whole recording)
+    over_firings = None
 
     def activate(self) -> None:
         """Before the first tick of a run: open devices and connections (e.g. DDS readers)."""

@@ -29,26 +29,8 @@ def _outputs_of(outs: list, S: list):
     return env["outputs"]
 
 
-def _play(block, firings) -> None:
-    """Make `block` give its recorded outputs instead of computing them: its n-th firing since
-    the last reset returns firings[n] (one value, or a tuple for several outputs); no update."""
-    at = [0]
-
-    def output(*u):
-        n = at[0]
-        at[0] = n + 1
-        return firings[n]
-
-    def reset():
-        at[0] = 0
-    block.output, block.update, block.reset = output, None, reset
-
-
 class Graph:
-    def __init__(self, sched: Scheduled, compiled: bool = False, played: dict | None = None):
-        """played: {block name: its outputs at each of its firings, indexable in order}: those blocks are
-        not computed but give what a run recorded of them (runners.identify.reuse: the part of
-        a model that a parameter change does not reach)."""
+    def __init__(self, sched: Scheduled, compiled: bool = False):
         self.sched = sched
         self.file = sched.flat.file
         self.name = sched.flat.name
@@ -62,8 +44,6 @@ class Graph:
         for b in sched.blocks:
             b.compiled = compiled
             b.configure()
-        for name, firings in (played or {}).items():
-            _play(self.blocks[name], firings)
         self._S: list = [None] * len(sched.signals)
         self.phases, self.source = generate(sched, self._S)  # phases[k % period]() is base tick k
         self._tick0 = self.phases[0] if sched.period == 1 else None

@@ -276,32 +276,36 @@ def test_a_fit_left_far_above_the_stated_noise_says_it_did_not_converge_and_writ
     assert "at its bound (0.5)" in said.out and not out.exists()
 
 
-def test_an_evaluation_computes_only_what_its_change_reaches_and_equals_the_whole_model(example):
-    """After a first evaluation, changing c runs the ball and the camera only, the latency the
-    camera only, the servos all four; each evaluation's compared signals equal, bit for bit, a
-    plain run of the whole model (load_graph, every block computed) on the same inputs."""
+def _whole(session, values):
+    """The compared signals of a plain run of the whole model (load_graph, every block computed
+    a tick at a time by the scheduler) on the session's recorded inputs."""
     from plateflow.graph import load_graph
     from plateflow.runners.fixedrate.clock import SimClock
     from plateflow.runners.fixedrate.run import run
-    from plateflow.runners.identify.reuse import Cones
     from plateflow.runners.recordings.csvfile import Replay
+
+    g = load_graph(session.ident.model, session.overrides(values), compiled=True)
+    got = {c.output: [] for c, *_ in session.compared}
+    readers = {name: g.reader(name) for name in got}
+    every = {c.output: e for c, e, *_ in session.compared}
+    observers = [(every[name], lambda k, name=name: got[name].append(np.array(readers[name](), float).ravel()))
+                 for name in got]
+    run(g, session.n, SimClock(g.dt), Replay(np.arange(session.n) * g.dt, session.inputs, [], 0), observers,
+        finish_limit=0.0)
+    return {c.output: np.array(got[c.output])[ticks // e] for c, e, ticks, _ in session.compared}
+
+
+def test_an_evaluation_computes_only_what_its_change_reaches_and_equals_the_whole_model(example):
+    """After a first evaluation, changing c runs the ball and the camera only, the latency the
+    camera only, the servos all four; each evaluation (a block at a time, the ball's and the
+    servos' own compiled loops over their firings) gives compared signals equal, bit for bit,
+    to a plain run of the whole model on the same inputs."""
+    from plateflow.runners.identify.reuse import Cones
 
     shipped, _ = example
     session = Session(shipped.ident)
     start = {p.name: p.start for p in session.ident.parameters}
-
-    def whole(values):
-        g = load_graph(session.ident.model, session.overrides(values), compiled=True)
-        got = {c.output: [] for c, *_ in session.compared}
-        readers = {name: g.reader(name) for name in got}
-        every = {c.output: e for c, e, *_ in session.compared}
-        observers = [(every[name], lambda k, name=name: got[name].append(np.array(readers[name](), float).ravel()))
-                     for name in got]
-        run(g, session.n, SimClock(g.dt), Replay(np.arange(session.n) * g.dt, session.inputs, [], 0), observers,
-            finish_limit=0.0)
-        return {c.output: np.array(got[c.output])[ticks // e] for c, e, ticks, _ in session.compared}
-
-    assert isinstance(session.cones, Cones)
+    assert isinstance(session.cones, Cones) and session.cones.blockwise
     runs = []
     for change in ({}, {"ball.c": 0.55}, {"camera.latency": 3 * FRAME}, {"ball.damping": 0.08},
                    {"motion.plate_offset[2]": 0.07}, {"firmware.bandwidth": 45.0}):
@@ -309,7 +313,7 @@ def test_an_evaluation_computes_only_what_its_change_reaches_and_equals_the_whol
         before = dict(session.cones.ran)
         got = session.simulate(values)
         runs.append({b for b in before if session.cones.ran[b] > before[b]})
-        ref = whole(values)
+        ref = _whole(session, values)
         for name in ref:
             np.testing.assert_array_equal(got[name], ref[name], err_msg=f"{change}: {name}")
     assert runs == [{"firmware", "motion", "ball", "camera"}, {"ball", "camera"}, {"camera"}, {"ball", "camera"},
@@ -319,6 +323,52 @@ def test_an_evaluation_computes_only_what_its_change_reaches_and_equals_the_whol
     session.simulate({**start, "firmware.bandwidth": 50.0}, {"q"})
     session.simulate({**start, "firmware.bandwidth": 50.0}, {"q"})
     assert {b: session.cones.ran[b] - before[b] for b in before} == {"firmware": 1, "motion": 0, "ball": 0, "camera": 0}
+
+
+def test_recorded_inputs_that_are_not_finite_are_held_as_the_live_graph_holds_them(example):
+    """A recording whose joint targets hold a NaN row and an inf, and whose time_from_start is NaN
+    for its first 0.2 s, then each target's 1/30 s, 20 ms for a while, 0 and inf once each: the
+    model a block at a time (the servos' compiled loop taking each segment's time from it) equals,
+    bit for bit, the whole model on the scheduler, whose input setters reject and hold."""
+    from plateflow.runners.identify.reuse import held_inputs
+
+    shipped, _ = example
+    session = Session(shipped.ident)
+    q = session.inputs["q_cmd"].copy()
+    q[3000] = np.nan
+    q[4500, 2] = np.inf
+    tfs = np.full(session.n, FRAME)
+    tfs[:300], tfs[6000:7500], tfs[8000], tfs[9000] = np.nan, 0.02, 0.0, np.inf
+    session.inputs = {"q_cmd": q, "tfs": tfs}  # what a recording of /time_from_start would give
+    session.held_inputs = {"q_cmd": held_inputs(q, np.array(session.base.input_specs["q_cmd"].default)),
+                           "tfs": held_inputs(tfs, 0.0)}
+    assert session.held_inputs["tfs"][:300] == [0.0] * 300 and session.held_inputs["tfs"][9000] == FRAME  # held, as rejected
+    np.testing.assert_array_equal(session.held_inputs["q_cmd"][3000], q[2999])
+    values = {p.name: p.start for p in session.ident.parameters}
+    got, ref = session.simulate(values), _whole(session, values)
+    for name in ref:
+        np.testing.assert_array_equal(got[name], ref[name], err_msg=name)
+    assert not np.array_equal(got["q"], shipped.simulate(values)["q"])  # the segments' times were felt
+
+
+def test_a_model_with_a_loop_is_simulated_whole_and_equals_the_scheduler(tmp_path, example):
+    """A model with a loop beside its chain (the camera's positions summed with their own echo
+    through a one-tick delay): no block order runs each after all it reads, so each evaluation
+    runs the whole model on the scheduler, and equals a plain run of it."""
+    doc = yaml.safe_load((ROOT / "graphs" / "identify_rig.yaml").read_text())
+    doc["blocks"]["echo"] = {"type": "sum", "shape": [2], "kb": 0.5, "rate": 30}
+    doc["blocks"]["hold"] = {"type": "delay", "shape": [2], "ticks": 1, "rate": 30}
+    doc["connections"] += ["camera.meas -> echo.a", "hold.y -> echo.b", "echo.y -> hold.u"]
+    (tmp_path / "loop_rig.yaml").write_text(yaml.safe_dump(doc))
+    ident = yaml.safe_load(EXAMPLE.read_text())
+    ident.update(model=str(tmp_path / "loop_rig.yaml"), recording=str(EXAMPLE.parent / ident["recording"]))
+    (tmp_path / "loop.yaml").write_text(yaml.safe_dump(ident))
+    session = Session(load_ident(tmp_path / "loop.yaml"))
+    assert not session.cones.blockwise
+    values = {p.name: p.start for p in session.ident.parameters} | {"ball.c": 0.55}
+    got, ref = session.simulate(values), _whole(session, values)
+    for name in ref:
+        np.testing.assert_array_equal(got[name], ref[name], err_msg=name)
 
 
 @pytest.mark.parametrize("seed, dropout", [(11, 0.2)])

@@ -29,6 +29,36 @@ def servo(q, qd, start, goal, f, ramp, w2, w1, dt, a, v, qn, qdn, qddn):
         qn[j] = qj + vn * dt
 
 
+def _firmware_firings(q, qd, qdd, start, goal, seg, targets, durations, lookahead, w2, w1, dt, a, v, Q, QD, QDD):
+    """ArmFirmware over len(Q) firings (what over_firings calls): firing k's outputs Q[k], QD[k],
+    QDD[k] from the state, then its update on targets[k] and durations[k] (ArmFirmware._step and
+    _new_segment on arrays); q, qd, qdd, start, goal and seg = (t_seg, la) in place."""
+    t_seg, la = seg[0], seg[1]
+    for k in range(Q.shape[0]):
+        Q[k] = q
+        QD[k] = qd
+        QDD[k] = qdd
+        target, differs, finite = targets[k], False, True
+        for j in range(6):
+            differs = differs or target[j] != goal[j]
+            finite = finite and math.isfinite(target[j])
+        if differs and finite:  # a new segment from where the set-point is
+            f = min(1.0, t_seg / la)
+            for j in range(6):
+                start[j] = start[j] + f * (goal[j] - start[j])
+                goal[j] = target[j]
+            if durations[k] > 0.0:
+                la = min(1.0, max(dt, durations[k]))
+            elif not lookahead:
+                la = min(1.0, max(dt, t_seg))
+            t_seg = 0.0
+        t_seg += dt
+        f = min(1.0, t_seg / la)
+        ramp = 1.0 / la if f < 1.0 else 0.0
+        servo(Q[k], QD[k], start, goal, f, ramp, w2, w1, dt, a, v, q, qd, qdd)
+    seg[0], seg[1] = t_seg, la
+
+
 @register("arm_firmware")
 class ArmFirmware(Block):
     """Streamed joint targets in, actual joint motion out (rad, rad/s, rad/s^2).
@@ -120,6 +150,23 @@ class ArmFirmware(Block):
         elif not self.lookahead:  # auto: the period the targets arrive at
             self.la = min(1.0, max(self.dt, self.t_seg))
         self.t_seg = 0.0
+
+    def over_firings(self, q_target, time_from_start=None):
+        """Block.over_firings: n firings' outputs (q, qdot, qddot, each (n, 6)) in one compiled loop
+        (compiled on the first call: a run tick by tick never pays for it)."""
+        from plateflow.blocks import jit
+
+        F1, F2, f = jit.F1, jit.F2, jit.f
+        firings = jit.entry(_firmware_firings, jit.void(*[F1] * 6, F2, F1, f, F1, F1, f, f, f, F2, F2, F2), (servo,))
+        n = len(q_target)
+        durations = np.zeros(n) if time_from_start is None else np.nan_to_num(
+            np.asarray(time_from_start, float), nan=0.0, posinf=0.0, neginf=0.0)
+        Q, QD, QDD = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
+        q, qd, qdd, seg = self.q.copy(), self.qd.copy(), self.qdd.copy(), np.array([self.t_seg, self.la])
+        firings(q, qd, qdd, self.start, self.goal, seg, jit.f64c(q_target), durations, float(self.lookahead),
+                *self._gains, Q, QD, QDD)
+        self.q, self.qd, self.qdd, (self.t_seg, self.la) = q, qd, qdd, seg.tolist()
+        return Q, QD, QDD
 
     def update(self, q_target):
         self._step(q_target, 0.0)

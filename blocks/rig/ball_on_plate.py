@@ -136,6 +136,20 @@ def _ball_update(s, prev, R, w, a, l, on, started, dt, n, grav, rho, c, b, half)
     return on
 
 
+def _ball_firings(s, prev, R, w, a, l, on, started, dt, n, grav, rho, c, b, half, X, on_out):
+    """BallOnPlate over len(X) firings (what over_firings calls): firing k's outputs X[k] and
+    on_out[k] from the state, then _ball_update on R[k], w[k], a[k], l[k]; s and prev in place,
+    returns on."""
+    for k in range(X.shape[0]):
+        X[k, 0], X[k, 1], X[k, 2], X[k, 3] = s[0], s[1], s[2], s[3]
+        on_out[k] = on
+        was_on = on
+        on = _ball_update(s, prev, R[k], w[k], a[k], l[k], on, started, dt, n, grav, rho, c, b, half)
+        if was_on:
+            started = 1.0
+    return on
+
+
 @register("ball_on_plate")
 class BallOnPlate(Block):
     """Ball state X = (x, y, xdot, ydot) in {P} (m, m/s) from the plate's motion.
@@ -191,6 +205,23 @@ class BallOnPlate(Block):
 
     def output(self):
         return self.s[:4].copy(), self.on
+
+    def over_firings(self, R_WP, omega, alpha, a_O):
+        """Block.over_firings: n firings' outputs (X (n, 4), on_plate (n,)) in one compiled loop (compiled
+        on the first call: a run tick by tick never pays for it)."""
+        from plateflow.blocks import jit
+
+        f, F1, F2 = jit.f, jit.F1, jit.F2
+        firings = jit.entry(_ball_firings, f(F1, F1, jit.F3, F2, F2, F2, f, f, f, jit.i, f, f, f, f, f, F2, F1),
+                            (_ball_update, advance))
+        f64c = self._f64c
+        X, on = np.empty((len(R_WP), 4)), np.empty(len(R_WP))
+        was_on = self.on
+        self.on = firings(self.s, self.prev, f64c(R_WP), f64c(omega), f64c(alpha), f64c(a_O), self.on, self.started,
+                          *self._p, X, on)
+        if len(R_WP) and was_on:
+            self.started = 1.0
+        return X, on
 
     def update(self, R_WP, omega, alpha, a_O):
         was_on = self.on

@@ -1,81 +1,88 @@
-"""Simulate only what a parameter change reaches: a model's blocks played back from earlier runs.
+"""A model simulated a block at a time over the whole session, reusing what a parameter change does not reach.
 
-A block's outputs over a run on the same recorded inputs are a function of its own parameters
-and those of every block upstream of it (its cone: the blocks its inputs come from, and theirs;
-a block in a loop is in its own). A fit varies a few parameters at a time (a finite-difference
-column moves one; a stepped latency moves the camera alone), so most cones are unchanged from
-one evaluation to the next. Each evaluation here
+A model fed from a recording is open loop: its inputs are known for the whole session before
+it runs. When its blocks form no loop (over every wire, feedthrough or not) and none can stop a
+run, a block's inputs over the session are its upstream blocks' outputs over the session, so
+each block can run alone over all its firings, upstream first, exactly as the scheduler would
+have run it (plateflow.codegen: at base tick k a block fires when its `every` divides k, its
+output() on the values its feedthrough inputs hold then, then its update() on all its inputs; a
+signal holds its producer's latest firing, the one at floor(k / every) of the producer's
+period, and a graph input its latest finite value). The same calls in the same order on the
+same values: the same outputs, bit for bit (a test holds them equal to a run of the whole
+model), and none of the scheduler's own work a tick.
 
-- runs only the blocks a compared signal needs (the cones of their producers),
-- of those, plays back each block whose cone's parameters equal a run kept in the cache (its
-  outputs at each of its firings, recorded from the signal store after the tick), when a
-  block that is run reads it or it is compared; the cached blocks upstream of those are left
-  out altogether, and so are the recorded inputs no block that runs reads (the run then steps
-  over the ticks in which nothing runs),
-- and keeps the outputs of every block it ran, under its cone's parameters.
-
-What a played block gives is what the block computed, bit for bit (a test holds the outputs
-equal to a run of the whole model). Limits: the last CACHE_RUNS runs of each block are kept.
+A block's outputs over a session are a function of its own parameters and those of every block
+upstream of it (its cone). A fit varies a few parameters at a time (a finite-difference column
+moves one; a stepped latency moves the camera alone), so most cones are unchanged from one
+evaluation to the next. Each evaluation runs only the blocks the compared signals need whose
+cone's parameters no kept run matches, and keeps what they give under their cone's parameters.
+Limits: the last CACHE_RUNS runs of each block are kept.
 """
 
 from __future__ import annotations
 
-import dataclasses
+import graphlib
 from collections import OrderedDict
+from itertools import repeat
 
 import numpy as np
 
 from plateflow.codegen import _frozen
+from plateflow.problems import BlockFailed
 
 CACHE_RUNS = 8  # runs kept per block (a block's outputs over 20 s at 500 Hz: 10000 firings, 1.4 MB for 18 numbers)
 
 
 class Recorded:
-    """A block's outputs at each firing of a run: firings[n] is what its n-th firing returned
-    (one value, or a tuple for several outputs). A vector output is kept as one array, a row a
-    firing; a number as a list of floats."""
+    """A block's outputs at each firing of a run, a column per output port: a vector's as one
+    array (a row a firing), a number's as a list of the values the block returned."""
 
     def __init__(self, columns: list):
         self.columns = columns
-        self.one = columns[0] if len(columns) == 1 else None
-
-    def __getitem__(self, n: int):
-        if self.one is not None:
-            return self.one[n]
-        return tuple([c[n] for c in self.columns])
 
 
-def recorder(store: list, slots: list[int], shapes: list[tuple], firings: int):
-    """(record(k), done()): record() keeps the signals in store[slots] after a firing (as the
-    observer of the block's period), done() gives them as Recorded."""
-    columns = [[0.0] * firings if shape == () else np.empty((firings, *shape)) for shape in shapes]
-    pairs = list(zip(columns, slots))
-    at = [0]
+def firings(ticks: int, every: int) -> int:
+    """How many times a block of period `every` fires in `ticks` base ticks from tick 0."""
+    return (ticks - 1) // every + 1
 
-    def record(k):
-        n = at[0]
-        for c, j in pairs:
-            c[n] = store[j]
-        at[0] = n + 1
-    return record, lambda: Recorded(columns)
+
+def held_inputs(values: np.ndarray, default) -> np.ndarray | list:
+    """A recorded graph input on the tick grid, (ticks, *shape), as the model holds it each tick:
+    a row with a NaN or an inf is rejected and the last finite one held (before any, the input's
+    default), as plateflow.graph's setters do. A number's as a list of floats."""
+    rows = values.reshape(len(values), -1)
+    finite = np.isfinite(rows.sum(axis=1)) if values.ndim <= 2 else np.isfinite(rows).all(axis=1)
+    last = np.maximum.accumulate(np.where(finite, np.arange(len(values)), -1))
+    held = np.concatenate([np.asarray(default, float).reshape(1, *values.shape[1:]), values])[last + 1]
+    return held.tolist() if values.ndim == 1 else held
+
+
+def values_at(column, idx: np.ndarray, index: int | None):
+    """A column's values at the firings idx (each one's element `index` as a float, if given)."""
+    if isinstance(column, np.ndarray):
+        return column[idx] if index is None else column[idx, index].tolist()
+    return [column[i] for i in idx.tolist()]
 
 
 class Cones:
-    """The cones of a scheduled model and the runs kept of its blocks."""
+    """A model's blocks in an order that runs each after every block it reads, their cones, and
+    the runs kept of them."""
 
     def __init__(self, sched, compared: dict[str, str | None]):
         """compared: {compared output: the block that produces it (None for a graph input)}."""
         self.feeds: dict[str, set[str]] = {}  # block -> the blocks its inputs come from
-        self.reads: dict[str, set[str]] = {}  # block -> the graph inputs it reads
         for b in sched.blocks:
             wires = [sched.wires[(b.name, p.name)] for p in b.inputs]
             self.feeds[b.name] = {w.signal.block.name for w in wires if w.signal.block is not None}
-            self.reads[b.name] = {w.signal.name for w in wires if w.signal.block is None}
         self.cone = {name: self._closure(name) for name in self.feeds}
-        self.order = [b.name for b in sched.blocks]
+        try:  # upstream first; a loop (over any wire) or a block that may stop the run: simulated whole
+            self.order = list(graphlib.TopologicalSorter(self.feeds).static_order())
+            self.blockwise = not any(b.can_stop for b in sched.blocks)
+        except graphlib.CycleError:
+            self.order, self.blockwise = [b.name for b in sched.blocks], False
         self.compared = compared
         self.cache: dict[str, OrderedDict] = {name: OrderedDict() for name in self.feeds}
-        self.ran: dict[str, int] = {name: 0 for name in self.feeds}  # runs of each block computed, not played
+        self.ran: dict[str, int] = {name: 0 for name in self.feeds}  # runs of each block computed, not reused
 
     def _closure(self, name: str) -> frozenset:
         seen, todo = {name}, [name]
@@ -88,18 +95,17 @@ class Cones:
 
     def plan(self, sched, signals) -> tuple[list[str], dict[str, Recorded], dict]:
         """For a model loaded with this evaluation's parameters and the compared signals it needs:
-        (the blocks to run, {block: its recorded outputs} to play, {block: its cone's key})."""
+        (the blocks to run, upstream first; {block: its kept outputs} for the others needed; {block:
+        its cone's key})."""
         own = {b.name: tuple((p.name, _frozen(getattr(b, p.name))) for p in b.params) for b in sched.blocks}
         producers = {self.compared[s] for s in signals} - {None}
         needed = set().union(*(self.cone[p] for p in producers)) if producers else set()
         key = {name: _hashable(tuple(own[n] for n in sorted(self.cone[name]))) for name in needed}
-        cached = {name for name in needed if key[name] is not None and key[name] in self.cache[name]}
-        run = [name for name in self.order if name in needed and name not in cached]
-        wanted = producers.union(*(self.feeds[name] for name in run))
-        play = {name: self.cache[name][key[name]] for name in self.order if name in cached and name in wanted}
-        for name in play:
+        kept = {name: self.cache[name][key[name]] for name in needed
+                if key[name] is not None and key[name] in self.cache[name]}
+        for name in kept:
             self.cache[name].move_to_end(key[name])
-        return run, play, key
+        return [name for name in self.order if name in needed and name not in kept], kept, key
 
     def keep(self, name: str, key, recorded: Recorded) -> None:
         """A run of block `name` under its cone's key (the oldest of CACHE_RUNS dropped; none kept
@@ -112,9 +118,53 @@ class Cones:
         while len(c) > CACHE_RUNS:
             c.popitem(last=False)
 
-    def inputs_read(self, run: list[str]) -> set[str]:
-        """The graph inputs the blocks that run read."""
-        return set().union(*(self.reads[name] for name in run)) if run else set()
+
+def run_block(sched, block, ticks: int, outputs: dict[str, Recorded], inputs: dict) -> Recorded:
+    """Block `block` of the scheduled model alone over its firings in `ticks` base ticks: its
+    inputs from `outputs` ({block upstream: its outputs}) and `inputs` ({graph input: as held each
+    tick}), as the scheduler gives them (the module docstring)."""
+    every = sched.every[block.name]
+    n = firings(ticks, every)
+    at = np.arange(n) * every
+
+    def series(port: str):
+        w = sched.wires[(block.name, port)]
+        src = w.signal.block
+        if src is None:
+            return values_at(inputs[w.signal.name], at, w.index)
+        column = [f"{src.name}.{p.name}" for p in src.outputs].index(w.signal.name)
+        return values_at(outputs[src.name].columns[column], at // sched.every[src.name], w.index)
+
+    every_input = {p.name: series(p.name) for p in block.inputs}
+    feed = [every_input[p] for p in block.feedthrough_inputs()]
+    args = zip(*feed) if feed else repeat((), n)
+    block.compiled = True
+    block.configure()
+    block.reset()
+    block.activate()
+    out, upd = block.output, block.update
+    shapes = [sched.signals[f"{block.name}.{p.name}"].shape for p in block.outputs]
+    got = []
+    try:
+        if block.over_firings is not None:  # the block's own compiled loop over its firings
+            outs = block.over_firings(*[np.asarray(v, float) for v in every_input.values()])
+            outs = (outs,) if len(shapes) == 1 else outs
+            return Recorded([o.tolist() if shape == () else o for o, shape in zip(outs, shapes)])
+        if upd is None:
+            got = [out(*a) for a in args]
+        else:
+            keep = got.append
+            for a, u in zip(args, zip(*every_input.values()) if every_input else repeat((), n)):
+                keep(out(*a))
+                upd(*u)
+    except Exception as e:  # the block's own code: one line naming it, as a run's failure is
+        k = len(got) * every
+        raise BlockFailed(f"block {block.name} ({block.type_name}) raised {type(e).__name__}: {e} at tick {k} "
+                          f"(t = {k / sched.flat.rate:.6g} s)") from e
+    finally:
+        block.deactivate()
+    columns = [got] if len(shapes) == 1 else [list(c) for c in zip(*got)] if got else [[] for _ in shapes]
+    return Recorded([c if shape == () else np.array(c, float).reshape(n, *shape) for c, shape in zip(columns, shapes)])
 
 
 def _hashable(key: tuple) -> tuple | None:
@@ -124,9 +174,3 @@ def _hashable(key: tuple) -> tuple | None:
     except TypeError:
         return None
     return key
-
-
-def reduced(sched, run: list[str], play: dict):
-    """The schedule with only the blocks that run or are played, in their order."""
-    keep = set(run) | set(play)
-    return dataclasses.replace(sched, blocks=[b for b in sched.blocks if b.name in keep])

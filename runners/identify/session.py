@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .reuse import Cones
+from .reuse import Cones, firings, held_inputs, values_at
 from .spec import Ident, IdentError
 
 WINDOW_SLACK_S = 0.1  # a window may end this far past the recording's last sample (a 20 s session's is at 19.999 s)
@@ -122,6 +122,11 @@ class Session:
             every = g.sched.every[sig.block.name] if sig.block is not None else 1
             self.compared.append((c, every, ticks, replay.values[f"_rec_{c.output}"][ticks].reshape(ticks.size, -1)))
         self.samples = sum(r.size for *_, r in self.compared)
+        self.held_inputs = {}  # each graph input as the model holds it each tick (one not recorded: its default)
+        for name, io in g.input_specs.items():
+            default = np.zeros(io.shape) if io.default is None else np.array(io.default, float)
+            recorded = self.inputs.get(name, np.broadcast_to(default, (self.n, *io.shape)))
+            self.held_inputs[name] = held_inputs(recorded, default)
         self.evaluations = 0
         self.cones = Cones(g.sched, {c.output: (g.sched.outputs[c.output].signal.block.name
                                                 if g.sched.outputs[c.output].signal.block is not None else None)
@@ -146,43 +151,54 @@ class Session:
 
     def simulate(self, values: dict[str, float], only: set[str] | None = None) -> dict[str, np.ndarray]:
         """{compared output: its values at its sample ticks, (ticks, size)} of the model with these
-        values, for the compared outputs in `only` (default all); only the blocks that these
-        values change are computed, the others played back from earlier runs (runners.identify.reuse)."""
+        values, for the compared outputs in `only` (default all): a block at a time, only the blocks
+        that these values change computed, the others' outputs kept from earlier runs
+        (runners.identify.reuse); a model with a loop, or a block that may stop the run, whole."""
         from plateflow.compile import load_scheduled
+
+        from .reuse import run_block
+
+        self.evaluations += 1
+        sched = load_scheduled(self.ident.model, self.overrides(values))
+        used = [entry for entry in self.compared if only is None or entry[0].output in only]
+        if not self.cones.blockwise:
+            return self._whole(sched, used)
+        run, outputs, key = self.cones.plan(sched, [c.output for c, *_ in used])
+        blocks = {b.name: b for b in sched.blocks}
+        for name in run:
+            outputs[name] = run_block(sched, blocks[name], self.n, outputs, self.held_inputs)
+            self.cones.keep(name, key[name], outputs[name])
+        got = {}
+        for c, every, ticks, _ in used:
+            w = sched.outputs[c.output]
+            if w.signal.block is None:
+                column = self.held_inputs[w.signal.name]
+            else:
+                b = w.signal.block
+                column = outputs[b.name].columns[[f"{b.name}.{p.name}" for p in b.outputs].index(w.signal.name)]
+            got[c.output] = np.array(values_at(column, ticks // every, w.index), float).reshape(ticks.size, -1)
+        return got
+
+    def _whole(self, sched, used) -> dict[str, np.ndarray]:
+        """The compared outputs of a run of the whole model on the scheduler."""
         from plateflow.graph import Graph
         from plateflow.runners.fixedrate.clock import SimClock
         from plateflow.runners.fixedrate.run import run
         from plateflow.runners.recordings.csvfile import Replay
 
-        from .reuse import recorder, reduced
-
-        self.evaluations += 1
-        sched = load_scheduled(self.ident.model, self.overrides(values))
-        used = [entry for entry in self.compared if only is None or entry[0].output in only]
-        ran, play, key = self.cones.plan(sched, [c.output for c, *_ in used])
-        g = Graph(reduced(sched, ran, play), compiled=True, played=play)
-        stores, observers, kept = {}, [], []
+        g = Graph(sched, compiled=True)
+        stores, observers = {}, []
         for c, every, ticks, _ in used:
             read = g.reader(c.output)
-            out = np.full(((self.n - 1) // every + 1, int(np.prod(g.shape(c.output))) or 1), np.nan)
+            out = np.full((firings(self.n, every), int(np.prod(g.shape(c.output))) or 1), np.nan)
 
             def keep(k, out=out, read=read, every=every):
                 out[k // every] = read()
             observers.append((every, keep))
             stores[c.output] = out
-        for name in ran:  # each block that runs: its outputs after each of its firings, for the cache
-            ports = [f"{name}.{p.name}" for p in g.blocks[name].outputs]
-            if ports:
-                every = sched.every[name]
-                record, done = recorder(g.slot(ports[0])[0], [sched.signals[q].slot for q in ports],
-                                        [sched.signals[q].shape for q in ports], (self.n - 1) // every + 1)
-                observers.append((every, record))
-                kept.append((name, done))
-        read = self.cones.inputs_read(ran)
-        inputs = {n: v for n, v in self.inputs.items() if n in read}
-        run(g, self.n, SimClock(g.dt), Replay(np.arange(self.n) * g.dt, inputs, [], 0), observers, finish_limit=0.0)
-        for name, done in kept:
-            self.cones.keep(name, key[name], done())
+        run(g, self.n, SimClock(g.dt), Replay(np.arange(self.n) * g.dt, self.inputs, [], 0), observers, finish_limit=0.0)
+        for name in self.cones.ran:
+            self.cones.ran[name] += 1
         return {c.output: stores[c.output][ticks // every] for c, every, ticks, _ in used}
 
     def residuals(self, values: dict[str, float], only: set[str] | None = None, scale: dict | None = None) -> np.ndarray:
