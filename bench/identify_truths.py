@@ -6,7 +6,8 @@ session as docs/guides/identification.md says (`plateflow run graphs/sim_closed_
 the chirp, the truth set, the carried centre, optionally 20 % dropped frames), and identifies it
 with the shipped graphs/examples/identify.yaml from the model's defaults (the same Session and
 fit `plateflow identify` runs). A truth whose closed loop loses the ball before 20 s (5 frames late with slow servos)
-is fitted on the part before it fell, as a lab would. A case passes when the fit says it did not converge (nothing
+is recorded again as the guide says, the chirp's amplitude halved (0.06, 0.03, then 0.015 m), and a session
+that loses it even so is fitted on the part before it fell. A case passes when the fit says it did not converge (nothing
 written as identified), or when every parameter is identified with the latency exact, c within
 5 %, the damping within 0.01 1/s, the bandwidth within 10 % and the offset within 2 mm; each
 95 % interval's cover of its truth is counted (the issue asks 19 of 20).
@@ -39,12 +40,15 @@ def draw(seed: int) -> tuple[dict, int]:
     return truth, int(rng.integers(0, 1000))
 
 
-def record(truth: dict, noise_seed: int, dropout: float, path: Path) -> subprocess.CompletedProcess:
+AMPLITUDES = (0.06, 0.03, 0.015)  # m: the guide's chirp, then halved while the loop loses the ball
+
+
+def record(truth: dict, noise_seed: int, dropout: float, path: Path, amplitude: float) -> subprocess.CompletedProcess:
     """A 20 s chirp session of the closed loop on the simulator with this truth, logged to path."""
     sets = [f"camera.latency={truth['camera.latency']!r}", "ball.inertia=custom", f"ball.c={truth['ball.c']!r}",
             f"ball.damping={truth['ball.damping']!r}", f"firmware.bandwidth={truth['firmware.bandwidth']!r}",
             f"motion.plate_offset=[0,0,{truth['motion.plate_offset[2]']!r}]", "motion.centre=carried",
-            "reference.kind=chirp", "reference.amplitude=0.06", f"camera.dropout={dropout!r}"]
+            "reference.kind=chirp", f"reference.amplitude={amplitude!r}", f"camera.dropout={dropout!r}"]
     cmd = [sys.executable, "-m", "plateflow", "run", "graphs/sim_closed_loop.yaml", "--duration", "20",
            "--seed", str(noise_seed), "--signals", "q_cmd=ctl.q_target,q=firmware.q,meas=camera.meas",
            "--log", str(path)]
@@ -86,17 +90,21 @@ def case(seed: int, dropout: float, folder: Path) -> tuple[dict, dict, object]:
 
     truth, noise_seed = draw(seed)
     log = folder / f"truth{seed}_{dropout:g}.mcap"
-    r = record(truth, noise_seed, dropout, log)
-    fell = re.search(r"stopped at t = (\S+) s by fell", r.stdout)
-    if r.returncode != 0 and fell is None:
-        raise RuntimeError(f"the recording of truth {seed} failed: {r.stdout.strip()[-400:]} {r.stderr.strip()[-400:]}")
-    # a rig this far from the controller's model (5 frames late, slow servos, a long lever) may
-    # not hold the ball for 20 s: its session is the part before the ball fell, as a lab's would be
+    for amplitude in AMPLITUDES:  # the guide: a session that loses the ball is recorded again, gentler
+        r = record(truth, noise_seed, dropout, log, amplitude)
+        fell = re.search(r"stopped at t = (\S+) s by fell", r.stdout)
+        if r.returncode != 0 and fell is None:
+            raise RuntimeError(f"the recording of truth {seed} failed: {r.stdout.strip()[-400:]} {r.stderr.strip()[-400:]}")
+        if fell is None:
+            break
+    # a rig this far from the controller's model that loses the ball even so: its session is
+    # the part before the ball fell, as a lab's would be
     windows = [(0.0, float(fell.group(1)) - 0.5)] if fell else None
     f = fit(Session(load_ident(Path(__file__).resolve().parents[1] / "graphs" / "examples" / "identify.yaml",
                                recording=str(log), windows=windows)))
     verdict = judge(truth, f)
     verdict["fell"] = float(fell.group(1)) if fell else None
+    verdict["amplitude"] = amplitude
     return truth, verdict, f
 
 
@@ -115,7 +123,9 @@ def main() -> None:
             passed += v["passed"]
             for k, c in v["covered"].items():
                 covered.setdefault(k, []).append(c)
-            print(f"seed {seed}: " + (f"the loop lost the ball at {v['fell']:.1f} s, fitted before it; " if v["fell"] else "")
+            print(f"seed {seed}: " + (f"chirp {v['amplitude']:g} m (the loop lost the ball at more); "
+                                      if v["amplitude"] != AMPLITUDES[0] else "")
+                  + (f"the loop lost the ball at {v['fell']:.1f} s, fitted before it; " if v["fell"] else "")
                   + f"{'converged' if v['converged'] else 'NOT converged'}, "
                   f"{'within' if v['within'] else 'OUTSIDE'} the issue's tolerances, {f.seconds:.0f} s fit "
                   f"({time.perf_counter() - t0:.0f} s with the recording); truth "

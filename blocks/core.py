@@ -275,8 +275,8 @@ class Block:
     # optionally over_firings(self, *u) -> outputs, on a compiled block from its reset state: each
     # input over n firings (an array, a row a firing; a number's a float array), each output over
     # them likewise, the state left as after the last update: what output() then update() at each
-    # firing in turn give, bit for bit, in one compiled loop (runners.identify.reuse runs a model
-    # a block at a time over a whole recording)
+    # firing in turn give, bit for bit, in one call (a compiled loop, or a library's calls in a
+    # loop of their own; runners.identify.reuse runs a model a block at a time over a recording)
     over_firings = None
 
     def activate(self) -> None:

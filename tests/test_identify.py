@@ -2,6 +2,7 @@
 a recording that does not excite a parameter says so; bad identification files are one line."""
 
 import math
+import re
 import subprocess
 import sys
 
@@ -369,6 +370,46 @@ def test_a_model_with_a_loop_is_simulated_whole_and_equals_the_scheduler(tmp_pat
     got, ref = session.simulate(values), _whole(session, values)
     for name in ref:
         np.testing.assert_array_equal(got[name], ref[name], err_msg=name)
+
+
+def test_a_model_block_that_raises_mid_session_is_one_line_naming_it(tmp_path, capsys):
+    """A model whose camera feeds a block of the user's own that raises once the ball is 1 cm
+    out: `identify` stops with one line naming the block, its type and the tick, exit 1, and
+    writes no overrides file."""
+    (tmp_path / "tripwire.py").write_text(
+        "import plateflow\n\n\n@plateflow.register('tripwire_41')\nclass Tripwire(plateflow.Block):\n"
+        "    inputs = (plateflow.Port('u', (2,), 'm'),)\n    outputs = (plateflow.Port('y', (2,), 'm'),)\n"
+        "    pure = True\n\n    def output(self, u):\n        if abs(u[0]) > 0.01:\n"
+        "            raise ValueError('the ball left the centre')\n        return u\n")
+    doc = yaml.safe_load((ROOT / "graphs" / "identify_rig.yaml").read_text())
+    doc["imports"] = [str(tmp_path / "tripwire.py")]
+    doc["blocks"]["trip"] = {"type": "tripwire_41", "rate": 30}
+    doc["connections"] = [c if c != "camera.meas -> meas" else "trip.y -> meas" for c in doc["connections"]]
+    doc["connections"].append("camera.meas -> trip.u")
+    (tmp_path / "trip_rig.yaml").write_text(yaml.safe_dump(doc))
+    ident = yaml.safe_load(EXAMPLE.read_text())
+    ident.update(model=str(tmp_path / "trip_rig.yaml"), recording=str(EXAMPLE.parent / ident["recording"]))
+    (tmp_path / "trip.yaml").write_text(yaml.safe_dump(ident))
+    out = tmp_path / "o.yaml"
+    assert main(["identify", str(tmp_path / "trip.yaml"), "--out", str(out)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    said = re.fullmatch(r"error: block trip \(tripwire_41\) raised ValueError: the ball left the centre at tick (\d+) "
+                        r"\(t = (\S+) s\)", err[-1])
+    assert said, err[-1]
+    # the first tick of the camera's period at which the model's ball (from the file's starts) is 1 cm out
+    session = Session(load_ident(tmp_path / "trip.yaml"))
+    values = {p.name: p.start for p in session.ident.parameters}
+    g = __import__("plateflow").load_graph(EXAMPLE.parent.parent / "identify_rig.yaml", session.overrides(values))
+    k, every = 0, g.sched.every["camera"]
+    read = g.reader("camera.meas")
+    feed = session.held_inputs["q_cmd"]
+    while True:
+        g.step({"q_cmd": feed[k]})
+        if k % every == 0 and abs(read()[0]) > 0.01:
+            break
+        k += 1
+    assert int(said.group(1)) == k and float(said.group(2)) == pytest.approx(k / 1500, abs=1e-6)
+    assert not out.exists()
 
 
 @pytest.mark.parametrize("seed, dropout", [(11, 0.2)])

@@ -51,6 +51,25 @@ class PlateMotion(Block):
         self._still = np.zeros(3)  # a_O of a fixed centre, one read-only array for every tick
         self._still.flags.writeable = False
 
+    def over_firings(self, q, qdot, qddot):
+        """Block.over_firings: n firings' outputs (R_WP (n, 3, 3), omega, alpha, a_O (n, 3)), the
+        same pinocchio calls as output() a firing each, written into the output arrays."""
+        model, data, joint, fid, pose = self.model, self.data, self._joint, self._fid, self._pose
+        fk, place, velocity, acceleration = pin.forwardKinematics, pin.updateFramePlacement, pin.getVelocity, pin.getAcceleration
+        classical, frame = pin.getFrameClassicalAcceleration, pin.LOCAL_WORLD_ALIGNED
+        n = len(q)
+        R, omega, alpha, a_O = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, 3)), np.zeros((n, 3))
+        carried = self.centre == "carried"
+        for k in range(n):
+            fk(model, data, q[k], qdot[k], qddot[k])
+            place(model, data, fid)
+            R[k] = pose.rotation
+            omega[k] = velocity(model, data, joint, frame).angular
+            alpha[k] = acceleration(model, data, joint, frame).angular
+            if carried:
+                a_O[k] = classical(model, data, fid, frame).linear
+        return R, omega, alpha, a_O
+
     def output(self, q, qdot, qddot):
         model, data, joint = self.model, self.data, self._joint
         pin.forwardKinematics(model, data, q, qdot, qddot)

@@ -146,21 +146,22 @@ def run_block(sched, block, ticks: int, outputs: dict[str, Recorded], inputs: di
     shapes = [sched.signals[f"{block.name}.{p.name}"].shape for p in block.outputs]
     got = []
     try:
-        if block.over_firings is not None:  # the block's own compiled loop over its firings
+        if block.over_firings is not None:  # the block's own loop over its firings
             outs = block.over_firings(*[np.asarray(v, float) for v in every_input.values()])
             outs = (outs,) if len(shapes) == 1 else outs
             return Recorded([o.tolist() if shape == () else o for o, shape in zip(outs, shapes)])
+        keep = got.append
         if upd is None:
-            got = [out(*a) for a in args]
+            for a in args:
+                keep(out(*a))
         else:
-            keep = got.append
             for a, u in zip(args, zip(*every_input.values()) if every_input else repeat((), n)):
                 keep(out(*a))
                 upd(*u)
     except Exception as e:  # the block's own code: one line naming it, as a run's failure is
         k = len(got) * every
-        raise BlockFailed(f"block {block.name} ({block.type_name}) raised {type(e).__name__}: {e} at tick {k} "
-                          f"(t = {k / sched.flat.rate:.6g} s)") from e
+        when = "over its firings" if block.over_firings is not None else f"at tick {k} (t = {k / sched.flat.rate:.6g} s)"
+        raise BlockFailed(f"block {block.name} ({block.type_name}) raised {type(e).__name__}: {e} {when}") from e
     finally:
         block.deactivate()
     columns = [got] if len(shapes) == 1 else [list(c) for c in zip(*got)] if got else [[] for _ in shapes]
