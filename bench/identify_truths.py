@@ -11,7 +11,9 @@ that loses it even so is fitted on the part before it fell. A case passes when t
 written as identified), or when every parameter is identified with the latency exact, c within
 5 %, the damping within 0.01 1/s, the bandwidth within 10 % and the offset within 2 mm; each
 95 % interval's cover of its truth is counted (the issue asks 19 of 20).
-Run: python bench/identify_truths.py [--cases 20] [--seed 0] [--dropout 0.2]
+With --truth N every case takes truth N and draws only the camera noise: the RMS of the errors
+over their sigmas, printed last, is then over independent draws (1 for exact intervals).
+Run: python bench/identify_truths.py [--cases 20] [--seed 0] [--dropout 0.2] [--truth N]
 """
 
 from __future__ import annotations
@@ -82,13 +84,16 @@ def judge(truth: dict, f) -> dict:
     return out
 
 
-def case(seed: int, dropout: float, folder: Path) -> tuple[dict, dict, object]:
-    """Record and identify one drawn truth: (truth, judge's verdict, the fit)."""
+def case(seed: int, dropout: float, folder: Path, truth_of: int | None = None) -> tuple[dict, dict, object]:
+    """Record and identify one drawn truth: (truth, judge's verdict, the fit). truth_of: the
+    truth drawn from that seed instead, the camera noise still from `seed`'s draw."""
     from plateflow.runners.identify.fit import fit
     from plateflow.runners.identify.session import Session
     from plateflow.runners.identify.spec import load_ident
 
     truth, noise_seed = draw(seed)
+    if truth_of is not None:
+        truth = draw(truth_of)[0]
     log = folder / f"truth{seed}_{dropout:g}.mcap"
     for amplitude in AMPLITUDES:  # the guide: a session that loses the ball is recorded again, gentler
         r = record(truth, noise_seed, dropout, log, amplitude)
@@ -113,16 +118,19 @@ def main() -> None:
     ap.add_argument("--cases", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0, help="the first case's seed (then +1 each)")
     ap.add_argument("--dropout", type=float, default=0.0)
+    ap.add_argument("--truth", type=int, default=None, help="every case the truth of this seed, only the camera "
+                    "noise drawn anew (how well the intervals are calibrated, on independent draws)")
     args = ap.parse_args()
-    covered = {}
+    covered, zs = {}, {}
     passed = 0
     with tempfile.TemporaryDirectory() as tmp:
         for seed in range(args.seed, args.seed + args.cases):
             t0 = time.perf_counter()
-            truth, v, f = case(seed, args.dropout, Path(tmp))
+            truth, v, f = case(seed, args.dropout, Path(tmp), args.truth)
             passed += v["passed"]
             for k, c in v["covered"].items():
                 covered.setdefault(k, []).append(c)
+                zs.setdefault(k, []).append(v["z"][k])
             print(f"seed {seed}: " + (f"chirp {v['amplitude']:g} m (the loop lost the ball at more); "
                                       if v["amplitude"] != AMPLITUDES[0] else "")
                   + (f"the loop lost the ball at {v['fell']:.1f} s, fitted before it; " if v["fell"] else "")
@@ -133,7 +141,9 @@ def main() -> None:
                   + ", ".join(f"{k} {e:+.3g}" for k, e in v["errors"].items())
                   + "; error / sigma " + ", ".join(f"{k} {z:+.2f}" for k, z in v.get("z", {}).items()), flush=True)
     print(f"{passed} of {args.cases} cases pass (dropout {args.dropout:g}); 95 % intervals covering their truth: "
-          + ", ".join(f"{k} {sum(c)}/{len(c)}" for k, c in covered.items()))
+          + ", ".join(f"{k} {sum(c)}/{len(c)}" for k, c in covered.items())
+          + "; RMS of error / sigma (1 for exact intervals) "
+          + ", ".join(f"{k} {math.sqrt(np.mean(np.square(z))):.2f}" for k, z in zs.items()))
 
 
 if __name__ == "__main__":
