@@ -64,6 +64,12 @@ def values_at(column, idx: np.ndarray, index: int | None):
     return [column[i] for i in idx.tolist()]
 
 
+def column_of(outputs: dict[str, Recorded], signal):
+    """The column of `outputs` ({block: its outputs}) that holds a block output signal."""
+    block = signal.block
+    return outputs[block.name].columns[[f"{block.name}.{p.name}" for p in block.outputs].index(signal.name)]
+
+
 class Cones:
     """A model's blocks in an order that runs each after every block it reads, their cones, and
     the runs kept of them."""
@@ -132,8 +138,7 @@ def run_block(sched, block, ticks: int, outputs: dict[str, Recorded], inputs: di
         src = w.signal.block
         if src is None:
             return values_at(inputs[w.signal.name], at, w.index)
-        column = [f"{src.name}.{p.name}" for p in src.outputs].index(w.signal.name)
-        return values_at(outputs[src.name].columns[column], at // sched.every[src.name], w.index)
+        return values_at(column_of(outputs, w.signal), at // sched.every[src.name], w.index)
 
     every_input = {p.name: series(p.name) for p in block.inputs}
     feed = [every_input[p] for p in block.feedthrough_inputs()]

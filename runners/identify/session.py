@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .reuse import Cones, firings, held_inputs, values_at
+from .reuse import Cones, column_of, firings, held_inputs, values_at
 from .spec import Ident, IdentError
 
 WINDOW_SLACK_S = 0.1  # a window may end this far past the recording's last sample (a 20 s session's is at 19.999 s)
@@ -171,11 +171,7 @@ class Session:
         got = {}
         for c, every, ticks, _ in used:
             w = sched.outputs[c.output]
-            if w.signal.block is None:
-                column = self.held_inputs[w.signal.name]
-            else:
-                b = w.signal.block
-                column = outputs[b.name].columns[[f"{b.name}.{p.name}" for p in b.outputs].index(w.signal.name)]
+            column = self.held_inputs[w.signal.name] if w.signal.block is None else column_of(outputs, w.signal)
             got[c.output] = np.array(values_at(column, ticks // every, w.index), float).reshape(ticks.size, -1)
         return got
 
