@@ -65,6 +65,20 @@ def only_cached():
         _only_cached[0] = False
 
 
+_announce: list = []  # the callback of announcing(), if any
+
+
+@contextmanager
+def announcing(callback):
+    """Inside this, entry() calls callback(name) before it compiles a kernel that numba's cache
+    does not hold: a command whose wait would otherwise be silent says why."""
+    _announce.append(callback)
+    try:
+        yield
+    finally:
+        _announce.remove(callback)
+
+
 def cached(dispatcher, signature) -> bool | None:
     """Whether numba's on-disk cache holds `dispatcher` (njit(cache=True), not yet compiled) for
     `signature`, current for its source file: the index entry dispatcher.compile(signature) would
@@ -98,6 +112,8 @@ def entry(fn, signature, calls: tuple = ()):
     kernel = numba.njit(cache=True)(fn)
     if _only_cached[0] and cached(kernel, signature) is False:
         raise NotCompiled(f"{fn.__module__}.{fn.__qualname__}")
+    if _announce and cached(kernel, signature) is False:
+        _announce[-1](f"{fn.__module__}.{fn.__qualname__}")
     kernel.compile(signature)
     kernel.disable_compile()
     return kernel.overloads[kernel.signatures[0]].entry_point

@@ -316,27 +316,29 @@ def test_only_cached_refuses_a_kernel_numba_would_compile_and_loads_one_it_compi
     """jit.only_cached(): in a process whose numba cache (NUMBA_CACHE_DIR, a new folder) lacks
     a kernel, entry() raises NotCompiled before compiling anything; once a process compiled it,
     the next one loads it under only_cached(); editing the kernel's file makes it stale again
-    (numba's own rule: the file's time stamp and size)."""
+    (numba's own rule: the file's time stamp and size). jit.announcing()'s callback is told of
+    the compile, and not of the load."""
     import os
     import subprocess
     import sys
 
     (tmp_path / "kern.py").write_text("def twice(x):\n    return 2.0 * x\n")
     probe = ("import sys; sys.path.insert(0, {d!r}); import kern; from plateflow.blocks import jit\n"
-             "try:\n"
-             "    with jit.only_cached():\n"
+             "with jit.announcing(lambda name: print('compiling', name)):\n"
+             "    try:\n"
+             "        with jit.only_cached():\n"
+             "            f = jit.entry(kern.twice, jit.f(jit.f))\n"
+             "        print('loaded')\n"
+             "    except jit.NotCompiled as e:\n"
+             "        print('not compiled', e)\n"
              "        f = jit.entry(kern.twice, jit.f(jit.f))\n"
-             "    print('loaded')\n"
-             "except jit.NotCompiled as e:\n"
-             "    print('not compiled', e)\n"
-             "    f = jit.entry(kern.twice, jit.f(jit.f))\n"
              "print(f(1.5))\n").format(d=str(tmp_path))
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
 
     def run():
         return subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, timeout=300).stdout
 
-    assert run() == "not compiled kern.twice\n3.0\n"
+    assert run() == "not compiled kern.twice\ncompiling kern.twice\n3.0\n"  # announcing() told before it compiled
     assert run() == "loaded\n3.0\n"
     (tmp_path / "kern.py").write_text("def twice(x):\n    return 2.0 * x  # edited\n")
     assert run().startswith("not compiled")

@@ -499,7 +499,8 @@ def test_workers_started_in_another_folder_run_a_study_of_a_local_graph(tmp_path
     """`dask scheduler` and a `dask worker` started in an empty folder of their own; the study's
     graph is a file beside the study (including another), which the worker never sees on disk,
     and the study named by a path relative to the client's folder (the README's way). The study
-    folder then copied elsewhere and run on the same store: no file changed, every row stands."""
+    folder then copied elsewhere and run on the same store: no file changed, every row stands. The
+    worker keeps one copy of the graph's files in its cache folder, none in its temporary one."""
     import shutil
     import socket
     import subprocess
@@ -516,7 +517,9 @@ def test_workers_started_in_another_folder_run_a_study_of_a_local_graph(tmp_path
         so.bind(("127.0.0.1", 0))
         port = so.getsockname()[1]
     address = f"tcp://127.0.0.1:{port}"
-    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    (tmp_path / "tmp").mkdir()
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False", "XDG_CACHE_HOME": str(tmp_path / "cache"),
+           "TMPDIR": str(tmp_path / "tmp")}
     sched = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port",
                               str(port), "--no-dashboard"], cwd=elsewhere, stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL, env=env)
@@ -537,6 +540,11 @@ def test_workers_started_in_another_folder_run_a_study_of_a_local_graph(tmp_path
         r = run_cli("study", "copied/s.yaml", "--scheduler", address, "--out", "out", cwd=tmp_path)
         assert r.returncode == 0 and "2 already in out" in r.stdout, r.stdout + r.stderr
         assert len(rows_of(tmp_path / "out")) == 2
+        copies = list((tmp_path / "cache" / "plateflow" / "study-files").iterdir())
+        assert len(copies) == 1, copies  # the first run's files, once for the worker's batches and margins
+        held = {str(f.relative_to(copies[0])) for f in copies[0].rglob("*") if f.is_file()}
+        assert held == {str((mine / n).resolve())[1:] for n in ("ctl.yaml", "loop.yaml")}, held
+        assert not [f for f in (tmp_path / "tmp").iterdir() if f.name.startswith("plateflow")]
     finally:
         for p in (worker, sched):
             p.terminate()
@@ -777,6 +785,30 @@ def test_a_scenarios_duration_edited_invalidates_that_scenarios_rows_only():
             pb, pa = before.provenance(cell, sc_b), after.provenance(cell, sc_a)
             changed |= {(sc_b.name, part) for part in PARTS if pb[part] != pa[part]}
     assert changed == {("circle", "prov_run")}
+
+
+def test_a_copy_of_graph_files_unused_for_30_days_is_removed_and_a_cut_file_written_whole(tmp_path, monkeypatch):
+    """A worker process's first copy prunes the cache folder: a copy last used 31 days ago is
+    removed, the one in use kept, and its file cut short by a killed writer written whole again."""
+    import time
+    from pathlib import Path
+
+    from plateflow.runners.study import provenance
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(provenance, "_materialized", {})
+    files = {str(tmp_path / "g.yaml"): "rate: 100\n"}
+    used = Path(provenance.materialize(files, str(tmp_path / "g.yaml")))
+    folder = provenance.copies_folder()
+    stale = folder / "0123456789abcdef"
+    (stale / "x").mkdir(parents=True)
+    month = time.time() - 31 * 86400
+    os.utime(stale, (month, month))
+    used.write_text("rate: 1")  # cut short by a killed writer
+    monkeypatch.setattr(provenance, "_materialized", {})  # another process
+    assert Path(provenance.materialize(files, str(tmp_path / "g.yaml"))) == used
+    assert used.read_text() == "rate: 100\n"
+    assert [f.name for f in folder.iterdir()] == [used.relative_to(folder).parts[0]]
 
 
 def test_an_edited_custom_metrics_file_is_the_new_function_on_a_worker_that_had_the_old():

@@ -37,6 +37,7 @@ def cmd_identify(args) -> int:
 
     import yaml
 
+    from plateflow.blocks import jit
     from plateflow.runners.identify.fit import fit
     from plateflow.runners.identify.session import Session
     from plateflow.runners.identify.spec import IdentError, load_ident
@@ -53,16 +54,25 @@ def cmd_identify(args) -> int:
                 raise ValueError
         except ValueError:
             raise UsageError(f"--window: expected FROM,TO in s, got {', '.join(args.window)}") from None
-    try:
-        ident = load_ident(args.ident, recording=args.recording, windows=windows)
-        session = Session(ident)
-    except IdentError as e:
-        raise UsageError(str(e)) from None
-    print(f"identify: {len(ident.parameters)} parameters of {ident.model.name} from {ident.recording.name}: "
-          f"{session.n} ticks, {session.samples} samples of {', '.join(c.output for c in ident.compare)}"
-          + "".join(f"; {n}: {k} held frames (a dropped frame sent again) left out" for n, k in session.held.items() if k),
-          file=sys.stderr)
-    result = fit(session, progress=(lambda line: print(f"  {line}", file=sys.stderr)) if args.verbose else None)
+    said = []
+
+    def compiling(kernel: str):
+        if not said:
+            print("identify: compiling the model's kernels (numba, once after an install or an upgrade; later runs "
+                  "load them from its cache)", file=sys.stderr, flush=True)
+        said.append(kernel)
+
+    with jit.announcing(compiling):  # the model's kernels, the session's and the fit's
+        try:
+            ident = load_ident(args.ident, recording=args.recording, windows=windows)
+            session = Session(ident)
+        except IdentError as e:
+            raise UsageError(str(e)) from None
+        print(f"identify: {len(ident.parameters)} parameters of {ident.model.name} from {ident.recording.name}: "
+              f"{session.n} ticks, {session.samples} samples of {', '.join(c.output for c in ident.compare)}"
+              + "".join(f"; {n}: {k} held frames (a dropped frame sent again) left out" for n, k in session.held.items() if k),
+              file=sys.stderr)
+        result = fit(session, progress=(lambda line: print(f"  {line}", file=sys.stderr)) if args.verbose else None)
     print(f"{ident.path.name}: {result.evaluations} simulations in {result.seconds:.1f} s")
     print(table(result))
     if result.failed:

@@ -15,7 +15,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from pathlib import Path
 
 PARTS = ("prov_graph", "prov_run", "prov_metrics", "prov_version")
@@ -61,19 +60,56 @@ def stale(row: dict, now: dict) -> str | None:
     return None
 
 
-_materialized: dict[str, str] = {}  # digest of the files -> the graph's path under this process's copy
+KEEP_DAYS = 30  # a copy of graph files no process has used for this long is removed
+_materialized: dict[str, str] = {}  # digest of the files -> their copy's folder, written by this process
+
+
+def copies_folder() -> Path:
+    """Where workers keep their copies of graph files: $XDG_CACHE_HOME/plateflow/study-files
+    (~/.cache/plateflow/study-files). One folder per set of files, named by its digest: a file
+    set is written once per machine, whatever the number of worker processes or runs."""
+    return Path(os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache")) / "plateflow" / "study-files"
+
+
+def _prune(folder: Path) -> None:
+    """Remove the copies no process has used for KEEP_DAYS (their folder's time is set at each use)."""
+    import shutil
+    import time
+
+    for entry in folder.iterdir() if folder.is_dir() else ():
+        try:
+            if entry.is_dir() and time.time() - entry.stat().st_mtime > KEEP_DAYS * 86400:
+                shutil.rmtree(entry, ignore_errors=True)
+        except OSError:  # removed by another process meanwhile
+            pass
 
 
 def materialize(files: dict[str, str], graph_path: str) -> str:
-    """The graph's path in a copy of `files` under a temporary folder of this process (made once
-    per set of files): each file at its own absolute path below the folder, so that includes and
-    imports relative to a file find their neighbours."""
+    """The graph's path in a copy of `files` (copies_folder()/DIGEST): each file at its own
+    absolute path below that folder, so that includes and imports relative to a file find their
+    neighbours. Each file is written whole (a temporary name, then renamed): processes writing
+    the same copy at once, or one killed while writing, leave no partial file."""
     key = digest(sorted(files.items()))
     if key not in _materialized:
-        root = Path(tempfile.mkdtemp(prefix="plateflow-study-"))
+        folder = copies_folder()
+        if not _materialized:
+            _prune(folder)
+        root = folder / key
+        root.mkdir(parents=True, exist_ok=True)
         for path, text in files.items():
-            target = root / Path(path).relative_to(Path(path).anchor)
+            target = _below(root, path)
+            if target.is_file() and target.read_text() == text:
+                continue
             target.parent.mkdir(parents=True, exist_ok=True)
-            target.write_text(text)
+            part = target.with_name(f"{target.name}.{os.getpid()}.part")
+            part.write_text(text)
+            os.replace(part, target)
+        os.utime(root)
         _materialized[key] = str(root)
-    return os.path.join(_materialized[key], str(Path(graph_path).resolve().relative_to(Path(graph_path).resolve().anchor)))
+    return str(_below(Path(_materialized[key]), graph_path))
+
+
+def _below(root: Path, path: str) -> Path:
+    """Where the file at `path` (made absolute) is copied below `root`."""
+    full = Path(path).resolve()
+    return root / full.relative_to(full.anchor)

@@ -14,7 +14,6 @@ import math
 import time
 import traceback
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -57,15 +56,12 @@ def custom_function(custom: dict):
     """The custom metric function of `custom` ({file, function, text}), from this worker's own
     copy of its source."""
     import importlib.util
-    import tempfile
 
-    from .provenance import digest
+    from .provenance import digest, materialize
 
     key = digest([custom["text"], custom["function"]])
     if key not in _custom:
-        folder = tempfile.mkdtemp(prefix="plateflow-metrics-")
-        path = f"{folder}/{Path(custom['file']).name}"
-        Path(path).write_text(custom["text"])
+        path = materialize({custom["file"]: custom["text"]}, custom["file"])
         spec = importlib.util.spec_from_file_location(f"plateflow_metrics_{key}", path)
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
