@@ -10,7 +10,7 @@ is recorded again as the guide says, the chirp's amplitude halved (0.06, 0.03, t
 that loses it even so is fitted on the part before it fell. A case passes when the fit says it did not converge (nothing
 written as identified), or when every parameter is identified with the latency exact, c within
 5 %, the damping within 0.01 1/s, the bandwidth within 10 % and the offset within 2 mm; each
-95 % interval's cover of its truth is counted (the issue asks 19 of 20).
+95 % interval's cover of its truth is counted over the fits that converged (the issue asks 19 of 20).
 With --truth N every case takes truth N and draws only the camera noise: the RMS of the errors
 over their sigmas, printed last, is then over independent draws (1 for exact intervals).
 Run: python bench/identify_truths.py [--cases 20] [--seed 0] [--dropout 0.2] [--truth N]
@@ -77,7 +77,7 @@ def judge(truth: dict, f) -> dict:
             ok = abs(v - t) <= 0.002
         out["errors"][name] = v - t
         out["within"] &= bool(ok and e.identified)
-        if e.parameter.step is None:
+        if e.parameter.step is None and not f.failed:  # a fit that says it did not converge claims no interval
             out["covered"][name] = abs(v - t) <= e.half_width
             out.setdefault("z", {})[name] = (v - t) / (e.half_width / 1.959963984540054) if e.half_width > 0 else math.inf
     out["passed"] = (not out["converged"]) or out["within"]

@@ -412,16 +412,19 @@ def test_a_model_block_that_raises_mid_session_is_one_line_naming_it(tmp_path, c
     assert not out.exists()
 
 
-@pytest.mark.parametrize("seed, dropout", [(11, 0.2)])
+@pytest.mark.parametrize("seed, dropout", [(11, 0.2), (22, 0.0)])
 def test_a_truth_drawn_at_random_is_found_from_the_model_s_defaults_or_the_fit_says_it_did_not_converge(
         tmp_path, seed, dropout):
     """Issue 41's acceptance on a fixed seed list (bench/identify_truths.py draws more): a truth in
     its ranges (latency 1-5 frames, c 0.3-1.0, damping 0-0.2 1/s, servos 15-150 rad/s, offset
-    0.03-0.15 m), a 20 s session recorded as the guide says with 20 % of the camera's frames
-    dropped, identified with the shipped file from its starts: the latency exact, c within 5 %,
-    the damping within 0.01 1/s, the servos within 10 %, the offset within 2 mm; or the fit says
-    it did not converge. This truth is 1 frame late, which costs exactly what 0 frames do (the
-    camera rounds a latency up to a frame): the fit says 1 frame, the one of the two nearest its start."""
+    0.03-0.15 m), a 20 s session recorded as the guide says (with 20 % of the camera's frames
+    dropped, or none), identified with the shipped file from its starts: the latency exact, c
+    within 5 %, the damping within 0.01 1/s, the servos within 10 %, the offset within 2 mm; or
+    the fit says it did not converge. Seed 11's truth is 1 frame late, which costs exactly what 0
+    frames do (the camera rounds a latency up to a frame): the fit says 1 frame, the one of the two
+    nearest its start. Seed 22's (4 frames late, damping 0.018 1/s) stopped 5 frames late with a
+    damping of 0.34 1/s, far above the camera's noise, until the fit from the starts over a grown
+    horizon: it is found, and each interval covers its truth."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("identify_truths", ROOT / "bench" / "identify_truths.py")
@@ -430,7 +433,10 @@ def test_a_truth_drawn_at_random_is_found_from_the_model_s_defaults_or_the_fit_s
     truth, verdict, f = truths.case(seed, dropout, tmp_path)
     said = f"truth {truth}; estimates " + "; ".join(f"{e.parameter.name} {e.value:.6g} +- {e.half_width:.3g}"
                                                     for e in f.estimates) + f"; rms {f.rms}; failed {f.failed}"
-    assert verdict["passed"] and verdict["converged"], said
+    assert verdict["passed"] and verdict["converged"] and verdict["within"], said
     latency = next(e for e in f.estimates if e.parameter.name == "camera.latency")
-    assert abs(truth["camera.latency"] - FRAME) < 1e-9 and latency.profile[0.0] == latency.profile[latency.value], said
     assert latency.identified, said  # 0 and 1 frame are one camera, not a neighbour that fits as well
+    if seed == 11:
+        assert abs(truth["camera.latency"] - FRAME) < 1e-9 and latency.profile[0.0] == latency.profile[latency.value], said
+    else:
+        assert all(verdict["covered"].values()), said

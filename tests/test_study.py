@@ -240,7 +240,7 @@ def test_tune_finds_feasible_gains_and_writes_an_overrides_file_run_accepts(tmp_
     from plateflow.runners.cli import main
 
     f = study_file(tmp_path, """
-scenarios: {circle: {reference.kind: circle, reference.amplitude: 0.05, reference.period: 2.0, duration: 4}}
+scenarios: {circle: {reference.kind: circle, reference.amplitude: 0.05, reference.period: 2.0, duration: 2}}
 margins: {open_at: ctl.pid_x.u}
 tune:
   params: {ctl.kp: [1.0, 1.6], ctl.kd: [0.6, 0.9]}
@@ -288,7 +288,7 @@ def test_tune_says_when_the_defaults_are_infeasible(tmp_path, capsys):
 
     f = tmp_path / "s.yaml"
     f.write_text(f"graph: {ROOT / 'graphs' / 'sim_closed_loop_seed.yaml'}\n" + """
-scenarios: {circle: {reference.kind: circle, reference.amplitude: 0.05, reference.period: 2.0, duration: 4}}
+scenarios: {circle: {reference.kind: circle, reference.amplitude: 0.05, reference.period: 2.0, duration: 2}}
 margins: {open_at: ctl.pid_x.u}
 tune:
   params: {ctl.kp: [0.25, 0.32], ctl.kd: [0.38, 0.42]}

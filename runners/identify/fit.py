@@ -21,8 +21,13 @@ values in its bounds, first at the starts and again at each fit, the stages fitt
 it moved; a fit left far above a compared signal's stated noise then tries the other values
 (STEP_REFITS of them, cheapest first), each with the stages fitted again from the fit and from
 the starts: a latency a frame off, with the damping and the offset bent to make up for it, is a
-local minimum no continuous step leaves. Each evaluation computes only the blocks its change
-reaches (runners.identify.reuse).
+local minimum no continuous step leaves. Before those, a fit far above a stated noise is made
+again from the starts with the error's horizon grown (the first 15 %, 30 %, 60 % of the compared
+span, then all of it, each fit from the one before), at its steps and at the cheapest others: the
+ball replayed open loop runs away from a wrong model the longer it runs, so the error over the
+whole session has basins far from the truth (a damping several times its truth, the latency a
+frame late) that a short horizon has not yet formed. Each evaluation computes only the blocks its
+change reaches (runners.identify.reuse).
 
 Each signal's error is then put in units of its own RMS at the fit (its noise, estimated), and
 the fit made again: the likelihood with one noise variance per signal. Statistics at that fit,
@@ -30,6 +35,9 @@ from the Jacobian J of those unit-variance errors: the covariance (J^T J)^-1 (in
 columns scaled to unit norm), 95 % intervals +-1.96 sigma, and the correlation matrix. A
 parameter whose interval is wider than its bounds, or correlated beyond MAX_CORRELATION with
 another, is not identified from this recording: reported with the reason and left at its start.
+(Each interval is the marginal one: it already widens with a correlation. Beyond 0.99 the error's
+curvature along the pair's valley is under 0.5 % of that across it, (1 - rho) / (1 + rho), and its
+linearised covariance is not to be trusted.)
 """
 
 from __future__ import annotations
@@ -43,10 +51,11 @@ import numpy as np
 from .session import Session
 from .spec import Parameter
 
-MAX_CORRELATION = 0.95
+MAX_CORRELATION = 0.99  # beyond it the linearised covariance of the pair is not to be trusted
 AT_BOUND = 1e-6  # of the bounds' width: an estimate this close to a bound is at it
 NOISE_FACTOR = 2.0  # a signal's residual RMS above this x its stated noise: the fit did not converge
 Z95 = 1.959963984540054
+HORIZONS = (0.15, 0.3, 0.6, 1.0)  # of the compared samples' span: the horizons of a fit from the starts (grown)
 STEP_REFITS = 3  # other values of a stepped parameter refitted when the fit is far above a stated noise
 MIN_SCALE = 1e-9  # a signal's error RMS (weighted units) is taken as at least this: an exact fit stays finite
 
@@ -96,9 +105,9 @@ def fit(session: Session, progress=None) -> Fit:
     def values(x, steps):
         return {**steps, **{p.name: float(v) for p, v in zip(cont, x)}}
 
-    def solve(x0, steps, free=None, only=None, scale=None):
+    def solve(x0, steps, free=None, only=None, scale=None, until=None):
         """Least squares from x0 over the parameters `free` (indices; default all), on the signals
-        `only`, each signal's error divided by scale[signal]."""
+        `only`, each signal's error divided by scale[signal], at the samples before tick `until`."""
         free = list(range(len(cont))) if free is None else free
         if not free:
             r = session.residuals(values(x0, steps))
@@ -107,7 +116,7 @@ def fit(session: Session, progress=None) -> Fit:
         def f(z):
             x = np.array(x0, float)
             x[free] = z
-            return session.residuals(values(x, steps), only, scale)
+            return session.residuals(values(x, steps), only, scale, until)
         res = least_squares(f, np.asarray(x0, float)[free], bounds=(lo[free], hi[free]), x_scale=(hi - lo)[free],
                             diff_step=1e-4, method="trf", max_nfev=60)
         x = np.array(x0, float)
@@ -157,6 +166,20 @@ def fit(session: Session, progress=None) -> Fit:
         r = session.residuals(values(x, steps))
         return x, float(r @ r) / 2, None, r
 
+    first = min(int(ticks[0]) for _, _, ticks, _ in session.compared)
+    last = max(int(ticks[-1]) for _, _, ticks, _ in session.compared)
+
+    def grown(x0, steps):
+        """Least squares over every continuous parameter on the error up to a horizon grown over
+        HORIZONS of the compared samples' span, each fit from the one before. Over a short
+        horizon the replayed ball has had no time to run away, so the error is smooth far from the
+        truth; each longer horizon starts in the basin the shorter one found."""
+        x = np.array(x0, float)
+        for h in HORIZONS:
+            x = solve(x, steps, until=None if h >= 1.0 else first + 1 + int(h * (last - first)))[0]
+        r = session.residuals(values(x, steps))
+        return x, float(r @ r) / 2, None, r
+
     profiles: dict[str, dict] = {}
 
     def search(x) -> bool:
@@ -190,6 +213,16 @@ def fit(session: Session, progress=None) -> Fit:
     def above_noise(vals) -> list[str]:
         return judged(session.simulate(vals))[1]
 
+    def others(p) -> list[float]:
+        """The STEP_REFITS values of the stepped parameter p other than its fit's, cheapest in its
+        profile first; of values that cost the same (one model: search), the one nearest its start."""
+        by_cost: dict[float, float] = {}
+        for v, c in profiles[p.name].items():
+            if c not in by_cost or abs(v - p.start) < abs(by_cost[c] - p.start):
+                by_cost[c] = v
+        here = min(profiles[p.name].items(), key=lambda vc: abs(vc[0] - fixed[p.name]))[1]
+        return [by_cost[c] for c in sorted(by_cost) if c != here][:STEP_REFITS]
+
     x_start = np.array([p.start for p in cont])
     search(x_start)  # the steps first, at the starting values: the continuous fit does not bend to a wrong latency
     starts = [x_start] + [lo + rng.random(len(cont)) * (hi - lo) for _ in range(ident.starts - 1)]
@@ -204,14 +237,29 @@ def fit(session: Session, progress=None) -> Fit:
         if not stepped or not search(best[0]):
             break
         best = staged(best[0], fixed)
+    # a fit far above a stated noise: the continuous parameters are in a basin of their own (the
+    # ball replayed with a damping several times its truth, say). From the starts again with the
+    # horizon grown, at these steps and at the cheapest others, until one is not
+    if above_noise(values(best[0], fixed)):
+        for steps in [dict(fixed), *({**fixed, p.name: v} for p in stepped for v in others(p))]:
+            got = grown(x_start, steps)
+            if progress:
+                progress("from the starts, the horizon grown, at " + ", ".join(f"{k} {v:g}" for k, v in steps.items())
+                         + f": cost {got[1]:.6g} (the fit: {best[1]:.6g})")
+            if got[1] < best[1]:
+                best = got
+                fixed.update(steps)
+                if search(best[0]):  # the steps' costs at this fit (their profile); a step that moved, refitted
+                    best = solve(best[0], fixed)
+                if not above_noise(values(best[0], fixed)):
+                    break
     # a fit still far above a stated noise may hold a wrong step that the continuous parameters
     # make up for (a latency a frame long, the damping and the offset bent to it): the other
     # steps, cheapest at this fit first, each with the stages fitted again, until one is not
     for p in stepped:
         if not above_noise(values(best[0], fixed)):
             break
-        for v in sorted((v for v in profiles[p.name] if abs(v - fixed[p.name]) > 1e-12),
-                        key=profiles[p.name].get)[:STEP_REFITS]:
+        for v in others(p):
             steps = {**fixed, p.name: v}
             got = min((staged(x0, steps) for x0 in (best[0], x_start)), key=lambda g: g[1])  # from here, and afresh
             if progress:

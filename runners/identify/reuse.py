@@ -99,14 +99,14 @@ class Cones:
                     todo.append(up)
         return frozenset(seen)
 
-    def plan(self, sched, signals) -> tuple[list[str], dict[str, Recorded], dict]:
-        """For a model loaded with this evaluation's parameters and the compared signals it needs:
-        (the blocks to run, upstream first; {block: its kept outputs} for the others needed; {block:
-        its cone's key})."""
+    def plan(self, sched, signals, ticks: int) -> tuple[list[str], dict[str, Recorded], dict]:
+        """For a model loaded with this evaluation's parameters, the compared signals it needs and
+        the ticks it runs: (the blocks to run, upstream first; {block: its kept outputs} for the
+        others needed; {block: its key, the ticks and its cone's parameters})."""
         own = {b.name: tuple((p.name, _frozen(getattr(b, p.name))) for p in b.params) for b in sched.blocks}
         producers = {self.compared[s] for s in signals} - {None}
         needed = set().union(*(self.cone[p] for p in producers)) if producers else set()
-        key = {name: _hashable(tuple(own[n] for n in sorted(self.cone[name]))) for name in needed}
+        key = {name: _hashable((ticks, *(own[n] for n in sorted(self.cone[name])))) for name in needed}
         kept = {name: self.cache[name][key[name]] for name in needed
                 if key[name] is not None and key[name] in self.cache[name]}
         for name in kept:

@@ -149,24 +149,28 @@ class Session:
                 out[p.target] = vec.tolist()
         return out
 
-    def simulate(self, values: dict[str, float], only: set[str] | None = None) -> dict[str, np.ndarray]:
+    def simulate(self, values: dict[str, float], only: set[str] | None = None,
+                 until: int | None = None) -> dict[str, np.ndarray]:
         """{compared output: its values at its sample ticks, (ticks, size)} of the model with these
         values, for the compared outputs in `only` (default all): a block at a time, only the blocks
         that these values change computed, the others' outputs kept from earlier runs
-        (runners.identify.reuse); a model with a loop, or a block that may stop the run, whole."""
+        (runners.identify.reuse); a model with a loop, or a block that may stop the run, whole.
+        With `until`, the model runs that many ticks only, and gives the sample ticks before it."""
         from plateflow.compile import load_scheduled
 
         from .reuse import run_block
 
         self.evaluations += 1
+        n = self.n if until is None else min(self.n, until)
         sched = load_scheduled(self.ident.model, self.overrides(values))
-        used = [entry for entry in self.compared if only is None or entry[0].output in only]
+        used = [(c, every, ticks[ticks < n], rec) for c, every, ticks, rec in self.compared
+                if only is None or c.output in only]
         if not self.cones.blockwise:
-            return self._whole(sched, used)
-        run, outputs, key = self.cones.plan(sched, [c.output for c, *_ in used])
+            return self._whole(sched, used, n)
+        run, outputs, key = self.cones.plan(sched, [c.output for c, *_ in used], n)
         blocks = {b.name: b for b in sched.blocks}
         for name in run:
-            outputs[name] = run_block(sched, blocks[name], self.n, outputs, self.held_inputs)
+            outputs[name] = run_block(sched, blocks[name], n, outputs, self.held_inputs)
             self.cones.keep(name, key[name], outputs[name])
         got = {}
         for c, every, ticks, _ in used:
@@ -175,8 +179,8 @@ class Session:
             got[c.output] = np.array(values_at(column, ticks // every, w.index), float).reshape(ticks.size, -1)
         return got
 
-    def _whole(self, sched, used) -> dict[str, np.ndarray]:
-        """The compared outputs of a run of the whole model on the scheduler."""
+    def _whole(self, sched, used, n: int) -> dict[str, np.ndarray]:
+        """The compared outputs of a run of the whole model on the scheduler, n ticks."""
         from plateflow.graph import Graph
         from plateflow.runners.fixedrate.clock import SimClock
         from plateflow.runners.fixedrate.run import run
@@ -186,23 +190,24 @@ class Session:
         stores, observers = {}, []
         for c, every, ticks, _ in used:
             read = g.reader(c.output)
-            out = np.full((firings(self.n, every), int(np.prod(g.shape(c.output))) or 1), np.nan)
+            out = np.full((firings(n, every), int(np.prod(g.shape(c.output))) or 1), np.nan)
 
             def keep(k, out=out, read=read, every=every):
                 out[k // every] = read()
             observers.append((every, keep))
             stores[c.output] = out
-        run(g, self.n, SimClock(g.dt), Replay(np.arange(self.n) * g.dt, self.inputs, [], 0), observers, finish_limit=0.0)
+        run(g, n, SimClock(g.dt), Replay(np.arange(self.n) * g.dt, self.inputs, [], 0), observers, finish_limit=0.0)
         for name in self.cones.ran:
             self.cones.ran[name] += 1
         return {c.output: stores[c.output][ticks // every] for c, every, ticks, _ in used}
 
-    def residuals(self, values: dict[str, float], only: set[str] | None = None, scale: dict | None = None) -> np.ndarray:
+    def residuals(self, values: dict[str, float], only: set[str] | None = None, scale: dict | None = None,
+                  until: int | None = None) -> np.ndarray:
         """The weighted errors of the compared signals (those in `only`, else all), each divided
-        by scale[signal] if given."""
-        sims = self.simulate(values, only)
+        by scale[signal] if given; with `until`, only at their sample ticks before that tick."""
+        sims = self.simulate(values, only, until)
         scale = scale or {}
-        r = np.concatenate([(c.weight * (sims[c.output] - rec)).ravel() / scale.get(c.output, 1.0)
+        r = np.concatenate([((c.weight * (sims[c.output] - rec[:len(sims[c.output])])) / scale.get(c.output, 1.0)).ravel()
                             for c, _, _, rec in self.compared if c.output in sims])
         return np.nan_to_num(r, nan=1e6)  # a simulation that went off the plate or blew up: a large error
 
