@@ -300,7 +300,8 @@ def test_an_evaluation_computes_only_what_its_change_reaches_and_equals_the_whol
     """After a first evaluation, changing c runs the ball and the camera only, the latency the
     camera only, the servos all four; each evaluation (a block at a time, the ball's and the
     servos' own compiled loops over their firings) gives compared signals equal, bit for bit,
-    to a plain run of the whole model on the same inputs."""
+    to a plain run of the whole model on the same inputs; one over the first 4000 ticks gives
+    that run's samples before them."""
     from plateflow.runners.identify.reuse import Cones
 
     shipped, _ = example
@@ -315,6 +316,8 @@ def test_an_evaluation_computes_only_what_its_change_reaches_and_equals_the_whol
         got = session.simulate(values)
         runs.append({b for b in before if session.cones.ran[b] > before[b]})
         ref = _whole(session, values)
+        if change == {"ball.c": 0.55}:
+            ref_c = ref
         for name in ref:
             np.testing.assert_array_equal(got[name], ref[name], err_msg=f"{change}: {name}")
     assert runs == [{"firmware", "motion", "ball", "camera"}, {"ball", "camera"}, {"camera"}, {"ball", "camera"},
@@ -324,6 +327,14 @@ def test_an_evaluation_computes_only_what_its_change_reaches_and_equals_the_whol
     session.simulate({**start, "firmware.bandwidth": 50.0}, {"q"})
     session.simulate({**start, "firmware.bandwidth": 50.0}, {"q"})
     assert {b: session.cones.ran[b] - before[b] for b in before} == {"firmware": 1, "motion": 0, "ball": 0, "camera": 0}
+    # a horizon (the grown fit's): every block run again over that many ticks alone (a kept run of
+    # the whole session is no run of the first 4000 ticks), its samples the whole run's first ones
+    before = dict(session.cones.ran)
+    short = session.simulate({**start, "ball.c": 0.55}, until=4000)
+    assert all(session.cones.ran[b] == before[b] + 1 for b in before)
+    for c, _, ticks, _ in session.compared:
+        assert len(short[c.output]) == (ticks < 4000).sum() > 0
+        np.testing.assert_array_equal(short[c.output], ref_c[c.output][:len(short[c.output])])
 
 
 def test_recorded_inputs_that_are_not_finite_are_held_as_the_live_graph_holds_them(example):

@@ -15,7 +15,8 @@ A block's outputs over a session are a function of its own parameters and those 
 upstream of it (its cone). A fit varies a few parameters at a time (a finite-difference column
 moves one; a stepped latency moves the camera alone), so most cones are unchanged from one
 evaluation to the next. Each evaluation runs only the blocks the compared signals need whose
-cone's parameters no kept run matches, and keeps what they give under their cone's parameters.
+cone's parameters no kept run matches, and keeps what they give under their cone's parameters
+and the ticks run (a run over the first ticks alone, a fit's horizon, is a run of its own).
 Limits: the last CACHE_RUNS runs of each block are kept.
 """
 
