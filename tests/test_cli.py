@@ -108,3 +108,24 @@ def test_check_names_each_wire_from_a_faster_block(tmp_path, capsys):
     assert "camera.meas (60 Hz) -> estimator.meas (30 Hz): 1 in 2" in out
     assert main(["check", str(ROOT / "graphs" / "sim_closed_loop.yaml")]) == 0
     assert "camera.meas" not in capsys.readouterr().out.split("rate changes")[1]
+
+
+def test_an_overrides_file_is_written_whole_or_left_as_it_was(tmp_path, monkeypatch):
+    """write_whole (identify's and tune's overrides files): the new text replaces the old at once;
+    interrupted before the rename (Ctrl-C, here raised by os.replace), the old file is left as
+    it was and no part of the new one lies beside it."""
+    import os
+
+    from plateflow.runners.cli import options
+
+    out = tmp_path / "o.yaml"
+    out.write_text("ctl.kp: 1.0\n")
+    options.write_whole(out, "ctl.kp: 1.5\n")
+    assert out.read_text() == "ctl.kp: 1.5\n"
+
+    def interrupted(src, dst):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(os, "replace", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        options.write_whole(out, "ctl.kp: 2.0\n")
+    assert out.read_text() == "ctl.kp: 1.5\n" and [f.name for f in tmp_path.iterdir()] == ["o.yaml"]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from .options import UsageError, _writable
+from .options import UsageError, _writable, write_whole
 
 
 def table(fit) -> str:
@@ -82,8 +82,8 @@ def cmd_identify(args) -> int:
         return 1
     out = Path(args.out or f"{ident.path.stem}.identified.yaml")  # in the current folder: a shipped file's may not be writable
     overrides = result.overrides(session)
-    out.write_text(f"# plateflow identify {ident.path.name}: the identified parameters (not identified: at their starts)\n"
-                   + yaml.safe_dump(overrides, default_flow_style=None, sort_keys=False))
+    write_whole(out, f"# plateflow identify {ident.path.name}: the identified parameters (not identified: at their starts)\n"
+                + yaml.safe_dump(overrides, default_flow_style=None, sort_keys=False))
     print(f"overrides: {out} (plateflow run GRAPH, analyze GRAPH or study STUDY --set-file {out.name})")
     if args.plot:
         from plateflow.runners.identify.plot import plot_fit

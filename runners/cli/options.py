@@ -91,6 +91,19 @@ def _writable(path, flag: str) -> None:
     if not existed:
         os.remove(path)
 
+def write_whole(path, text: str) -> None:
+    """Write `text` to `path` under a temporary name beside it, then rename it into place: a
+    command killed while writing leaves the file it had before (or none), never a part of one."""
+    part = f"{path}.{os.getpid()}.part"
+    try:
+        with open(part, "w") as f:
+            f.write(text)
+        os.replace(part, path)
+    finally:
+        if os.path.exists(part):
+            os.remove(part)
+
+
 def _every(graph: Graph, hz: float | None, what: str) -> int:
     if hz is None:
         return 1

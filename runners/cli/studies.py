@@ -6,7 +6,7 @@ import math
 import sys
 from pathlib import Path
 
-from .options import UsageError, _writable, change_text, set_file_mapping
+from .options import UsageError, _writable, change_text, set_file_mapping, write_whole
 
 
 def _study_client(args, study):
@@ -105,9 +105,8 @@ def cmd_tune(args) -> int:
         show = lambda v: shown(v, tuning.metric)  # noqa: E731
         verdict = "beats" if t < d else "matches" if t == d else "does not beat"
         print(f"tuned {verdict} the defaults: worst {tuning.metric} {show(t)} against {show(d)}{change_text(d, t)}")
-    with open(args.out, "w") as f:
-        f.write(f"# plateflow tune {args.study}: trial {best.number}; use with plateflow run GRAPH --set-file {args.out}\n")
-        yaml.safe_dump(values, f, sort_keys=False)
+    write_whole(args.out, f"# plateflow tune {args.study}: trial {best.number}; use with plateflow run GRAPH --set-file "
+                f"{args.out}\n" + yaml.safe_dump(values, sort_keys=False))
     print(f"overrides: {args.out}")
     return 0
 
