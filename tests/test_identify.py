@@ -451,3 +451,54 @@ def test_a_truth_drawn_at_random_is_found_from_the_model_s_defaults_or_the_fit_s
         assert abs(truth["camera.latency"] - FRAME) < 1e-9 and latency.profile[0.0] == latency.profile[latency.value], said
     else:
         assert all(verdict["covered"].values()), said
+
+
+class _LinearSession:
+    """y = a f1 + b f2 + noise at 400 samples: a least-squares problem whose estimate, covariance
+    sigma^2 (X^T X)^-1 and correlation are known by hand. The interface fit() uses of a Session."""
+
+    def __init__(self, X, y):
+        from types import SimpleNamespace
+
+        from plateflow.runners.identify.spec import Compare, Parameter
+
+        self.X, self.dt, self.evaluations = X, 0.01, 0
+        self.ident = SimpleNamespace(parameters=[Parameter(n, n, None, 0.5, -5.0, 5.0, None) for n in "ab"],
+                                     starts=1, seed=0, screen=0)
+        self.compared = [(Compare("y", "/y", 1.0, 0.01), 1, np.arange(len(y)), y.reshape(-1, 1))]
+
+    def simulate(self, values, only=None, until=None):
+        self.evaluations += 1
+        return {"y": (self.X[:until] @ np.array([values["a"], values["b"]])).reshape(-1, 1)}
+
+    def residuals(self, values, only=None, scale=None, until=None):
+        got = self.simulate(values, only, until)["y"]
+        return ((got - self.compared[0][3][:len(got)]) / (scale or {}).get("y", 1.0)).ravel()
+
+    def errors(self, values):
+        return {"y": self.residuals(values)}
+
+
+@pytest.mark.parametrize("eps, identified", [(0.2, True), (0.05, False)])
+def test_intervals_and_correlation_are_the_least_squares_ones_and_a_pair_beyond_0_99_is_not_identified(eps, identified):
+    """f1 = t, f2 = t + eps sin(7 t): with eps 0.2 the estimates correlate at -0.972, each
+    identified, its estimate the ordinary least-squares one and its 95 % interval 1.96 sqrt(s^2
+    (X^T X)^-1) with s^2 = RSS / m (the fit's per-signal noise); with eps 0.05 beyond -0.99,
+    both said not identified, for the correlation (-0.998). (0.95, the limit before, called the
+    first not identified.)"""
+    from plateflow.runners.identify.fit import fit
+
+    t = np.linspace(0.0, 1.0, 400)
+    X = np.column_stack([t, t + eps * np.sin(7 * t)])
+    y = X @ [1.2, -0.7] + np.random.default_rng(5).normal(0.0, 0.01, t.size)
+    beta, rss, *_ = np.linalg.lstsq(X, y, rcond=None)
+    cov = rss[0] / t.size * np.linalg.inv(X.T @ X)
+    rho = cov[0, 1] / np.sqrt(cov[0, 0] * cov[1, 1])
+    assert (abs(rho) < 0.99) == identified and abs(rho) > 0.95
+    f = fit(_LinearSession(X, y))
+    for i, e in enumerate(f.estimates):
+        assert e.value == pytest.approx(beta[i], rel=1e-6, abs=1e-9)
+        assert e.half_width == pytest.approx(1.959963984540054 * np.sqrt(cov[i, i]), rel=1e-4)
+        assert e.identified == identified, e.reason
+        assert identified or e.reason.startswith(f"correlated {rho:+.3f} with ")
+    assert f.correlation[0, 1] == pytest.approx(rho, abs=1e-4)
