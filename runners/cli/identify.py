@@ -54,13 +54,13 @@ def cmd_identify(args) -> int:
                 raise ValueError
         except ValueError:
             raise UsageError(f"--window: expected FROM,TO in s, got {', '.join(args.window)}") from None
-    said = []
+    said = []  # the first kernel compiled, once it is told
 
     def compiling(kernel: str):
         if not said:
             print("identify: compiling the model's kernels (numba, once after an install or an upgrade; later runs "
                   "load them from its cache)", file=sys.stderr, flush=True)
-        said.append(kernel)
+            said.append(kernel)
 
     with jit.announcing(compiling):  # the model's kernels, the session's and the fit's
         try:

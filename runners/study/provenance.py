@@ -88,7 +88,9 @@ def materialize(files: dict[str, str], graph_path: str) -> str:
     """The graph's path in a copy of `files` (copies_folder()/DIGEST): each file at its own
     absolute path below that folder, so that includes and imports relative to a file find their
     neighbours. Each file is written whole (a temporary name, then renamed): processes writing
-    the same copy at once, or one killed while writing, leave no partial file."""
+    the same copy at once, or one killed while writing, leave no partial file (write_whole)."""
+    from plateflow.runners.cli.options import write_whole
+
     key = digest(sorted(files.items()))
     if key not in _materialized:
         folder = copies_folder()
@@ -101,9 +103,7 @@ def materialize(files: dict[str, str], graph_path: str) -> str:
             if target.is_file() and target.read_text() == text:
                 continue
             target.parent.mkdir(parents=True, exist_ok=True)
-            part = target.with_name(f"{target.name}.{os.getpid()}.part")
-            part.write_text(text)
-            os.replace(part, target)
+            write_whole(target, text)
         os.utime(root)
         _materialized[key] = str(root)
     return str(_below(Path(_materialized[key]), graph_path))
